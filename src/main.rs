@@ -80,6 +80,9 @@ enum Command {
         /// Taubin smoothing iterations applied to the scan (thesis: 10; 0 disables).
         #[arg(long, default_value_t = 10)]
         smooth_iterations: u32,
+        /// Spike-removal rounds applied to the scan after smoothing (thesis: 5; 0 disables).
+        #[arg(long, default_value_t = 5)]
+        despike_iterations: usize,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -136,9 +139,9 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
         }
         if !s.stage_ms.is_empty() {
             eprintln!("stage time computed in this build (sum over faces):");
-            for st in pipeline::STAGES.iter().chain(["measure"].iter()) {
-                if let Some(ms) = s.stage_ms.get(*st) {
-                    let n = s.stage_runs.get(*st).copied().unwrap_or(0);
+            for st in pipeline::STAGES {
+                if let Some(ms) = s.stage_ms.get(st) {
+                    let n = s.stage_runs.get(st).copied().unwrap_or(0);
                     eprintln!(
                         "  {st:<10} {:>10.1} ms over {n} faces ({:.1} ms/face)",
                         ms,
@@ -182,6 +185,7 @@ fn register_command(
     front: &str,
     units: &str,
     smooth_iterations: u32,
+    despike_iterations: usize,
 ) -> Result<(), String> {
     let params = facecorpus::register::RegisterParams::preset(preset)
         .ok_or_else(|| format!("--preset must be thesis or default, not {preset}"))?;
@@ -200,6 +204,10 @@ fn register_command(
         clean: Default::default(),
         smooth: facecorpus::geometry::smooth::TaubinParams {
             iterations: smooth_iterations,
+            ..Default::default()
+        },
+        despike: facecorpus::geometry::spikes::DespikeParams {
+            iterations: despike_iterations,
             ..Default::default()
         },
     };
@@ -234,6 +242,7 @@ fn main() -> ExitCode {
             front,
             units,
             smooth_iterations,
+            despike_iterations,
             threads,
         }) => {
             let res = in_pool(threads, || {
@@ -249,6 +258,7 @@ fn main() -> ExitCode {
                     &front,
                     &units,
                     smooth_iterations,
+                    despike_iterations,
                 )
             })
             .and_then(|r| r);

@@ -4,26 +4,39 @@
 //! ([`crate::corpus::cache`]):
 //!
 //! ```text
-//! ingest -> clean -> normalise -> smooth -> register (+ measure)
+//! ingest -> clean -> normalise -> smooth -> despike -> [features] -> register (+ measure)
 //! ```
 //!
 //! `ingest` reads the scan, its landmark file and its optional dense ground
 //! truth and converts them to the canonical frame in mm; `clean` repairs the
 //! mesh ([`crate::mesh::clean`]); `normalise` finds the unit-height scale
-//! (thesis 3.2.2); `smooth` is Taubin smoothing; `register` is the TPS,
+//! (thesis 3.2.2); `smooth` is Taubin smoothing; `despike` is the thesis's
+//! spike removal (5.2.1, [`crate::geometry::spikes`]); `features` computes
+//! the per-vertex features ([`crate::geometry::features`]) when something
+//! uses them (the recipe's `features.export`); `register` is the TPS,
 //! refit and normal-ray ICP ([`crate::register`]); `measure` computes the
-//! distances of every step. The automatic stages of later work (`features`,
-//! `despike`, `landmarks`) slot in between `smooth` and `register`. The
-//! artefact of `smooth` (the prepared scan) and of `register`+`measure`
-//! (the face result) are kept in the cache; `measure` shares the register
-//! entry because it needs every intermediate step, which is too large to
-//! keep. A face that fails any stage is reported with the reason and the
-//! build carries on. Then, in id order and one face at a time, the corpus
-//! is written ([`crate::corpus`]).
+//! distances of every step.
+//!
+//! Order: the thesis smooths first (3.2.2) and removes spikes "before
+//! establishing the correspondence" (5.2.1) because the eye spikes trap
+//! the landmark rules; so `despike` runs right after `smooth`, and the
+//! features, the landmarks and the registration all see the spike-free
+//! mesh.
+//!
+//! The artefacts of `smooth` and `despike` (the prepared scan), of
+//! `features` (compact, [`CompactFeatures`]) and of `register`+`measure`
+//! (the face result) are kept in the cache, each with the wall time of
+//! the stages that made it; `measure` shares the register entry because
+//! it needs every intermediate step, which is too large to keep. A face
+//! that fails any stage is reported with the reason and the build carries
+//! on. Then, in id order and one face at a time, the corpus is written
+//! ([`crate::corpus`]).
 
 use crate::corpus::cache::{Cache, StageKey};
 use crate::error::{Error, Result};
 use crate::frame::FrameTransform;
+use crate::geometry::features::{self, CompactFeatures, FeatureParams};
+use crate::geometry::spikes::{self, DespikeParams, DespikeReport};
 use crate::geometry::{normalise, smooth, spatial::SurfaceIndex};
 use crate::io::{self, landmarks as lmio};
 use crate::landmarks::{Anchor, LandmarkName, Landmarks};
@@ -51,20 +64,52 @@ pub mod versions {
     pub const NORMALISE: u32 = 1;
     /// smooth
     pub const SMOOTH: u32 = 1;
+    /// despike
+    pub const DESPIKE: u32 = 1;
+    /// features
+    pub const FEATURES: u32 = 1;
     /// register and measure
-    pub const REGISTER: u32 = 2;
+    pub const REGISTER: u32 = 3;
 }
 
-/// The stages of a face, in order.
-pub const STAGES: [&str; 7] = [
+/// The stages of a face, in order (`features` runs only when used).
+pub const STAGES: [&str; 10] = [
     "ingest",
     "clean",
     "normalise",
     "smooth",
+    "despike",
+    "features",
     "tps",
     "refit",
     "icp",
+    "measure",
 ];
+
+/// The wall time of one stage of one face.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StageTime {
+    /// The stage, one of [`STAGES`].
+    pub stage: String,
+    /// Milliseconds.
+    pub ms: f64,
+}
+
+fn stage_time(stage: &str, ms: f64) -> StageTime {
+    StageTime {
+        stage: stage.into(),
+        ms,
+    }
+}
+
+/// The `features` artefact: the compact features and the stage's time.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FeatureArtefact {
+    /// The features.
+    pub features: CompactFeatures,
+    /// ms of the stage.
+    pub ms: f64,
+}
 
 /// How the build runs.
 #[derive(Debug, Clone, Default)]
@@ -92,7 +137,8 @@ pub struct FaceInput {
     pub truth: Option<PathBuf>,
 }
 
-/// A scan after ingest, clean, normalise and smooth (the `smooth` artefact).
+/// A scan after ingest, clean, normalise and smooth (the `smooth`
+/// artefact), and after spike removal (the `despike` artefact).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PreparedScan {
     /// The smoothed mesh, canonical frame, mm.
@@ -109,8 +155,10 @@ pub struct PreparedScan {
     pub clean: CleanReport,
     /// mm per unit height (the face's height).
     pub mm_per_unit: f64,
-    /// ms of ingest, clean, normalise, smooth.
-    pub ms: [f64; 4],
+    /// What spike removal did (None before the `despike` stage).
+    pub despike: Option<DespikeReport>,
+    /// Wall time of each stage so far.
+    pub ms: Vec<StageTime>,
 }
 
 /// Statistics of one registration step.
@@ -155,8 +203,10 @@ pub struct FaceSummary {
     pub clean: CleanReport,
     /// mm per unit height.
     pub mm_per_unit: f64,
-    /// ms per stage, in [`STAGES`] order, then measure.
-    pub ms: [f64; 8],
+    /// What spike removal did.
+    pub despike: Option<DespikeReport>,
+    /// Wall time of tps, refit, icp and measure.
+    pub ms: Vec<StageTime>,
 }
 
 /// The registered shape of a face (the `register` cache entry).
@@ -193,6 +243,11 @@ pub struct FaceRecord {
     pub outcome: std::result::Result<(StageKey, FaceSummary), String>,
     /// Stages computed in this build (empty = all reused).
     pub computed: Vec<&'static str>,
+    /// The key of the face's `features` entry, when the stage ran.
+    pub features_key: Option<StageKey>,
+    /// Wall time of every stage of the face (when it was computed, in this
+    /// build or an earlier one), in [`STAGES`] order.
+    pub ms: Vec<StageTime>,
 }
 
 /// What a build did.
@@ -335,7 +390,24 @@ pub fn load_reference(plan: &Plan) -> Result<(Reference, StageKey)> {
 
 struct Keys {
     smooth: StageKey,
+    despike: StageKey,
+    features: Option<StageKey>,
     register: StageKey,
+}
+
+/// The heat-kernel steps the later stages use (all of them when the
+/// features are exported).
+pub fn hks_steps_used(plan: &Plan) -> Vec<usize> {
+    if plan.features.export {
+        (0..plan.features.hks.steps).collect()
+    } else {
+        Vec::new()
+    }
+}
+
+/// Whether the build runs the `features` stage.
+pub fn features_used(plan: &Plan) -> bool {
+    plan.features.export
 }
 
 fn stage_keys(
@@ -355,13 +427,27 @@ fn stage_keys(
     let clean = StageKey::new(&[&ingest], "clean", versions::CLEAN, &plan.clean);
     let norm = StageKey::new(&[&clean], "normalise", versions::NORMALISE, &());
     let smooth = StageKey::new(&[&norm], "smooth", versions::SMOOTH, &plan.smooth);
+    let despike = StageKey::new(&[&smooth], "despike", versions::DESPIKE, &plan.despike);
+    let features = features_used(plan).then(|| {
+        StageKey::new(
+            &[&despike],
+            "features",
+            versions::FEATURES,
+            &(plan.features.params(), hks_steps_used(plan)),
+        )
+    });
     let register = StageKey::new(
-        &[&smooth, reference],
+        &[&despike, reference],
         "register",
         versions::REGISTER,
         &plan.register,
     );
-    Keys { smooth, register }
+    Keys {
+        smooth,
+        despike,
+        features,
+        register,
+    }
 }
 
 /// Ingest, clean, normalise and smooth one scan whose file bytes were
@@ -406,7 +492,7 @@ pub fn prepare(
     let ms_ingest = t.elapsed().as_secs_f64() * 1e3;
     let mut p = prepare_mesh(mesh, landmarks, &plan.clean, &plan.smooth, &face.path)?;
     p.truth = truth;
-    p.ms[0] = ms_ingest;
+    p.ms[0].ms = ms_ingest;
     Ok(p)
 }
 
@@ -451,7 +537,41 @@ pub fn prepare_mesh(
         input_triangles,
         clean: cleaned.report,
         mm_per_unit,
-        ms: [0.0, ms_clean, ms_norm, ms_smooth],
+        despike: None,
+        ms: vec![
+            stage_time("ingest", 0.0),
+            stage_time("clean", ms_clean),
+            stage_time("normalise", ms_norm),
+            stage_time("smooth", ms_smooth),
+        ],
+    })
+}
+
+/// The `despike` stage: the thesis's spike removal on a prepared scan.
+pub fn despike_stage(mut scan: PreparedScan, params: &DespikeParams) -> PreparedScan {
+    let t = Instant::now();
+    let report = spikes::despike(&mut scan.mesh, params);
+    scan.despike = Some(report);
+    scan.ms
+        .push(stage_time("despike", t.elapsed().as_secs_f64() * 1e3));
+    scan
+}
+
+/// The `features` stage: every per-vertex feature of the spike-free scan,
+/// compacted to the heat-kernel steps in `keep`. Errors name `path`.
+pub fn features_stage(
+    scan: &PreparedScan,
+    params: &FeatureParams,
+    keep: &[usize],
+    path: &Path,
+) -> Result<FeatureArtefact> {
+    let t = Instant::now();
+    let f = features::compute_features(&scan.mesh, params)
+        .map_err(|e| Error::invalid(path.display().to_string(), format!("features: {e}")))?;
+    let features = CompactFeatures::new(&f, keep);
+    Ok(FeatureArtefact {
+        features,
+        ms: t.elapsed().as_secs_f64() * 1e3,
     })
 }
 
@@ -523,9 +643,12 @@ pub fn register_and_measure(
             input_triangles: scan.input_triangles,
             clean: scan.clean,
             mm_per_unit: scan.mm_per_unit,
-            ms: [
-                scan.ms[0], scan.ms[1], scan.ms[2], scan.ms[3], reg.ms[0], reg.ms[1], reg.ms[2],
-                ms_measure,
+            despike: scan.despike.clone(),
+            ms: vec![
+                stage_time("tps", reg.ms[0]),
+                stage_time("refit", reg.ms[1]),
+                stage_time("icp", reg.ms[2]),
+                stage_time("measure", ms_measure),
             ],
         },
         shape: FaceShape {
@@ -623,8 +746,10 @@ fn run_face(
     progress: &Progress,
 ) -> FaceRecord {
     let mut computed = Vec::new();
+    let mut ms = Vec::new();
     progress.stage(&face.id, "hashing inputs");
     let split = split_of(&face.id, plan.split.seed, plan.split.test_fraction);
+    let mut features_key = None;
     let (src_hash, lm_hash, outcome) = (|| {
         let (src_hash, scan_bytes) = match hash_file(&face.path) {
             Ok(x) => x,
@@ -647,39 +772,103 @@ fn run_face(
             &StageKey(truth_hash),
             reference_key,
         );
+        let fail = |e: Error| Err(e.to_string());
+        // The despiked scan: from the cache, or from the smoothed one.
+        let mut despiked: Option<PreparedScan> = None;
+        let mut get_despiked = |computed: &mut Vec<&'static str>| -> Result<PreparedScan> {
+            if let Some(p) = &despiked {
+                return Ok(p.clone());
+            }
+            let p = match cache.get::<PreparedScan>("despike", &keys.despike) {
+                Some(p) => p,
+                None => {
+                    let smoothed = match cache.get::<PreparedScan>("smooth", &keys.smooth) {
+                        Some(p) => p,
+                        None => {
+                            progress.stage(&face.id, "ingest, clean, normalise, smooth");
+                            let p = prepare(
+                                plan,
+                                face,
+                                &scan_bytes,
+                                lm_ok,
+                                reference.mesh.n_vertices(),
+                            )?;
+                            computed.extend(["ingest", "clean", "normalise", "smooth"]);
+                            cache.put("smooth", &keys.smooth, &p)?;
+                            p
+                        }
+                    };
+                    progress.stage(&face.id, "despike");
+                    let p = despike_stage(smoothed, &plan.despike);
+                    computed.push("despike");
+                    cache.put("despike", &keys.despike, &p)?;
+                    p
+                }
+            };
+            despiked = Some(p.clone());
+            Ok(p)
+        };
+        // Stage times of the prepared scan, read once (small) for the timings.
+        let scan_ms = match cache.get::<PreparedScan>("despike", &keys.despike) {
+            Some(p) => p.ms,
+            None => match get_despiked(&mut computed) {
+                Ok(p) => p.ms,
+                Err(e) => return (src_hash, lm_hash, fail(e)),
+            },
+        };
+        ms.extend(scan_ms);
+        if let Some(fk) = &keys.features {
+            let art = match cache.get::<FeatureArtefact>("features", fk) {
+                Some(a) => a,
+                None => {
+                    let scan = match get_despiked(&mut computed) {
+                        Ok(p) => p,
+                        Err(e) => return (src_hash, lm_hash, fail(e)),
+                    };
+                    progress.stage(&face.id, "features");
+                    let a = match features_stage(
+                        &scan,
+                        &plan.features.params(),
+                        &hks_steps_used(plan),
+                        &face.path,
+                    ) {
+                        Ok(a) => a,
+                        Err(e) => return (src_hash, lm_hash, fail(e)),
+                    };
+                    computed.push("features");
+                    if let Err(e) = cache.put("features", fk, &a) {
+                        return (src_hash, lm_hash, fail(e));
+                    }
+                    a
+                }
+            };
+            ms.push(stage_time("features", art.ms));
+            features_key = Some(fk.clone());
+        }
         if let Some(r) = cache.get::<FaceSummary>("summary", &keys.register) {
             if cache.contains("register", &keys.register) {
+                ms.extend(r.ms.iter().cloned());
                 return (src_hash, lm_hash, Ok((keys.register, r)));
             }
         }
-        let prepared = match cache.get::<PreparedScan>("smooth", &keys.smooth) {
-            Some(p) => p,
-            None => {
-                progress.stage(&face.id, "ingest, clean, normalise, smooth");
-                let p = match prepare(plan, face, &scan_bytes, lm_ok, reference.mesh.n_vertices()) {
-                    Ok(p) => p,
-                    Err(e) => return (src_hash, lm_hash, Err(e.to_string())),
-                };
-                computed.extend(["ingest", "clean", "normalise", "smooth"]);
-                if let Err(e) = cache.put("smooth", &keys.smooth, &p) {
-                    return (src_hash, lm_hash, Err(e.to_string()));
-                }
-                p
-            }
+        let prepared = match get_despiked(&mut computed) {
+            Ok(p) => p,
+            Err(e) => return (src_hash, lm_hash, fail(e)),
         };
         progress.stage(&face.id, "register, measure");
         let result =
             match register_and_measure(&plan.register, reference, anchors, &prepared, &face.path) {
                 Ok(r) => r,
-                Err(e) => return (src_hash, lm_hash, Err(e.to_string())),
+                Err(e) => return (src_hash, lm_hash, fail(e)),
             };
         computed.extend(["tps", "refit", "icp", "measure"]);
         let stored = cache
             .put("register", &keys.register, &result.shape)
             .and_then(|_| cache.put("summary", &keys.register, &result.summary));
         if let Err(e) = stored {
-            return (src_hash, lm_hash, Err(e.to_string()));
+            return (src_hash, lm_hash, fail(e));
         }
+        ms.extend(result.summary.ms.iter().cloned());
         (src_hash, lm_hash, Ok((keys.register, result.summary)))
     })();
     FaceRecord {
@@ -689,6 +878,8 @@ fn run_face(
         split,
         outcome,
         computed,
+        features_key,
+        ms,
     }
 }
 
@@ -763,7 +954,7 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
     let mut summary = BuildSummary::default();
     for r in &records {
         match &r.outcome {
-            Ok((_, s)) => {
+            Ok(_) => {
                 summary.faces_ok += 1;
                 if r.computed.is_empty() {
                     summary.reused += 1;
@@ -771,8 +962,8 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
                     summary.computed += 1;
                 }
                 for st in &r.computed {
-                    let i = STAGES.iter().position(|x| x == st).unwrap_or(7);
-                    *summary.stage_ms.entry(st.to_string()).or_insert(0.0) += s.ms[i.min(7)];
+                    let t = r.ms.iter().find(|t| t.stage == *st).map_or(0.0, |t| t.ms);
+                    *summary.stage_ms.entry(st.to_string()).or_insert(0.0) += t;
                     *summary.stage_runs.entry(st.to_string()).or_insert(0) += 1;
                 }
             }

@@ -11,7 +11,13 @@
 
 use crate::error::{Error, Location, Result};
 use crate::frame::{FrameTransform, SignedAxis, Units};
+use crate::geometry::features::FeatureParams;
+use crate::geometry::hks::HksParams;
+use crate::geometry::laplacian::LaplacianParams;
+use crate::geometry::normals::NormalParams;
 use crate::geometry::smooth::TaubinParams;
+use crate::geometry::spectral::EigenParams;
+use crate::geometry::spikes::DespikeParams;
 use crate::io::{Format, IndexBase, ReadOptions};
 use crate::mesh::clean::KeepComponents;
 use crate::register::RegisterParams;
@@ -35,6 +41,12 @@ pub struct RawRecipe {
     /// `[smooth]` (thesis 3.2.2).
     #[serde(default)]
     pub smooth: TaubinParams,
+    /// `[despike]`: spike removal (thesis 5.2.1).
+    #[serde(default)]
+    pub despike: DespikeParams,
+    /// `[features]`: per-vertex features and their export (thesis 3.2.2, 4.2.1).
+    #[serde(default)]
+    pub features: FeaturesRecipe,
     /// `[register]`: a preset name and overrides of its tables.
     #[serde(default)]
     pub register: RawRegister,
@@ -186,6 +198,36 @@ pub struct CleanParams {
     pub components: KeepComponents,
 }
 
+/// `[features]`: the parameters of [`FeatureParams`] plus the export switch.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct FeaturesRecipe {
+    /// Write every face's per-vertex features to `features/<id>.parquet`
+    /// in the corpus (default false; about 30 MB per 65,000-vertex face
+    /// with the 100 heat-kernel steps).
+    pub export: bool,
+    /// `features.normals`.
+    pub normals: NormalParams,
+    /// `features.laplacian`.
+    pub laplacian: LaplacianParams,
+    /// `features.eigen`.
+    pub eigen: EigenParams,
+    /// `features.hks`.
+    pub hks: HksParams,
+}
+
+impl FeaturesRecipe {
+    /// The geometry parameters.
+    pub fn params(&self) -> FeatureParams {
+        FeatureParams {
+            normals: self.normals,
+            laplacian: self.laplacian,
+            eigen: self.eigen,
+            hks: self.hks,
+        }
+    }
+}
+
 /// `[register]`: a preset plus overrides.
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -262,6 +304,10 @@ pub struct Plan {
     pub clean: CleanParams,
     /// Smoothing parameters.
     pub smooth: TaubinParams,
+    /// Spike-removal parameters.
+    pub despike: DespikeParams,
+    /// Feature parameters and export.
+    pub features: FeaturesRecipe,
     /// The preset name used.
     pub preset: String,
     /// Registration parameters (preset merged with overrides).
@@ -345,6 +391,8 @@ impl Plan {
             },
             "clean": to(serde_json::to_value(&plan.clean))?,
             "smooth": to(serde_json::to_value(plan.smooth))?,
+            "despike": to(serde_json::to_value(plan.despike))?,
+            "features": to(serde_json::to_value(plan.features))?,
             "register": {
                 "preset": plan.preset,
                 "tps": to(serde_json::to_value(&plan.register.tps))?,
@@ -357,6 +405,8 @@ impl Plan {
                 "clean": crate::pipeline::versions::CLEAN,
                 "normalise": crate::pipeline::versions::NORMALISE,
                 "smooth": crate::pipeline::versions::SMOOTH,
+                "despike": crate::pipeline::versions::DESPIKE,
+                "features": crate::pipeline::versions::FEATURES,
                 "register": crate::pipeline::versions::REGISTER,
             },
         }))
@@ -461,6 +511,11 @@ impl Plan {
             ));
         }
         raw.smooth.validate().map_err(|m| key_err("smooth", m))?;
+        raw.despike.validate().map_err(|m| key_err("despike", m))?;
+        raw.features
+            .params()
+            .validate()
+            .map_err(|m| key_err("features", m))?;
         if !(0.0..=1.0).contains(&raw.split.test_fraction) {
             return Err(key_err(
                 "split.test_fraction",
@@ -531,6 +586,8 @@ impl Plan {
             reference_frame,
             clean: raw.clean,
             smooth: raw.smooth,
+            despike: raw.despike,
+            features: raw.features,
             preset,
             register,
             split: raw.split,

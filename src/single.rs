@@ -1,7 +1,7 @@
 //! One-scan operations behind `build-corpus register`.
 //!
 //! [`register_scan`] runs exactly the stages the build runs on a face
-//! (ingest, clean, normalise, smooth, TPS, refit, ICP, measure; see
+//! (ingest, clean, normalise, smooth, despike, TPS, refit, ICP, measure; see
 //! [`crate::pipeline`]) on one scan and one reference, without a recipe or
 //! a cache, and returns the registered face in the *scan's* frame and
 //! units: the reference's vertex count, order and triangles, so that
@@ -13,11 +13,12 @@
 use crate::error::{Error, Result};
 use crate::frame::{FrameTransform, SignedAxis, Units};
 use crate::geometry::smooth::TaubinParams;
+use crate::geometry::spikes::DespikeParams;
 use crate::io;
 use crate::landmarks::LandmarkName;
 use crate::measure::Stats;
 use crate::mesh::Mesh;
-use crate::pipeline::{self, StepStats, STAGES};
+use crate::pipeline::{self, StepStats};
 use crate::recipe::CleanParams;
 use crate::register::icp::RayCounts;
 use crate::register::{Reference, RegisterParams};
@@ -48,6 +49,8 @@ pub struct RegisterRequest {
     pub clean: CleanParams,
     /// Smoothing parameters.
     pub smooth: TaubinParams,
+    /// Spike-removal parameters.
+    pub despike: DespikeParams,
 }
 
 /// The `--report` of a registration.
@@ -99,7 +102,8 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let reference = Reference::new(reference_mesh, ref_lm, req.params.refit.samples);
     let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
     let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &req.smooth, &req.scan)?;
-    prepared.ms[0] = ms_ingest;
+    prepared.ms[0].ms = ms_ingest;
+    let prepared = pipeline::despike_stage(prepared, &req.despike);
     let result =
         pipeline::register_and_measure(&req.params, &reference, &anchors, &prepared, &req.scan)?;
     let positions = result
@@ -111,8 +115,8 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let out = Mesh::new(positions, reference.mesh.triangles.clone());
     let s = &result.summary;
     let mut ms = std::collections::BTreeMap::new();
-    for (k, st) in STAGES.iter().chain(["measure"].iter()).enumerate() {
-        ms.insert(st.to_string(), s.ms[k]);
+    for t in prepared.ms.iter().chain(&s.ms) {
+        ms.insert(t.stage.clone(), t.ms);
     }
     let report = RegisterReport {
         scan: req.scan.display().to_string(),

@@ -3,6 +3,7 @@
 
 mod common;
 
+use arrow::array::Array;
 use facecorpus::pipeline::{self, BuildOptions, BuildSummary};
 use facecorpus::recipe::Plan;
 use facecorpus::synth::{self, SynthOptions};
@@ -195,6 +196,109 @@ fn changing_an_icp_parameter_reruns_only_registration() {
     );
     let s = build(&r, None);
     assert_eq!(s.stage_runs.get("ingest"), Some(&4));
+}
+
+#[test]
+fn despike_and_features_are_cached_stages_and_features_export_to_parquet() {
+    let dir = common::tempdir("despike-features");
+    synth::write_dataset(&dir.join("scans"), &small()).unwrap();
+    let r = folder_recipe(&dir, "");
+    let s = build(&r, None);
+    // Features run only when something uses them.
+    assert!(s.stage_runs.contains_key("despike"));
+    assert!(!s.stage_runs.contains_key("features"));
+    // A spike-removal change reruns spike removal and registration only.
+    let r = folder_recipe(&dir, "\n[despike]\nsigmas = 2.5\n");
+    let s = build(&r, None);
+    let ran: Vec<&str> = s.stage_runs.keys().map(|k| k.as_str()).collect();
+    assert_eq!(ran, vec!["despike", "icp", "measure", "refit", "tps"]);
+    // Exporting the features runs the features stage only, and writes one
+    // table per face, listed in the manifest.
+    let extra = "\n[despike]\nsigmas = 2.5\n\n[features]\nexport = true\n[features.hks]\neigenpairs = 12\nsteps = 6\n";
+    let r = folder_recipe(&dir, extra);
+    let s = build(&r, None);
+    let ran: Vec<&str> = s.stage_runs.keys().map(|k| k.as_str()).collect();
+    assert_eq!(ran, vec!["features"]);
+    let out = dir.join("out");
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    let listed: Vec<String> = manifest["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["path"].as_str().unwrap().to_string())
+        .filter(|p| p.starts_with("features/"))
+        .collect();
+    assert_eq!(listed.len(), 4, "{listed:?}");
+    let file = std::fs::File::open(out.join(&listed[0])).unwrap();
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap();
+    let mut rows = 0;
+    let mut names = Vec::new();
+    for b in reader {
+        let b = b.unwrap();
+        rows += b.num_rows();
+        names = b
+            .schema()
+            .fields()
+            .iter()
+            .map(|f| f.name().clone())
+            .collect();
+        // Every HKS column is finite (all steps kept for the export).
+        for n in names.iter().filter(|n| n.starts_with("hks_")) {
+            let c = b.column_by_name(n).unwrap();
+            let c = c
+                .as_any()
+                .downcast_ref::<arrow::array::Float32Array>()
+                .unwrap();
+            assert!(c.values().iter().all(|v| v.is_finite() && *v > 0.0), "{n}");
+        }
+    }
+    let faces = read_faces_u32(&out, "clean_vertices");
+    assert_eq!(rows as u32, faces[0]);
+    for n in [
+        "vertex",
+        "k1",
+        "k2",
+        "gaussian",
+        "shape_index",
+        "hue",
+        "boundary",
+        "hks_005",
+    ] {
+        assert!(names.iter().any(|x| x == n), "{n} missing from {names:?}");
+    }
+    assert!(!names.iter().any(|x| x == "hks_006"));
+    // The face rows say what spike removal did.
+    let moved = read_faces_u32(&out, "despike_moved_vertices");
+    assert!(moved.iter().all(|&m| m > 0), "{moved:?}");
+    // Turning the export off removes the tables; nothing is recomputed.
+    let r = folder_recipe(&dir, "\n[despike]\nsigmas = 2.5\n");
+    let s = build(&r, None);
+    assert!(s.stage_runs.is_empty());
+    assert!(std::fs::read_dir(out.join("features")).map_or(true, |mut d| d.next().is_none()));
+}
+
+/// A u32 column of `faces.parquet` (nulls as 0).
+fn read_faces_u32(out: &Path, column: &str) -> Vec<u32> {
+    let file = std::fs::File::open(out.join("faces.parquet")).unwrap();
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap();
+    let mut v = Vec::new();
+    for b in reader {
+        let b = b.unwrap();
+        let c = b.column_by_name(column).unwrap();
+        let c = c
+            .as_any()
+            .downcast_ref::<arrow::array::UInt32Array>()
+            .unwrap();
+        v.extend((0..c.len()).map(|i| if c.is_null(i) { 0 } else { c.value(i) }));
+    }
+    v
 }
 
 /// Bad scans next to good ones: each is rejected with its path and place,

@@ -43,6 +43,8 @@ fn a_scan_registered_onto_itself_comes_back_unchanged() {
         "+z",
         "--smooth-iterations",
         "0",
+        "--despike-iterations",
+        "0",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let a = facecorpus::io::read_mesh(&t, None, &Default::default()).unwrap();

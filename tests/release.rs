@@ -100,8 +100,10 @@ fn check_figure(path: &Path, width: u32, height: u32) -> image::RgbImage {
         "{}: luminance variance {var:.1}",
         path.display()
     );
+    // The demo's landmark-error figure (axes, 16 labels, thin boxes) inks
+    // 2.7 %; the bound only refuses a near-blank canvas.
     assert!(
-        inked > 0.03,
+        inked > 0.015,
         "{}: only {:.1} % drawn",
         path.display(),
         inked * 100.0

@@ -11,6 +11,7 @@
 //! reference.off        the reference face (canonical frame, mm)
 //! average.off          the mean registered face after similarity alignment
 //! meshes/<id>.off      every registered face
+//! features/<id>.parquet per-vertex features of every scan (features.export)
 //! timings.parquet      wall time per face and stage (listed in build.json)
 //! build.json           the tool version and the timings file's hash
 //! .cache/              the stage cache
@@ -184,6 +185,30 @@ pub fn write_corpus(
     if shapes.finish()? {
         files.push("shapes.parquet".into());
     }
+
+    // features/<id>.parquet, when the recipe exports them.
+    if plan.features.export {
+        std::fs::create_dir_all(out.join("features")).map_err(|e| Error::io(out, e))?;
+        for r in records {
+            let (Ok(_), Some(key)) = (&r.outcome, &r.features_key) else {
+                continue;
+            };
+            let art: crate::pipeline::FeatureArtefact =
+                cache.get("features", key).ok_or_else(|| {
+                    Error::invalid(
+                        "cache",
+                        format!(
+                            "the features of {} vanished from the cache; run the build again",
+                            r.input.id
+                        ),
+                    )
+                })?;
+            let name = format!("features/{}.parquet", r.input.id);
+            let table = crate::geometry::features::feature_table(&art.features.expand()).batch();
+            tables::write_parquet(&out.join(&name), [table])?;
+            files.push(name);
+        }
+    }
     let f32m = |p: &[[f64; 3]]| {
         p.iter()
             .map(|q| q.map(|c| c as f32 as f64))
@@ -302,6 +327,36 @@ pub fn write_corpus(
             Column::OptF64(
                 sums.iter()
                     .map(|s| s.as_ref().map(|s| s.mm_per_unit))
+                    .collect(),
+            ),
+        )
+        .col(
+            "despike_moved_vertices",
+            u(&|s| s.despike.as_ref().map_or(0, |d| d.moved_vertices as u32)),
+        )
+        .col(
+            "despike_rounds",
+            u(&|s| s.despike.as_ref().map_or(0, |d| d.rounds.len() as u32)),
+        )
+        .col(
+            "despike_max_mm",
+            Column::OptF64(
+                sums.iter()
+                    .map(|s| {
+                        s.as_ref()
+                            .map(|s| s.despike.as_ref().map_or(0.0, |d| d.max_displacement))
+                    })
+                    .collect(),
+            ),
+        )
+        .col(
+            "despike_mean_mm",
+            Column::OptF64(
+                sums.iter()
+                    .map(|s| {
+                        s.as_ref()
+                            .map(|s| s.despike.as_ref().map_or(0.0, |d| d.mean_displacement))
+                    })
                     .collect(),
             ),
         )
@@ -433,11 +488,15 @@ pub fn write_corpus(
     // timings.parquet (outside the manifest: wall times vary between runs).
     let (mut tf, mut ts, mut tm) = (vec![], vec![], vec![]);
     for (r, s) in records.iter().zip(&sums) {
-        let Some(s) = s else { continue };
-        for (k, st) in STAGES.iter().chain(["measure"].iter()).enumerate() {
-            tf.push(r.input.id.clone());
-            ts.push(st.to_string());
-            tm.push(s.ms[k]);
+        if s.is_none() {
+            continue;
+        }
+        for st in STAGES {
+            if let Some(t) = r.ms.iter().find(|t| t.stage == st) {
+                tf.push(r.input.id.clone());
+                ts.push(st.to_string());
+                tm.push(t.ms);
+            }
         }
     }
     let mut build_json = serde_json::json!({
@@ -520,7 +579,7 @@ pub fn write_corpus(
 
 /// Moves the staged corpus into place: every file by rename (the manifest
 /// last, so a reader that trusts the manifest never sees a mix), then
-/// removes the meshes of faces no longer in the corpus. All the expensive
+/// removes the meshes (and feature tables) of faces no longer in the corpus. All the expensive
 /// work happened in the staging folder, so an interruption can only fall
 /// in this short run of renames, and the next build redoes it.
 fn publish(
@@ -547,7 +606,19 @@ fn publish(
         let from = staging.join(f);
         if from.exists() {
             let to = target.join(f);
+            if let Some(dir) = to.parent() {
+                std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+            }
             std::fs::rename(&from, &to).map_err(|e| Error::io(&to, e))?;
+        }
+    }
+    // Feature tables of faces no longer exported go.
+    if let Ok(rd) = std::fs::read_dir(target.join("features")) {
+        for e in rd.flatten() {
+            let n = format!("features/{}", e.file_name().to_string_lossy());
+            if n.ends_with(".parquet") && !files.contains(&n) {
+                let _ = std::fs::remove_file(e.path());
+            }
         }
     }
     if let Ok(rd) = std::fs::read_dir(target.join("meshes")) {

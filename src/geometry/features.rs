@@ -206,3 +206,157 @@ pub fn feature_table(f: &VertexFeatures) -> Table {
     }
     t
 }
+
+/// [`VertexFeatures`] in compact storage (the `features` cache entry):
+/// per-vertex values as f32, no principal directions, and the heat-kernel
+/// signature only at the time steps that later stages use. The pipeline
+/// always goes through this form ([`CompactFeatures::new`] then
+/// [`CompactFeatures::expand`]), so a face computed now and one read from
+/// the cache see the same values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CompactFeatures {
+    /// Unit normals.
+    pub normals: Vec<[f32; 3]>,
+    /// `k1`, `k2`, Gaussian, mean curvature and shape index, per vertex.
+    pub curvature: Vec<[f32; 5]>,
+    /// HSV, when the mesh has colours.
+    pub hsv: Option<Vec<[f32; 3]>>,
+    /// Boundary flags.
+    pub boundary: Vec<bool>,
+    /// Eigenvalues used (empty when the spectrum is off).
+    pub eigenvalues: Vec<f64>,
+    /// All heat-kernel times (empty when off).
+    pub hks_times: Vec<f64>,
+    /// The kept time steps (indices into `hks_times`), increasing.
+    pub hks_steps: Vec<u32>,
+    /// `hks[v * hks_steps.len() + j]`: vertex `v` at step `hks_steps[j]`.
+    pub hks: Vec<f32>,
+    /// The report.
+    pub report: FeatureReport,
+}
+
+impl CompactFeatures {
+    /// Compacts `f`, keeping the heat-kernel steps in `keep` that exist.
+    pub fn new(f: &VertexFeatures, keep: &[usize]) -> CompactFeatures {
+        let n = f.k1.len();
+        let f3 = |p: &[f64; 3]| [p[0] as f32, p[1] as f32, p[2] as f32];
+        let (times, steps, hks) = match &f.hks {
+            Some(h) => {
+                let s = h.times.len();
+                let mut keep: Vec<usize> = keep.iter().copied().filter(|&k| k < s).collect();
+                keep.sort_unstable();
+                keep.dedup();
+                let mut vals = Vec::with_capacity(n * keep.len());
+                for v in 0..n {
+                    for &k in &keep {
+                        vals.push(h.values[v * s + k] as f32);
+                    }
+                }
+                (
+                    h.times.clone(),
+                    keep.iter().map(|&k| k as u32).collect(),
+                    vals,
+                )
+            }
+            None => (Vec::new(), Vec::new(), Vec::new()),
+        };
+        CompactFeatures {
+            normals: f.normals.iter().map(f3).collect(),
+            curvature: (0..n)
+                .map(|v| {
+                    [
+                        f.k1[v] as f32,
+                        f.k2[v] as f32,
+                        f.gaussian[v] as f32,
+                        f.mean[v] as f32,
+                        f.shape_index[v] as f32,
+                    ]
+                })
+                .collect(),
+            hsv: f.hsv.as_ref().map(|c| c.iter().map(f3).collect()),
+            boundary: f.boundary.clone(),
+            eigenvalues: f.eigenvalues.clone(),
+            hks_times: times,
+            hks_steps: steps,
+            hks,
+            report: f.report.clone(),
+        }
+    }
+
+    /// Back to [`VertexFeatures`]: principal directions are zero, and the
+    /// heat-kernel values of steps that were not kept are NaN (no stage
+    /// reads them: the pipeline keeps every step a later stage uses).
+    pub fn expand(&self) -> VertexFeatures {
+        let n = self.curvature.len();
+        let d3 = |p: &[f32; 3]| [p[0] as f64, p[1] as f64, p[2] as f64];
+        let col = |k: usize| self.curvature.iter().map(|c| c[k] as f64).collect();
+        let hks = if self.hks_times.is_empty() {
+            None
+        } else {
+            let s = self.hks_times.len();
+            let kept = self.hks_steps.len();
+            let mut values = vec![f64::NAN; n * s];
+            for v in 0..n {
+                for (j, &k) in self.hks_steps.iter().enumerate() {
+                    values[v * s + k as usize] = self.hks[v * kept + j] as f64;
+                }
+            }
+            Some(Hks {
+                times: self.hks_times.clone(),
+                values,
+            })
+        };
+        VertexFeatures {
+            normals: self.normals.iter().map(d3).collect(),
+            k1: col(0),
+            k2: col(1),
+            dir1: vec![[0.0; 3]; n],
+            dir2: vec![[0.0; 3]; n],
+            gaussian: col(2),
+            mean: col(3),
+            shape_index: col(4),
+            hsv: self.hsv.as_ref().map(|c| c.iter().map(d3).collect()),
+            boundary: self.boundary.clone(),
+            eigenvalues: self.eigenvalues.clone(),
+            hks,
+            report: self.report.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod compact_tests {
+    use super::*;
+    use crate::geometry::primitives;
+
+    #[test]
+    fn compact_round_trip_keeps_the_kept_steps_and_marks_the_rest() {
+        let mesh = primitives::icosphere(2, 1.0);
+        let params = FeatureParams {
+            hks: HksParams {
+                eigenpairs: 10,
+                steps: 5,
+                ..HksParams::default()
+            },
+            ..FeatureParams::default()
+        };
+        let f = compute_features(&mesh, &params).unwrap();
+        let c = CompactFeatures::new(&f, &[3, 0, 9]);
+        assert_eq!(c.hks_steps, vec![0, 3]);
+        let e = c.expand();
+        let (h, he) = (f.hks.as_ref().unwrap(), e.hks.as_ref().unwrap());
+        for v in 0..mesh.n_vertices() {
+            for s in 0..5 {
+                let (a, b) = (h.vertex(v)[s], he.vertex(v)[s]);
+                if s == 0 || s == 3 {
+                    assert!(((a - b) / a).abs() < 1e-6, "{a} {b}");
+                } else {
+                    assert!(b.is_nan());
+                }
+            }
+            assert!((f.k1[v] - e.k1[v]).abs() < 1e-6 * f.k1[v].abs().max(1.0));
+        }
+        // Compacting the expanded form again gives the same storage.
+        assert_eq!(CompactFeatures::new(&e, &[0, 3]), c);
+    }
+}

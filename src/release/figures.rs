@@ -87,11 +87,7 @@ pub struct Figure {
 
 /// The stages of `timings.parquet`, in pipeline order.
 pub fn stage_names() -> Vec<&'static str> {
-    crate::pipeline::STAGES
-        .iter()
-        .copied()
-        .chain(["measure"])
-        .collect()
+    crate::pipeline::STAGES.to_vec()
 }
 
 /// Draws every figure of `corpus` into `release_dir`.
