@@ -685,6 +685,23 @@ pub fn ensure_synth(plan: &Plan) -> Result<bool> {
     Ok(true)
 }
 
+/// Generates the input of a `mode = "sfm"` recipe unless it is already there.
+pub fn ensure_sfm(plan: &Plan) -> Result<bool> {
+    let stamp_path = plan.folder.join("sfm.stamp");
+    let stamp = format!(
+        "{}\n{}\n",
+        env!("CARGO_PKG_VERSION"),
+        serde_json::to_string(&plan.sfm).unwrap_or_default()
+    );
+    if std::fs::read_to_string(&stamp_path).ok().as_deref() == Some(stamp.as_str()) {
+        return Ok(false);
+    }
+    let model = crate::synth::sfm::SurreyModel::load(&plan.sfm.model)?;
+    crate::synth::sfm::write_dataset(&model, &plan.folder, &plan.sfm)?;
+    io::write_atomic(&stamp_path, stamp.as_bytes())?;
+    Ok(true)
+}
+
 /// The progress display: a bar over the faces and, under it, one line per
 /// worker thread with the face and stage it is working on. Hidden when
 /// `--quiet` or when stderr is not a terminal (plain lines are printed then).
@@ -906,6 +923,13 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         say(format!(
             "generated {} synthetic scans in {}",
             plan.synth.faces,
+            plan.folder.display()
+        ));
+    }
+    if plan.mode == InputMode::Sfm && ensure_sfm(plan)? {
+        say(format!(
+            "re-scanned {} Surrey Face Model faces into {}",
+            plan.sfm.faces,
             plan.folder.display()
         ));
     }

@@ -281,6 +281,58 @@ fn despike_and_features_are_cached_stages_and_features_export_to_parquet() {
     assert!(std::fs::read_dir(out.join("features")).map_or(true, |mut d| d.next().is_none()));
 }
 
+#[test]
+fn sfm_mode_rescans_the_model_and_registers_against_its_truth() {
+    let dir = common::tempdir("sfm-mode");
+    let model = common::samples().join("sfm");
+    let r = dir.join("recipe.toml");
+    std::fs::write(
+        &r,
+        format!(
+            "[corpus]\nname = \"s\"\noutput = \"out\"\n[input]\nmode = \"sfm\"\nglob = \"sfm_???.off\"\ntruth = \"{{stem}}.truth.off\"\n[input.sfm]\nmodel = \"{}\"\nfaces = 3\nscan_vertices = 8000\nexpression_fraction = 0.5\n",
+            model.display()
+        ),
+    )
+    .unwrap();
+    let s = build(&r, None);
+    assert_eq!((s.faces_ok, s.rejected.len()), (3, 0), "{:?}", s.rejected);
+    let out = dir.join("out");
+    // The truth is the model face (the reference's topology), and the
+    // registration lands within a few mm of it.
+    let reference =
+        facecorpus::io::read_mesh(&out.join("sfm/reference.off"), None, &Default::default())
+            .unwrap();
+    assert_eq!(reference.n_vertices(), 3448);
+    let lm = facecorpus::io::landmarks::read(&out.join("sfm/sfm_000.landmarks.json")).unwrap();
+    assert_eq!(lm.landmarks.len(), 12);
+    let errors = read_faces_f64(&out, "truth_error_mean_mm");
+    assert_eq!(errors.len(), 3);
+    assert!(errors.iter().all(|e| *e > 0.1 && *e < 4.0), "{errors:?}");
+    // A second build regenerates nothing and computes nothing.
+    let s = build(&r, None);
+    assert!(s.stage_runs.is_empty());
+}
+
+/// An f64 column of `faces.parquet` (nulls as NaN).
+fn read_faces_f64(out: &Path, column: &str) -> Vec<f64> {
+    let file = std::fs::File::open(out.join("faces.parquet")).unwrap();
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap();
+    let mut v = Vec::new();
+    for b in reader {
+        let b = b.unwrap();
+        let c = b.column_by_name(column).unwrap();
+        let c = c
+            .as_any()
+            .downcast_ref::<arrow::array::Float64Array>()
+            .unwrap();
+        v.extend((0..c.len()).map(|i| if c.is_null(i) { f64::NAN } else { c.value(i) }));
+    }
+    v
+}
+
 /// A u32 column of `faces.parquet` (nulls as 0).
 fn read_faces_u32(out: &Path, column: &str) -> Vec<u32> {
     let file = std::fs::File::open(out.join("faces.parquet")).unwrap();

@@ -250,6 +250,14 @@ fn summary_section(i: &CardInput) -> Result<String> {
             sy.faces, sy.scan_vertices, sy.seed
         );
     }
+    if i.plan.mode == InputMode::Sfm {
+        let o = &i.plan.sfm;
+        let _ = writeln!(
+            s,
+            "\n**The faces are drawn from the Surrey Face Model** (a PCA shape model of real faces; see its licence): {} random identities, {:.0} % of them with a random expression, each re-scanned by facecorpus's virtual laser scanner (about {} vertices, noise and eye spikes, seed {}). No scan is of a real person; the model's shape space was learnt from real people. The corpus carries dense ground truth (the model faces) and the correspondence error against it.",
+            o.faces, o.expression_fraction * 100.0, o.scan_vertices, o.seed
+        );
+    }
     Ok(s.trim_end().to_string())
 }
 
@@ -321,6 +329,11 @@ fn how_made_section(i: &CardInput) -> Result<String> {
         format!(
             "the built-in synthetic generator wrote {} scans of about {} vertices and a {}-vertex reference (seed {}); scans `{}`",
             p.synth.faces, p.synth.scan_vertices, p.synth.reference_vertices, p.synth.seed, p.glob
+        )
+    } else if p.mode == InputMode::Sfm {
+        format!(
+            "{} Surrey Face Model faces re-scanned by the virtual scanner (about {} vertices, seed {}), the model's mean face as the reference; scans `{}`",
+            p.sfm.faces, p.sfm.scan_vertices, p.sfm.seed, p.glob
         )
     } else {
         format!(

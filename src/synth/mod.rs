@@ -130,7 +130,7 @@ fn splitmix(mut z: u64) -> u64 {
 }
 
 /// The seed of stream `stream` of face `k` in a data set seeded `seed`.
-fn face_seed(seed: u64, k: usize, stream: u64) -> u64 {
+pub(crate) fn face_seed(seed: u64, k: usize, stream: u64) -> u64 {
     splitmix(splitmix(splitmix(seed) ^ k as u64) ^ stream)
 }
 

@@ -156,6 +156,159 @@ impl SurreyModel {
     }
 }
 
+/// Settings of a Surrey-model data set ([`write_dataset`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SfmDatasetOptions {
+    /// The model's folder (in a recipe: relative to the recipe; required).
+    pub model: std::path::PathBuf,
+    /// Number of faces.
+    pub faces: usize,
+    /// About how many vertices each re-scan has.
+    pub scan_vertices: usize,
+    /// Seed of the whole data set.
+    pub seed: u64,
+    /// Share of faces given a random expression.
+    pub expression_fraction: f64,
+    /// Range of the expression weight (1 is the full blendshape).
+    pub expression_weight: (f64, f64),
+    /// Standard deviation (mm) of the scanner noise along its rays.
+    pub noise_mm: f64,
+    /// Spikes thrown toward the viewer in each eye of each scan.
+    pub spikes_per_eye: usize,
+}
+
+impl Default for SfmDatasetOptions {
+    fn default() -> Self {
+        SfmDatasetOptions {
+            model: std::path::PathBuf::new(),
+            faces: 150,
+            scan_vertices: 30_000,
+            seed: 1,
+            expression_fraction: 0.3,
+            expression_weight: (0.3, 1.0),
+            noise_mm: 0.1,
+            spikes_per_eye: 6,
+        }
+    }
+}
+
+/// One face of a Surrey-model data set: the model face (dense truth, the
+/// model's topology), its re-scan and its landmarks, all canonical, mm.
+#[derive(Debug, Clone)]
+pub struct SfmFace {
+    /// The model face.
+    pub truth: Mesh,
+    /// The virtual re-scan (new topology and sampling, noise, eye spikes).
+    pub scan: Mesh,
+    /// The model's landmarks on the face.
+    pub landmarks: Landmarks,
+    /// The expression (index, weight), if any.
+    pub expression: Option<(usize, f64)>,
+}
+
+/// Face `k` of the data set `opts` (deterministic in `opts.seed` and `k`).
+pub fn dataset_face(model: &SurreyModel, k: usize, opts: &SfmDatasetOptions) -> Result<SfmFace> {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(super::face_seed(opts.seed, k, 11));
+    let c: Vec<f64> = (0..model.components())
+        .map(|_| rng.sample(StandardNormal))
+        .collect();
+    let expression = if model.expressions() > 0 && rng.random::<f64>() < opts.expression_fraction {
+        let e = rng.random_range(0..model.expressions());
+        let (lo, hi) = opts.expression_weight;
+        Some((e, lo + (hi - lo) * rng.random::<f64>()))
+    } else {
+        None
+    };
+    let truth = model.face(&c, expression.as_slice());
+    let landmarks = model.landmarks(&truth);
+    let eyes: Vec<[f64; 3]> = [
+        (
+            LandmarkName::ExocanthionRight,
+            LandmarkName::EndocanthionRight,
+        ),
+        (
+            LandmarkName::EndocanthionLeft,
+            LandmarkName::ExocanthionLeft,
+        ),
+    ]
+    .iter()
+    .filter_map(|(a, b)| {
+        Some(crate::mesh::scale(
+            crate::mesh::add(landmarks.get(*a)?, landmarks.get(*b)?),
+            0.5,
+        ))
+    })
+    .collect();
+    let scan = super::scanner::scan(
+        &truth,
+        &super::scanner::ScanOptions {
+            target_vertices: opts.scan_vertices,
+            seed: super::face_seed(opts.seed, k, 12),
+            noise_sigma: opts.noise_mm,
+            spike_centres: eyes,
+            spikes_per_centre: opts.spikes_per_eye,
+            spike_radius: 5.0,
+            ..Default::default()
+        },
+    )?
+    .mesh;
+    Ok(SfmFace {
+        truth,
+        scan,
+        landmarks,
+        expression,
+    })
+}
+
+/// The name of face `k`: `sfm_000` and so on.
+pub fn face_name(k: usize) -> String {
+    format!("sfm_{k:03}")
+}
+
+/// Writes a Surrey-model data set to `dir` (created if missing):
+/// `reference.off` (the model's mean face) with `reference.landmarks.json`,
+/// then per face the re-scan `sfm_000.off`, its landmarks
+/// `sfm_000.landmarks.json` (the model's 12 names) and its dense truth
+/// `sfm_000.truth.off` (the model face, in the reference's topology).
+/// Canonical frame, mm; the bytes do not depend on the thread count.
+pub fn write_dataset(model: &SurreyModel, dir: &Path, opts: &SfmDatasetOptions) -> Result<usize> {
+    use rayon::prelude::*;
+    if opts.faces == 0
+        || opts.scan_vertices < 500
+        || !(0.0..=1.0).contains(&opts.expression_fraction)
+    {
+        return Err(Error::invalid(
+            "input.sfm",
+            "faces >= 1, scan_vertices >= 500 and expression_fraction in [0, 1]",
+        ));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mean = model.mean_face();
+    crate::io::write_mesh(&dir.join("reference.off"), &mean)?;
+    crate::io::landmarks::write(
+        &dir.join("reference.landmarks.json"),
+        crate::frame::Units::Mm,
+        &model.landmarks(&mean),
+    )?;
+    (0..opts.faces)
+        .into_par_iter()
+        .map(|k| {
+            let f = dataset_face(model, k, opts)?;
+            let name = face_name(k);
+            crate::io::write_mesh(&dir.join(format!("{name}.off")), &f.scan)?;
+            crate::io::landmarks::write(
+                &dir.join(format!("{name}.landmarks.json")),
+                crate::frame::Units::Mm,
+                &f.landmarks,
+            )?;
+            crate::io::write_mesh(&dir.join(format!("{name}.truth.off")), &f.truth)
+        })
+        .collect::<Result<Vec<()>>>()?;
+    Ok(opts.faces)
+}
+
 /// The model's frame (+y up, +z front, mm) to the canonical one.
 fn canonical() -> FrameTransform {
     FrameTransform {
