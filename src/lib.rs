@@ -17,6 +17,7 @@ pub mod frame;
 pub mod geometry;
 pub mod io;
 pub mod landmarks;
+pub mod learn;
 pub mod measure;
 pub mod mesh;
 pub mod pipeline;
