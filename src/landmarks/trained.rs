@@ -1,0 +1,1061 @@
+//! The data-driven detector of the eye corners and nostrils (thesis 4.2).
+//!
+//! Offline ([`train`]): every training face is warped onto the reference by
+//! a thin-plate spline through its control landmarks; the warped
+//! ground-truth positions of each of the 6 [`TRAINED`] landmarks, averaged,
+//! are the cluster seeds. Per landmark, the ground-truth vertex and its 4
+//! nearest vertices are positives, the vertices between `beta` and `alpha`
+//! times the face's diameter from the landmark are negatives; positives are
+//! repeated to balance the classes, descriptors (hue, saturation, k1, k2,
+//! Gaussian curvature, shape index, optionally heat-kernel steps) are
+//! standardised with the training statistics, and an MLP and an AdaBoost
+//! classifier are trained and cross-validated (grouped by face, table 4.1).
+//!
+//! Online ([`detect`]): the scan is warped onto the reference through its
+//! control landmarks, the `cluster_size` scan vertices whose warped
+//! positions lie nearest each seed form that landmark's cluster, the
+//! classifier scores them and one point per cluster is picked
+//! ([`Pick`]), reported in scan coordinates.
+//!
+//! Nearest-vertex queries are brute force over the vertex array (one pass
+//! per landmark and face, partial selection with `select_nth_unstable`):
+//! 6 passes over 65,000 vertices cost about a millisecond, so no k-d tree.
+
+use crate::error::{Error, Location, Result};
+use crate::geometry::features::VertexFeatures;
+use crate::geometry::spatial::SurfaceIndex;
+use crate::landmarks::{LandmarkName, Landmarks};
+use crate::learn::{
+    self, AdaBoostParams, Classifier, ClassifierSpec, CvOptions, CvReport, MlpParams, Samples,
+    Standardiser,
+};
+use crate::mesh::{self, Mesh};
+use crate::register::tps::{PolyPart, Tps};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Version of the model file layout; [`TrainedModel::load`] refuses others.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// The 6 landmarks the classifiers detect, in this order.
+pub const TRAINED: [LandmarkName; 6] = [
+    LandmarkName::ExocanthionRight,
+    LandmarkName::EndocanthionRight,
+    LandmarkName::EndocanthionLeft,
+    LandmarkName::ExocanthionLeft,
+    LandmarkName::AlareRight,
+    LandmarkName::AlareLeft,
+];
+
+/// The default control landmarks: the 10 found by the expert rules.
+pub const EXPERT: [LandmarkName; 10] = [
+    LandmarkName::ForeheadTop,
+    LandmarkName::Nasion,
+    LandmarkName::Pronasal,
+    LandmarkName::Subnasal,
+    LandmarkName::CheilionRight,
+    LandmarkName::CheilionLeft,
+    LandmarkName::Pogonion,
+    LandmarkName::CervicalRight,
+    LandmarkName::CervicalLeft,
+    LandmarkName::CervicalCenter,
+];
+
+/// Fewest control landmarks the spline is fitted with.
+pub const MIN_CONTROL: usize = 4;
+
+/// One entry of the per-vertex descriptor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Feature {
+    /// Colour hue in `[0, 1)`.
+    Hue,
+    /// Colour saturation.
+    Saturation,
+    /// Maximum principal curvature (1/mm).
+    K1,
+    /// Minimum principal curvature (1/mm).
+    K2,
+    /// Gaussian curvature (1/mm²).
+    Gaussian,
+    /// Shape index.
+    ShapeIndex,
+    /// Heat-kernel signature at this time-step index.
+    Hks(usize),
+}
+
+/// The negative-sample band: vertices whose distance from the landmark is
+/// between `beta` and `alpha` times the face's diameter.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Band {
+    /// Outer radius, as a fraction of the diameter.
+    pub alpha: f64,
+    /// Inner radius, as a fraction of the diameter.
+    pub beta: f64,
+}
+
+/// Which trained classifier scores the clusters online.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ClassifierChoice {
+    /// The MLP (the thesis's choice, 4.4).
+    #[default]
+    Mlp,
+    /// The AdaBoost ensemble.
+    Adaboost,
+}
+
+/// How one point is picked from a scored cluster.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Pick {
+    /// The cluster vertex of highest probability (nearest the seed on ties).
+    MaxProbability,
+    /// The probability-weighted centre of the cluster vertices classified
+    /// as landmark (probability >= 0.5; all of them when none is), snapped
+    /// to the closest point of the scan surface.
+    #[default]
+    WeightedCentre,
+}
+
+/// Training and detection settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainParams {
+    /// Negative band of the four eye corners (thesis: 0.025, 0.015).
+    pub eye: Band,
+    /// Negative band of the nostrils (thesis: 0.04, 0.03).
+    pub nostril: Band,
+    /// Positives besides the ground-truth vertex: its nearest vertices.
+    pub neighbours: usize,
+    /// Use hue and saturation when every training face has colours.
+    pub use_colour: bool,
+    /// Heat-kernel time-step indices added to the descriptor (empty = none;
+    /// the faces' features must then carry HKS).
+    pub hks_steps: Vec<usize>,
+    /// The classifier used online.
+    pub classifier: ClassifierChoice,
+    /// Train (and cross-validate) both kinds, not only `classifier`.
+    pub train_both: bool,
+    /// MLP settings.
+    pub mlp: MlpParams,
+    /// AdaBoost settings.
+    pub adaboost: AdaBoostParams,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Cross-validation folds, grouped by face (0 = no cross-validation).
+    pub cv_folds: usize,
+    /// Scan vertices per cluster online.
+    pub cluster_size: usize,
+    /// How a cluster's point is picked online.
+    pub pick: Pick,
+    /// Control landmarks of the spline (those present on both the face and
+    /// the reference are used, at least [`MIN_CONTROL`]).
+    pub control: Vec<LandmarkName>,
+    /// Polynomial part of the spline.
+    pub tps_poly: PolyPart,
+    /// Spline regularisation (mm; 0 interpolates).
+    pub tps_lambda: f64,
+}
+
+impl Default for TrainParams {
+    fn default() -> Self {
+        TrainParams {
+            eye: Band {
+                alpha: 0.025,
+                beta: 0.015,
+            },
+            nostril: Band {
+                alpha: 0.04,
+                beta: 0.03,
+            },
+            neighbours: 4,
+            use_colour: true,
+            hks_steps: Vec::new(),
+            classifier: ClassifierChoice::Mlp,
+            train_both: true,
+            mlp: MlpParams::default(),
+            adaboost: AdaBoostParams::default(),
+            seed: 2018,
+            cv_folds: 10,
+            cluster_size: 100,
+            pick: Pick::default(),
+            control: EXPERT.to_vec(),
+            tps_poly: PolyPart::Similarity,
+            tps_lambda: 0.0,
+        }
+    }
+}
+
+impl TrainParams {
+    /// Checks the settings; the message names the field.
+    pub fn validate(&self) -> Result<()> {
+        let ctx = "trained landmark parameters";
+        for (name, b) in [("eye", self.eye), ("nostril", self.nostril)] {
+            if !(b.beta >= 0.0 && b.alpha > b.beta && b.alpha.is_finite()) {
+                return Err(Error::invalid(
+                    ctx,
+                    format!(
+                        "{name}: alpha = {}, beta = {}; need 0 <= beta < alpha (fractions of the face diameter)",
+                        b.alpha, b.beta
+                    ),
+                ));
+            }
+        }
+        if self.cluster_size == 0 {
+            return Err(Error::invalid(ctx, "cluster_size = 0; give at least 1"));
+        }
+        if self.cv_folds == 1 {
+            return Err(Error::invalid(
+                ctx,
+                "cv_folds = 1; give 0 (no cross-validation) or at least 2",
+            ));
+        }
+        if self.control.len() < MIN_CONTROL {
+            return Err(Error::invalid(
+                ctx,
+                format!(
+                    "control lists {} landmarks; list at least {MIN_CONTROL}",
+                    self.control.len()
+                ),
+            ));
+        }
+        if !(self.tps_lambda >= 0.0 && self.tps_lambda.is_finite()) {
+            return Err(Error::invalid(
+                ctx,
+                format!("tps_lambda = {}; give a finite value >= 0", self.tps_lambda),
+            ));
+        }
+        self.mlp.validate()?;
+        if self.adaboost.rounds == 0 {
+            return Err(Error::invalid(ctx, "adaboost.rounds = 0; give at least 1"));
+        }
+        Ok(())
+    }
+
+    fn band(&self, name: LandmarkName) -> Band {
+        match name {
+            LandmarkName::AlareRight | LandmarkName::AlareLeft => self.nostril,
+            _ => self.eye,
+        }
+    }
+
+    fn trains(&self, c: ClassifierChoice) -> bool {
+        self.train_both || self.classifier == c
+    }
+}
+
+/// One training face: its mesh (canonical frame, mm, cleaned and smoothed),
+/// features of that mesh, and ground-truth landmarks (control names and
+/// any of the 6 [`TRAINED`] names).
+#[derive(Debug, Clone, Copy)]
+pub struct TrainingFace<'a> {
+    /// A name for error messages.
+    pub id: &'a str,
+    /// The mesh.
+    pub mesh: &'a Mesh,
+    /// Its per-vertex features.
+    pub features: &'a VertexFeatures,
+    /// Its ground-truth landmarks.
+    pub landmarks: &'a Landmarks,
+}
+
+/// The classifiers of one landmark.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LandmarkModel {
+    /// The landmark.
+    pub name: LandmarkName,
+    /// Cluster seed: mean warped ground truth, reference space (mm).
+    pub seed: [f64; 3],
+    /// Training faces that had this landmark.
+    pub faces: usize,
+    /// Descriptor statistics of the training samples.
+    pub standardiser: Standardiser,
+    /// The MLP, when trained.
+    pub mlp: Option<Classifier>,
+    /// The AdaBoost ensemble, when trained.
+    pub adaboost: Option<Classifier>,
+}
+
+/// A trained detector, as saved to a file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainedModel {
+    /// [`FORMAT_VERSION`] when written.
+    pub format: u32,
+    /// The settings it was trained with (online ones are the defaults of [`detect`]).
+    pub params: TrainParams,
+    /// The descriptor, entry by entry.
+    pub layout: Vec<Feature>,
+    /// Vertices of the reference mesh.
+    pub reference_vertices: usize,
+    /// The reference's control landmarks (mm) the seeds are relative to.
+    pub reference_landmarks: Landmarks,
+    /// One entry per [`TRAINED`] landmark, in that order.
+    pub landmarks: Vec<LandmarkModel>,
+}
+
+/// Training facts of one landmark.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LandmarkReport {
+    /// The landmark.
+    pub name: LandmarkName,
+    /// Faces with its ground truth.
+    pub faces: usize,
+    /// Positive samples before oversampling.
+    pub positives: usize,
+    /// Negative samples.
+    pub negatives: usize,
+    /// Root-mean-square distance (mm) of the warped ground truths from the seed.
+    pub seed_spread_mm: f64,
+    /// Cross-validation of the MLP.
+    pub cv_mlp: Option<CvReport>,
+    /// Cross-validation of AdaBoost.
+    pub cv_adaboost: Option<CvReport>,
+}
+
+/// What [`train`] did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainReport {
+    /// Training faces.
+    pub faces: usize,
+    /// Whether hue and saturation are in the descriptor.
+    pub colour: bool,
+    /// Why colour is not used, when it is not.
+    pub colour_note: Option<String>,
+    /// Per landmark, in [`TRAINED`] order.
+    pub landmarks: Vec<LandmarkReport>,
+}
+
+/// The descriptor layout for these settings and colour availability.
+fn layout(params: &TrainParams, colour: bool) -> Vec<Feature> {
+    let mut l = Vec::new();
+    if colour {
+        l.extend([Feature::Hue, Feature::Saturation]);
+    }
+    l.extend([
+        Feature::K1,
+        Feature::K2,
+        Feature::Gaussian,
+        Feature::ShapeIndex,
+    ]);
+    l.extend(params.hks_steps.iter().map(|&s| Feature::Hks(s)));
+    l
+}
+
+/// Checks that `f` holds every feature of `layout` for `n` vertices.
+fn check_features(layout: &[Feature], f: &VertexFeatures, n: usize, ctx: &str) -> Result<()> {
+    let lens = [
+        f.k1.len(),
+        f.k2.len(),
+        f.gaussian.len(),
+        f.shape_index.len(),
+    ];
+    if lens.iter().any(|&l| l != n) {
+        return Err(Error::invalid(
+            ctx,
+            format!(
+                "the features cover {} vertices but the mesh has {n}; compute the features on this mesh",
+                f.k1.len()
+            ),
+        ));
+    }
+    if layout.contains(&Feature::Hue) {
+        match &f.hsv {
+            None => {
+                return Err(Error::invalid(
+                    ctx,
+                    "the model's descriptor uses colour (hue, saturation) but this face has no vertex colours; \
+                     use a model trained without colour (use_colour = false, or uncoloured training faces)",
+                ))
+            }
+            Some(h) if h.len() != n => {
+                return Err(Error::invalid(
+                    ctx,
+                    format!("{} colours for {n} vertices; compute the features on this mesh", h.len()),
+                ))
+            }
+            _ => {}
+        }
+    }
+    let steps: Vec<usize> = layout
+        .iter()
+        .filter_map(|x| match x {
+            Feature::Hks(s) => Some(*s),
+            _ => None,
+        })
+        .collect();
+    if let Some(&max) = steps.iter().max() {
+        match &f.hks {
+            None => {
+                return Err(Error::invalid(
+                    ctx,
+                    "the descriptor uses heat-kernel signatures but these features have none; \
+                     compute them (compute_features with hks.eigenpairs > 0) or drop hks_steps",
+                ))
+            }
+            Some(h) => {
+                if max >= h.times.len() || h.values.len() != n * h.times.len() {
+                    return Err(Error::invalid(
+                        ctx,
+                        format!(
+                            "the descriptor uses HKS step {max} but the features have {} steps for {} vertices; \
+                             compute more steps or lower hks_steps",
+                            h.times.len(),
+                            h.values.len() / h.times.len().max(1)
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Appends vertex `v`'s descriptor to `out` (features checked beforehand).
+fn descriptor(layout: &[Feature], f: &VertexFeatures, v: usize, out: &mut Vec<f64>) {
+    for x in layout {
+        out.push(match x {
+            Feature::Hue => f.hsv.as_ref().map_or(0.0, |h| h[v][0]),
+            Feature::Saturation => f.hsv.as_ref().map_or(0.0, |h| h[v][1]),
+            Feature::K1 => f.k1[v],
+            Feature::K2 => f.k2[v],
+            Feature::Gaussian => f.gaussian[v],
+            Feature::ShapeIndex => f.shape_index[v],
+            Feature::Hks(s) => f.hks.as_ref().map_or(0.0, |h| h.vertex(v)[*s]),
+        });
+    }
+}
+
+/// The longer side of the bounding box: the thesis's "longer diameter of
+/// the shape bounding box", read as the largest box side (not the diagonal).
+fn diameter(m: &Mesh) -> f64 {
+    m.bounds().map_or(0.0, |(lo, hi)| {
+        (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max)
+    })
+}
+
+/// The `k` vertices nearest `p` by (distance, index), nearest first.
+fn nearest(positions: &[[f64; 3]], p: [f64; 3], k: usize) -> Vec<(f64, u32)> {
+    let mut d: Vec<(f64, u32)> = positions
+        .iter()
+        .enumerate()
+        .map(|(i, q)| (mesh::dist(p, *q), i as u32))
+        .collect();
+    let cmp = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+    let k = k.min(d.len());
+    if k == 0 {
+        return Vec::new();
+    }
+    if k < d.len() {
+        d.select_nth_unstable_by(k - 1, cmp);
+        d.truncate(k);
+    }
+    d.sort_unstable_by(cmp);
+    d
+}
+
+/// The control names used for one face: `wanted` present on both sets.
+fn control_names(wanted: &[LandmarkName], a: &Landmarks, b: &Landmarks) -> Vec<LandmarkName> {
+    let mut v: Vec<LandmarkName> = wanted
+        .iter()
+        .copied()
+        .filter(|n| a.get(*n).is_some() && b.get(*n).is_some())
+        .collect();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
+/// The spline from `scan` landmarks to `reference` landmarks over `names`.
+fn fit_warp(
+    ctx: &str,
+    names: &[LandmarkName],
+    scan: &Landmarks,
+    reference: &Landmarks,
+    params: &TrainParams,
+) -> Result<Tps> {
+    if names.len() < MIN_CONTROL {
+        let have: Vec<&str> = names.iter().map(|n| n.as_str()).collect();
+        return Err(Error::invalid(
+            ctx,
+            format!(
+                "{} control landmarks shared with the reference ({}); need at least {MIN_CONTROL} of {}",
+                names.len(),
+                if have.is_empty() { "none".to_string() } else { have.join(", ") },
+                params
+                    .control
+                    .iter()
+                    .map(|n| n.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    }
+    let src: Vec<[f64; 3]> = names.iter().filter_map(|n| scan.get(*n)).collect();
+    let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| reference.get(*n)).collect();
+    if src.iter().chain(&dst).flatten().any(|v| !v.is_finite()) {
+        return Err(Error::invalid(
+            ctx,
+            "a control landmark is not finite; check the landmark files",
+        ));
+    }
+    Tps::fit(&src, &dst, None, params.tps_lambda, params.tps_poly)
+        .map_err(|e| Error::invalid(ctx, e.to_string()))
+}
+
+/// One face's contribution: per trained landmark, the warped ground truth
+/// and the positive and negative descriptors.
+struct FaceSamples {
+    mapped: Vec<Option<[f64; 3]>>,
+    rows: Vec<(Samples, usize)>,
+}
+
+fn face_samples(
+    face: &TrainingFace,
+    reference_landmarks: &Landmarks,
+    params: &TrainParams,
+    layout: &[Feature],
+) -> Result<FaceSamples> {
+    let ctx = format!("training face {}", face.id);
+    face.mesh.validate(&ctx)?;
+    let n = face.mesh.n_vertices();
+    if n == 0 {
+        return Err(Error::invalid(&ctx, "the mesh has no vertices"));
+    }
+    check_features(layout, face.features, n, &ctx)?;
+    let names = control_names(&params.control, face.landmarks, reference_landmarks);
+    let tps = fit_warp(&ctx, &names, face.landmarks, reference_landmarks, params)?;
+    let diam = diameter(face.mesh);
+    let pos = &face.mesh.positions;
+    let mut mapped = Vec::with_capacity(TRAINED.len());
+    let mut rows = Vec::with_capacity(TRAINED.len());
+    let mut buf = Vec::with_capacity(layout.len());
+    for name in TRAINED {
+        let mut s = Samples::new(layout.len());
+        let Some(gt) = face.landmarks.get(name) else {
+            mapped.push(None);
+            rows.push((s, 0));
+            continue;
+        };
+        if !gt.iter().all(|v| v.is_finite()) {
+            return Err(Error::invalid(
+                &ctx,
+                format!("ground truth {name} is not finite; check the landmark file"),
+            ));
+        }
+        mapped.push(Some(tps.apply(gt)));
+        let gv = nearest(pos, gt, 1)[0].1 as usize;
+        let positives = nearest(pos, pos[gv], params.neighbours + 1);
+        let band = params.band(name);
+        let (r0, r1) = (band.beta * diam, band.alpha * diam);
+        let mut is_pos = vec![false; n];
+        for &(_, v) in &positives {
+            is_pos[v as usize] = true;
+            buf.clear();
+            descriptor(layout, face.features, v as usize, &mut buf);
+            s.push(&buf, true);
+        }
+        for (v, p) in pos.iter().enumerate() {
+            let d = mesh::dist(*p, gt);
+            if d >= r0 && d <= r1 && !is_pos[v] {
+                buf.clear();
+                descriptor(layout, face.features, v, &mut buf);
+                s.push(&buf, false);
+            }
+        }
+        rows.push((s, positives.len()));
+    }
+    Ok(FaceSamples { mapped, rows })
+}
+
+/// Trains the detector on `faces` (see the module documentation).
+///
+/// Colour is used when `params.use_colour` is set and every face has
+/// colours; otherwise hue and saturation leave the descriptor and the
+/// report says why. Fails on invalid settings, a face with fewer than
+/// [`MIN_CONTROL`] control landmarks shared with the reference, features
+/// that do not match their mesh, a trained landmark no face has, or (with
+/// cross-validation) fewer faces with a landmark than folds.
+pub fn train(
+    reference: &Mesh,
+    reference_landmarks: &Landmarks,
+    faces: &[TrainingFace],
+    params: &TrainParams,
+) -> Result<(TrainedModel, TrainReport)> {
+    let ctx = "landmark training";
+    params.validate()?;
+    if faces.is_empty() {
+        return Err(Error::invalid(ctx, "no training faces; give at least one"));
+    }
+    let all_coloured = faces.iter().all(|f| f.features.hsv.is_some());
+    let colour = params.use_colour && all_coloured;
+    let colour_note = if !params.use_colour {
+        Some("use_colour = false".to_string())
+    } else if !all_coloured {
+        let n = faces.iter().filter(|f| f.features.hsv.is_none()).count();
+        Some(format!(
+            "{n} of {} training faces have no colours",
+            faces.len()
+        ))
+    } else {
+        None
+    };
+    let layout = layout(params, colour);
+    let per_face: Vec<FaceSamples> = faces
+        .par_iter()
+        .map(|f| face_samples(f, reference_landmarks, params, &layout))
+        .collect::<Result<_>>()?;
+    let control_ref: Landmarks = Landmarks(
+        reference_landmarks
+            .0
+            .iter()
+            .filter(|(k, _)| params.control.contains(k))
+            .map(|(k, v)| (*k, *v))
+            .collect(),
+    );
+    let mut models = Vec::with_capacity(TRAINED.len());
+    let mut reports = Vec::with_capacity(TRAINED.len());
+    let results: Vec<Result<(LandmarkModel, LandmarkReport)>> = TRAINED
+        .par_iter()
+        .enumerate()
+        .map(|(li, &name)| train_landmark(li, name, &per_face, params, layout.len()))
+        .collect();
+    for r in results {
+        let (m, rep) = r?;
+        models.push(m);
+        reports.push(rep);
+    }
+    Ok((
+        TrainedModel {
+            format: FORMAT_VERSION,
+            params: params.clone(),
+            layout,
+            reference_vertices: reference.n_vertices(),
+            reference_landmarks: control_ref,
+            landmarks: models,
+        },
+        TrainReport {
+            faces: faces.len(),
+            colour,
+            colour_note,
+            landmarks: reports,
+        },
+    ))
+}
+
+fn train_landmark(
+    li: usize,
+    name: LandmarkName,
+    per_face: &[FaceSamples],
+    params: &TrainParams,
+    dim: usize,
+) -> Result<(LandmarkModel, LandmarkReport)> {
+    let ctx = format!("landmark training, {name}");
+    let mapped: Vec<[f64; 3]> = per_face.iter().filter_map(|f| f.mapped[li]).collect();
+    if mapped.is_empty() {
+        return Err(Error::invalid(
+            &ctx,
+            format!("no training face has a ground-truth {name}; add it to the landmark files"),
+        ));
+    }
+    let mut seed = [0.0; 3];
+    for p in &mapped {
+        seed = mesh::add(seed, *p);
+    }
+    seed = mesh::scale(seed, 1.0 / mapped.len() as f64);
+    let spread = (mapped
+        .iter()
+        .map(|p| mesh::dist(*p, seed).powi(2))
+        .sum::<f64>()
+        / mapped.len() as f64)
+        .sqrt();
+    let mut data = Samples::new(dim);
+    let mut groups = Vec::new();
+    let mut positives = 0;
+    for (fi, f) in per_face.iter().enumerate() {
+        let (s, np) = &f.rows[li];
+        data.x.extend_from_slice(&s.x);
+        data.y.extend_from_slice(&s.y);
+        groups.extend(std::iter::repeat_n(fi as u32, s.rows()));
+        positives += np;
+    }
+    data.validate_two_classes(&ctx).map_err(|e| {
+        Error::invalid(
+            &ctx,
+            format!("{e}; widen the negative band (alpha, beta) or use denser meshes"),
+        )
+    })?;
+    let standardiser = Standardiser::fit(&data)?;
+    let balanced = learn::balance(&standardiser.apply(&data));
+    let specs = [
+        (
+            ClassifierChoice::Mlp,
+            ClassifierSpec::Mlp(params.mlp.clone()),
+        ),
+        (
+            ClassifierChoice::Adaboost,
+            ClassifierSpec::Adaboost(params.adaboost.clone()),
+        ),
+    ];
+    let mut fitted: [Option<Classifier>; 2] = [None, None];
+    let mut cv: [Option<CvReport>; 2] = [None, None];
+    for (k, (choice, spec)) in specs.iter().enumerate() {
+        if !params.trains(*choice) {
+            continue;
+        }
+        let stream = (li * 2 + k) as u64;
+        fitted[k] = Some(Classifier::fit(
+            spec,
+            &balanced,
+            learn::mix_seed(params.seed, 100 + stream),
+        )?);
+        if params.cv_folds >= 2 {
+            let opts = CvOptions {
+                folds: params.cv_folds,
+                seed: learn::mix_seed(params.seed, 200 + stream),
+                standardise: true,
+                balance: true,
+            };
+            cv[k] = Some(
+                learn::cross_validate(spec, &data, Some(&groups), &opts)
+                    .map_err(|e| Error::invalid(&ctx, format!("{e} (or set cv_folds = 0)")))?,
+            );
+        }
+    }
+    let [mlp, adaboost] = fitted;
+    let [cv_mlp, cv_adaboost] = cv;
+    Ok((
+        LandmarkModel {
+            name,
+            seed,
+            faces: mapped.len(),
+            standardiser,
+            mlp,
+            adaboost,
+        },
+        LandmarkReport {
+            name,
+            faces: mapped.len(),
+            positives,
+            negatives: data.rows() - positives,
+            seed_spread_mm: spread,
+            cv_mlp,
+            cv_adaboost,
+        },
+    ))
+}
+
+impl TrainedModel {
+    /// The model file's bytes: pretty JSON, fields in declaration order and
+    /// floats in shortest round-trip form, so equal models give equal bytes.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        let mut b = serde_json::to_vec_pretty(self)
+            .map_err(|e| Error::invalid("trained landmark model", e.to_string()))?;
+        b.push(b'\n');
+        Ok(b)
+    }
+
+    /// Reads a model from [`to_bytes`](Self::to_bytes) output; `path` names
+    /// the source in errors.
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<TrainedModel> {
+        let m: TrainedModel = serde_json::from_slice(bytes).map_err(|e| {
+            Error::format(
+                path,
+                Location::Line(e.line()),
+                "a trained landmark model (JSON written by TrainedModel::save)",
+                e.to_string(),
+                "retrain the model or check the file",
+            )
+        })?;
+        if m.format != FORMAT_VERSION {
+            return Err(Error::format(
+                path,
+                Location::Key("format".into()),
+                format!("model format {FORMAT_VERSION}"),
+                format!("format {}", m.format),
+                "retrain the model with this version",
+            ));
+        }
+        m.validate().map_err(|e| {
+            Error::format(
+                path,
+                Location::File,
+                "a consistent model",
+                e.to_string(),
+                "retrain the model",
+            )
+        })?;
+        Ok(m)
+    }
+
+    /// Writes the model atomically.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        crate::io::write_atomic(path, &self.to_bytes()?)
+    }
+
+    /// Reads a model written by [`save`](Self::save).
+    pub fn load(path: &Path) -> Result<TrainedModel> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        Self::from_bytes(&bytes, path)
+    }
+
+    /// BLAKE3 of the model file's bytes, hex.
+    pub fn hash(&self) -> Result<String> {
+        Ok(blake3::hash(&self.to_bytes()?).to_hex().to_string())
+    }
+
+    /// Checks that the parts fit together (every trained landmark once, in
+    /// order, classifiers and standardisers of the descriptor's length).
+    pub fn validate(&self) -> Result<()> {
+        let ctx = "trained landmark model";
+        self.params.validate()?;
+        let names: Vec<LandmarkName> = self.landmarks.iter().map(|l| l.name).collect();
+        if names != TRAINED {
+            return Err(Error::invalid(
+                ctx,
+                format!("holds landmarks {names:?}; expected {TRAINED:?}; retrain the model"),
+            ));
+        }
+        let d = self.layout.len();
+        for l in &self.landmarks {
+            let dims_ok = l.standardiser.dim() == d
+                && l.standardiser.std.len() == d
+                && [&l.mlp, &l.adaboost]
+                    .iter()
+                    .all(|c| c.as_ref().is_none_or(|c| c.dim() == d));
+            if !dims_ok || !l.seed.iter().all(|v| v.is_finite()) {
+                return Err(Error::invalid(
+                    ctx,
+                    format!(
+                        "{}: its classifiers or statistics do not match the {d}-entry descriptor; retrain the model",
+                        l.name
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One detected landmark.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetectedLandmark {
+    /// The landmark.
+    pub name: LandmarkName,
+    /// Its position on the scan (mm, scan coordinates).
+    pub position: [f64; 3],
+    /// The cluster vertex picked (max probability) or nearest the
+    /// snapped centre (weighted centre).
+    pub vertex: u32,
+    /// The classifier's probability at `vertex`.
+    pub probability: f64,
+    /// The highest probability in the cluster.
+    pub cluster_max: f64,
+    /// Cluster vertices classified as landmark (probability >= 0.5).
+    pub positives: usize,
+}
+
+/// What [`detect`] found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    /// The 6 landmarks (mm, scan coordinates).
+    pub landmarks: Landmarks,
+    /// Details, in [`TRAINED`] order.
+    pub details: Vec<DetectedLandmark>,
+    /// The control landmarks the spline used.
+    pub control: Vec<LandmarkName>,
+}
+
+/// Online settings; [`DetectOptions::of`] gives the model's own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DetectOptions {
+    /// How a cluster's point is picked.
+    pub pick: Pick,
+    /// Which classifier scores the clusters (the model must hold it).
+    pub classifier: ClassifierChoice,
+    /// Scan vertices per cluster.
+    pub cluster_size: usize,
+}
+
+impl DetectOptions {
+    /// The settings the model was trained with.
+    pub fn of(model: &TrainedModel) -> Self {
+        DetectOptions {
+            pick: model.params.pick,
+            classifier: model.params.classifier,
+            cluster_size: model.params.cluster_size,
+        }
+    }
+}
+
+/// Detects the 6 [`TRAINED`] landmarks on `mesh` with the model's online
+/// settings (see [`detect_with`]).
+pub fn detect(
+    model: &TrainedModel,
+    reference_landmarks: &Landmarks,
+    mesh: &Mesh,
+    features: &VertexFeatures,
+    control: &Landmarks,
+) -> Result<Detection> {
+    detect_with(
+        model,
+        reference_landmarks,
+        mesh,
+        features,
+        control,
+        &DetectOptions::of(model),
+    )
+}
+
+/// Detects the 6 landmarks on `mesh` (canonical frame, mm, cleaned and
+/// smoothed as in training) whose `features` were computed on it, with the
+/// scan's `control` landmarks (e.g. the expert rules' 10). Fails when the
+/// face lacks a feature the model needs (colour, HKS), fewer than
+/// [`MIN_CONTROL`] control landmarks are shared with the reference, the
+/// reference landmarks are not the model's, or the model lacks the chosen
+/// classifier.
+pub fn detect_with(
+    model: &TrainedModel,
+    reference_landmarks: &Landmarks,
+    mesh: &Mesh,
+    features: &VertexFeatures,
+    control: &Landmarks,
+    opts: &DetectOptions,
+) -> Result<Detection> {
+    let ctx = "trained landmark detection";
+    model.validate()?;
+    mesh.validate(ctx)?;
+    let n = mesh.n_vertices();
+    if n == 0 || opts.cluster_size == 0 {
+        return Err(Error::invalid(
+            ctx,
+            "an empty mesh or cluster_size = 0; give a mesh with vertices and cluster_size >= 1",
+        ));
+    }
+    check_features(&model.layout, features, n, ctx)?;
+    for (name, p) in &model.reference_landmarks.0 {
+        match reference_landmarks.get(*name) {
+            Some(q) if mesh::dist(*p, q) <= 1e-6 => {}
+            _ => {
+                return Err(Error::invalid(
+                    ctx,
+                    format!(
+                        "reference landmark {name} is missing or differs from the one the model was trained with; \
+                         detect with the model's reference"
+                    ),
+                ))
+            }
+        }
+    }
+    let names = control_names(&model.params.control, control, &model.reference_landmarks);
+    let tps = fit_warp(
+        ctx,
+        &names,
+        control,
+        &model.reference_landmarks,
+        &model.params,
+    )?;
+    let mapped: Vec<[f64; 3]> = mesh.positions.par_iter().map(|&p| tps.apply(p)).collect();
+    let mut index: Option<SurfaceIndex> = None;
+    let mut out = Landmarks::new();
+    let mut details = Vec::with_capacity(TRAINED.len());
+    let mut row = Vec::with_capacity(model.layout.len());
+    for lm in &model.landmarks {
+        let clf = match opts.classifier {
+            ClassifierChoice::Mlp => lm.mlp.as_ref(),
+            ClassifierChoice::Adaboost => lm.adaboost.as_ref(),
+        }
+        .ok_or_else(|| {
+            Error::invalid(
+                ctx,
+                format!(
+                    "the model holds no {:?} classifier for {}; train with train_both = true or that classifier",
+                    opts.classifier, lm.name
+                ),
+            )
+        })?;
+        let cluster = nearest(&mapped, lm.seed, opts.cluster_size);
+        let probs: Vec<f64> = cluster
+            .iter()
+            .map(|&(_, v)| {
+                row.clear();
+                descriptor(&model.layout, features, v as usize, &mut row);
+                lm.standardiser.apply_in_place(&mut row);
+                clf.predict_proba(&row)
+            })
+            .collect();
+        if probs.iter().any(|p| !p.is_finite()) {
+            return Err(Error::invalid(
+                ctx,
+                format!(
+                    "a descriptor near {} is not finite; check the features",
+                    lm.name
+                ),
+            ));
+        }
+        let mut best = 0;
+        for (i, p) in probs.iter().enumerate() {
+            if *p > probs[best] {
+                best = i;
+            }
+        }
+        let positives = probs.iter().filter(|&&p| p >= 0.5).count();
+        let (position, vertex) = match opts.pick {
+            Pick::MaxProbability => {
+                let v = cluster[best].1;
+                (mesh.positions[v as usize], v)
+            }
+            Pick::WeightedCentre => {
+                let use_all = positives == 0;
+                let (mut c, mut wsum) = ([0.0; 3], 0.0);
+                for (&(_, v), &p) in cluster.iter().zip(&probs) {
+                    if use_all || p >= 0.5 {
+                        c = mesh::add(c, mesh::scale(mesh.positions[v as usize], p));
+                        wsum += p;
+                    }
+                }
+                if wsum > 0.0 {
+                    let centre = mesh::scale(c, 1.0 / wsum);
+                    if index.is_none() {
+                        index = Some(SurfaceIndex::new(mesh)?);
+                    }
+                    let hit = index.as_ref().map_or(centre, |ix| ix.closest(centre).point);
+                    let v = cluster
+                        .iter()
+                        .map(|&(_, v)| v)
+                        .min_by(|&a, &b| {
+                            mesh::dist(mesh.positions[a as usize], hit)
+                                .total_cmp(&mesh::dist(mesh.positions[b as usize], hit))
+                        })
+                        .unwrap_or(cluster[best].1);
+                    (hit, v)
+                } else {
+                    let v = cluster[best].1;
+                    (mesh.positions[v as usize], v)
+                }
+            }
+        };
+        let probability = cluster
+            .iter()
+            .position(|&(_, v)| v == vertex)
+            .map_or(probs[best], |i| probs[i]);
+        out.insert(lm.name, position);
+        details.push(DetectedLandmark {
+            name: lm.name,
+            position,
+            vertex,
+            probability,
+            cluster_max: probs[best],
+            positives,
+        });
+    }
+    Ok(Detection {
+        landmarks: out,
+        details,
+        control: names,
+    })
+}
