@@ -115,7 +115,8 @@ pub enum Pick {
     MaxProbability,
     /// The probability-weighted centre of the cluster vertices classified
     /// as landmark (probability >= 0.5; all of them when none is), snapped
-    /// to the closest point of the scan surface.
+    /// to the closest point of the scan surface around the cluster (the
+    /// triangles touching a cluster vertex).
     #[default]
     WeightedCentre,
 }
@@ -841,6 +842,40 @@ impl TrainedModel {
     }
 }
 
+/// The surface of the triangles with a vertex in `cluster`, for snapping
+/// the cluster's weighted centre (a convex combination of its vertices)
+/// without indexing the whole scan; `None` when no triangle touches it.
+fn local_surface(m: &Mesh, cluster: &[(f64, u32)]) -> Option<Result<SurfaceIndex>> {
+    let mut remap = vec![u32::MAX; m.n_vertices()];
+    for &(_, v) in cluster {
+        remap[v as usize] = 0;
+    }
+    let touching: Vec<[u32; 3]> = m
+        .triangles
+        .iter()
+        .filter(|t| t.iter().any(|&v| remap[v as usize] == 0))
+        .copied()
+        .collect();
+    if touching.is_empty() {
+        return None;
+    }
+    remap.fill(u32::MAX);
+    let mut positions = Vec::new();
+    let triangles = touching
+        .iter()
+        .map(|t| {
+            t.map(|v| {
+                if remap[v as usize] == u32::MAX {
+                    remap[v as usize] = positions.len() as u32;
+                    positions.push(m.positions[v as usize]);
+                }
+                remap[v as usize]
+            })
+        })
+        .collect();
+    Some(SurfaceIndex::new(&Mesh::new(positions, triangles)))
+}
+
 /// One detected landmark.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DetectedLandmark {
@@ -960,7 +995,6 @@ pub fn detect_with(
         &model.params,
     )?;
     let mapped: Vec<[f64; 3]> = mesh.positions.par_iter().map(|&p| tps.apply(p)).collect();
-    let mut index: Option<SurfaceIndex> = None;
     let mut out = Landmarks::new();
     let mut details = Vec::with_capacity(TRAINED.len());
     let mut row = Vec::with_capacity(model.layout.len());
@@ -1020,19 +1054,26 @@ pub fn detect_with(
                 }
                 if wsum > 0.0 {
                     let centre = mesh::scale(c, 1.0 / wsum);
-                    if index.is_none() {
-                        index = Some(SurfaceIndex::new(mesh)?);
+                    let nearest_vertex = |p: [f64; 3]| {
+                        cluster
+                            .iter()
+                            .map(|&(_, v)| v)
+                            .min_by(|&a, &b| {
+                                mesh::dist(mesh.positions[a as usize], p)
+                                    .total_cmp(&mesh::dist(mesh.positions[b as usize], p))
+                            })
+                            .unwrap_or(cluster[best].1)
+                    };
+                    match local_surface(mesh, &cluster) {
+                        Some(ix) => {
+                            let hit = ix?.closest(centre).point;
+                            (hit, nearest_vertex(hit))
+                        }
+                        None => {
+                            let v = nearest_vertex(centre);
+                            (mesh.positions[v as usize], v)
+                        }
                     }
-                    let hit = index.as_ref().map_or(centre, |ix| ix.closest(centre).point);
-                    let v = cluster
-                        .iter()
-                        .map(|&(_, v)| v)
-                        .min_by(|&a, &b| {
-                            mesh::dist(mesh.positions[a as usize], hit)
-                                .total_cmp(&mesh::dist(mesh.positions[b as usize], hit))
-                        })
-                        .unwrap_or(cluster[best].1);
-                    (hit, v)
                 } else {
                     let v = cluster[best].1;
                     (mesh.positions[v as usize], v)

@@ -227,10 +227,11 @@ impl Mlp {
                         }
                         if l > 0 {
                             for i in 0..layer.inputs {
-                                let mut s = 0.0;
-                                for o in 0..layer.outputs {
-                                    s += layer.w[o * layer.inputs + i] * deltas[l + 1][o];
-                                }
+                                let s: f64 = deltas[l + 1]
+                                    .iter()
+                                    .enumerate()
+                                    .map(|(o, d)| layer.w[o * layer.inputs + i] * d)
+                                    .sum();
                                 let a = acts[l][i];
                                 deltas[l][i] = s * match params.activation {
                                     Activation::Tanh => 1.0 - a * a,
