@@ -201,6 +201,17 @@ fn same_seed_same_model_bytes_and_file_round_trip() {
     let (b, _) = train_on(&d.faces[..8], &p);
     let bytes = a.to_bytes().unwrap();
     assert_eq!(bytes, b.to_bytes().unwrap());
+    // Whatever the thread count.
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| train_on(&d.faces[..8], &p).0);
+    assert_eq!(
+        one.to_bytes().unwrap(),
+        bytes,
+        "one thread gives the same bytes"
+    );
     let other = TrainParams { seed: 7, ..p };
     let (c, _) = train_on(&d.faces[..8], &other);
     assert_ne!(bytes, c.to_bytes().unwrap(), "the seed matters");
