@@ -576,6 +576,14 @@ fn measure_surrey_face_model() {
             );
         }
     }
+    let seed_only = DetectOptions {
+        cluster_size: 1,
+        ..DetectOptions::of(&m)
+    };
+    print_errors(
+        "SFM test seed only",
+        &errors(&m, &rl, &faces[40..], &seed_only),
+    );
 }
 
 /// Error against cluster size on the small test faces; cluster size 1 is
