@@ -7,6 +7,7 @@
 //! the names that the reference and the scan share.
 
 pub mod eval;
+pub mod trained;
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
