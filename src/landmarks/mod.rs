@@ -6,6 +6,8 @@
 //! 4.2). A [`Landmarks`] set may hold any subset of them; registration uses
 //! the names that the reference and the scan share.
 
+pub mod expert;
+
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
