@@ -76,8 +76,12 @@
 //!   would decide alone). See [`ExpertParams::chin_normal`] for `v`.
 //! - *Neck.* The thesis's faces have necks; ours may not (Surrey model faces
 //!   stop at the chin). The neck landmarks are searched only when at least
-//!   [`ExpertParams::neck_min_vertices`] vertices lie more than
-//!   [`ExpertParams::neck_below_chin`] below the chin; otherwise they are
+//!   [`ExpertParams::neck_min_vertices`] vertices below the chin, within
+//!   `nasion_half_width` of its x, lie more than
+//!   [`ExpertParams::neck_below_chin`] behind it with a forward-facing
+//!   normal (`n_y` >= 0.7): the front of a throat. Under a mask's chin the
+//!   surface that far back faces down, and the jaw line beside it is
+//!   outside the strip. Otherwise they are
 //!   reported missing. The neck sides are split at the nose tip's x (the
 //!   thesis splits at x = 0, which assumes a centred face).
 //! - *Rotation-invariant nose tip.* HKS at step
@@ -198,8 +202,8 @@ pub struct ExpertParams {
     pub neck_half_width: f64,
     /// Lowest vertices averaged for the neck centre (thesis 20).
     pub neck_vertices: usize,
-    /// A neck exists when at least `neck_min_vertices` vertices lie more
-    /// than this below the chin.
+    /// A neck exists when at least `neck_min_vertices` forward-facing
+    /// vertices below the chin lie more than this behind it.
     pub neck_below_chin: f64,
     /// See `neck_below_chin`.
     pub neck_min_vertices: usize,
@@ -346,6 +350,9 @@ pub struct ExpertResult {
     /// Landmarks left out, each with the reason.
     pub missing: Vec<(LandmarkName, String)>,
 }
+
+/// Least y component of a throat vertex's normal (the neck test).
+const THROAT_NORMAL_Y: f64 = 0.7;
 
 /// Vertex indices sorted by `key` descending (NaN last), ties by index.
 fn rank_desc(cands: &[usize], key: impl Fn(usize) -> f64) -> Vec<usize> {
@@ -680,10 +687,19 @@ fn run(c: &Ctx) -> ExpertResult {
         (None, _) | (_, None) => Err("no chin or mouth box to search below".into()),
         (Some(b), Some(ch)) => {
             let cz = c.unit(ch)[2];
-            let below = c.select(|_, q| q[2] < cz - p.neck_below_chin).len();
+            let [chx, cy, _] = c.unit(ch);
+            let below = c
+                .select(|i, q| {
+                    q[2] < cz
+                        && q[1] < cy - p.neck_below_chin
+                        && (q[0] - chx).abs() <= p.nasion_half_width
+                        && c.f.normals[i][1] >= THROAT_NORMAL_Y
+                })
+                .len();
             if below < p.neck_min_vertices {
                 Err(format!(
-                    "no neck: {below} vertices lie more than {} below the chin, fewer than {}",
+                    "no neck: {below} forward-facing vertices lie below the chin and more than {} \
+                     behind it near the midline, fewer than {}",
                     p.neck_below_chin, p.neck_min_vertices
                 ))
             } else {

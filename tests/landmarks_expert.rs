@@ -1,0 +1,359 @@
+//! The expert landmark rules (`landmarks::expert`) on synthetic faces,
+//! Surrey Face Model re-scans and the real samples' ground truth.
+//!
+//! Error bounds are the measured errors of these deterministic runs plus
+//! about 15 % (and 0.3 mm for the smallest); run with `--nocapture` to see
+//! the measurements.
+
+mod common;
+
+use facecorpus::frame::FrameTransform;
+use facecorpus::geometry::features::{compute_features, FeatureParams, VertexFeatures};
+use facecorpus::geometry::normalise::unit_height_scale;
+use facecorpus::landmarks::expert::{
+    expert_landmarks, sanity, ExpertParams, MouthRule, NoseTipRule,
+};
+use facecorpus::landmarks::{LandmarkName, LandmarkName::*, Landmarks};
+use facecorpus::mesh::{dist, Mesh};
+use facecorpus::synth::scanner::{scan, ScanOptions};
+use facecorpus::synth::sfm::SurreyModel;
+use facecorpus::synth::{generate_face, SynthOptions};
+use rand::SeedableRng;
+use std::sync::OnceLock;
+
+struct Case {
+    mesh: Mesh,
+    features: VertexFeatures,
+    mm: f64,
+    truth: Landmarks,
+}
+
+fn preprocess(mut m: Mesh, truth: Landmarks) -> Case {
+    facecorpus::geometry::smooth::taubin(&mut m, &Default::default());
+    facecorpus::geometry::spikes::despike(&mut m, &Default::default());
+    let features = compute_features(&m, &FeatureParams::default()).unwrap();
+    let mm = unit_height_scale(&m).unwrap();
+    Case {
+        mesh: m,
+        features,
+        mm,
+        truth,
+    }
+}
+
+/// Synthetic faces 0 and 1 at 20,000 vertices, preprocessed once.
+fn synthetic() -> &'static [Case] {
+    static C: OnceLock<Vec<Case>> = OnceLock::new();
+    C.get_or_init(|| {
+        let opts = SynthOptions {
+            scan_vertices: 20_000,
+            ..Default::default()
+        };
+        (0..2)
+            .map(|k| {
+                let f = generate_face(k, &opts).unwrap();
+                preprocess(f.scan, f.landmarks)
+            })
+            .collect()
+    })
+}
+
+fn model() -> SurreyModel {
+    SurreyModel::load(&common::samples().join("sfm"))
+        .unwrap_or_else(|e| panic!("the Surrey Face Model is needed: {e}"))
+}
+
+/// Surrey model faces 0 and 1, re-scanned at 30,000 vertices.
+fn sfm() -> &'static [Case] {
+    static C: OnceLock<Vec<Case>> = OnceLock::new();
+    C.get_or_init(|| {
+        let m = model();
+        (0..2u64)
+            .map(|s| {
+                let face = m.random_face(&mut rand_chacha::ChaCha8Rng::seed_from_u64(s));
+                let truth = m.landmarks(&face);
+                let opts = ScanOptions {
+                    target_vertices: 30_000,
+                    seed: 7,
+                    ..Default::default()
+                };
+                preprocess(scan(&face, &opts).unwrap().mesh, truth)
+            })
+            .collect()
+    })
+}
+
+/// Checks every landmark of `bounds` (mm) on every case; returns results.
+fn check(
+    what: &str,
+    cases: &[Case],
+    params: &ExpertParams,
+    strip_colour: bool,
+    bounds: &[(LandmarkName, f64)],
+) -> Vec<facecorpus::landmarks::expert::ExpertResult> {
+    let mut out = Vec::new();
+    let mut fails = Vec::new();
+    for (k, c) in cases.iter().enumerate() {
+        let mut f = c.features.clone();
+        if strip_colour {
+            f.hsv = None;
+        }
+        let r = expert_landmarks(&c.mesh, &f, c.mm, params).unwrap();
+        for &(n, bound) in bounds {
+            let found = r
+                .landmarks
+                .get(n)
+                .unwrap_or_else(|| panic!("{what} {k}: {n} missing: {:?}", r.missing));
+            let e = dist(found, c.truth.get(n).unwrap());
+            eprintln!("{what} {k}: {n:<16} {e:6.2} mm (bound {bound})");
+            if e > bound {
+                fails.push(format!(
+                    "{what} {k}: {n} is {e:.2} mm off, more than {bound}"
+                ));
+            }
+        }
+        out.push(r);
+    }
+    assert!(fails.is_empty(), "{fails:#?}");
+    out
+}
+
+#[test]
+fn synthetic_faces_with_colour() {
+    let r = check(
+        "synthetic",
+        synthetic(),
+        &ExpertParams::default(),
+        false,
+        &[
+            (ForeheadTop, 2.0),
+            (Nasion, 8.5),
+            (Pronasal, 2.8),
+            (Subnasal, 7.3),
+            (CheilionRight, 2.0),
+            (CheilionLeft, 2.0),
+            (Pogonion, 3.0),
+            (CervicalRight, 32.0),
+            (CervicalLeft, 32.0),
+            (CervicalCenter, 6.5),
+        ],
+    );
+    for x in &r {
+        assert_eq!(x.mouth, MouthRule::Colour);
+        assert!(x.missing.is_empty(), "{:?}", x.missing);
+        assert!(
+            sanity(&x.landmarks).is_empty(),
+            "{:?}",
+            sanity(&x.landmarks)
+        );
+    }
+}
+
+#[test]
+fn uncoloured_faces_use_the_geometric_mouth_rule() {
+    let r = check(
+        "synthetic without colour",
+        synthetic(),
+        &ExpertParams::default(),
+        true,
+        &[(CheilionRight, 2.0), (CheilionLeft, 2.0), (Pogonion, 4.4)],
+    );
+    for x in &r {
+        assert_eq!(x.mouth, MouthRule::Geometric);
+    }
+}
+
+#[test]
+fn surrey_rescans_have_no_neck() {
+    let r = check(
+        "sfm",
+        sfm(),
+        &ExpertParams::default(),
+        false,
+        &[(Nasion, 3.1), (Pronasal, 2.3), (Subnasal, 5.2)],
+    );
+    for (x, c) in r.iter().zip(sfm()) {
+        eprintln!(
+            "sfm: chin {:?} truth chin {:?} bounds {:?} scale {:.1}",
+            x.landmarks.get(Pogonion),
+            c.truth.get(Pogonion),
+            c.mesh.bounds(),
+            c.mm
+        );
+        assert_eq!(x.mouth, MouthRule::Geometric, "the re-scans have no colour");
+        for n in [CervicalRight, CervicalLeft, CervicalCenter] {
+            let why = x
+                .missing
+                .iter()
+                .find(|(m, _)| *m == n)
+                .unwrap_or_else(|| panic!("{n} should be missing on a face without neck"));
+            assert!(why.1.contains("no neck"), "{n}: {}", why.1);
+        }
+    }
+}
+
+#[test]
+fn without_hks_the_hks_rules_are_reported_missing() {
+    let c = &synthetic()[0];
+    let mut f = c.features.clone();
+    f.hks = None;
+    let r = expert_landmarks(&c.mesh, &f, c.mm, &ExpertParams::default()).unwrap();
+    for n in [Nasion, CervicalRight, CervicalLeft] {
+        assert!(
+            r.missing.iter().any(|(m, _)| *m == n),
+            "{n}: {:?}",
+            r.missing
+        );
+    }
+    // The others do not need HKS (the forehead uses the nose tip's x).
+    for n in [ForeheadTop, Pronasal, Subnasal, CheilionRight, Pogonion] {
+        assert!(r.landmarks.get(n).is_some(), "{n}: {:?}", r.missing);
+    }
+    let p = ExpertParams {
+        nose_tip: NoseTipRule::RotationInvariant,
+        ..Default::default()
+    };
+    let e = expert_landmarks(&c.mesh, &f, c.mm, &p)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("heat-kernel"), "{e}");
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let c = &synthetic()[0];
+    let p = ExpertParams::default();
+    for mm in [0.0, -1.0, f64::NAN] {
+        let e = expert_landmarks(&c.mesh, &c.features, mm, &p).unwrap_err();
+        assert!(e.to_string().contains("mm_per_unit"), "{e}");
+    }
+    let mut f = c.features.clone();
+    f.gaussian.pop();
+    let e = expert_landmarks(&c.mesh, &f, c.mm, &p).unwrap_err();
+    assert!(e.to_string().contains("do not belong"), "{e}");
+    let bad = ExpertParams {
+        mouth_below: [0.2, 0.1],
+        ..Default::default()
+    };
+    let e = expert_landmarks(&c.mesh, &c.features, c.mm, &bad).unwrap_err();
+    assert!(
+        e.to_string().contains("landmarks.expert.mouth_below"),
+        "{e}"
+    );
+    let e: Result<ExpertParams, _> = toml::from_str("tip_vertex = 3");
+    assert!(e.is_err(), "unknown keys are refused");
+}
+
+fn rotation(yaw: f64, pitch: f64, roll: f64) -> [[f64; 3]; 3] {
+    let (a, b, g) = (yaw.to_radians(), pitch.to_radians(), roll.to_radians());
+    let rz = [
+        [a.cos(), -a.sin(), 0.0],
+        [a.sin(), a.cos(), 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    let rx = [
+        [1.0, 0.0, 0.0],
+        [0.0, b.cos(), -b.sin()],
+        [0.0, b.sin(), b.cos()],
+    ];
+    let ry = [
+        [g.cos(), 0.0, g.sin()],
+        [0.0, 1.0, 0.0],
+        [-g.sin(), 0.0, g.cos()],
+    ];
+    let mul = |a: [[f64; 3]; 3], b: [[f64; 3]; 3]| {
+        let mut c = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                c[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+            }
+        }
+        c
+    };
+    mul(rz, mul(rx, ry))
+}
+
+#[test]
+fn rotation_invariant_nose_tip_on_rotated_faces() {
+    let turns = [(40.0, -25.0, 15.0), (-35.0, 30.0, -20.0)];
+    let mut closest_worst: f64 = 0.0;
+    for (c, &(y, p, r)) in synthetic().iter().zip(&turns) {
+        let rot = rotation(y, p, r);
+        let app = |v: [f64; 3]| [0, 1, 2].map(|i| facecorpus::mesh::dot(rot[i], v));
+        let mut m = c.mesh.clone();
+        m.positions.iter_mut().for_each(|q| *q = app(*q));
+        let mut f = c.features.clone();
+        f.normals.iter_mut().for_each(|q| *q = app(*q));
+        let truth = app(c.truth.get(Pronasal).unwrap());
+        let h = unit_height_scale(&m).unwrap();
+        let inv = ExpertParams {
+            nose_tip: NoseTipRule::RotationInvariant,
+            ..Default::default()
+        };
+        let ri = expert_landmarks(&m, &f, h, &inv).unwrap();
+        let e = dist(ri.landmarks.get(Pronasal).unwrap(), truth);
+        let rc = expert_landmarks(&m, &f, h, &ExpertParams::default()).unwrap();
+        let ec = dist(rc.landmarks.get(Pronasal).unwrap(), truth);
+        eprintln!("rotated ({y}, {p}, {r}): rotation invariant {e:.2} mm, closest {ec:.2} mm");
+        assert!(e <= 3.0, "rotation-invariant nose tip {e:.2} mm off");
+        closest_worst = closest_worst.max(ec);
+    }
+    assert!(
+        closest_worst > 20.0,
+        "the closest-to-camera rule should fail on a turned face"
+    );
+}
+
+fn real(path: &str, landmarks: &str) -> Landmarks {
+    let s = common::samples();
+    let lf = facecorpus::io::landmarks::read(&s.join(landmarks))
+        .unwrap_or_else(|e| panic!("{e}: the real sample data is needed"));
+    assert!(s.join(path).is_file(), "missing {}", s.join(path).display());
+    // Both samples are +y up, +z toward the viewer (their nose tips have
+    // the largest z, their subnasal lies below the nasion in y).
+    let f = FrameTransform::new("+y".parse().unwrap(), "+z".parse().unwrap(), 1.0).unwrap();
+    lf.landmarks.map(|p| f.apply(p))
+}
+
+#[test]
+fn sanity_accepts_ground_truth_and_catches_swaps() {
+    let mut sets: Vec<(String, Landmarks)> = Vec::new();
+    for c in synthetic() {
+        sets.push(("synthetic".into(), c.truth.clone()));
+    }
+    let m = model();
+    for s in 0..5u64 {
+        let face = m.random_face(&mut rand_chacha::ChaCha8Rng::seed_from_u64(s));
+        sets.push((format!("sfm {s}"), m.landmarks(&face)));
+    }
+    sets.push((
+        "james".into(),
+        real("menpo3d/james.obj", "menpo3d/james.landmarks.json"),
+    ));
+    sets.push((
+        "demo".into(),
+        real(
+            "meshmonk/DemoFace_10K.obj",
+            "meshmonk/DemoFace.landmarks.json",
+        ),
+    ));
+    for (name, l) in &sets {
+        assert!(sanity(l).is_empty(), "{name}: {:?}", sanity(l));
+        let mut swapped = l.clone();
+        let (r, lf) = (l.get(CheilionRight).unwrap(), l.get(CheilionLeft).unwrap());
+        swapped.insert(CheilionRight, lf);
+        swapped.insert(CheilionLeft, r);
+        let p = sanity(&swapped);
+        assert!(
+            p.iter()
+                .any(|m| m.contains("cheilion_right") && m.contains("swapped")),
+            "{name}: {p:?}"
+        );
+        if let (Some(a), Some(b)) = (l.get(Nasion), l.get(Pronasal)) {
+            let mut flipped = l.clone();
+            flipped.insert(Nasion, b);
+            flipped.insert(Pronasal, a);
+            assert!(!sanity(&flipped).is_empty(), "{name}: order not checked");
+        }
+    }
+}
