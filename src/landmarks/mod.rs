@@ -7,6 +7,7 @@
 //! the names that the reference and the scan share.
 
 pub mod eval;
+pub mod expert;
 pub mod trained;
 
 use serde::{Deserialize, Serialize};
