@@ -3,7 +3,9 @@
 //! `build-corpus RECIPE.toml` builds or updates the corpus a recipe
 //! describes; `build-corpus synth` writes synthetic scans (the built-in
 //! demo data); `build-corpus register` registers the reference onto one
-//! scan; `build-corpus release` freezes a corpus into a versioned release
+//! scan, `build-corpus detect` finds one scan's landmarks, `build-corpus
+//! train` trains the landmark detector and `build-corpus eval` reports its
+//! accuracy; `build-corpus release` freezes a corpus into a versioned release
 //! with a data card, and `build-corpus verify` checks one. See the README.
 
 use clap::{Args, Parser, Subcommand};
@@ -56,9 +58,13 @@ enum Command {
         /// The reference's landmarks (default: REF with extension .landmarks.json).
         #[arg(long)]
         reference_landmarks: Option<PathBuf>,
-        /// The scan's landmarks (schemas/landmarks.md). Required until automatic detection exists.
+        /// The scan's landmarks (schemas/landmarks.md); without it they are detected.
         #[arg(long)]
         landmarks: Option<PathBuf>,
+        /// Without --landmarks: the trained landmark model for the eye
+        /// corners and nostrils (without it, the expert rules' 10 only).
+        #[arg(long)]
+        model: Option<PathBuf>,
         /// The registered face (.off, .obj, .ply).
         #[arg(long)]
         out: PathBuf,
@@ -86,6 +92,58 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+    },
+    /// Find the 16 landmarks of one scan (expert rules, and the trained
+    /// detector with --model) and write them as a landmark file.
+    Detect {
+        /// The scan (BJUT text .txt, .off, .obj, .ply).
+        scan: PathBuf,
+        /// The trained landmark model (`build-corpus train`); without it,
+        /// the expert rules' 10 landmarks only.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// The landmark file to write (schemas/landmarks.md), in the scan's frame and units.
+        #[arg(long)]
+        out: PathBuf,
+        /// Write a JSON report (rules used, landmarks left out and why, sanity problems).
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// The input axis that points up.
+        #[arg(long, default_value = "+z", allow_hyphen_values = true)]
+        up: String,
+        /// The input axis that points toward the viewer.
+        #[arg(long, default_value = "+y", allow_hyphen_values = true)]
+        front: String,
+        /// Units of the scan: mm, cm or m.
+        #[arg(long, default_value = "mm")]
+        units: String,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Train the landmark detector (eye corners, nostrils) on the recipe's
+    /// train split and write it to landmarks.model, with its report.
+    Train {
+        /// The recipe.
+        recipe: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Build (or update) the corpus and report the landmark accuracy per
+    /// landmark and split (landmark_accuracy.parquet and .md in the corpus).
+    Eval {
+        /// The recipe.
+        recipe: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Write synthetic face scans with landmarks and dense ground truth.
     Synth {
@@ -172,12 +230,61 @@ where
     }
 }
 
+fn detect_command(
+    scan: PathBuf,
+    model: Option<PathBuf>,
+    out: PathBuf,
+    report: Option<PathBuf>,
+    up: &str,
+    front: &str,
+    units: &str,
+) -> Result<(), String> {
+    let units: facecorpus::frame::Units =
+        serde_json::from_value(serde_json::Value::String(units.into()))
+            .map_err(|_| format!("--units must be mm, cm or m, not {units}"))?;
+    let req = facecorpus::single::DetectRequest {
+        scan,
+        model,
+        up: up.parse().map_err(|e| format!("--up: {e}"))?,
+        front: front.parse().map_err(|e| format!("--front: {e}"))?,
+        units,
+        clean: Default::default(),
+        smooth: Default::default(),
+        despike: Default::default(),
+        features: Default::default(),
+        expert: Default::default(),
+        max_residual_mm: 20.0,
+    };
+    let (lm, found) = facecorpus::single::detect_scan(&req).map_err(|e| e.to_string())?;
+    facecorpus::io::landmarks::write(&out, units, &lm).map_err(|e| e.to_string())?;
+    if let Some(r) = report {
+        let text = serde_json::to_string_pretty(&found).map_err(|e| e.to_string())?;
+        facecorpus::io::write_atomic(&r, format!("{text}\n").as_bytes())
+            .map_err(|e| e.to_string())?;
+    }
+    for (n, why) in &found.missing {
+        eprintln!("  left out {}: {why}", n.as_str());
+    }
+    for p in &found.problems {
+        eprintln!("  warning: {p}");
+    }
+    eprintln!(
+        "found {} landmarks on {} (mouth corners by {:?} rule); wrote {}",
+        lm.len(),
+        req.scan.display(),
+        found.mouth,
+        out.display()
+    );
+    Ok(())
+}
+
 #[allow(clippy::too_many_arguments)]
 fn register_command(
     scan: PathBuf,
     reference: PathBuf,
     reference_landmarks: Option<PathBuf>,
     landmarks: Option<PathBuf>,
+    model: Option<PathBuf>,
     out: PathBuf,
     preset: &str,
     report: Option<PathBuf>,
@@ -195,6 +302,10 @@ fn register_command(
     let req = facecorpus::single::RegisterRequest {
         scan,
         landmarks,
+        model,
+        features: Default::default(),
+        expert: Default::default(),
+        max_residual_mm: 20.0,
         reference,
         reference_landmarks,
         up: up.parse().map_err(|e| format!("--up: {e}"))?,
@@ -235,6 +346,7 @@ fn main() -> ExitCode {
             reference,
             reference_landmarks,
             landmarks,
+            model,
             out,
             preset,
             report,
@@ -251,6 +363,7 @@ fn main() -> ExitCode {
                     reference,
                     reference_landmarks,
                     landmarks,
+                    model,
                     out,
                     &preset,
                     report,
@@ -264,6 +377,103 @@ fn main() -> ExitCode {
             .and_then(|r| r);
             match res {
                 Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+        Some(Command::Detect {
+            scan,
+            model,
+            out,
+            report,
+            up,
+            front,
+            units,
+            threads,
+        }) => {
+            let res = in_pool(threads, || {
+                detect_command(scan, model, out, report, &up, &front, &units)
+            })
+            .and_then(|r| r);
+            match res {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+        Some(Command::Train {
+            recipe,
+            threads,
+            quiet,
+        }) => {
+            let plan = match Plan::load(&recipe) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(1);
+                }
+            };
+            let opts = BuildOptions {
+                threads,
+                strict: false,
+                quiet,
+            };
+            match pipeline::train(&plan, &opts) {
+                Ok(t) => {
+                    for (id, why) in &t.skipped {
+                        eprintln!("  skipped {id}: {why}");
+                    }
+                    println!("{}", t.markdown);
+                    eprintln!("{}", t.summary());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+        Some(Command::Eval {
+            recipe,
+            threads,
+            quiet,
+        }) => {
+            let plan = match Plan::load(&recipe) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(1);
+                }
+            };
+            if !pipeline::detects(&plan) {
+                eprintln!("error: {}: eval compares detected landmarks with the landmark files; set [landmarks] source = \"detect\"", recipe.display());
+                return ExitCode::from(1);
+            }
+            let opts = BuildOptions {
+                threads,
+                strict: false,
+                quiet,
+            };
+            match pipeline::build(&plan, &opts) {
+                Ok(s) => {
+                    print_summary(&s, quiet);
+                    let md = plan.output.join("landmark_accuracy.md");
+                    match std::fs::read_to_string(&md) {
+                        Ok(t) => {
+                            println!("{t}");
+                            eprintln!("wrote {} and landmark_accuracy.parquet", md.display());
+                            ExitCode::SUCCESS
+                        }
+                        Err(_) => {
+                            eprintln!("error: no face has both detected landmarks and a landmark file, so there is nothing to evaluate");
+                            ExitCode::from(1)
+                        }
+                    }
+                }
                 Err(e) => {
                     eprintln!("error: {e}");
                     ExitCode::from(1)

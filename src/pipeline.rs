@@ -39,11 +39,13 @@ use crate::geometry::features::{self, CompactFeatures, FeatureParams};
 use crate::geometry::spikes::{self, DespikeParams, DespikeReport};
 use crate::geometry::{normalise, smooth, spatial::SurfaceIndex};
 use crate::io::{self, landmarks as lmio};
+use crate::landmarks::detect::{self, FaceLandmarks};
+use crate::landmarks::trained::{TrainReport, TrainedModel, TrainingFace};
 use crate::landmarks::{Anchor, LandmarkName, Landmarks};
 use crate::measure::{self, Stats};
 use crate::mesh::clean::{self, CleanReport};
 use crate::mesh::Mesh;
-use crate::recipe::{InputMode, Plan};
+use crate::recipe::{InputMode, LandmarkSource, Plan};
 use crate::register::icp::RayCounts;
 use crate::register::{self, Reference};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -68,18 +70,22 @@ pub mod versions {
     pub const DESPIKE: u32 = 1;
     /// features
     pub const FEATURES: u32 = 1;
+    /// landmarks (detection)
+    pub const LANDMARKS: u32 = 1;
     /// register and measure
     pub const REGISTER: u32 = 3;
 }
 
-/// The stages of a face, in order (`features` runs only when used).
-pub const STAGES: [&str; 10] = [
+/// The stages of a face, in order (`features` runs only when used,
+/// `landmarks` only with `landmarks.source = "detect"`).
+pub const STAGES: [&str; 11] = [
     "ingest",
     "clean",
     "normalise",
     "smooth",
     "despike",
     "features",
+    "landmarks",
     "tps",
     "refit",
     "icp",
@@ -183,8 +189,10 @@ pub struct FaceSummary {
     pub steps: Vec<StepStats>,
     /// The landmark names the spline used.
     pub landmarks_used: Vec<LandmarkName>,
-    /// The scan's landmarks (canonical, mm).
+    /// The scan's landmark file (canonical, mm; empty without one).
     pub scan_landmarks: Landmarks,
+    /// What automatic detection found, when it ran.
+    pub detected: Option<FaceLandmarks>,
     /// The reference landmarks carried by the registered face.
     pub registered_landmarks: Landmarks,
     /// Ray counts summed over the ICP iterations.
@@ -245,6 +253,11 @@ pub struct FaceRecord {
     pub computed: Vec<&'static str>,
     /// The key of the face's `features` entry, when the stage ran.
     pub features_key: Option<StageKey>,
+    /// What detection found (also for a face its sanity check rejected).
+    pub detected: Option<FaceLandmarks>,
+    /// The scan's landmark file (empty without one), the ground truth of
+    /// detection.
+    pub file_landmarks: Landmarks,
     /// Wall time of every stage of the face (when it was computed, in this
     /// build or an earlier one), in [`STAGES`] order.
     pub ms: Vec<StageTime>,
@@ -392,22 +405,42 @@ struct Keys {
     smooth: StageKey,
     despike: StageKey,
     features: Option<StageKey>,
+    landmarks: Option<StageKey>,
     register: StageKey,
 }
 
-/// The heat-kernel steps the later stages use (all of them when the
-/// features are exported).
-pub fn hks_steps_used(plan: &Plan) -> Vec<usize> {
-    if plan.features.export {
-        (0..plan.features.hks.steps).collect()
+/// Whether the build detects landmarks.
+pub fn detects(plan: &Plan) -> bool {
+    plan.landmark_source == LandmarkSource::Detect
+}
+
+/// The heat-kernel steps the later stages use: all of them when the
+/// features are exported, else those detection reads (the expert rules',
+/// the recipe's `[train]` and the loaded model's).
+pub fn hks_steps_used(plan: &Plan, model: Option<&TrainedModel>) -> Vec<usize> {
+    let steps = if plan.features.hks.eigenpairs == 0 {
+        0
     } else {
-        Vec::new()
+        plan.features.hks.steps
+    };
+    if plan.features.export {
+        return (0..steps).collect();
     }
+    if !detects(plan) {
+        return Vec::new();
+    }
+    let mut s = detect::hks_steps_used(&plan.expert, model, steps);
+    if plan.trained {
+        s.extend(plan.train.hks_steps.iter().copied().filter(|&k| k < steps));
+    }
+    s.sort_unstable();
+    s.dedup();
+    s
 }
 
 /// Whether the build runs the `features` stage.
 pub fn features_used(plan: &Plan) -> bool {
-    plan.features.export
+    plan.features.export || detects(plan)
 }
 
 fn stage_keys(
@@ -416,6 +449,7 @@ fn stage_keys(
     lm: &StageKey,
     truth: &StageKey,
     reference: &StageKey,
+    model: &ModelInfo,
 ) -> Keys {
     let fr = (plan.frame.rows, plan.frame.mm_per_unit);
     let ingest = StageKey::new(
@@ -433,19 +467,37 @@ fn stage_keys(
             &[&despike],
             "features",
             versions::FEATURES,
-            &(plan.features.params(), hks_steps_used(plan)),
+            &(plan.features.params(), &model.hks_steps),
         )
     });
-    let register = StageKey::new(
-        &[&despike, reference],
-        "register",
-        versions::REGISTER,
-        &plan.register,
-    );
+    let landmarks = match (&features, detects(plan)) {
+        (Some(f), true) => Some(StageKey::new(
+            &[f, reference, &model.key],
+            "landmarks",
+            versions::LANDMARKS,
+            &(&plan.expert, plan.max_residual_mm),
+        )),
+        _ => None,
+    };
+    let mut up: Vec<&StageKey> = vec![&despike, reference];
+    if let Some(l) = &landmarks {
+        up.push(l);
+    }
+    let register = if landmarks.is_some() {
+        StageKey::new(
+            &up,
+            "register",
+            versions::REGISTER,
+            &(&plan.register, &plan.registration_landmarks),
+        )
+    } else {
+        StageKey::new(&up, "register", versions::REGISTER, &plan.register)
+    };
     Keys {
         smooth,
         despike,
         features,
+        landmarks,
         register,
     }
 }
@@ -463,10 +515,12 @@ pub fn prepare(
     let raw = io::parse_mesh(scan_bytes, &face.path, plan.format, &plan.read)?;
     let landmarks = if lm_bytes_ok {
         read_landmarks(&face.landmarks, &plan.frame)?
+    } else if detects(plan) {
+        Landmarks::new()
     } else {
         return Err(Error::invalid(
             face.landmarks.display().to_string(),
-            "the scan's landmark file is missing (set input.landmarks in the recipe)",
+            "the scan's landmark file is missing (set input.landmarks in the recipe, or landmarks.source = \"detect\")",
         ));
     };
     let truth = match &face.truth {
@@ -582,11 +636,28 @@ pub fn register_and_measure(
     reference: &Reference,
     anchors: &[Anchor],
     scan: &PreparedScan,
+    detected: Option<&FaceLandmarks>,
+    use_only: Option<&[LandmarkName]>,
     path: &Path,
 ) -> Result<FaceResult> {
+    let landmarks = detected.map_or(&scan.landmarks, |d| &d.landmarks);
+    // Detected landmarks: those the recipe lets the registration use, less
+    // the shape check's outliers.
+    let landmarks = &match detected {
+        Some(d) => Landmarks(
+            landmarks
+                .0
+                .iter()
+                .filter(|(n, _)| use_only.is_none_or(|u| u.contains(n)))
+                .filter(|(n, _)| !d.outliers.iter().any(|(o, _)| o == *n))
+                .map(|(n, p)| (*n, *p))
+                .collect(),
+        ),
+        None => landmarks.clone(),
+    };
     let index = SurfaceIndex::new(&scan.mesh)
         .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
-    let reg = register::register(reference, &index, &scan.landmarks, params)
+    let reg = register::register(reference, &index, landmarks, params)
         .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
     let t = Instant::now();
     let covered = scan
@@ -634,6 +705,7 @@ pub fn register_and_measure(
             steps,
             landmarks_used: reg.landmarks_used,
             scan_landmarks: scan.landmarks.clone(),
+            detected: detected.cloned(),
             registered_landmarks,
             rays,
             refit_matches: reg.refit_matches,
@@ -752,152 +824,496 @@ impl Progress {
     }
 }
 
-/// Processes one face through every stage, using the cache.
-fn run_face(
-    plan: &Plan,
-    cache: &Cache,
-    reference: &Reference,
-    reference_key: &StageKey,
-    anchors: &[Anchor],
+/// The trained model a build detects with, and what its features keep.
+#[derive(Debug, Clone)]
+pub struct ModelInfo {
+    /// The model (None: no detection, or expert rules only).
+    pub model: Option<TrainedModel>,
+    /// blake3 of the model file ("" without one).
+    pub key: StageKey,
+    /// The heat-kernel steps the features stage keeps.
+    pub hks_steps: Vec<usize>,
+}
+
+impl ModelInfo {
+    /// No model: file landmarks, or expert rules only.
+    pub fn none(plan: &Plan) -> ModelInfo {
+        ModelInfo {
+            model: None,
+            key: StageKey(String::new()),
+            hks_steps: hks_steps_used(plan, None),
+        }
+    }
+
+    /// The model in `path`.
+    pub fn load(plan: &Plan, path: &Path) -> Result<ModelInfo> {
+        let (hash, bytes) = hash_file(path)?;
+        let model = TrainedModel::from_bytes(&bytes, path)?;
+        let hks_steps = hks_steps_used(plan, Some(&model));
+        Ok(ModelInfo {
+            model: Some(model),
+            key: StageKey(hash),
+            hks_steps,
+        })
+    }
+}
+
+/// What every face of a build shares.
+struct Ctx<'a> {
+    plan: &'a Plan,
+    cache: &'a Cache,
+    reference: &'a Reference,
+    reference_key: &'a StageKey,
+    anchors: &'a [Anchor],
+    model: &'a ModelInfo,
+    progress: &'a Progress,
+}
+
+/// The front of a face: the despiked scan and, when used, its features,
+/// from the cache or computed (and cached).
+struct Front {
+    keys: Keys,
+    scan: PreparedScan,
+    features: Option<FeatureArtefact>,
+}
+
+fn front(
+    ctx: &Ctx,
     face: &FaceInput,
-    progress: &Progress,
-) -> FaceRecord {
-    let mut computed = Vec::new();
-    let mut ms = Vec::new();
-    progress.stage(&face.id, "hashing inputs");
-    let split = split_of(&face.id, plan.split.seed, plan.split.test_fraction);
-    let mut features_key = None;
-    let (src_hash, lm_hash, outcome) = (|| {
-        let (src_hash, scan_bytes) = match hash_file(&face.path) {
-            Ok(x) => x,
-            Err(e) => return (String::new(), String::new(), Err(e.to_string())),
-        };
-        let (lm_hash, lm_ok) = match hash_file(&face.landmarks) {
-            Ok((h, _)) => (h, true),
-            Err(_) => (String::new(), false),
-        };
-        let truth_hash = face
-            .truth
-            .as_ref()
-            .and_then(|t| hash_file(t).ok())
-            .map(|x| x.0)
-            .unwrap_or_default();
-        let keys = stage_keys(
-            plan,
-            &StageKey(src_hash.clone()),
-            &StageKey(lm_hash.clone()),
-            &StageKey(truth_hash),
-            reference_key,
-        );
-        let fail = |e: Error| Err(e.to_string());
-        // The despiked scan: from the cache, or from the smoothed one.
-        let mut despiked: Option<PreparedScan> = None;
-        let mut get_despiked = |computed: &mut Vec<&'static str>| -> Result<PreparedScan> {
-            if let Some(p) = &despiked {
-                return Ok(p.clone());
-            }
-            let p = match cache.get::<PreparedScan>("despike", &keys.despike) {
+    hashes: (&str, &str, &str),
+    scan_bytes: &[u8],
+    lm_ok: bool,
+    computed: &mut Vec<&'static str>,
+) -> Result<Front> {
+    let (plan, cache) = (ctx.plan, ctx.cache);
+    let keys = stage_keys(
+        plan,
+        &StageKey(hashes.0.into()),
+        &StageKey(hashes.1.into()),
+        &StageKey(hashes.2.into()),
+        ctx.reference_key,
+        ctx.model,
+    );
+    let scan = match cache.get::<PreparedScan>("despike", &keys.despike) {
+        Some(p) => p,
+        None => {
+            let smoothed = match cache.get::<PreparedScan>("smooth", &keys.smooth) {
                 Some(p) => p,
                 None => {
-                    let smoothed = match cache.get::<PreparedScan>("smooth", &keys.smooth) {
-                        Some(p) => p,
-                        None => {
-                            progress.stage(&face.id, "ingest, clean, normalise, smooth");
-                            let p = prepare(
-                                plan,
-                                face,
-                                &scan_bytes,
-                                lm_ok,
-                                reference.mesh.n_vertices(),
-                            )?;
-                            computed.extend(["ingest", "clean", "normalise", "smooth"]);
-                            cache.put("smooth", &keys.smooth, &p)?;
-                            p
-                        }
-                    };
-                    progress.stage(&face.id, "despike");
-                    let p = despike_stage(smoothed, &plan.despike);
-                    computed.push("despike");
-                    cache.put("despike", &keys.despike, &p)?;
+                    ctx.progress
+                        .stage(&face.id, "ingest, clean, normalise, smooth");
+                    let n_ref = ctx.reference.mesh.n_vertices();
+                    let p = prepare(plan, face, scan_bytes, lm_ok, n_ref)?;
+                    computed.extend(["ingest", "clean", "normalise", "smooth"]);
+                    cache.put("smooth", &keys.smooth, &p)?;
                     p
                 }
             };
-            despiked = Some(p.clone());
-            Ok(p)
-        };
-        // Stage times of the prepared scan, read once (small) for the timings.
-        let scan_ms = match cache.get::<PreparedScan>("despike", &keys.despike) {
-            Some(p) => p.ms,
-            None => match get_despiked(&mut computed) {
-                Ok(p) => p.ms,
-                Err(e) => return (src_hash, lm_hash, fail(e)),
-            },
-        };
-        ms.extend(scan_ms);
-        if let Some(fk) = &keys.features {
-            let art = match cache.get::<FeatureArtefact>("features", fk) {
-                Some(a) => a,
+            ctx.progress.stage(&face.id, "despike");
+            let p = despike_stage(smoothed, &plan.despike);
+            computed.push("despike");
+            cache.put("despike", &keys.despike, &p)?;
+            p
+        }
+    };
+    let features = match &keys.features {
+        Some(fk) => Some(match cache.get::<FeatureArtefact>("features", fk) {
+            Some(a) => a,
+            None => {
+                ctx.progress.stage(&face.id, "features");
+                let a = features_stage(
+                    &scan,
+                    &plan.features.params(),
+                    &ctx.model.hks_steps,
+                    &face.path,
+                )?;
+                computed.push("features");
+                cache.put("features", fk, &a)?;
+                a
+            }
+        }),
+        None => None,
+    };
+    Ok(Front {
+        keys,
+        scan,
+        features,
+    })
+}
+
+/// The inputs' hashes and bytes: (scan hash, scan bytes, landmark hash,
+/// landmark file readable, truth hash).
+fn hash_inputs(face: &FaceInput) -> Result<(String, Vec<u8>, String, bool, String)> {
+    let (src_hash, scan_bytes) = hash_file(&face.path)?;
+    let (lm_hash, lm_ok) = match hash_file(&face.landmarks) {
+        Ok((h, _)) => (h, true),
+        Err(_) => (String::new(), false),
+    };
+    let truth_hash = face
+        .truth
+        .as_ref()
+        .and_then(|t| hash_file(t).ok())
+        .map(|x| x.0)
+        .unwrap_or_default();
+    Ok((src_hash, scan_bytes, lm_hash, lm_ok, truth_hash))
+}
+
+/// Processes one face through every stage, using the cache.
+fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
+    let (plan, cache) = (ctx.plan, ctx.cache);
+    let mut rec = FaceRecord {
+        input: face.clone(),
+        source_blake3: String::new(),
+        landmarks_blake3: String::new(),
+        split: split_of(&face.id, plan.split.seed, plan.split.test_fraction),
+        outcome: Err(String::new()),
+        computed: Vec::new(),
+        features_key: None,
+        detected: None,
+        file_landmarks: Landmarks::new(),
+        ms: Vec::new(),
+    };
+    ctx.progress.stage(&face.id, "hashing inputs");
+    let outcome = (|| -> std::result::Result<(StageKey, FaceSummary), String> {
+        let (src_hash, scan_bytes, lm_hash, lm_ok, truth_hash) =
+            hash_inputs(face).map_err(|e| e.to_string())?;
+        rec.source_blake3 = src_hash.clone();
+        rec.landmarks_blake3 = lm_hash.clone();
+        let fr = front(
+            ctx,
+            face,
+            (&src_hash, &lm_hash, &truth_hash),
+            &scan_bytes,
+            lm_ok,
+            &mut rec.computed,
+        )
+        .map_err(|e| e.to_string())?;
+        rec.ms.extend(fr.scan.ms.iter().cloned());
+        rec.file_landmarks = fr.scan.landmarks.clone();
+        if let (Some(fk), Some(a)) = (&fr.keys.features, &fr.features) {
+            rec.ms.push(stage_time("features", a.ms));
+            rec.features_key = Some(fk.clone());
+        }
+        if let (Some(lk), Some(a)) = (&fr.keys.landmarks, &fr.features) {
+            let found = match cache.get::<FaceLandmarks>("landmarks", lk) {
+                Some(f) => f,
                 None => {
-                    let scan = match get_despiked(&mut computed) {
-                        Ok(p) => p,
-                        Err(e) => return (src_hash, lm_hash, fail(e)),
-                    };
-                    progress.stage(&face.id, "features");
-                    let a = match features_stage(
-                        &scan,
-                        &plan.features.params(),
-                        &hks_steps_used(plan),
-                        &face.path,
-                    ) {
-                        Ok(a) => a,
-                        Err(e) => return (src_hash, lm_hash, fail(e)),
-                    };
-                    computed.push("features");
-                    if let Err(e) = cache.put("features", fk, &a) {
-                        return (src_hash, lm_hash, fail(e));
-                    }
-                    a
+                    ctx.progress.stage(&face.id, "landmarks");
+                    let feats = a.features.expand();
+                    let model = ctx
+                        .model
+                        .model
+                        .as_ref()
+                        .map(|m| (m, &ctx.reference.landmarks));
+                    let f = detect::detect_face(
+                        &fr.scan.mesh,
+                        &feats,
+                        fr.scan.mm_per_unit,
+                        &plan.expert,
+                        model,
+                        Some((&ctx.reference.landmarks, plan.max_residual_mm)),
+                    )
+                    .map_err(|e| format!("{}: landmarks: {e}", face.path.display()))?;
+                    rec.computed.push("landmarks");
+                    cache.put("landmarks", lk, &f).map_err(|e| e.to_string())?;
+                    f
                 }
             };
-            ms.push(stage_time("features", art.ms));
-            features_key = Some(fk.clone());
+            rec.ms
+                .push(stage_time("landmarks", found.ms_expert + found.ms_trained));
+            rec.detected = Some(found);
         }
-        if let Some(r) = cache.get::<FaceSummary>("summary", &keys.register) {
-            if cache.contains("register", &keys.register) {
-                ms.extend(r.ms.iter().cloned());
-                return (src_hash, lm_hash, Ok((keys.register, r)));
+        if let Some(d) = &rec.detected {
+            if !d.problems.is_empty() {
+                return Err(format!(
+                    "{}: the detected landmarks fail the sanity check: {}",
+                    face.path.display(),
+                    d.problems.join("; ")
+                ));
             }
         }
-        let prepared = match get_despiked(&mut computed) {
-            Ok(p) => p,
-            Err(e) => return (src_hash, lm_hash, fail(e)),
-        };
-        progress.stage(&face.id, "register, measure");
-        let result =
-            match register_and_measure(&plan.register, reference, anchors, &prepared, &face.path) {
-                Ok(r) => r,
-                Err(e) => return (src_hash, lm_hash, fail(e)),
-            };
-        computed.extend(["tps", "refit", "icp", "measure"]);
-        let stored = cache
-            .put("register", &keys.register, &result.shape)
-            .and_then(|_| cache.put("summary", &keys.register, &result.summary));
-        if let Err(e) = stored {
-            return (src_hash, lm_hash, fail(e));
+        let keys = &fr.keys;
+        if let Some(r) = cache.get::<FaceSummary>("summary", &keys.register) {
+            if cache.contains("register", &keys.register) {
+                rec.ms.extend(r.ms.iter().cloned());
+                return Ok((keys.register.clone(), r));
+            }
         }
-        ms.extend(result.summary.ms.iter().cloned());
-        (src_hash, lm_hash, Ok((keys.register, result.summary)))
+        ctx.progress.stage(&face.id, "register, measure");
+        let result = register_and_measure(
+            &plan.register,
+            ctx.reference,
+            ctx.anchors,
+            &fr.scan,
+            rec.detected.as_ref(),
+            rec.detected
+                .as_ref()
+                .map(|_| plan.registration_landmarks.as_slice()),
+            &face.path,
+        )
+        .map_err(|e| e.to_string())?;
+        rec.computed.extend(["tps", "refit", "icp", "measure"]);
+        cache
+            .put("register", &keys.register, &result.shape)
+            .and_then(|_| cache.put("summary", &keys.register, &result.summary))
+            .map_err(|e| e.to_string())?;
+        rec.ms.extend(result.summary.ms.iter().cloned());
+        Ok((keys.register.clone(), result.summary))
     })();
-    FaceRecord {
-        input: face.clone(),
-        source_blake3: src_hash,
-        landmarks_blake3: lm_hash,
-        split,
-        outcome,
-        computed,
-        features_key,
-        ms,
+    rec.outcome = outcome;
+    rec
+}
+
+/// What training did.
+#[derive(Debug, Clone)]
+pub struct TrainOutcome {
+    /// Where the model was written.
+    pub model_path: PathBuf,
+    /// blake3 of the model file.
+    pub model_blake3: String,
+    /// The training report.
+    pub report: TrainReport,
+    /// The report as Markdown (written beside the model).
+    pub markdown: String,
+    /// Training faces skipped (no landmark file, or a failed stage), with the reason.
+    pub skipped: Vec<(String, String)>,
+    /// Seconds spent in training proper (features excluded).
+    pub seconds: f64,
+}
+
+impl TrainOutcome {
+    /// One line for the log.
+    pub fn summary(&self) -> String {
+        format!(
+            "trained the landmark model on {} faces in {:.1} s ({} skipped): {} (blake3 {})",
+            self.report.faces,
+            self.seconds,
+            self.skipped.len(),
+            self.model_path.display(),
+            &self.model_blake3[..16.min(self.model_blake3.len())]
+        )
     }
+}
+
+/// The model must be relative to this reference's landmarks.
+fn check_model_reference(
+    model: Option<&TrainedModel>,
+    reference: &Landmarks,
+    path: &Path,
+) -> Result<()> {
+    let Some(m) = model else { return Ok(()) };
+    for (n, p) in &m.reference_landmarks.0 {
+        let same = reference
+            .get(*n)
+            .is_some_and(|q| crate::mesh::dist(*p, q) < 1e-6);
+        if !same {
+            return Err(Error::invalid(
+                path.display().to_string(),
+                format!(
+                    "the landmark model was trained against another reference (its {} differs); \
+                     retrain it with `build-corpus train` or set landmarks.model",
+                    n.as_str()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The training report as Markdown: cross-validated true-positive rates
+/// per landmark and classifier, as in the thesis's table 4.1.
+pub fn train_markdown(report: &TrainReport, blake3: &str) -> String {
+    use std::fmt::Write;
+    let mut s = format!(
+        "# Landmark model\n\nblake3 `{blake3}`; {} training faces; colour {}.\n\n",
+        report.faces,
+        if report.colour {
+            "used".to_string()
+        } else {
+            format!(
+                "not used ({})",
+                report.colour_note.clone().unwrap_or_default()
+            )
+        }
+    );
+    s.push_str("Cross-validated true-positive rates (%, folds grouped by face; class 0: not the landmark, class 1: the landmark), as in thesis table 4.1:\n\n");
+    s.push_str("| landmark | faces | positives | negatives | seed spread (mm) | MLP class 0 | MLP class 1 | MLP average | AdaBoost class 0 | AdaBoost class 1 | AdaBoost average |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    let cv = |c: &Option<crate::learn::CvReport>| match c {
+        Some(c) => format!(
+            "{:.1} | {:.1} | {:.1}",
+            100.0 * c.tpr[0],
+            100.0 * c.tpr[1],
+            100.0 * c.average
+        ),
+        None => "- | - | -".into(),
+    };
+    for l in &report.landmarks {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {:.2} | {} | {} |",
+            l.name.as_str(),
+            l.faces,
+            l.positives,
+            l.negatives,
+            l.seed_spread_mm,
+            cv(&l.cv_mlp),
+            cv(&l.cv_adaboost)
+        );
+    }
+    s
+}
+
+/// Trains the landmark model of `plan` from the faces of its train split
+/// that have landmark files, and writes it to `plan.model` with its
+/// report (`<model>.report.md`, `.report.json`).
+pub fn train(plan: &Plan, opts: &BuildOptions) -> Result<TrainOutcome> {
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = opts.threads {
+        builder = builder.num_threads(n);
+    }
+    let pool = builder
+        .build()
+        .map_err(|e| Error::invalid("threads", e.to_string()))?;
+    pool.install(|| {
+        if plan.mode == InputMode::Synth {
+            ensure_synth(plan)?;
+        }
+        if plan.mode == InputMode::Sfm {
+            ensure_sfm(plan)?;
+        }
+        let faces = discover(plan)?;
+        let (reference, reference_key) = load_reference(plan)?;
+        let cache = Cache::new(&plan.output);
+        train_in_pool(plan, opts, &faces, &reference, &reference_key, &cache)
+    })
+}
+
+/// A training face's scan and features, or why it was skipped.
+type TrainInput =
+    std::result::Result<(PreparedScan, crate::geometry::features::VertexFeatures), String>;
+
+fn train_in_pool(
+    plan: &Plan,
+    opts: &BuildOptions,
+    faces: &[FaceInput],
+    reference: &Reference,
+    reference_key: &StageKey,
+    cache: &Cache,
+) -> Result<TrainOutcome> {
+    let model = ModelInfo::none(plan);
+    let chosen: Vec<&FaceInput> = faces
+        .iter()
+        .filter(|f| split_of(&f.id, plan.split.seed, plan.split.test_fraction) == "train")
+        .collect();
+    let pb = Progress::new(chosen.len(), opts.quiet);
+    let ctx = Ctx {
+        plan,
+        cache,
+        reference,
+        reference_key,
+        anchors: &[],
+        model: &model,
+        progress: &pb,
+    };
+    let need_hks = !plan.train.hks_steps.is_empty();
+    let prepared: Vec<(String, TrainInput)> = chosen
+        .par_iter()
+        .map(|f| {
+            let r = (|| {
+                let (src, bytes, lm, lm_ok, truth) = hash_inputs(f).map_err(|e| e.to_string())?;
+                if !lm_ok {
+                    return Err("no landmark file (training needs ground truth)".to_string());
+                }
+                let mut computed = Vec::new();
+                let fr = front(&ctx, f, (&src, &lm, &truth), &bytes, lm_ok, &mut computed)
+                    .map_err(|e| e.to_string())?;
+                let a = fr.features.ok_or("the features stage did not run")?;
+                let mut feats = if need_hks {
+                    a.features.expand()
+                } else {
+                    a.features.expand_local()
+                };
+                feats.dir1 = Vec::new();
+                feats.dir2 = Vec::new();
+                Ok((fr.scan, feats))
+            })();
+            pb.faces.inc(1);
+            pb.stage("", "idle");
+            (f.id.clone(), r)
+        })
+        .collect();
+    pb.finish();
+    let mut skipped = Vec::new();
+    let mut ok = Vec::new();
+    for (id, r) in &prepared {
+        match r {
+            Ok(x) => ok.push((id, x)),
+            Err(e) => skipped.push((id.clone(), e.clone())),
+        }
+    }
+    let training: Vec<TrainingFace> = ok
+        .iter()
+        .map(|(id, (scan, feats))| TrainingFace {
+            id,
+            mesh: &scan.mesh,
+            features: feats,
+            landmarks: &scan.landmarks,
+        })
+        .collect();
+    if training.is_empty() {
+        return Err(Error::invalid(
+            plan.model.display().to_string(),
+            "no training face: the train split has no scan with a landmark file; add landmark files, \
+             point landmarks.model to a trained model, or set landmarks.trained = false",
+        ));
+    }
+    if !opts.quiet {
+        eprintln!("training on {} faces", training.len());
+    }
+    let t = Instant::now();
+    // Cross-validation folds are grouped by face: never more than faces.
+    let mut params = plan.train.clone();
+    if params.cv_folds > training.len() {
+        params.cv_folds = if training.len() >= 2 {
+            training.len()
+        } else {
+            0
+        };
+        if !opts.quiet {
+            eprintln!(
+                "only {} training faces: {} cross-validation folds instead of {}",
+                training.len(),
+                params.cv_folds,
+                plan.train.cv_folds
+            );
+        }
+    }
+    let (m, report) = crate::landmarks::trained::train(
+        &reference.mesh,
+        &reference.landmarks,
+        &training,
+        &params,
+    )?;
+    let seconds = t.elapsed().as_secs_f64();
+    if let Some(dir) = plan.model.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    m.save(&plan.model)?;
+    let (hash, _) = hash_file(&plan.model)?;
+    let markdown = train_markdown(&report, &hash);
+    let base = plan.model.with_extension("");
+    io::write_atomic(&base.with_extension("report.md"), markdown.as_bytes())?;
+    let json = serde_json::to_vec_pretty(&report)
+        .map_err(|e| Error::invalid("train report", e.to_string()))?;
+    io::write_atomic(&base.with_extension("report.json"), &json)?;
+    Ok(TrainOutcome {
+        model_path: plan.model.clone(),
+        model_blake3: hash,
+        report,
+        markdown,
+        skipped,
+        seconds,
+    })
 }
 
 /// Builds (or updates) the corpus that `plan` describes.
@@ -943,6 +1359,21 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
     let (reference, reference_key) = load_reference(plan)?;
     let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
     let cache = Cache::new(&plan.output);
+    let model = if detects(plan) && plan.trained {
+        if !plan.model.is_file() {
+            say(format!(
+                "no landmark model at {}: training one from the train split",
+                plan.model.display()
+            ));
+            let t = train_in_pool(plan, opts, &faces, &reference, &reference_key, &cache)?;
+            say(t.summary());
+        }
+        let m = ModelInfo::load(plan, &plan.model)?;
+        check_model_reference(m.model.as_ref(), &reference.landmarks, &plan.model)?;
+        m
+    } else {
+        ModelInfo::none(plan)
+    };
     say(format!(
         "building {} {} from {} scans in {} ({} threads)",
         plan.name,
@@ -952,12 +1383,21 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         rayon::current_num_threads()
     ));
     let pb = Progress::new(faces.len(), opts.quiet);
+    let ctx = Ctx {
+        plan,
+        cache: &cache,
+        reference: &reference,
+        reference_key: &reference_key,
+        anchors: &anchors,
+        model: &model,
+        progress: &pb,
+    };
     let plain = !opts.quiet && !std::io::stderr().is_terminal();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let records: Vec<FaceRecord> = faces
         .par_iter()
         .map(|f| {
-            let r = run_face(plan, &cache, &reference, &reference_key, &anchors, f, &pb);
+            let r = run_face(&ctx, f);
             let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
             let what = match (&r.outcome, r.computed.is_empty()) {
                 (Err(_), _) => "rejected",

@@ -19,6 +19,9 @@ use crate::geometry::smooth::TaubinParams;
 use crate::geometry::spectral::EigenParams;
 use crate::geometry::spikes::DespikeParams;
 use crate::io::{Format, IndexBase, ReadOptions};
+use crate::landmarks::expert::ExpertParams;
+use crate::landmarks::trained::TrainParams;
+use crate::landmarks::LandmarkName;
 use crate::mesh::clean::KeepComponents;
 use crate::register::RegisterParams;
 use crate::synth::sfm::SfmDatasetOptions;
@@ -48,6 +51,12 @@ pub struct RawRecipe {
     /// `[features]`: per-vertex features and their export (thesis 3.2.2, 4.2.1).
     #[serde(default)]
     pub features: FeaturesRecipe,
+    /// `[landmarks]`: where the landmarks come from (thesis 3.2.3, 4.2).
+    #[serde(default)]
+    pub landmarks: RawLandmarks,
+    /// `[train]`: the trained landmark detector's settings (thesis 4.2.1).
+    #[serde(default)]
+    pub train: TrainParams,
     /// `[register]`: a preset name and overrides of its tables.
     #[serde(default)]
     pub register: RawRegister,
@@ -234,6 +243,39 @@ impl FeaturesRecipe {
     }
 }
 
+/// Where the scans' landmarks come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LandmarkSource {
+    /// Found automatically: expert rules and the trained detector.
+    #[default]
+    Detect,
+    /// Read from each scan's landmark file.
+    File,
+}
+
+/// `[landmarks]`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawLandmarks {
+    /// `detect` (default) or `file`.
+    pub source: LandmarkSource,
+    /// Detect the eye corners and nostrils with the trained model (default
+    /// true); false keeps the expert rules' 10 landmarks only.
+    pub trained: Option<bool>,
+    /// The trained model file (default `<output>/landmark-model.json`;
+    /// trained from the train split on first use when missing).
+    pub model: Option<PathBuf>,
+    /// The detected landmarks the registration uses (default: all 16).
+    pub registration: Option<Vec<LandmarkName>>,
+    /// A detected landmark farther than this (mm) from where a similarity
+    /// transform of the reference's landmarks puts it is left out of the
+    /// registration; a face with more than half such is rejected (default 20).
+    pub max_residual_mm: Option<f64>,
+    /// `[landmarks.expert]`: the expert rules' thresholds.
+    pub expert: ExpertParams,
+}
+
 /// `[register]`: a preset plus overrides.
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -316,6 +358,20 @@ pub struct Plan {
     pub despike: DespikeParams,
     /// Feature parameters and export.
     pub features: FeaturesRecipe,
+    /// Where landmarks come from.
+    pub landmark_source: LandmarkSource,
+    /// Whether the trained detector runs (with `detect`).
+    pub trained: bool,
+    /// The trained model file (absolute).
+    pub model: PathBuf,
+    /// The detected landmarks the registration uses.
+    pub registration_landmarks: Vec<LandmarkName>,
+    /// The shape check's largest residual (mm).
+    pub max_residual_mm: f64,
+    /// The expert rules' thresholds.
+    pub expert: ExpertParams,
+    /// The trained detector's settings.
+    pub train: TrainParams,
     /// The preset name used.
     pub preset: String,
     /// Registration parameters (preset merged with overrides).
@@ -405,6 +461,15 @@ impl Plan {
             "clean": to(serde_json::to_value(&plan.clean))?,
             "smooth": to(serde_json::to_value(plan.smooth))?,
             "despike": to(serde_json::to_value(plan.despike))?,
+            "landmarks": {
+                "source": to(serde_json::to_value(plan.landmark_source))?,
+                "trained": plan.trained,
+                "model": file_name(&plan.model),
+                "registration": to(serde_json::to_value(&plan.registration_landmarks))?,
+                "max_residual_mm": plan.max_residual_mm,
+                "expert": to(serde_json::to_value(plan.expert))?,
+            },
+            "train": to(serde_json::to_value(&plan.train))?,
             "features": to(serde_json::to_value(plan.features))?,
             "register": {
                 "preset": plan.preset,
@@ -420,6 +485,7 @@ impl Plan {
                 "smooth": crate::pipeline::versions::SMOOTH,
                 "despike": crate::pipeline::versions::DESPIKE,
                 "features": crate::pipeline::versions::FEATURES,
+                "landmarks": crate::pipeline::versions::LANDMARKS,
                 "register": crate::pipeline::versions::REGISTER,
             },
         }))
@@ -550,6 +616,21 @@ impl Plan {
         }
         raw.smooth.validate().map_err(|m| key_err("smooth", m))?;
         raw.despike.validate().map_err(|m| key_err("despike", m))?;
+        raw.landmarks
+            .expert
+            .validate()
+            .map_err(|m| key_err("landmarks.expert", m))?;
+        if let Some(m) = raw.landmarks.max_residual_mm {
+            if !(m > 0.0) {
+                return Err(key_err(
+                    "landmarks.max_residual_mm",
+                    format!("a positive distance in mm, not {m}"),
+                ));
+            }
+        }
+        raw.train
+            .validate()
+            .map_err(|e| key_err("train", e.to_string()))?;
         raw.features
             .params()
             .validate()
@@ -595,6 +676,11 @@ impl Plan {
                     )
                 })?;
         register.validate().map_err(|m| key_err("register", m))?;
+        let model = raw
+            .landmarks
+            .model
+            .as_ref()
+            .map_or_else(|| output.join("landmark-model.json"), |m| abs(m));
         Ok(Plan {
             recipe_path: path.to_path_buf(),
             recipe_hash,
@@ -626,6 +712,17 @@ impl Plan {
             clean: raw.clean,
             smooth: raw.smooth,
             despike: raw.despike,
+            landmark_source: raw.landmarks.source,
+            trained: raw.landmarks.trained.unwrap_or(true),
+            model,
+            registration_landmarks: raw
+                .landmarks
+                .registration
+                .clone()
+                .unwrap_or_else(|| LandmarkName::ALL.to_vec()),
+            max_residual_mm: raw.landmarks.max_residual_mm.unwrap_or(20.0),
+            expert: raw.landmarks.expert,
+            train: raw.train,
             features: raw.features,
             preset,
             register,

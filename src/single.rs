@@ -12,10 +12,15 @@
 
 use crate::error::{Error, Result};
 use crate::frame::{FrameTransform, SignedAxis, Units};
+use crate::geometry::features::FeatureParams;
 use crate::geometry::smooth::TaubinParams;
 use crate::geometry::spikes::DespikeParams;
 use crate::io;
+use crate::landmarks::detect::{self, FaceLandmarks};
+use crate::landmarks::expert::ExpertParams;
+use crate::landmarks::trained::TrainedModel;
 use crate::landmarks::LandmarkName;
+use crate::landmarks::Landmarks;
 use crate::measure::Stats;
 use crate::mesh::Mesh;
 use crate::pipeline::{self, StepStats};
@@ -31,8 +36,17 @@ use std::time::Instant;
 pub struct RegisterRequest {
     /// The scan (any supported format).
     pub scan: PathBuf,
-    /// The scan's landmark file; `None` means "detect", which is not available yet.
+    /// The scan's landmark file; `None` detects them (expert rules, and the
+    /// trained detector when `model` is given).
     pub landmarks: Option<PathBuf>,
+    /// The trained landmark model (for detection).
+    pub model: Option<PathBuf>,
+    /// Feature parameters (for detection).
+    pub features: FeatureParams,
+    /// Expert-rule thresholds (for detection).
+    pub expert: ExpertParams,
+    /// The shape check's largest residual (mm, for detection).
+    pub max_residual_mm: f64,
     /// The reference mesh.
     pub reference: PathBuf,
     /// The reference's landmark file (default: `<reference>.landmarks.json` beside it).
@@ -62,6 +76,9 @@ pub struct RegisterReport {
     pub reference: String,
     /// Landmarks used by the spline.
     pub landmarks_used: Vec<LandmarkName>,
+    /// What detection found (when the landmarks were detected; canonical
+    /// frame, mm).
+    pub detected: Option<FaceLandmarks>,
     /// Surface distance (and, never here, truth error) after every step, mm.
     pub steps: Vec<StepStats>,
     /// The final surface distance, mm.
@@ -77,18 +94,15 @@ pub struct RegisterReport {
 pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let frame = FrameTransform::new(req.up, req.front, req.units.mm())
         .map_err(|m| Error::invalid("--up/--front", m))?;
-    let landmarks_path = req.landmarks.as_ref().ok_or_else(|| {
-        Error::invalid(
-            req.scan.display().to_string(),
-            "landmarks are required: give --landmarks SCAN.landmarks.json (automatic detection is not available yet)",
-        )
-    })?;
     let t = Instant::now();
     let mut scan = io::read_mesh(&req.scan, None, &io::ReadOptions::default())?;
     for p in &mut scan.positions {
         *p = frame.apply(*p);
     }
-    let landmarks = pipeline::read_landmarks(landmarks_path, &frame)?;
+    let landmarks = match &req.landmarks {
+        Some(p) => pipeline::read_landmarks(p, &frame)?,
+        None => Landmarks::new(),
+    };
     let ms_ingest = t.elapsed().as_secs_f64() * 1e3;
     let mut reference_mesh = io::read_mesh(&req.reference, None, &io::ReadOptions::default())?;
     for p in &mut reference_mesh.positions {
@@ -103,9 +117,43 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
     let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &req.smooth, &req.scan)?;
     prepared.ms[0].ms = ms_ingest;
-    let prepared = pipeline::despike_stage(prepared, &req.despike);
-    let result =
-        pipeline::register_and_measure(&req.params, &reference, &anchors, &prepared, &req.scan)?;
+    let mut prepared = pipeline::despike_stage(prepared, &req.despike);
+    let detected = match &req.landmarks {
+        Some(_) => None,
+        None => {
+            let model = match &req.model {
+                Some(m) => Some(TrainedModel::load(m)?),
+                None => None,
+            };
+            let found = detect_prepared(
+                &mut prepared,
+                &req.features,
+                &req.expert,
+                model.as_ref().map(|m| (m, &reference.landmarks)),
+                Some((&reference.landmarks, req.max_residual_mm)),
+                &req.scan,
+            )?;
+            if !found.problems.is_empty() {
+                return Err(Error::invalid(
+                    req.scan.display().to_string(),
+                    format!(
+                        "the detected landmarks fail the sanity check: {}; give --landmarks instead",
+                        found.problems.join("; ")
+                    ),
+                ));
+            }
+            Some(found)
+        }
+    };
+    let result = pipeline::register_and_measure(
+        &req.params,
+        &reference,
+        &anchors,
+        &prepared,
+        detected.as_ref(),
+        None,
+        &req.scan,
+    )?;
     let positions = result
         .shape
         .positions
@@ -122,12 +170,107 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         scan: req.scan.display().to_string(),
         reference: req.reference.display().to_string(),
         landmarks_used: s.landmarks_used.clone(),
+        detected,
         distance: s.steps.last().map(|st| st.surface).unwrap_or_default(),
         steps: s.steps.clone(),
         rays: s.rays,
         ms,
     };
     Ok((out, report))
+}
+
+/// The `features` and `landmarks` stages on a prepared (despiked) scan, as
+/// the build runs them; their times are appended to `prepared.ms`.
+pub fn detect_prepared(
+    prepared: &mut pipeline::PreparedScan,
+    features: &FeatureParams,
+    expert: &ExpertParams,
+    model: Option<(&TrainedModel, &Landmarks)>,
+    shape: Option<(&Landmarks, f64)>,
+    path: &Path,
+) -> Result<FaceLandmarks> {
+    let steps = if features.hks.eigenpairs == 0 {
+        0
+    } else {
+        features.hks.steps
+    };
+    let keep = detect::hks_steps_used(expert, model.map(|m| m.0), steps);
+    let art = pipeline::features_stage(prepared, features, &keep, path)?;
+    prepared.ms.push(pipeline::StageTime {
+        stage: "features".into(),
+        ms: art.ms,
+    });
+    let found = detect::detect_face(
+        &prepared.mesh,
+        &art.features.expand(),
+        prepared.mm_per_unit,
+        expert,
+        model,
+        shape,
+    )
+    .map_err(|e| Error::invalid(path.display().to_string(), format!("landmarks: {e}")))?;
+    prepared.ms.push(pipeline::StageTime {
+        stage: "landmarks".into(),
+        ms: found.ms_expert + found.ms_trained,
+    });
+    Ok(found)
+}
+
+/// What to detect on one scan (`build-corpus detect`).
+#[derive(Debug, Clone)]
+pub struct DetectRequest {
+    /// The scan.
+    pub scan: PathBuf,
+    /// The trained model (None: the expert rules' 10 landmarks only).
+    pub model: Option<PathBuf>,
+    /// The scan's up axis.
+    pub up: SignedAxis,
+    /// The scan's front axis.
+    pub front: SignedAxis,
+    /// The scan's units.
+    pub units: Units,
+    /// Cleaning parameters.
+    pub clean: CleanParams,
+    /// Smoothing parameters.
+    pub smooth: TaubinParams,
+    /// Spike-removal parameters.
+    pub despike: DespikeParams,
+    /// Feature parameters.
+    pub features: FeatureParams,
+    /// Expert-rule thresholds.
+    pub expert: ExpertParams,
+    /// The shape check's largest residual (mm; with a model).
+    pub max_residual_mm: f64,
+}
+
+/// Detects the landmarks of one scan; returns them in the scan's frame
+/// and units, and what detection found (canonical frame, mm).
+pub fn detect_scan(req: &DetectRequest) -> Result<(Landmarks, FaceLandmarks)> {
+    let frame = FrameTransform::new(req.up, req.front, req.units.mm())
+        .map_err(|m| Error::invalid("--up/--front", m))?;
+    let mut scan = io::read_mesh(&req.scan, None, &io::ReadOptions::default())?;
+    for p in &mut scan.positions {
+        *p = frame.apply(*p);
+    }
+    let prepared =
+        pipeline::prepare_mesh(scan, Landmarks::new(), &req.clean, &req.smooth, &req.scan)?;
+    let mut prepared = pipeline::despike_stage(prepared, &req.despike);
+    let model = match &req.model {
+        Some(m) => Some(TrainedModel::load(m)?),
+        None => None,
+    };
+    let found = detect_prepared(
+        &mut prepared,
+        &req.features,
+        &req.expert,
+        model.as_ref().map(|m| (m, &m.reference_landmarks)),
+        model
+            .as_ref()
+            .map(|m| (&m.reference_landmarks, req.max_residual_mm)),
+        &req.scan,
+    )?;
+    let out = found.landmarks.map(|p| frame.invert(p));
+    Ok((out, found))
 }
 
 /// Writes a report as pretty JSON.

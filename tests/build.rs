@@ -42,13 +42,15 @@ fn small() -> SynthOptions {
     }
 }
 
-/// A folder-mode recipe over `scans` (with the synthetic reference there).
+/// A folder-mode recipe over `scans` (with the synthetic reference there),
+/// with the scans' landmark files (detection has its own tests in
+/// `tests/detect.rs`).
 fn folder_recipe(dir: &Path, extra: &str) -> PathBuf {
     let r = dir.join("recipe.toml");
     std::fs::write(
         &r,
         format!(
-            "[corpus]\nname = \"t\"\noutput = \"out\"\n\n[input]\nfolder = \"scans\"\nglob = \"face_*.txt\"\ntruth = \"{{stem}}.truth.off\"\n\n[reference]\nmesh = \"scans/reference.off\"\n{extra}"
+            "[corpus]\nname = \"t\"\noutput = \"out\"\n\n[input]\nfolder = \"scans\"\nglob = \"face_*.txt\"\ntruth = \"{{stem}}.truth.off\"\n\n[reference]\nmesh = \"scans/reference.off\"\n\n[landmarks]\nsource = \"file\"\n{extra}"
         ),
     )
     .unwrap();
@@ -289,7 +291,7 @@ fn sfm_mode_rescans_the_model_and_registers_against_its_truth() {
     std::fs::write(
         &r,
         format!(
-            "[corpus]\nname = \"s\"\noutput = \"out\"\n[input]\nmode = \"sfm\"\nglob = \"sfm_???.off\"\ntruth = \"{{stem}}.truth.off\"\n[input.sfm]\nmodel = \"{}\"\nfaces = 3\nscan_vertices = 8000\nexpression_fraction = 0.5\n",
+            "[corpus]\nname = \"s\"\noutput = \"out\"\n[input]\nmode = \"sfm\"\nglob = \"sfm_???.off\"\ntruth = \"{{stem}}.truth.off\"\n[input.sfm]\nmodel = \"{}\"\nfaces = 3\nscan_vertices = 8000\nexpression_fraction = 0.5\n[landmarks]\nsource = \"file\"\n",
             model.display()
         ),
     )

@@ -6,7 +6,8 @@
 //! manifest.json        every file below with blake3 and size; recipe hash; inputs
 //! faces.parquet        one row per scan (ok or rejected)
 //! shapes.parquet       registered vertices: face, vertex, x, y, z (reference topology)
-//! landmarks.parquet    scan landmarks and the registered reference landmarks
+//! landmarks.parquet    file, detected and registered landmarks
+//! landmark_accuracy.*  detected against file landmarks per landmark and split (.parquet, .md)
 //! iterations.parquet   distance statistics after every registration step
 //! reference.off        the reference face (canonical frame, mm)
 //! average.off          the mean registered face after similarity alignment
@@ -96,6 +97,26 @@ fn entry(root: &Path, rel: &str) -> Result<FileEntry> {
 
 fn opt(s: Option<crate::measure::Stats>, f: impl Fn(&crate::measure::Stats) -> f64) -> Option<f64> {
     s.as_ref().map(f)
+}
+
+/// Per face and landmark, the distance between the detected and the file
+/// landmark, for every face that has both.
+pub fn landmark_errors(records: &[FaceRecord]) -> Vec<crate::landmarks::eval::LandmarkError> {
+    let mut out = Vec::new();
+    for r in records {
+        let Some(d) = &r.detected else { continue };
+        for (name, p) in &d.landmarks.0 {
+            if let Some(q) = r.file_landmarks.get(*name) {
+                out.push(crate::landmarks::eval::LandmarkError {
+                    face: r.input.id.clone(),
+                    split: r.split.to_string(),
+                    landmark: *name,
+                    error_mm: mesh::dist(*p, q),
+                });
+            }
+        }
+    }
+    out
 }
 
 /// Writes the corpus of `records` (in id order) to the plan's output folder.
@@ -361,6 +382,52 @@ pub fn write_corpus(
             ),
         )
         .col("landmarks_used", u(&|s| s.landmarks_used.len() as u32))
+        .col(
+            "landmarks_detected",
+            Column::OptU32(
+                records
+                    .iter()
+                    .map(|r| r.detected.as_ref().map(|d| d.landmarks.len() as u32))
+                    .collect(),
+            ),
+        )
+        .col(
+            "mouth_rule",
+            Column::OptStr(
+                records
+                    .iter()
+                    .map(|r| {
+                        r.detected.as_ref().map(|d| {
+                            match d.mouth {
+                                crate::landmarks::expert::MouthRule::Colour => "colour",
+                                crate::landmarks::expert::MouthRule::Geometric => "geometric",
+                            }
+                            .to_string()
+                        })
+                    })
+                    .collect(),
+            ),
+        )
+        .col(
+            "landmarks_missing",
+            Column::OptStr(
+                records
+                    .iter()
+                    .map(|r| {
+                        r.detected
+                            .as_ref()
+                            .filter(|d| !d.missing.is_empty())
+                            .map(|d| {
+                                d.missing
+                                    .iter()
+                                    .map(|(n, why)| format!("{}: {why}", n.as_str()))
+                                    .collect::<Vec<_>>()
+                                    .join("; ")
+                            })
+                    })
+                    .collect(),
+            ),
+        )
         .col("distance_mean_mm", fsurf(&|s| s.mean))
         .col("distance_median_mm", fsurf(&|s| s.median))
         .col("distance_p95_mm", fsurf(&|s| s.p95))
@@ -404,8 +471,11 @@ pub fn write_corpus(
     let mut i_r: [Vec<Option<u32>>; 5] = Default::default();
     for (r, s) in records.iter().zip(&sums) {
         let Some(s) = s else { continue };
+        let empty = crate::landmarks::Landmarks::new();
+        let detected = s.detected.as_ref().map_or(&empty, |d| &d.landmarks);
         for (origin, set) in [
             ("file", &s.scan_landmarks),
+            ("detected", detected),
             ("registered", &s.registered_landmarks),
         ] {
             for (name, p) in &set.0 {
@@ -415,10 +485,16 @@ pub fn write_corpus(
                 lx.push(p[0]);
                 ly.push(p[1]);
                 lz.push(p[2]);
-                le.push(if origin == "registered" {
-                    s.scan_landmarks.get(*name).map(|q| mesh::dist(*p, q))
+                // Errors against the file (ground truth); the registered
+                // ones against the detected landmarks when there is no file.
+                let truth = s.scan_landmarks.get(*name).or(if origin == "registered" {
+                    detected.get(*name)
                 } else {
                     None
+                });
+                le.push(match origin {
+                    "file" => None,
+                    _ => truth.map(|q| mesh::dist(*p, q)),
                 });
             }
         }
@@ -514,6 +590,31 @@ pub fn write_corpus(
             .map_err(|e| Error::invalid("build.json", e.to_string()))?;
     }
 
+    // Landmark accuracy: detected against file landmarks, every face that
+    // had both (also those the sanity check rejected).
+    let errors = landmark_errors(records);
+    if !errors.is_empty() {
+        let rows = crate::landmarks::eval::accuracy(&errors);
+        tables::write_parquet(
+            &out.join("landmark_accuracy.parquet"),
+            [crate::landmarks::eval::accuracy_table(&rows).batch()],
+        )?;
+        files.push("landmark_accuracy.parquet".into());
+        let md = format!(
+            "# Landmark accuracy of {} {}\n\nDetected landmarks against the scans' landmark files, {} faces (thesis tables 3.1 and 4.2; the last column is the thesis's mean).\n\n{}",
+            plan.name,
+            plan.version,
+            errors
+                .iter()
+                .map(|e| e.face.as_str())
+                .collect::<std::collections::BTreeSet<_>>()
+                .len(),
+            crate::landmarks::eval::accuracy_markdown(&rows)
+        );
+        io::write_atomic(&out.join("landmark_accuracy.md"), md.as_bytes())?;
+        files.push("landmark_accuracy.md".into());
+    }
+
     // Manifest, last.
     let mut inputs = Vec::new();
     let rel = |p: &Path| {
@@ -539,6 +640,20 @@ pub fn write_corpus(
                 });
             }
         }
+    }
+    if crate::pipeline::detects(plan) && plan.trained && plan.model.is_file() {
+        let bytes = std::fs::read(&plan.model).map_err(|e| Error::io(&plan.model, e))?;
+        inputs.push(FileEntry {
+            path: format!(
+                "model:{}",
+                plan.model
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            ),
+            blake3: blake3::hash(&bytes).to_hex().to_string(),
+            size: bytes.len() as u64,
+        });
     }
     for p in [&plan.reference_mesh, &plan.reference_landmarks] {
         let bytes = std::fs::read(p).map_err(|e| Error::io(p, e))?;
@@ -592,6 +707,8 @@ fn publish(
     // Tables or meshes this build did not write (no face registered) go.
     for f in [
         "shapes.parquet",
+        "landmark_accuracy.parquet",
+        "landmark_accuracy.md",
         "landmarks.parquet",
         "iterations.parquet",
         "timings.parquet",

@@ -283,6 +283,18 @@ impl CompactFeatures {
         }
     }
 
+    /// [`expand`](Self::expand) without the heat-kernel signatures (`hks`
+    /// is `None`), for consumers that read none.
+    pub fn expand_local(&self) -> VertexFeatures {
+        let hks = CompactFeatures {
+            hks_times: Vec::new(),
+            hks_steps: Vec::new(),
+            hks: Vec::new(),
+            ..self.clone()
+        };
+        hks.expand()
+    }
+
     /// Back to [`VertexFeatures`]: principal directions are zero, and the
     /// heat-kernel values of steps that were not kept are NaN (no stage
     /// reads them: the pipeline keeps every step a later stage uses).

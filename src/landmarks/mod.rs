@@ -6,6 +6,7 @@
 //! 4.2). A [`Landmarks`] set may hold any subset of them; registration uses
 //! the names that the reference and the scan share.
 
+pub mod detect;
 pub mod eval;
 pub mod expert;
 pub mod trained;

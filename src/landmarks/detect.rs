@@ -1,0 +1,207 @@
+//! Automatic landmarks of one face, the way the build finds them: the
+//! expert rules for 10 ([`super::expert`], thesis 3.2.3), then the trained
+//! detector for the eye corners and nostrils ([`super::trained`], thesis
+//! 4.2.2) seeded by the expert landmarks, then the sanity check
+//! ([`super::expert::sanity`]). A face whose landmarks fail the check is
+//! reported by the caller instead of being registered.
+
+use super::expert::{self, ExpertParams, MouthRule};
+use super::trained::{self, DetectedLandmark, TrainedModel};
+use super::{LandmarkName, Landmarks};
+use crate::error::Result;
+use crate::geometry::features::VertexFeatures;
+use crate::mesh::Mesh;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// What detection found on one face.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaceLandmarks {
+    /// Every landmark found (mm, the scan's canonical frame).
+    pub landmarks: Landmarks,
+    /// The rule that found the mouth corners.
+    pub mouth: MouthRule,
+    /// Landmarks the expert rules left out, with the reason.
+    pub missing: Vec<(LandmarkName, String)>,
+    /// The trained detector's details (empty without a model).
+    pub trained: Vec<DetectedLandmark>,
+    /// Why the trained detector did not run, when a model was given but it failed.
+    pub trained_error: Option<String>,
+    /// Landmarks far from where a similarity transform of the reference's
+    /// landmarks puts them (name, residual in mm): left out of the
+    /// registration.
+    pub outliers: Vec<(LandmarkName, f64)>,
+    /// Problems the sanity check found (empty: the landmarks are plausible).
+    pub problems: Vec<String>,
+    /// ms of the expert rules.
+    pub ms_expert: f64,
+    /// ms of the trained detector.
+    pub ms_trained: f64,
+}
+
+/// The heat-kernel steps (of `steps`) that detection reads: the expert
+/// rules' and the model's.
+pub fn hks_steps_used(
+    expert: &ExpertParams,
+    model: Option<&TrainedModel>,
+    steps: usize,
+) -> Vec<usize> {
+    let mut s = expert_hks_steps(expert, steps);
+    if let Some(m) = model {
+        s.extend(m.params.hks_steps.iter().copied());
+    }
+    s.sort_unstable();
+    s.dedup();
+    s.retain(|&k| k < steps);
+    s
+}
+
+/// The steps the expert rules read: the first (nasion, neck sides, the
+/// rotation-invariant tip's tie-break) and, for the rotation-invariant
+/// nose tip, step `rotation_step` of 100 scaled to `steps`.
+fn expert_hks_steps(p: &ExpertParams, steps: usize) -> Vec<usize> {
+    if steps == 0 {
+        return Vec::new();
+    }
+    let mut s = vec![0];
+    if p.nose_tip == expert::NoseTipRule::RotationInvariant {
+        s.push(
+            ((p.rotation_step as f64 / 100.0 * steps as f64).round() as usize).clamp(1, steps) - 1,
+        );
+    }
+    s
+}
+
+/// Landmarks of `found` that no similarity transform of `reference` (the
+/// reference's landmarks) brings within `max_residual_mm`: the worst is
+/// dropped and the fit repeated until every remaining one fits or only 4
+/// remain. Returns the dropped names with their residuals, worst first.
+pub fn shape_outliers(
+    found: &Landmarks,
+    reference: &Landmarks,
+    max_residual_mm: f64,
+) -> Vec<(LandmarkName, f64)> {
+    let mut names = reference.shared_names(found);
+    let mut out = Vec::new();
+    while names.len() > 4 {
+        let src: Vec<[f64; 3]> = names.iter().filter_map(|n| reference.get(*n)).collect();
+        let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| found.get(*n)).collect();
+        let Ok((rows, c)) = crate::register::tps::umeyama(&src, &dst, None) else {
+            break;
+        };
+        let (worst, res) = names
+            .iter()
+            .zip(src.iter().zip(&dst))
+            .map(|(n, (p, q))| {
+                let m = [
+                    crate::mesh::dot(rows[0], *p) + c[0],
+                    crate::mesh::dot(rows[1], *p) + c[1],
+                    crate::mesh::dot(rows[2], *p) + c[2],
+                ];
+                (*n, crate::mesh::dist(m, *q))
+            })
+            .fold((names[0], -1.0), |a, b| if b.1 > a.1 { b } else { a });
+        if res <= max_residual_mm {
+            break;
+        }
+        out.push((worst, res));
+        names.retain(|n| *n != worst);
+    }
+    out
+}
+
+/// Finds the landmarks of `mesh` (canonical frame, mm, smoothed and spike
+/// free) from its `features`. `mm_per_unit` is the face's height;
+/// `reference_landmarks` are the landmarks of the reference the model was
+/// trained against (the model checks them).
+pub fn detect_face(
+    mesh: &Mesh,
+    features: &VertexFeatures,
+    mm_per_unit: f64,
+    expert_params: &ExpertParams,
+    model: Option<(&TrainedModel, &Landmarks)>,
+    shape: Option<(&Landmarks, f64)>,
+) -> Result<FaceLandmarks> {
+    let t = Instant::now();
+    let e = expert::expert_landmarks(mesh, features, mm_per_unit, expert_params)?;
+    let ms_expert = t.elapsed().as_secs_f64() * 1e3;
+    let t = Instant::now();
+    let mut landmarks = e.landmarks.clone();
+    let (details, trained_error) = match model {
+        Some((m, reference_landmarks)) => {
+            match trained::detect(m, reference_landmarks, mesh, features, &e.landmarks) {
+                Ok(d) => {
+                    for (n, p) in &d.landmarks.0 {
+                        landmarks.insert(*n, *p);
+                    }
+                    (d.details, None)
+                }
+                Err(err) => (Vec::new(), Some(err.to_string())),
+            }
+        }
+        None => (Vec::new(), None),
+    };
+    let ms_trained = t.elapsed().as_secs_f64() * 1e3;
+    let mut problems = expert::sanity(&landmarks);
+    if let Some(err) = &trained_error {
+        problems.push(format!("the trained detector failed: {err}"));
+    }
+    let outliers = match shape {
+        Some((reference, max)) => shape_outliers(&landmarks, reference, max),
+        None => Vec::new(),
+    };
+    let shared = shape.map_or(0, |(r, _)| r.shared_names(&landmarks).len());
+    if shared > 0 && 2 * outliers.len() > shared {
+        problems.push(format!(
+            "{} of {shared} landmarks lie more than {:.0} mm from a similarity transform of the reference's ({}): the face does not look like a face in the canonical frame (check input.up and input.front)",
+            outliers.len(),
+            shape.map_or(0.0, |s| s.1),
+            outliers
+                .iter()
+                .map(|(n, r)| format!("{} {r:.0} mm", n.as_str()))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    Ok(FaceLandmarks {
+        landmarks,
+        mouth: e.mouth,
+        missing: e.missing,
+        trained: details,
+        trained_error,
+        outliers,
+        problems,
+        ms_expert,
+        ms_trained,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn face() -> Landmarks {
+        let mut l = Landmarks::new();
+        for (k, n) in LandmarkName::ALL.iter().enumerate() {
+            let a = k as f64 * 0.7;
+            l.insert(*n, [40.0 * a.cos(), 10.0 * (k % 3) as f64, 60.0 * a.sin()]);
+        }
+        l
+    }
+
+    #[test]
+    fn a_moved_landmark_is_an_outlier_and_a_similar_face_has_none() {
+        let reference = face();
+        // A rotated, scaled, shifted copy fits exactly.
+        let moved = reference.map(|p| [1.1 * p[2] + 5.0, 1.1 * p[1] - 3.0, -1.1 * p[0] + 7.0]);
+        assert!(shape_outliers(&moved, &reference, 1.0).is_empty());
+        // One landmark 40 mm off is found, and only it.
+        let mut bad = moved.clone();
+        let p = bad.get(LandmarkName::Nasion).unwrap();
+        bad.insert(LandmarkName::Nasion, [p[0], p[1] + 40.0, p[2]]);
+        let o = shape_outliers(&bad, &reference, 10.0);
+        assert_eq!(o.len(), 1);
+        assert_eq!(o[0].0, LandmarkName::Nasion);
+        assert!(o[0].1 > 30.0, "{o:?}");
+    }
+}
