@@ -10,10 +10,12 @@
 //! mm), the time of `expert_landmarks` per face, and the nose tip on the
 //! synthetic faces turned by a random rotation (yaw, pitch and roll each
 //! uniform in ±45°) by the closest-to-camera and the rotation-invariant
-//! rules. `--set` overrides a field of `[landmarks.expert]`, e.g.
+//! rules, and on the real scans menpo3d `james.obj` and MeshMonk
+//! `DemoFace_10K.obj` (each ground-truth landmark's error). `--set` overrides a field of `[landmarks.expert]`, e.g.
 //! `--set chin_below=0.15`. Numbers are printed, never asserted; the
 //! computation is deterministic.
 
+use facecorpus::frame::FrameTransform;
 use facecorpus::geometry::features::{compute_features, FeatureParams, VertexFeatures};
 use facecorpus::geometry::normalise::unit_height_scale;
 use facecorpus::landmarks::expert::{expert_landmarks, sanity, ExpertParams, NoseTipRule};
@@ -277,11 +279,65 @@ fn main() {
         let r = expert_landmarks(&m, &f, h, &params).expect("expert landmarks");
         sfm.ms.push(t0.elapsed().as_secs_f64() * 1e3);
         if verbose {
-            eprintln!("SFM face {s}: mouth {:?}, mm_per_unit {h:.1}", r.mouth);
+            let (lo, _) = m.bounds().expect("bounds");
+            eprintln!(
+                "SFM face {s}: mouth {:?}, mm_per_unit {h:.1}, lowest z {:.1}",
+                r.mouth, lo[2]
+            );
         }
         sfm.add(&r.landmarks, &truth, &r.missing);
         eprint!(".");
     }
     eprintln!();
     sfm.print("Surrey Face Model re-scans (30000 vertices, no colour, no neck)");
+
+    // Real scans, +y up and +z front.
+    let f = FrameTransform::new("+y".parse().unwrap(), "+z".parse().unwrap(), 1.0).unwrap();
+    for (mesh, lms) in [
+        ("menpo3d/james.obj", "menpo3d/james.landmarks.json"),
+        (
+            "meshmonk/DemoFace_10K.obj",
+            "meshmonk/DemoFace.landmarks.json",
+        ),
+    ] {
+        let mut m = facecorpus::io::read_mesh(&samples().join(mesh), None, &Default::default())
+            .unwrap_or_else(|e| panic!("{e} (set FACECORPUS_SAMPLES)"));
+        for p in &mut m.positions {
+            *p = f.apply(*p);
+        }
+        let truth = facecorpus::io::landmarks::read(&samples().join(lms))
+            .unwrap_or_else(|e| panic!("{e}"))
+            .landmarks
+            .map(|p| f.apply(p));
+        let nv = m.n_vertices();
+        let colour = m.colors.is_some();
+        let (m, feat) = preprocess(m, eig);
+        let h = unit_height_scale(&m).expect("height");
+        let t0 = Instant::now();
+        let r = expert_landmarks(&m, &feat, h, &params).expect("expert landmarks");
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        println!(
+            "\n{mesh} ({nv} vertices, colour {colour}, mouth {:?}): {ms:.1} ms, sanity {:?}",
+            r.mouth,
+            sanity(&r.landmarks)
+        );
+        for n in &LandmarkName::ALL[..10] {
+            if let Some(b) = truth.get(*n) {
+                match r.landmarks.get(*n) {
+                    Some(a) => {
+                        let d = facecorpus::mesh::sub(a, b);
+                        println!(
+                            "  {:<16} {:6.2} mm  found - truth = ({:+6.1}, {:+6.1}, {:+6.1})",
+                            n.as_str(),
+                            facecorpus::mesh::dist(a, b),
+                            d[0],
+                            d[1],
+                            d[2]
+                        );
+                    }
+                    None => println!("  {:<16} missing", n.as_str()),
+                }
+            }
+        }
+    }
 }

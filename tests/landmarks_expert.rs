@@ -11,7 +11,8 @@ use facecorpus::frame::FrameTransform;
 use facecorpus::geometry::features::{compute_features, FeatureParams, VertexFeatures};
 use facecorpus::geometry::normalise::unit_height_scale;
 use facecorpus::landmarks::expert::{
-    expert_landmarks, sanity, ExpertParams, MouthRule, NoseTipRule,
+    expert_landmarks, hks_steps_used, sanity, ExpertParams, MouthRule, NasionRule, NoseTipRule,
+    SlitRule,
 };
 use facecorpus::landmarks::{LandmarkName, LandmarkName::*, Landmarks};
 use facecorpus::mesh::{dist, Mesh};
@@ -127,7 +128,7 @@ fn synthetic_faces_with_colour() {
         false,
         &[
             (ForeheadTop, 2.0),
-            (Nasion, 8.5),
+            (Nasion, 2.4),
             (Pronasal, 2.8),
             (Subnasal, 7.3),
             (CheilionRight, 2.0),
@@ -170,7 +171,13 @@ fn surrey_rescans_have_no_neck() {
         sfm(),
         &ExpertParams::default(),
         false,
-        &[(Nasion, 3.1), (Pronasal, 2.3), (Subnasal, 5.2)],
+        &[
+            (Nasion, 3.0),
+            (Pronasal, 2.3),
+            (Subnasal, 5.2),
+            (CheilionRight, 28.1),
+            (CheilionLeft, 15.0),
+        ],
     );
     for (x, c) in r.iter().zip(sfm()) {
         eprintln!(
@@ -198,17 +205,35 @@ fn without_hks_the_hks_rules_are_reported_missing() {
     let mut f = c.features.clone();
     f.hks = None;
     let r = expert_landmarks(&c.mesh, &f, c.mm, &ExpertParams::default()).unwrap();
-    for n in [Nasion, CervicalRight, CervicalLeft] {
+    for n in [CervicalRight, CervicalLeft] {
         assert!(
             r.missing.iter().any(|(m, _)| *m == n),
             "{n}: {:?}",
             r.missing
         );
     }
-    // The others do not need HKS (the forehead uses the nose tip's x).
-    for n in [ForeheadTop, Pronasal, Subnasal, CheilionRight, Pogonion] {
+    // The others do not need HKS (the default nasion rule reads the
+    // profile).
+    for n in [
+        Nasion,
+        ForeheadTop,
+        Pronasal,
+        Subnasal,
+        CheilionRight,
+        Pogonion,
+    ] {
         assert!(r.landmarks.get(n).is_some(), "{n}: {:?}", r.missing);
     }
+    let thesis = ExpertParams {
+        nasion: NasionRule::Hks,
+        ..Default::default()
+    };
+    let r = expert_landmarks(&c.mesh, &f, c.mm, &thesis).unwrap();
+    assert!(
+        r.missing.iter().any(|(m, _)| *m == Nasion),
+        "{:?}",
+        r.missing
+    );
     let p = ExpertParams {
         nose_tip: NoseTipRule::RotationInvariant,
         ..Default::default()
@@ -217,6 +242,44 @@ fn without_hks_the_hks_rules_are_reported_missing() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("heat-kernel"), "{e}");
+}
+
+#[test]
+fn the_rules_read_only_the_hks_steps_they_declare() {
+    let c = &synthetic()[0];
+    let steps = c.features.hks.as_ref().unwrap().times.len();
+    assert_eq!(steps, 100);
+    assert_eq!(hks_steps_used(&ExpertParams::default(), steps), vec![0]);
+    assert_eq!(
+        hks_steps_used(&ExpertParams::default(), 0),
+        Vec::<usize>::new()
+    );
+    let inv = ExpertParams {
+        nose_tip: NoseTipRule::RotationInvariant,
+        ..Default::default()
+    };
+    assert_eq!(hks_steps_used(&inv, steps), vec![0, 49]);
+    let thesis = ExpertParams {
+        nasion: NasionRule::Hks,
+        slit: SlitRule::Component,
+        ..inv
+    };
+    for (k, p) in [ExpertParams::default(), inv, thesis].iter().enumerate() {
+        let used = hks_steps_used(p, steps);
+        let mut f = c.features.clone();
+        let h = f.hks.as_mut().unwrap();
+        for (j, v) in h.values.iter_mut().enumerate() {
+            if !used.contains(&(j % steps)) {
+                *v = f64::NAN;
+            }
+        }
+        let full = expert_landmarks(&c.mesh, &c.features, c.mm, p).unwrap();
+        let kept = expert_landmarks(&c.mesh, &f, c.mm, p).unwrap();
+        assert_eq!(
+            full, kept,
+            "parameters {k}: the rules read an undeclared HKS step"
+        );
+    }
 }
 
 #[test]

@@ -115,6 +115,32 @@ pub enum NoseTipRule {
     RotationInvariant,
 }
 
+/// How the nasion is found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum NasionRule {
+    /// The deepest point of the midline profile between the nose tip and
+    /// the glabella (see the module documentation).
+    #[default]
+    Profile,
+    /// The smallest first-step HKS above the nose tip (thesis 3.2.3,
+    /// rule 2). Needs heat-kernel signatures.
+    Hks,
+}
+
+/// How the geometric mouth rule (no colour) finds the slit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SlitRule {
+    /// Tracks the horizontal valley from its deepest midline point to both
+    /// ends (see the module documentation).
+    #[default]
+    Track,
+    /// The widest edge-connected component of low shape index spanning the
+    /// midline.
+    Component,
+}
+
 /// Which rule found the mouth corners.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -144,8 +170,15 @@ pub struct ExpertParams {
     /// Distance along edges from the boundary within which the HKS rules
     /// ignore vertices.
     pub hks_boundary_margin: f64,
-    /// Half-width in x of the nasion's search strip (thesis 0.05).
+    /// Nasion rule (default `profile`).
+    pub nasion: NasionRule,
+    /// Half-width in x of the nasion's search strip (thesis 0.05; the HKS
+    /// rule and the neck test).
     pub nasion_half_width: f64,
+    /// Half-width in x of the midline strip of the nasion's profile rule.
+    pub profile_half_width: f64,
+    /// How far above the nose tip the profile rule searches the nasion.
+    pub profile_above: f64,
     /// How far above the nose tip the nasion is searched.
     pub nasion_above: f64,
     /// Smallest first-step HKS values averaged for the nasion (thesis 1).
@@ -179,8 +212,19 @@ pub struct ExpertParams {
     pub lip_min_vertices: usize,
     /// Fraction of the lip box's width, at each end, searched for a corner.
     pub corner_fraction: f64,
-    /// Largest shape index of a mouth-slit vertex (geometric rule).
+    /// Slit rule of the geometric mouth rule (default `track`).
+    pub slit: SlitRule,
+    /// Largest shape index of a mouth-slit vertex (`component` slit rule).
     pub slit_shape_index: f64,
+    /// Band below the subnasal, `[from, to]`, where the `track` slit rule
+    /// seeks the slit's deepest midline point.
+    pub slit_below: [f64; 2],
+    /// Half-height of the window in which the `track` rule follows the slit
+    /// from one column to the next.
+    pub slit_window: f64,
+    /// The slit ends where its valley is shallower than this fraction of
+    /// the valley at its midline seed (`track` rule).
+    pub slit_stop: f64,
     /// Height of the lower lip below the slit (geometric rule).
     pub lower_lip: f64,
     /// Depth of the chin's search band below the lip box (thesis 0.1).
@@ -217,7 +261,10 @@ impl Default for ExpertParams {
             rotation_step: 50,
             rotation_coolest: 0.08,
             hks_boundary_margin: 0.06,
+            nasion: NasionRule::Profile,
             nasion_half_width: 0.05,
+            profile_half_width: 0.012,
+            profile_above: 0.35,
             nasion_above: 0.25,
             nasion_vertices: 1,
             forehead_half_width: 0.05,
@@ -232,7 +279,11 @@ impl Default for ExpertParams {
             lip_min_saturation: 0.15,
             lip_min_vertices: 20,
             corner_fraction: 0.15,
+            slit: SlitRule::Track,
             slit_shape_index: 0.35,
+            slit_below: [0.04, 0.16],
+            slit_window: 0.015,
+            slit_stop: 0.25,
             lower_lip: 0.045,
             chin_below: 0.15,
             chin_half_width: 0.01,
@@ -273,6 +324,9 @@ impl ExpertParams {
         let positive = [
             ("nasion_half_width", self.nasion_half_width),
             ("nasion_above", self.nasion_above),
+            ("profile_half_width", self.profile_half_width),
+            ("profile_above", self.profile_above),
+            ("slit_window", self.slit_window),
             ("forehead_half_width", self.forehead_half_width),
             ("subnasal_half_width", self.subnasal_half_width),
             ("subnasal_below", self.subnasal_below),
@@ -302,6 +356,7 @@ impl ExpertParams {
         let unit = [
             ("lip_min_saturation", self.lip_min_saturation),
             ("slit_shape_index", self.slit_shape_index),
+            ("slit_stop", self.slit_stop),
             ("lower_lip", self.lower_lip),
             ("neck_below_chin", self.neck_below_chin),
             ("hks_boundary_margin", self.hks_boundary_margin),
@@ -319,6 +374,13 @@ impl ExpertParams {
             return Err(format!(
                 "{} must be [from, to] with 0 <= from < to <= 1, not [{a}, {b}]",
                 key("mouth_below")
+            ));
+        }
+        let [a, b] = self.slit_below;
+        if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b && b <= 1.0) {
+            return Err(format!(
+                "{} must be [from, to] with 0 <= from < to <= 1, not [{a}, {b}]",
+                key("slit_below")
             ));
         }
         let [a, b] = self.lip_hue;
@@ -603,25 +665,10 @@ fn run(c: &Ctx) -> ExpertResult {
     lm.insert(Pronasal, tip);
     let t = c.unit(tip);
 
-    // 2. Nasion: smallest first-step HKS above the tip.
-    let nasion = if c.f.hks.is_none() {
-        Err("no heat-kernel signatures were computed (features.hks.eigenpairs = 0)".to_string())
-    } else {
-        let cands = c.select(|i, q| {
-            c.interior[i]
-                && q[2] > t[2]
-                && q[2] <= t[2] + p.nasion_above
-                && (q[0] - t[0]).abs() <= p.nasion_half_width
-        });
-        let r = rank_desc(&cands, |i| -c.hks0(i).unwrap_or(f64::NAN));
-        if r.is_empty() {
-            Err(format!(
-                "no interior vertex within {} in x of the nose tip and up to {} above it",
-                p.nasion_half_width, p.nasion_above
-            ))
-        } else {
-            Ok(c.snap_mean(&r[..r.len().min(p.nasion_vertices)]))
-        }
+    // 2. Nasion.
+    let nasion = match p.nasion {
+        NasionRule::Profile => nasion_profile(c, t),
+        NasionRule::Hks => nasion_hks(c, t),
     };
     let nasion = keep(&mut lm, &mut missing, Nasion, nasion);
 
@@ -658,10 +705,11 @@ fn run(c: &Ctx) -> ExpertResult {
     } else {
         Ok(c.snap_mean(&r[..r.len().min(p.subnasal_vertices)]))
     };
-    keep(&mut lm, &mut missing, Subnasal, sub);
+    let sub = keep(&mut lm, &mut missing, Subnasal, sub);
 
     // 5. Cheilions.
-    let (mouth, mbox, corners) = mouth(c, t);
+    let sz = sub.map_or(t[2], |v| c.unit(v)[2]);
+    let (mouth, mbox, corners) = mouth(c, t, sz);
     let (cr, cl) = match corners {
         Ok((r, l)) => (Ok(r), Ok(l)),
         Err(m) => (Err(m.clone()), Err(m)),
@@ -781,6 +829,132 @@ fn keep(
     }
 }
 
+/// The HKS step indices (0-based, of `steps` computed) that the rules
+/// with `params` read: the first step (HKS nasion, neck sides) and, with
+/// the rotation-invariant nose tip, step [`ExpertParams::rotation_step`]
+/// scaled to `steps`. The rules read no other step, so the others may be
+/// dropped (or NaN). Empty when `steps` is 0.
+pub fn hks_steps_used(params: &ExpertParams, steps: usize) -> Vec<usize> {
+    if steps == 0 {
+        return Vec::new();
+    }
+    let mut v = vec![0];
+    if params.nose_tip == NoseTipRule::RotationInvariant {
+        let s = rotation_step_index(params, steps);
+        if s != 0 {
+            v.push(s);
+        }
+    }
+    v
+}
+
+/// Step `rotation_step` of 100, scaled to `steps` computed, 0-based.
+fn rotation_step_index(params: &ExpertParams, steps: usize) -> usize {
+    ((params.rotation_step as f64 / 100.0 * steps as f64).round() as usize).clamp(1, steps) - 1
+}
+
+/// Thesis rule 2: the smallest first-step HKS above the tip.
+fn nasion_hks(c: &Ctx, t: [f64; 3]) -> std::result::Result<[f64; 3], String> {
+    let p = c.p;
+    if c.f.hks.is_none() {
+        return Err(
+            "no heat-kernel signatures were computed (features.hks.eigenpairs = 0)".to_string(),
+        );
+    }
+    let cands = c.select(|i, q| {
+        c.interior[i]
+            && q[2] > t[2]
+            && q[2] <= t[2] + p.nasion_above
+            && (q[0] - t[0]).abs() <= p.nasion_half_width
+    });
+    let r = rank_desc(&cands, |i| -c.hks0(i).unwrap_or(f64::NAN));
+    if r.is_empty() {
+        Err(format!(
+            "no interior vertex within {} in x of the nose tip and up to {} above it",
+            p.nasion_half_width, p.nasion_above
+        ))
+    } else {
+        Ok(c.snap_mean(&r[..r.len().min(p.nasion_vertices)]))
+    }
+}
+
+/// Height bin of the midline profiles (unit-height frame).
+const PROFILE_BIN: f64 = 0.005;
+
+/// The midline profile of `strip`: per height bin of [`PROFILE_BIN`] from
+/// `z0` (upward when `up`), the vertex with the largest y (the surface
+/// seen from the front), `None` for an empty bin.
+fn profile(c: &Ctx, strip: &[usize], z0: f64, up: bool, len: f64) -> Vec<Option<usize>> {
+    let nb = (len / PROFILE_BIN).ceil() as usize;
+    let mut prof: Vec<Option<usize>> = vec![None; nb];
+    for &i in strip {
+        let d = if up { c.q[i][2] - z0 } else { z0 - c.q[i][2] };
+        if !(d >= 0.0) {
+            continue;
+        }
+        let b = (d / PROFILE_BIN) as usize;
+        if b >= nb {
+            continue;
+        }
+        let better = match prof[b] {
+            None => true,
+            Some(j) => c.q[i][1] > c.q[j][1] || (c.q[i][1] == c.q[j][1] && i < j),
+        };
+        if better {
+            prof[b] = Some(i);
+        }
+    }
+    prof
+}
+
+/// The nasion as the deepest point of the midline profile above the nose
+/// tip: the bin whose valley, the smaller of the profile's rises above and
+/// below it, is deepest.
+fn nasion_profile(c: &Ctx, t: [f64; 3]) -> std::result::Result<[f64; 3], String> {
+    let p = c.p;
+    let strip = c.select(|i, q| {
+        !c.f.boundary[i] && q[2] > t[2] && (q[0] - t[0]).abs() <= p.profile_half_width
+    });
+    let prof = profile(c, &strip, t[2], true, p.profile_above);
+    let ys: Vec<(usize, f64)> = prof
+        .iter()
+        .enumerate()
+        .filter_map(|(k, v)| v.map(|i| (k, c.q[i][1])))
+        .collect();
+    let mut best: Option<(f64, usize)> = None;
+    for k in 1..ys.len().saturating_sub(1) {
+        let y = ys[k].1;
+        let below = ys[..k]
+            .iter()
+            .map(|a| a.1)
+            .fold(f64::NEG_INFINITY, f64::max)
+            - y;
+        let above = ys[k + 1..]
+            .iter()
+            .map(|a| a.1)
+            .fold(f64::NEG_INFINITY, f64::max)
+            - y;
+        let depth = below.min(above);
+        if depth > 0.0 && best.is_none_or(|(d, _)| depth > d) {
+            best = Some((depth, k));
+        }
+    }
+    match best {
+        None => Err(format!(
+            "the midline profile within {} in x of the nose tip and up to {} above it has no \
+             valley",
+            p.profile_half_width, p.profile_above
+        )),
+        Some((_, k)) => {
+            let verts: Vec<usize> = ys[k - 1..=k + 1]
+                .iter()
+                .filter_map(|&(b, _)| prof[b])
+                .collect();
+            Ok(c.snap_mean(&verts))
+        }
+    }
+}
+
 fn nose_tip(c: &Ctx) -> std::result::Result<[f64; 3], String> {
     let p = c.p;
     let all: Vec<usize> = (0..c.q.len()).collect();
@@ -796,9 +970,7 @@ fn nose_tip(c: &Ctx) -> std::result::Result<[f64; 3], String> {
             let h = c.f.hks.as_ref().ok_or("no heat-kernel signatures")?;
             let steps = h.times.len();
             // Step `rotation_step` of 100, scaled to the computed steps.
-            let s = ((p.rotation_step as f64 / 100.0 * steps as f64).round() as usize)
-                .clamp(1, steps)
-                - 1;
+            let s = rotation_step_index(p, steps);
             let inner: Vec<usize> = all.iter().copied().filter(|&i| c.interior[i]).collect();
             let cool = rank_desc(&inner, |i| -h.vertex(i)[s]);
             let k = ((p.rotation_coolest * c.q.len() as f64).ceil() as usize).min(cool.len());
@@ -816,6 +988,7 @@ fn nose_tip(c: &Ctx) -> std::result::Result<[f64; 3], String> {
 fn mouth(
     c: &Ctx,
     t: [f64; 3],
+    sz: f64,
 ) -> (
     MouthRule,
     Option<MouthBox>,
@@ -867,6 +1040,26 @@ fn mouth(
             }
         }
     }
+    if p.slit == SlitRule::Track {
+        return match slit_track(c, &region, t, sz) {
+            Ok((b, r, l)) => {
+                let lipbox = MouthBox {
+                    x: b.x,
+                    z: [b.z[0] - p.lower_lip, b.z[1]],
+                };
+                (
+                    MouthRule::Geometric,
+                    Some(lipbox),
+                    Ok((c.mesh.positions[r], c.mesh.positions[l])),
+                )
+            }
+            Err(m) => (
+                MouthRule::Geometric,
+                None,
+                Err(format!("no mouth found: {why_not_colour}, and {m}")),
+            ),
+        };
+    }
     // Geometric rule: the widest valley component that spans the tip's x.
     let valley: Vec<usize> = region
         .iter()
@@ -903,6 +1096,97 @@ fn mouth(
             (MouthRule::Geometric, Some(lipbox), res)
         }
     }
+}
+
+/// Least |vertical component| of the cross-slit curvature direction.
+const SLIT_ACROSS_Z: f64 = 0.7;
+/// Column width of the slit tracking (unit-height frame).
+const SLIT_COLUMN: f64 = 0.005;
+/// Empty or shallow columns tolerated before the slit ends.
+const SLIT_GAP: usize = 2;
+
+/// The `track` slit rule: the mouth slit's box and its right and left ends
+/// (vertex indices). See the module documentation.
+fn slit_track(
+    c: &Ctx,
+    region: &[usize],
+    t: [f64; 3],
+    sz: f64,
+) -> std::result::Result<(MouthBox, usize, usize), String> {
+    let p = c.p;
+    // Valley depth across a horizontal crease: -k2 where the k2 direction
+    // is near vertical.
+    let valley = |i: usize| {
+        let k2 = c.f.k2[i];
+        if c.f.boundary[i] || !(k2 < 0.0) || c.f.dir2[i][2].abs() < SLIT_ACROSS_Z {
+            0.0
+        } else {
+            -k2
+        }
+    };
+    let seeds: Vec<usize> = region
+        .iter()
+        .copied()
+        .filter(|&i| {
+            let q = c.q[i];
+            (q[0] - t[0]).abs() <= 2.0 * SLIT_COLUMN
+                && q[2] <= sz - p.slit_below[0]
+                && q[2] >= sz - p.slit_below[1]
+        })
+        .collect();
+    let seed = *rank_desc(&seeds, valley)
+        .first()
+        .filter(|&&i| valley(i) > 0.0)
+        .ok_or_else(|| {
+            format!(
+                "no horizontal valley on the midline {} to {} below the subnasal",
+                p.slit_below[0], p.slit_below[1]
+            )
+        })?;
+    let v0 = valley(seed);
+    let mut zs = [c.q[seed][2]; 2];
+    let mut ends = [seed; 2];
+    for (e, side) in [(0usize, 1.0f64), (1, -1.0)] {
+        let mut z = c.q[seed][2];
+        let mut misses = 0;
+        for k in 1.. {
+            let xc = c.q[seed][0] + side * k as f64 * SLIT_COLUMN;
+            let col: Vec<usize> = region
+                .iter()
+                .copied()
+                .filter(|&i| {
+                    let q = c.q[i];
+                    (q[0] - xc).abs() <= 0.5 * SLIT_COLUMN && (q[2] - z).abs() <= p.slit_window
+                })
+                .collect();
+            if col.is_empty() && side * (xc - t[0]) > 0.5 * p.mouth_band * (c.hi[0] - c.lo[0]) {
+                break;
+            }
+            match rank_desc(&col, valley).first() {
+                Some(&b) if valley(b) >= p.slit_stop * v0 => {
+                    ends[e] = b;
+                    z = c.q[b][2];
+                    zs = [zs[0].min(z), zs[1].max(z)];
+                    misses = 0;
+                }
+                _ => {
+                    misses += 1;
+                    if misses > SLIT_GAP {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    let [r, l] = ends;
+    if r == seed || l == seed {
+        return Err("the slit's valley does not extend from its midline seed".into());
+    }
+    let b = MouthBox {
+        x: [c.q[l][0], c.q[r][0]],
+        z: zs,
+    };
+    Ok((b, r, l))
 }
 
 fn bbox(c: &Ctx, verts: &[usize]) -> MouthBox {
