@@ -1,7 +1,7 @@
 //! Accuracy and speed of the expert landmark rules (thesis tables 3.1, 3.2).
 //!
 //! `cargo bench --bench landmarks -- [--faces N] [--vertices V]
-//! [--eigenpairs E] [--set key=value ...]` runs, on N synthetic faces (V
+//! [--eigenpairs E] [--set key=value ...] [--verbose] [--surrey-only]` runs, on N synthetic faces (V
 //! scan vertices, default 65,000) and N Surrey Face Model samples re-scanned
 //! at 30,000 vertices, the pipeline's preprocessing (Taubin smoothing, spike
 //! removal, features with E eigenpairs, default 100) and
@@ -11,7 +11,7 @@
 //! synthetic faces turned by a random rotation (yaw, pitch and roll each
 //! uniform in ±45°) by the closest-to-camera and the rotation-invariant
 //! rules, and on the real scans menpo3d `james.obj` and MeshMonk
-//! `DemoFace_10K.obj` (each ground-truth landmark's error). `--set` overrides a field of `[landmarks.expert]`, e.g.
+//! `DemoFace_10K.obj` (each ground-truth landmark's error). `--surrey-only` skips the synthetic faces. `--set` overrides a field of `[landmarks.expert]`, e.g.
 //! `--set chin_below=0.15`. Numbers are printed, never asserted; the
 //! computation is deterministic.
 
@@ -198,7 +198,12 @@ fn main() {
         ..Default::default()
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(32);
-    for k in 0..faces {
+    let synthetic = if args.iter().any(|a| a == "--surrey-only") {
+        0
+    } else {
+        faces
+    };
+    for k in 0..synthetic {
         let face = generate_face(k, &opts).expect("synthetic face");
         let (m, f) = preprocess(face.scan, eig);
         let h = unit_height_scale(&m).expect("height");

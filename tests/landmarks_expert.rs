@@ -157,7 +157,7 @@ fn uncoloured_faces_use_the_geometric_mouth_rule() {
         synthetic(),
         &ExpertParams::default(),
         true,
-        &[(CheilionRight, 2.0), (CheilionLeft, 2.0), (Pogonion, 4.4)],
+        &[(CheilionRight, 2.1), (CheilionLeft, 2.1), (Pogonion, 2.1)],
     );
     for x in &r {
         assert_eq!(x.mouth, MouthRule::Geometric);
@@ -175,8 +175,8 @@ fn surrey_rescans_have_no_neck() {
             (Nasion, 3.0),
             (Pronasal, 2.3),
             (Subnasal, 5.2),
-            (CheilionRight, 28.1),
-            (CheilionLeft, 15.0),
+            (CheilionRight, 2.6),
+            (CheilionLeft, 2.6),
         ],
     );
     for (x, c) in r.iter().zip(sfm()) {

@@ -225,6 +225,9 @@ pub struct ExpertParams {
     /// The slit ends where its valley is shallower than this fraction of
     /// the valley at its midline seed (`track` rule).
     pub slit_stop: f64,
+    /// The longest stretch (in x) of shallower valley that the `track`
+    /// rule bridges.
+    pub slit_gap: f64,
     /// Height of the lower lip below the slit (geometric rule).
     pub lower_lip: f64,
     /// Depth of the chin's search band below the lip box (thesis 0.1).
@@ -284,6 +287,7 @@ impl Default for ExpertParams {
             slit_below: [0.04, 0.16],
             slit_window: 0.015,
             slit_stop: 0.25,
+            slit_gap: 0.025,
             lower_lip: 0.045,
             chin_below: 0.15,
             chin_half_width: 0.01,
@@ -357,6 +361,7 @@ impl ExpertParams {
             ("lip_min_saturation", self.lip_min_saturation),
             ("slit_shape_index", self.slit_shape_index),
             ("slit_stop", self.slit_stop),
+            ("slit_gap", self.slit_gap),
             ("lower_lip", self.lower_lip),
             ("neck_below_chin", self.neck_below_chin),
             ("hks_boundary_margin", self.hks_boundary_margin),
@@ -1098,12 +1103,8 @@ fn mouth(
     }
 }
 
-/// Least |vertical component| of the cross-slit curvature direction.
-const SLIT_ACROSS_Z: f64 = 0.7;
-/// Column width of the slit tracking (unit-height frame).
+/// Least column width of the slit tracking (unit-height frame).
 const SLIT_COLUMN: f64 = 0.005;
-/// Empty or shallow columns tolerated before the slit ends.
-const SLIT_GAP: usize = 2;
 
 /// The `track` slit rule: the mouth slit's box and its right and left ends
 /// (vertex indices). See the module documentation.
@@ -1114,22 +1115,45 @@ fn slit_track(
     sz: f64,
 ) -> std::result::Result<(MouthBox, usize, usize), String> {
     let p = c.p;
-    // Valley depth across a horizontal crease: -k2 where the k2 direction
-    // is near vertical.
+    // Valley depth across a horizontal crease: minus the normal curvature
+    // in the vertical tangent direction (Euler: k1 cos² + k2 sin²), so that
+    // a cup (the corner's pit) counts as well as a rut.
     let valley = |i: usize| {
-        let k2 = c.f.k2[i];
-        if c.f.boundary[i] || !(k2 < 0.0) || c.f.dir2[i][2].abs() < SLIT_ACROSS_Z {
-            0.0
+        let n = c.f.normals[i];
+        let u = [-n[2] * n[0], -n[2] * n[1], 1.0 - n[2] * n[2]];
+        let len = crate::mesh::norm(u);
+        if c.f.boundary[i] || !(len > 0.3) {
+            return 0.0;
+        }
+        let c1 = crate::mesh::dot(u, c.f.dir1[i]) / len;
+        let c2 = crate::mesh::dot(u, c.f.dir2[i]) / len;
+        let k = c.f.k1[i] * c1 * c1 + c.f.k2[i] * c2 * c2;
+        if k < 0.0 {
+            -k
         } else {
-            -k2
+            0.0
         }
     };
+    // Columns at least as wide as the mean edge around the region.
+    let (mut sum, mut cnt) = (0.0, 0usize);
+    for &i in region {
+        for &w in c.adj.neighbours(i) {
+            sum += crate::mesh::dist(c.q[i], c.q[w as usize]);
+            cnt += 1;
+        }
+    }
+    let col_w = if cnt > 0 {
+        (sum / cnt as f64).max(SLIT_COLUMN)
+    } else {
+        SLIT_COLUMN
+    };
+    let gap = (p.slit_gap / col_w).round() as usize;
     let seeds: Vec<usize> = region
         .iter()
         .copied()
         .filter(|&i| {
             let q = c.q[i];
-            (q[0] - t[0]).abs() <= 2.0 * SLIT_COLUMN
+            (q[0] - t[0]).abs() <= 2.0 * col_w
                 && q[2] <= sz - p.slit_below[0]
                 && q[2] >= sz - p.slit_below[1]
         })
@@ -1150,13 +1174,13 @@ fn slit_track(
         let mut z = c.q[seed][2];
         let mut misses = 0;
         for k in 1.. {
-            let xc = c.q[seed][0] + side * k as f64 * SLIT_COLUMN;
+            let xc = c.q[seed][0] + side * k as f64 * col_w;
             let col: Vec<usize> = region
                 .iter()
                 .copied()
                 .filter(|&i| {
                     let q = c.q[i];
-                    (q[0] - xc).abs() <= 0.5 * SLIT_COLUMN && (q[2] - z).abs() <= p.slit_window
+                    (q[0] - xc).abs() <= 0.5 * col_w && (q[2] - z).abs() <= p.slit_window
                 })
                 .collect();
             if col.is_empty() && side * (xc - t[0]) > 0.5 * p.mouth_band * (c.hi[0] - c.lo[0]) {
@@ -1171,7 +1195,7 @@ fn slit_track(
                 }
                 _ => {
                     misses += 1;
-                    if misses > SLIT_GAP {
+                    if misses > gap {
                         break;
                     }
                 }
