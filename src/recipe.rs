@@ -266,7 +266,8 @@ pub struct RawLandmarks {
     /// The trained model file (default `<output>/landmark-model.json`;
     /// trained from the train split on first use when missing).
     pub model: Option<PathBuf>,
-    /// The detected landmarks the registration uses (default: all 16).
+    /// The detected landmarks the registration uses (default: all but the
+    /// neck sides, see [`default_registration_landmarks`]).
     pub registration: Option<Vec<LandmarkName>>,
     /// A detected landmark farther than this (mm) from where a similarity
     /// transform of the reference's landmarks puts it is left out of the
@@ -274,6 +275,17 @@ pub struct RawLandmarks {
     pub max_residual_mm: Option<f64>,
     /// `[landmarks.expert]`: the expert rules' thresholds.
     pub expert: ExpertParams,
+}
+
+/// The detected landmarks the registration uses by default: all but the
+/// neck sides, whose expert rule (first-step HKS beside the neck) lands
+/// about 25 mm from the ground truth on the synthetic faces; with them
+/// the demo corpus's correspondence error triples (see the README).
+pub fn default_registration_landmarks() -> Vec<LandmarkName> {
+    LandmarkName::ALL
+        .into_iter()
+        .filter(|n| !matches!(n, LandmarkName::CervicalRight | LandmarkName::CervicalLeft))
+        .collect()
 }
 
 /// `[register]`: a preset plus overrides.
@@ -719,7 +731,7 @@ impl Plan {
                 .landmarks
                 .registration
                 .clone()
-                .unwrap_or_else(|| LandmarkName::ALL.to_vec()),
+                .unwrap_or_else(default_registration_landmarks),
             max_residual_mm: raw.landmarks.max_residual_mm.unwrap_or(20.0),
             expert: raw.landmarks.expert,
             train: raw.train,

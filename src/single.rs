@@ -151,7 +151,7 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         &anchors,
         &prepared,
         detected.as_ref(),
-        None,
+        Some(&crate::recipe::default_registration_landmarks()),
         &req.scan,
     )?;
     let positions = result

@@ -46,29 +46,13 @@ pub fn hks_steps_used(
     model: Option<&TrainedModel>,
     steps: usize,
 ) -> Vec<usize> {
-    let mut s = expert_hks_steps(expert, steps);
+    let mut s = expert::hks_steps_used(expert, steps);
     if let Some(m) = model {
         s.extend(m.params.hks_steps.iter().copied());
     }
     s.sort_unstable();
     s.dedup();
     s.retain(|&k| k < steps);
-    s
-}
-
-/// The steps the expert rules read: the first (nasion, neck sides, the
-/// rotation-invariant tip's tie-break) and, for the rotation-invariant
-/// nose tip, step `rotation_step` of 100 scaled to `steps`.
-fn expert_hks_steps(p: &ExpertParams, steps: usize) -> Vec<usize> {
-    if steps == 0 {
-        return Vec::new();
-    }
-    let mut s = vec![0];
-    if p.nose_tip == expert::NoseTipRule::RotationInvariant {
-        s.push(
-            ((p.rotation_step as f64 / 100.0 * steps as f64).round() as usize).clamp(1, steps) - 1,
-        );
-    }
     s
 }
 
@@ -143,8 +127,13 @@ pub fn detect_face(
     };
     let ms_trained = t.elapsed().as_secs_f64() * 1e3;
     let mut problems = expert::sanity(&landmarks);
+    // A trained detector that cannot run leaves its 6 landmarks out (the
+    // face is registered on the expert landmarks); it is not implausible.
+    let mut missing = e.missing;
     if let Some(err) = &trained_error {
-        problems.push(format!("the trained detector failed: {err}"));
+        for n in trained::TRAINED {
+            missing.push((n, format!("trained detector: {err}")));
+        }
     }
     let outliers = match shape {
         Some((reference, max)) => shape_outliers(&landmarks, reference, max),
@@ -166,7 +155,7 @@ pub fn detect_face(
     Ok(FaceLandmarks {
         landmarks,
         mouth: e.mouth,
-        missing: e.missing,
+        missing,
         trained: details,
         trained_error,
         outliers,

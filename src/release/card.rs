@@ -360,7 +360,19 @@ fn how_made_section(i: &CardInput) -> Result<String> {
                 p.smooth.iterations, p.smooth.lambda, p.smooth.mu
             ),
         ),
-        ("landmarks", format!("read from each scan's landmark file `{}` (automatic detection does not exist yet)", p.landmarks)),
+        ("despike", format!("spike removal along the front axis (thesis 5.2.1): {}", j(serde_json::to_value(p.despike)))),
+        (
+            "landmarks",
+            if crate::pipeline::detects(p) {
+                format!(
+                    "detected: the expert rules for 10 landmarks (thesis 3.2.3) on the per-vertex features (curvature, shape index, heat-kernel signatures, colour), then {} (thesis 4.2); checked for side, order and shape; the registration uses {}",
+                    if p.trained { "the trained classifiers for the eye corners and nostrils" } else { "no trained classifier (landmarks.trained = false)" },
+                    p.registration_landmarks.iter().map(|n| n.as_str()).collect::<Vec<_>>().join(", ")
+                )
+            } else {
+                format!("read from each scan's landmark file `{}`", p.landmarks)
+            },
+        ),
         ("tps", format!("thin-plate spline through the shared landmarks: {}", j(serde_json::to_value(&reg.tps)))),
         ("refit", format!("coarse-to-fine TPS refit on closest-point matches: {}", j(serde_json::to_value(&reg.refit)))),
         ("icp", format!("normal-ray ICP (thesis 5.2): {}", j(serde_json::to_value(&reg.icp)))),
@@ -535,7 +547,26 @@ fn splits_section(i: &CardInput) -> String {
 fn landmark_section(i: &CardInput) -> String {
     let c = i.corpus;
     let mut s = String::new();
-    s.push_str("Automatic landmark detection (the thesis's expert rules and classifiers) does not exist in this version of facecorpus: the landmarks of this corpus are those of each scan's landmark file (`origin = file` in `landmarks.parquet`). Detection accuracy tables will appear here once automatic detection exists.\n\n");
+    match std::fs::read_to_string(c.dir.join("landmark_accuracy.md")) {
+        Ok(md) if crate::pipeline::detects(i.plan) => {
+            // The table without its title: the card gives its own heading.
+            let body: String = md
+                .lines()
+                .skip_while(|l| l.starts_with('#') || l.is_empty())
+                .collect::<Vec<_>>()
+                .join("\n");
+            let _ = writeln!(
+                s,
+                "The landmarks were detected automatically (`origin = detected` in `landmarks.parquet`): the thesis's expert rules for 10 landmarks and trained classifiers for the eye corners and nostrils (`landmark-model.json`, blake3 in the corpus manifest's inputs). The registration used the detected landmarks named in the recipe's `landmarks.registration`.\n\n### Landmark detection accuracy\n\nDistance between the detected landmark and the scan's landmark file (mm), per split (`landmark_accuracy.parquet`; thesis tables 3.1 and 4.2):\n\n{body}\n"
+            );
+        }
+        _ if crate::pipeline::detects(i.plan) => {
+            s.push_str("The landmarks were detected automatically (`origin = detected` in `landmarks.parquet`); no scan had a landmark file to measure the detection against.\n\n");
+        }
+        _ => {
+            s.push_str("The landmarks of this corpus are those of each scan's landmark file (`origin = file` in `landmarks.parquet`); automatic detection was not used (`landmarks.source = \"file\"`).\n\n");
+        }
+    }
     s.push_str("### Landmark transfer error of the registration\n\nFor every registered face, the distance from where the reference's landmark lands on the registered face (`origin = registered`) to the scan's own landmark of the same name (mm). It tells how well the registration keeps the landmarks in place, not how well landmarks are found.\n\n");
     let mut by: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     for e in &c.landmark_errors {
@@ -791,7 +822,11 @@ fn rejected_section(i: &CardInput) -> String {
 
 fn limitations_section(i: &CardInput) -> String {
     let mut items: Vec<String> = vec![
-        "The landmarks that drive the registration come from landmark files, not from automatic detection; errors in those files carry into the correspondence.".into(),
+        if crate::pipeline::detects(i.plan) {
+            "The landmarks that drive the registration were detected automatically; their errors (see the landmark accuracy table) carry into the correspondence, and faces whose landmarks failed the checks are not in the corpus.".into()
+        } else {
+            "The landmarks that drive the registration come from landmark files; errors in those files carry into the correspondence.".into()
+        },
         "The surface distance is small by construction (the ICP pulls vertices onto the scan) and is taken only over vertices that lie over the scan; it is not a measure of correspondence accuracy. Away from the landmarks, vertices can slide along smooth regions of the surface (cheeks, forehead) without changing it.".into(),
         "Reference vertices beyond a scan's border have no surface to land on: their positions there are extrapolated by the spline and the smoothed ICP motion, and `distance_mm` is null for them.".into(),
         "The average face is a plain mean after a similarity alignment of each face to the reference; it is not a statistical shape model.".into(),
