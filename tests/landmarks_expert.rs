@@ -133,7 +133,7 @@ fn synthetic_faces_with_colour() {
             (Subnasal, 7.3),
             (CheilionRight, 2.0),
             (CheilionLeft, 2.0),
-            (Pogonion, 3.0),
+            (Pogonion, 1.8),
             (CervicalRight, 32.0),
             (CervicalLeft, 32.0),
             (CervicalCenter, 6.5),

@@ -22,11 +22,22 @@
 //!   [`ExpertParams::hks_boundary_margin`] of the boundary (shortest paths
 //!   along edges), a distance rather than a number of edge rings so that it
 //!   does not depend on the mesh resolution.
-//! - *Nasion.* The thesis bounds the search above by "the middle of the
-//!   eyes", which is not known yet; we search up to
-//!   [`ExpertParams::nasion_above`] above the nose tip and, to be robust to
-//!   single noisy vertices, average the [`ExpertParams::nasion_vertices`]
-//!   smallest first-step HKS values and snap.
+//! - *Nasion* ([`NasionRule`]). The default departs from the thesis: the
+//!   nasion is the deepest point of the nose bridge on the midline
+//!   profile. The profile is, per 0.005 of height from the nose tip up to
+//!   [`ExpertParams::profile_above`], the frontmost (largest y) vertex
+//!   within [`ExpertParams::profile_half_width`] of the tip's x; the
+//!   nasion is the bin whose valley (the smaller of the profile's rises
+//!   above and below it: up to the glabella, down to the tip) is deepest,
+//!   averaged with its neighbour bins and snapped. It needs no HKS and no
+//!   eyes. The thesis's rule (`nasion = "hks"`) bounds the search above by
+//!   "the middle of the eyes", which is not known yet; it searches up to
+//!   [`ExpertParams::nasion_above`] above the nose tip and averages the
+//!   [`ExpertParams::nasion_vertices`] smallest first-step HKS values.
+//!   Measured (10 faces each, `cargo bench --bench landmarks -- --faces
+//!   10`): synthetic 7.21 mm (HKS) to 1.49 mm (profile), Surrey re-scans
+//!   7.76 mm with outliers to 31.6 mm to 2.00 mm (max 3.98), menpo3d james
+//!   3.2 mm (its ground truth, ibug 28, lies slightly below the nasion).
 //! - *Forehead x.* The thesis averages the x of the nose tip and of "the
 //!   middle of the eyes"; before the eyes are found we use the nasion, which
 //!   lies between the eyes (the nose tip when the nasion is missing).
@@ -52,13 +63,36 @@
 //!   end; the corner is the vertex of the search region inside that slab
 //!   and the box's height with the highest Gaussian curvature (the corner's
 //!   pit is concave both ways).
-//! - *Geometric mouth rule* (no colour, or too few lip vertices): the mouth
-//!   slit is the valley in the search region, the vertices whose shape index
-//!   is at most [`ExpertParams::slit_shape_index`] (ruts and cups); the slit
-//!   is their edge-connected component that spans the midline and is widest
-//!   in x. Its box takes the place of the lip box, extended down by
-//!   [`ExpertParams::lower_lip`] for the lower lip, and the corners follow
-//!   the same end-slab rule.
+//! - *Geometric mouth rule* (no colour, or too few lip vertices;
+//!   [`SlitRule`]). Not in the thesis. The default `track` rule finds the
+//!   mouth slit as a horizontal valley: a vertex's valley depth is minus
+//!   its normal curvature in the vertical tangent direction (Euler's
+//!   formula from `k1`, `k2` and their directions; 0 where convex), so
+//!   ruts across the slit and the cups at its ends both count. The seed is
+//!   the deepest valley vertex within two columns of the tip's x, between
+//!   `slit_below[0]` and `slit_below[1]` below the subnasal (below the
+//!   subnasal's own crease, above the mentolabial sulcus). From it the
+//!   slit is tracked outward in columns of the mesh's mean edge length
+//!   (at least 0.005): in each column, the deepest valley vertex within
+//!   [`ExpertParams::slit_window`] in z of the previous one continues the
+//!   slit when its depth is at least [`ExpertParams::slit_stop`] of the
+//!   seed's; up to [`ExpertParams::slit_gap`] of shallower or empty
+//!   columns are bridged. The mouth corners are the last vertices
+//!   accepted on each side, and the slit's box (extended down by
+//!   [`ExpertParams::lower_lip`] for the lower lip) bounds the chin's
+//!   search. Measured: Surrey re-scans 30.7/30.4 mm (right/left) with the
+//!   older `component` rule to 2.46/1.84 mm, synthetic faces without colour
+//!   0.79/0.68 to 1.45/1.51 mm, james 1.9/1.9 mm, DemoFace 1.7/1.9 mm;
+//!   `slit_stop` 0.25 and `slit_gap` 0.025 were chosen among 0.08 to 0.3
+//!   and 0.015 to 0.03 on the Surrey faces (a lower stop or a longer gap
+//!   overshoots on the real scans, a shorter gap stops inside the slit).
+//!   The `component` rule (kept selectable): the vertices of the search
+//!   region whose shape index is at most [`ExpertParams::slit_shape_index`]
+//!   (ruts and cups); the slit is their edge-connected component that spans
+//!   the midline and is widest in x; its box takes the place of the lip
+//!   box, extended down by `lower_lip`, and the corners follow the colour
+//!   rule's end-slab rule. On the Surrey faces its components break up near
+//!   the midline, where the lips' shape index is higher.
 //! - *Chin.* The thesis's candidates lie "below the lower side of the lip
 //!   box by 0.1": we read it as the band from the box's lower side down to
 //!   [`ExpertParams::chin_below`] below it, within `chin_half_width` of the
@@ -66,10 +100,14 @@
 //!   that band holds the lower lip's underside, which protrudes and faces
 //!   down and so outscores the chin; the candidates therefore start below
 //!   the mentolabial sulcus, found on the band's midline profile (the
-//!   largest y per 0.01 of height, top down) as the first local minimum
-//!   followed further down by a rise of at least
-//!   [`ExpertParams::chin_rise`]; without such a rise the whole band is
-//!   used, as in the thesis. The score is
+//!   largest y per 0.01 of height, top down) as its deepest valley: the
+//!   bin whose smaller rise, up to the lower lip above and to the chin
+//!   below, is largest and at least [`ExpertParams::chin_rise`]; without
+//!   such a valley the whole band is used, as in the thesis. (An earlier
+//!   rule took the first local minimum followed by a rise; when the lip
+//!   box held only the upper vermilion, the band's top bin was that
+//!   minimum and the chin landed on the lower lip: colour rule 8.37 mm,
+//!   3 of 10 synthetic faces ~25 mm off.) The score is
 //!   `s = α p + β y` with `p = n · v` and `y` the depth rescaled to `[0, 1]`
 //!   over the candidates, so that α and β weigh comparable terms (in raw
 //!   unit-height coordinates the depth spans a few hundredths and `p`
@@ -89,6 +127,9 @@
 //!   the computed number of steps), the coolest
 //!   [`ExpertParams::rotation_coolest`] of the vertices as candidates, the
 //!   largest first-step HKS among them.
+//! - *HKS steps.* The rules read only the steps [`hks_steps_used`] returns
+//!   (the first; with the rotation-invariant nose tip also its step), so a
+//!   pipeline may keep only those; the others may be NaN.
 //!
 //! A rule that cannot apply (no HKS, no neck, an empty search region)
 //! leaves its landmark out and says why in [`ExpertResult::missing`];
@@ -1306,18 +1347,28 @@ fn sulcus(c: &Ctx, strip: &[usize], top: f64) -> Option<f64> {
         .enumerate()
         .filter(|(_, y)| y.is_finite())
         .collect();
-    for k in 0..bins.len() {
+    // The deepest valley of the profile: the smaller of its rises above
+    // (the lower lip) and below (the chin).
+    let mut best: Option<(f64, usize)> = None;
+    for k in 1..bins.len().saturating_sub(1) {
         let y = bins[k].1;
-        let above = k == 0 || bins[k - 1].1 >= y;
-        let below = bins.get(k + 1).is_none_or(|n| n.1 >= y);
-        let rise = bins[k + 1..]
+        let up = bins[..k]
             .iter()
             .map(|n| n.1)
             .fold(f64::NEG_INFINITY, f64::max)
             - y;
-        if above && below && rise >= c.p.chin_rise {
-            return Some(top - bins[k].0 as f64 * BIN);
+        let down = bins[k + 1..]
+            .iter()
+            .map(|n| n.1)
+            .fold(f64::NEG_INFINITY, f64::max)
+            - y;
+        let depth = up.min(down);
+        if depth >= c.p.chin_rise && best.is_none_or(|(d, _)| depth > d) {
+            best = Some((depth, bins[k].0));
         }
+    }
+    if let Some((_, b)) = best {
+        return Some(top - b as f64 * BIN);
     }
     None
 }
