@@ -112,6 +112,16 @@
 //!   over the candidates, so that α and β weigh comparable terms (in raw
 //!   unit-height coordinates the depth spans a few hundredths and `p`
 //!   would decide alone). See [`ExpertParams::chin_normal`] for `v`.
+//! - *Chin on Surrey faces.* The Surrey model's (and menpo3d james's)
+//!   "pogonion" is ibug point 9, the lowest point of the chin (menton /
+//!   gnathion): on the re-scans it lies on the chin's underside, 43 mm
+//!   below the mouth corners, 46 mm behind the nose tip and about 5 mm
+//!   above the mask's lower edge, below the chin band. The defaults target
+//!   the anatomical pogonion (the most anterior chin point; 33.3 mm from
+//!   ibug 9 on average). A downward normal alone targets ibug 9:
+//!   `chin_alpha = 1, chin_beta = 0, chin_below = 0.3` gives 6.25 mm on
+//!   the Surrey re-scans (9 of 10 within 10 mm) but 39.6 mm on the
+//!   synthetic faces, whose pogonion is the anterior one.
 //! - *Neck.* The thesis's faces have necks; ours may not (Surrey model faces
 //!   stop at the chin). The neck landmarks are searched only when at least
 //!   [`ExpertParams::neck_min_vertices`] vertices below the chin, within
