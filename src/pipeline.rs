@@ -69,9 +69,9 @@ pub mod versions {
     /// despike
     pub const DESPIKE: u32 = 1;
     /// features
-    pub const FEATURES: u32 = 1;
+    pub const FEATURES: u32 = 2;
     /// landmarks (detection)
-    pub const LANDMARKS: u32 = 1;
+    pub const LANDMARKS: u32 = 2;
     /// register and measure
     pub const REGISTER: u32 = 3;
 }

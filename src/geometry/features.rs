@@ -208,7 +208,7 @@ pub fn feature_table(f: &VertexFeatures) -> Table {
 }
 
 /// [`VertexFeatures`] in compact storage (the `features` cache entry):
-/// per-vertex values as f32, no principal directions, and the heat-kernel
+/// per-vertex values as f32, and the heat-kernel
 /// signature only at the time steps that later stages use. The pipeline
 /// always goes through this form ([`CompactFeatures::new`] then
 /// [`CompactFeatures::expand`]), so a face computed now and one read from
@@ -219,6 +219,8 @@ pub struct CompactFeatures {
     pub normals: Vec<[f32; 3]>,
     /// `k1`, `k2`, Gaussian, mean curvature and shape index, per vertex.
     pub curvature: Vec<[f32; 5]>,
+    /// Principal directions `dir1`, `dir2`, per vertex.
+    pub directions: Vec<[f32; 6]>,
     /// HSV, when the mesh has colours.
     pub hsv: Option<Vec<[f32; 3]>>,
     /// Boundary flags.
@@ -273,6 +275,21 @@ impl CompactFeatures {
                     ]
                 })
                 .collect(),
+            directions: f
+                .dir1
+                .iter()
+                .zip(&f.dir2)
+                .map(|(a, b)| {
+                    [
+                        a[0] as f32,
+                        a[1] as f32,
+                        a[2] as f32,
+                        b[0] as f32,
+                        b[1] as f32,
+                        b[2] as f32,
+                    ]
+                })
+                .collect(),
             hsv: f.hsv.as_ref().map(|c| c.iter().map(f3).collect()),
             boundary: f.boundary.clone(),
             eigenvalues: f.eigenvalues.clone(),
@@ -295,7 +312,7 @@ impl CompactFeatures {
         hks.expand()
     }
 
-    /// Back to [`VertexFeatures`]: principal directions are zero, and the
+    /// Back to [`VertexFeatures`] (values rounded to f32): the
     /// heat-kernel values of steps that were not kept are NaN (no stage
     /// reads them: the pipeline keeps every step a later stage uses).
     pub fn expand(&self) -> VertexFeatures {
@@ -322,8 +339,16 @@ impl CompactFeatures {
             normals: self.normals.iter().map(d3).collect(),
             k1: col(0),
             k2: col(1),
-            dir1: vec![[0.0; 3]; n],
-            dir2: vec![[0.0; 3]; n],
+            dir1: self
+                .directions
+                .iter()
+                .map(|d| [d[0] as f64, d[1] as f64, d[2] as f64])
+                .collect(),
+            dir2: self
+                .directions
+                .iter()
+                .map(|d| [d[3] as f64, d[4] as f64, d[5] as f64])
+                .collect(),
             gaussian: col(2),
             mean: col(3),
             shape_index: col(4),
@@ -367,6 +392,8 @@ mod compact_tests {
                 }
             }
             assert!((f.k1[v] - e.k1[v]).abs() < 1e-6 * f.k1[v].abs().max(1.0));
+            assert!(crate::mesh::dist(f.dir1[v], e.dir1[v]) < 1e-6);
+            assert!(crate::mesh::dist(f.dir2[v], e.dir2[v]) < 1e-6);
         }
         // Compacting the expanded form again gives the same storage.
         assert_eq!(CompactFeatures::new(&e, &[0, 3]), c);
