@@ -89,7 +89,7 @@ fn register_writes_the_build_s_registered_face_byte_for_byte_and_the_same_errors
     let recipe = dir.join("recipe.toml");
     std::fs::write(
         &recipe,
-        "[corpus]\nname = \"t\"\noutput = \"out\"\n[input]\nfolder = \"scans\"\nglob = \"face_*.txt\"\n[reference]\nmesh = \"scans/reference.off\"\n",
+        "[corpus]\nname = \"t\"\noutput = \"out\"\n[input]\nfolder = \"scans\"\nglob = \"face_*.txt\"\n[reference]\nmesh = \"scans/reference.off\"\n[landmarks]\nsource = \"file\"\n",
     )
     .unwrap();
     let plan = Plan::load(&recipe).unwrap();
@@ -145,7 +145,9 @@ fn register_writes_the_build_s_registered_face_byte_for_byte_and_the_same_errors
     );
     assert!(!dir.join("cut.off").exists());
 
-    // Without landmarks the command says they are required.
+    // Without landmarks (and without a model) the command detects the
+    // expert rules' landmarks and registers on them; the report says which.
+    let report = dir.join("x.report.json");
     let o = exe(&[
         "register",
         s(&scans.join("face_000.txt")),
@@ -153,7 +155,27 @@ fn register_writes_the_build_s_registered_face_byte_for_byte_and_the_same_errors
         s(&scans.join("reference.off")),
         "--out",
         s(&dir.join("x.off")),
+        "--report",
+        s(&report),
     ]);
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("landmarks are required"));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let x = facecorpus::io::read_mesh(&dir.join("x.off"), None, &Default::default()).unwrap();
+    let reference =
+        facecorpus::io::read_mesh(&scans.join("reference.off"), None, &Default::default()).unwrap();
+    assert_eq!(x.n_vertices(), reference.n_vertices());
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let found = r["detected"]["landmarks"].as_object().unwrap();
+    assert!(
+        found.contains_key("pronasal") && found.contains_key("nasion"),
+        "{found:?}"
+    );
+    assert!(
+        !found.contains_key("exocanthion_right"),
+        "no model, no eye corners"
+    );
+    let used = r["landmarks_used"].as_array().unwrap();
+    assert!(
+        used.len() >= 4 && !used.iter().any(|n| n == "cervical_right"),
+        "{used:?}"
+    );
 }

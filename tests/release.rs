@@ -204,7 +204,12 @@ fn releasing_the_demo_corpus_gives_card_figures_and_a_manifest_verify_accepts() 
     }
     assert!(card.contains("**The faces are synthetic.**") && card.contains("no real subjects"));
     assert!(card.contains("Face geometry is biometric data"));
-    assert!(card.contains("Detection accuracy tables will appear here"));
+    // The demo detects its landmarks: the card carries the accuracy table.
+    assert!(card.contains("### Landmark detection accuracy"));
+    assert!(
+        card.contains("| pronasal | test |"),
+        "the accuracy table is missing"
+    );
     assert!(card.contains("Correspondence error against dense ground truth"));
     let reference = facecorpus::io::read_mesh(
         &dir.join("demo-corpus/synth/reference.off"),
