@@ -121,10 +121,7 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let detected = match &req.landmarks {
         Some(_) => None,
         None => {
-            let model = match &req.model {
-                Some(m) => Some(TrainedModel::load(m)?),
-                None => None,
-            };
+            let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
             let found = detect_prepared(
                 &mut prepared,
                 &req.features,
@@ -255,10 +252,7 @@ pub fn detect_scan(req: &DetectRequest) -> Result<(Landmarks, FaceLandmarks)> {
     let prepared =
         pipeline::prepare_mesh(scan, Landmarks::new(), &req.clean, &req.smooth, &req.scan)?;
     let mut prepared = pipeline::despike_stage(prepared, &req.despike);
-    let model = match &req.model {
-        Some(m) => Some(TrainedModel::load(m)?),
-        None => None,
-    };
+    let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
     let found = detect_prepared(
         &mut prepared,
         &req.features,

@@ -315,7 +315,7 @@ fn sfm_mode_rescans_the_model_and_registers_against_its_truth() {
     assert!(s.stage_runs.is_empty());
 }
 
-/// An f64 column of `faces.parquet` (nulls as NaN).
+/// A numeric column of `faces.parquet` as f64 (nulls as NaN).
 fn read_faces_f64(out: &Path, column: &str) -> Vec<f64> {
     let file = std::fs::File::open(out.join("faces.parquet")).unwrap();
     let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
@@ -326,6 +326,7 @@ fn read_faces_f64(out: &Path, column: &str) -> Vec<f64> {
     for b in reader {
         let b = b.unwrap();
         let c = b.column_by_name(column).unwrap();
+        let c = arrow::compute::cast(c, &arrow::datatypes::DataType::Float64).unwrap();
         let c = c
             .as_any()
             .downcast_ref::<arrow::array::Float64Array>()
@@ -335,24 +336,12 @@ fn read_faces_f64(out: &Path, column: &str) -> Vec<f64> {
     v
 }
 
-/// A u32 column of `faces.parquet` (nulls as 0).
+/// A u32 column of `faces.parquet`.
 fn read_faces_u32(out: &Path, column: &str) -> Vec<u32> {
-    let file = std::fs::File::open(out.join("faces.parquet")).unwrap();
-    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
-        .unwrap()
-        .build()
-        .unwrap();
-    let mut v = Vec::new();
-    for b in reader {
-        let b = b.unwrap();
-        let c = b.column_by_name(column).unwrap();
-        let c = c
-            .as_any()
-            .downcast_ref::<arrow::array::UInt32Array>()
-            .unwrap();
-        v.extend((0..c.len()).map(|i| if c.is_null(i) { 0 } else { c.value(i) }));
-    }
-    v
+    read_faces_f64(out, column)
+        .into_iter()
+        .map(|x| x as u32)
+        .collect()
 }
 
 /// Bad scans next to good ones: each is rejected with its path and place,
