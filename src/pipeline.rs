@@ -730,48 +730,66 @@ pub fn register_and_measure(
     })
 }
 
-fn synth_stamp(plan: &Plan) -> String {
-    format!(
-        "{}\n{}\n",
-        env!("CARGO_PKG_VERSION"),
-        serde_json::to_string(&plan.synth).unwrap_or_default()
-    )
-}
-
-/// Generates the synthetic input of a `mode = "synth"` recipe unless it is already there.
-pub fn ensure_synth(plan: &Plan) -> Result<bool> {
-    let stamp_path = plan.folder.join("synth.stamp");
-    let stamp = synth_stamp(plan);
-    if std::fs::read_to_string(&stamp_path).ok().as_deref() == Some(stamp.as_str()) {
-        return Ok(false);
-    }
-    let opts = crate::synth::SynthOptions {
-        faces: plan.synth.faces,
-        scan_vertices: plan.synth.scan_vertices,
-        reference_vertices: plan.synth.reference_vertices,
-        seed: plan.synth.seed,
-        ..Default::default()
-    };
-    crate::synth::write_dataset(&plan.folder, &opts)?;
-    io::write_atomic(&stamp_path, stamp.as_bytes())?;
-    Ok(true)
-}
-
-/// Generates the input of a `mode = "sfm"` recipe unless it is already there.
-pub fn ensure_sfm(plan: &Plan) -> Result<bool> {
-    let stamp_path = plan.folder.join("sfm.stamp");
+/// Runs `generate` unless `<folder>/<name>.stamp` records this tool
+/// version and these `settings`; then writes the stamp. True when it ran.
+fn generate_once(
+    plan: &Plan,
+    name: &str,
+    settings: &impl Serialize,
+    generate: impl FnOnce() -> Result<()>,
+) -> Result<bool> {
+    let stamp_path = plan.folder.join(format!("{name}.stamp"));
     let stamp = format!(
         "{}\n{}\n",
         env!("CARGO_PKG_VERSION"),
-        serde_json::to_string(&plan.sfm).unwrap_or_default()
+        serde_json::to_string(settings).unwrap_or_default()
     );
     if std::fs::read_to_string(&stamp_path).ok().as_deref() == Some(stamp.as_str()) {
         return Ok(false);
     }
-    let model = crate::synth::sfm::SurreyModel::load(&plan.sfm.model)?;
-    crate::synth::sfm::write_dataset(&model, &plan.folder, &plan.sfm)?;
+    generate()?;
     io::write_atomic(&stamp_path, stamp.as_bytes())?;
     Ok(true)
+}
+
+/// Generates the synthetic input of a `mode = "synth"` recipe unless it is already there.
+pub fn ensure_synth(plan: &Plan) -> Result<bool> {
+    generate_once(plan, "synth", &plan.synth, || {
+        let opts = crate::synth::SynthOptions {
+            faces: plan.synth.faces,
+            scan_vertices: plan.synth.scan_vertices,
+            reference_vertices: plan.synth.reference_vertices,
+            seed: plan.synth.seed,
+            ..Default::default()
+        };
+        crate::synth::write_dataset(&plan.folder, &opts).map(|_| ())
+    })
+}
+
+/// Generates the input of a `mode = "sfm"` recipe unless it is already there.
+pub fn ensure_sfm(plan: &Plan) -> Result<bool> {
+    generate_once(plan, "sfm", &plan.sfm, || {
+        let model = crate::synth::sfm::SurreyModel::load(&plan.sfm.model)?;
+        crate::synth::sfm::write_dataset(&model, &plan.folder, &plan.sfm).map(|_| ())
+    })
+}
+
+/// Generates the input of a `synth` or `sfm` recipe when needed; returns
+/// what it did, for the log.
+pub fn ensure_input(plan: &Plan) -> Result<Option<String>> {
+    Ok(match plan.mode {
+        InputMode::Synth if ensure_synth(plan)? => Some(format!(
+            "generated {} synthetic scans in {}",
+            plan.synth.faces,
+            plan.folder.display()
+        )),
+        InputMode::Sfm if ensure_sfm(plan)? => Some(format!(
+            "re-scanned {} Surrey Face Model faces into {}",
+            plan.sfm.faces,
+            plan.folder.display()
+        )),
+        _ => None,
+    })
 }
 
 /// The progress display: a bar over the faces and, under it, one line per
@@ -1175,11 +1193,10 @@ pub fn train(plan: &Plan, opts: &BuildOptions) -> Result<TrainOutcome> {
         .build()
         .map_err(|e| Error::invalid("threads", e.to_string()))?;
     pool.install(|| {
-        if plan.mode == InputMode::Synth {
-            ensure_synth(plan)?;
-        }
-        if plan.mode == InputMode::Sfm {
-            ensure_sfm(plan)?;
+        if let Some(m) = ensure_input(plan)? {
+            if !opts.quiet {
+                eprintln!("{m}");
+            }
         }
         let faces = discover(plan)?;
         let (reference, reference_key) = load_reference(plan)?;
@@ -1335,19 +1352,8 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
             eprintln!("{s}");
         }
     };
-    if plan.mode == InputMode::Synth && ensure_synth(plan)? {
-        say(format!(
-            "generated {} synthetic scans in {}",
-            plan.synth.faces,
-            plan.folder.display()
-        ));
-    }
-    if plan.mode == InputMode::Sfm && ensure_sfm(plan)? {
-        say(format!(
-            "re-scanned {} Surrey Face Model faces into {}",
-            plan.sfm.faces,
-            plan.folder.display()
-        ));
+    if let Some(m) = ensure_input(plan)? {
+        say(m);
     }
     let faces = discover(plan)?;
     if faces.is_empty() {
