@@ -111,18 +111,12 @@ fn case(
             .filter_map(|n| reference.landmarks.get(*n))
             .collect();
         let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| lm.get(*n)).collect();
-        let (rows, c) = facecorpus::register::tps::umeyama(&src, &dst, None).unwrap();
+        let t = facecorpus::register::tps::umeyama(&src, &dst, None).unwrap();
         let aligned: Vec<[f64; 3]> = reference
             .mesh
             .positions
             .iter()
-            .map(|q| {
-                [
-                    facecorpus::mesh::dot(rows[0], *q) + c[0],
-                    facecorpus::mesh::dot(rows[1], *q) + c[1],
-                    facecorpus::mesh::dot(rows[2], *q) + c[2],
-                ]
-            })
+            .map(|q| facecorpus::register::tps::apply_linear(&t, *q))
             .collect();
         let n = &dump.name;
         let set = n.split('_').next().unwrap_or("case");

@@ -192,14 +192,9 @@ pub fn write_corpus(
             )
             .batch()?;
         shapes.write(b)?;
-        let (rows, c) = tps::umeyama(positions, &reference.mesh.positions, None)?;
+        let t = tps::umeyama(positions, &reference.mesh.positions, None)?;
         for (s, p) in sum.iter_mut().zip(positions) {
-            let q = [
-                mesh::dot(rows[0], *p) + c[0],
-                mesh::dot(rows[1], *p) + c[1],
-                mesh::dot(rows[2], *p) + c[2],
-            ];
-            *s = mesh::add(*s, q);
+            *s = mesh::add(*s, tps::apply_linear(&t, *p));
         }
         n_ok += 1;
     }

@@ -192,7 +192,9 @@ fn poly_row(x: [f64; 3], np: usize) -> [f64; 4] {
     }
 }
 
-fn apply_linear(t: &([[f64; 3]; 3], [f64; 3]), p: [f64; 3]) -> [f64; 3] {
+/// Applies a linear map `(rows, c)`, `p -> rows p + c`, such as the one
+/// [`umeyama`] returns.
+pub fn apply_linear(t: &([[f64; 3]; 3], [f64; 3]), p: [f64; 3]) -> [f64; 3] {
     let (r, c) = t;
     [
         mesh::dot(r[0], p) + c[0],
