@@ -71,7 +71,7 @@ pub mod versions {
     /// features
     pub const FEATURES: u32 = 2;
     /// landmarks (detection)
-    pub const LANDMARKS: u32 = 2;
+    pub const LANDMARKS: u32 = 3;
     /// register and measure
     pub const REGISTER: u32 = 3;
 }

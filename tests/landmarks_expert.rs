@@ -175,7 +175,10 @@ fn surrey_rescans_have_no_neck() {
             (Nasion, 3.0),
             (Pronasal, 2.3),
             (Subnasal, 5.2),
-            (CheilionRight, 2.6),
+            // 2.87 mm on face 0 since the rule follows mouth openings (a
+            // lip gap the scanner saw through), from at most 2.26 before;
+            // the openings cut the Surrey corpus's mean error by half.
+            (CheilionRight, 3.3),
             (CheilionLeft, 2.6),
         ],
     );
@@ -417,6 +420,63 @@ fn sanity_accepts_ground_truth_and_catches_swaps() {
             flipped.insert(Nasion, b);
             flipped.insert(Pronasal, a);
             assert!(!sanity(&flipped).is_empty(), "{name}: order not checked");
+        }
+    }
+}
+
+/// An open mouth is a hole in the scan; the geometric rule follows its rim
+/// to the corners. Surrey model mean face with each expression at full
+/// weight, re-scanned at 30,000 vertices. Bounds: the measured errors plus
+/// about 15 %.
+#[test]
+fn an_open_mouth_is_followed_along_its_rim() {
+    let m = model();
+    let c = vec![0.0; m.components()];
+    let params = ExpertParams {
+        // A Surrey face is a mask: its mouth lies lower in the unit-height
+        // frame than on a scan with a neck (recipes/sfm.toml).
+        mouth_below: [0.03, 0.25],
+        ..Default::default()
+    };
+    // (expression, bound in mm): surprise and fear open the mouth widest.
+    for (e, bound) in [(5usize, 2.4), (2, 4.7)] {
+        let face = m.face(&c, &[(e, 1.0)]);
+        let truth = m.landmarks(&face);
+        let opts = ScanOptions {
+            target_vertices: 30_000,
+            seed: 7,
+            ..Default::default()
+        };
+        let case = preprocess(scan(&face, &opts).unwrap().mesh, truth);
+        // The scan has a hole between the mouth corners.
+        let b = &case.features.boundary;
+        let (cr, cl) = (
+            case.truth.get(CheilionRight).unwrap(),
+            case.truth.get(CheilionLeft).unwrap(),
+        );
+        let rim = (0..b.len())
+            .filter(|&i| {
+                let p = case.mesh.positions[i];
+                b[i] && p[0] < cr[0] && p[0] > cl[0] && (p[2] - 0.5 * (cr[2] + cl[2])).abs() < 15.0
+            })
+            .count();
+        assert!(
+            rim > 20,
+            "expression {e}: only {rim} rim vertices between the mouth corners"
+        );
+        let r = expert_landmarks(&case.mesh, &case.features, case.mm, &params).unwrap();
+        assert_eq!(r.mouth, MouthRule::Geometric);
+        for (n, t) in [(CheilionRight, cr), (CheilionLeft, cl)] {
+            let found = r
+                .landmarks
+                .get(n)
+                .unwrap_or_else(|| panic!("expression {e}: {n} missing: {:?}", r.missing));
+            let err = dist(found, t);
+            eprintln!("open mouth (expression {e}): {n:<16} {err:6.2} mm (bound {bound})");
+            assert!(
+                err <= bound,
+                "expression {e}: {n} is {err:.2} mm off, more than {bound}"
+            );
         }
     }
 }

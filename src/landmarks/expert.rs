@@ -76,8 +76,14 @@
 //!   (at least 0.005): in each column, the deepest valley vertex within
 //!   [`ExpertParams::slit_window`] in z of the previous one continues the
 //!   slit when its depth is at least [`ExpertParams::slit_stop`] of the
-//!   seed's; up to [`ExpertParams::slit_gap`] of shallower or empty
-//!   columns are bridged. The mouth corners are the last vertices
+//!   deepest crease met so far on that side (the seed's at first); up to
+//!   [`ExpertParams::slit_gap`] of shallower or empty columns are bridged.
+//!   *Mouth openings:* an open mouth, or a lip gap the scanner saw through,
+//!   is a hole in the scan (a boundary loop other than the outer one)
+//!   whose rim has no curvature estimate; rim vertices in the search
+//!   region count as slit, deeper than any crease, on a rim the track
+//!   follows the edge nearest in height, and the first reference depth is
+//!   the deepest non-rim seed's. The mouth corners are the last vertices
 //!   accepted on each side, and the slit's box (extended down by
 //!   [`ExpertParams::lower_lip`] for the lower lip) bounds the chin's
 //!   search. Measured: Surrey re-scans 30.7/30.4 mm (right/left) with the
@@ -747,20 +753,7 @@ fn run(c: &Ctx) -> ExpertResult {
     let forehead = keep(&mut lm, &mut missing, ForeheadTop, forehead);
 
     // 4. Subnasal: the smallest Gaussian curvatures below the tip.
-    let cands = c.select(|_, q| {
-        q[2] < t[2]
-            && q[2] >= t[2] - p.subnasal_below
-            && (q[0] - t[0]).abs() <= p.subnasal_half_width
-    });
-    let r = rank_desc(&cands, |i| -c.f.gaussian[i]);
-    let sub = if r.is_empty() {
-        Err(format!(
-            "no vertex within {} in x of the nose tip and up to {} below it",
-            p.subnasal_half_width, p.subnasal_below
-        ))
-    } else {
-        Ok(c.snap_mean(&r[..r.len().min(p.subnasal_vertices)]))
-    };
+    let sub = subnasal_curvature(c, t);
     let sub = keep(&mut lm, &mut missing, Subnasal, sub);
 
     // 5. Cheilions.
@@ -963,6 +956,26 @@ fn profile(c: &Ctx, strip: &[usize], z0: f64, up: bool, len: f64) -> Vec<Option<
     prof
 }
 
+/// The subnasal by the thesis's curvature rule: the smallest Gaussian
+/// curvatures in a narrow strip below the tip, averaged and snapped.
+fn subnasal_curvature(c: &Ctx, t: [f64; 3]) -> std::result::Result<[f64; 3], String> {
+    let p = c.p;
+    let cands = c.select(|_, q| {
+        q[2] < t[2]
+            && q[2] >= t[2] - p.subnasal_below
+            && (q[0] - t[0]).abs() <= p.subnasal_half_width
+    });
+    let r = rank_desc(&cands, |i| -c.f.gaussian[i]);
+    if r.is_empty() {
+        Err(format!(
+            "no vertex within {} in x of the nose tip and up to {} below it",
+            p.subnasal_half_width, p.subnasal_below
+        ))
+    } else {
+        Ok(c.snap_mean(&r[..r.len().min(p.subnasal_vertices)]))
+    }
+}
+
 /// The nasion as the deepest point of the midline profile above the nose
 /// tip: the bin whose valley, the smaller of the profile's rises above and
 /// below it, is deepest.
@@ -972,6 +985,19 @@ fn nasion_profile(c: &Ctx, t: [f64; 3]) -> std::result::Result<[f64; 3], String>
         !c.f.boundary[i] && q[2] > t[2] && (q[0] - t[0]).abs() <= p.profile_half_width
     });
     let prof = profile(c, &strip, t[2], true, p.profile_above);
+    deepest_valley(c, &prof).ok_or_else(|| {
+        format!(
+            "the midline profile within {} in x of the nose tip and up to {} above it has no \
+             valley",
+            p.profile_half_width, p.profile_above
+        )
+    })
+}
+
+/// The deepest valley of a profile: the bin whose smaller rise (the
+/// profile's highest y on either side of it) is largest, averaged with its
+/// neighbour bins and snapped; `None` without a valley.
+fn deepest_valley(c: &Ctx, prof: &[Option<usize>]) -> Option<[f64; 3]> {
     let ys: Vec<(usize, f64)> = prof
         .iter()
         .enumerate()
@@ -995,20 +1021,12 @@ fn nasion_profile(c: &Ctx, t: [f64; 3]) -> std::result::Result<[f64; 3], String>
             best = Some((depth, k));
         }
     }
-    match best {
-        None => Err(format!(
-            "the midline profile within {} in x of the nose tip and up to {} above it has no \
-             valley",
-            p.profile_half_width, p.profile_above
-        )),
-        Some((_, k)) => {
-            let verts: Vec<usize> = ys[k - 1..=k + 1]
-                .iter()
-                .filter_map(|&(b, _)| prof[b])
-                .collect();
-            Ok(c.snap_mean(&verts))
-        }
-    }
+    let (_, k) = best?;
+    let verts: Vec<usize> = ys[k - 1..=k + 1]
+        .iter()
+        .filter_map(|&(b, _)| prof[b])
+        .collect();
+    Some(c.snap_mean(&verts))
 }
 
 fn nose_tip(c: &Ctx) -> std::result::Result<[f64; 3], String> {
@@ -1157,6 +1175,44 @@ fn mouth(
 /// Least column width of the slit tracking (unit-height frame).
 const SLIT_COLUMN: f64 = 0.005;
 
+/// The valley depth given to the rim of a mouth opening: deeper than any
+/// crease (curvatures are in 1/unit height, a few hundred at most).
+const OPENING: f64 = 1.0e6;
+
+/// Per vertex: in `region` and on the rim of a hole in the mesh (a
+/// boundary loop other than the outer one) that reaches into `region`
+/// within `half_width` of `x` (the midline). An open mouth, or a lip gap
+/// that the scanner saw through, is such a hole; small holes off the
+/// midline (near the corners, on the cheeks) are not the mouth. The outer
+/// boundary is the boundary component with the most vertices.
+fn mouth_opening(c: &Ctx, region: &[usize], x: f64, half_width: f64) -> Vec<bool> {
+    let n = c.q.len();
+    let rim: Vec<usize> = (0..n).filter(|&i| c.f.boundary[i]).collect();
+    let comps = c.components(&rim);
+    let outer = comps
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.len().cmp(&b.1.len()).then(b.1[0].cmp(&a.1[0])))
+        .map(|(k, _)| k);
+    let mut in_region = vec![false; n];
+    for &i in region {
+        in_region[i] = true;
+    }
+    let mut out = vec![false; n];
+    for (k, comp) in comps.iter().enumerate() {
+        if Some(k) != outer
+            && comp
+                .iter()
+                .any(|&i| in_region[i] && (c.q[i][0] - x).abs() <= half_width)
+        {
+            for &i in comp {
+                out[i] = in_region[i];
+            }
+        }
+    }
+    out
+}
+
 /// The `track` slit rule: the mouth slit's box and its right and left ends
 /// (vertex indices). See the module documentation.
 fn slit_track(
@@ -1168,8 +1224,9 @@ fn slit_track(
     let p = c.p;
     // Valley depth across a horizontal crease: minus the normal curvature
     // in the vertical tangent direction (Euler: k1 cos² + k2 sin²), so that
-    // a cup (the corner's pit) counts as well as a rut.
-    let valley = |i: usize| {
+    // a cup (the corner's pit) counts as well as a rut. The rim of a mouth
+    // opening has no curvature estimate; it is part of the slit.
+    let depth = |i: usize| {
         let n = c.f.normals[i];
         let u = [-n[2] * n[0], -n[2] * n[1], 1.0 - n[2] * n[2]];
         let len = crate::mesh::norm(u);
@@ -1199,6 +1256,8 @@ fn slit_track(
         SLIT_COLUMN
     };
     let gap = (p.slit_gap / col_w).round() as usize;
+    let opening = mouth_opening(c, region, t[0], 2.0 * col_w);
+    let valley = |i: usize| if opening[i] { OPENING } else { depth(i) };
     let seeds: Vec<usize> = region
         .iter()
         .copied()
@@ -1218,12 +1277,18 @@ fn slit_track(
                 p.slit_below[0], p.slit_below[1]
             )
         })?;
-    let v0 = valley(seed);
+    // The stop threshold refers to the deepest crease among the seeds, not
+    // to an opening's rim.
+    let v0 = match rank_desc(&seeds, depth).first() {
+        Some(&i) if depth(i) > 0.0 => depth(i),
+        _ => valley(seed),
+    };
     let mut zs = [c.q[seed][2]; 2];
     let mut ends = [seed; 2];
     for (e, side) in [(0usize, 1.0f64), (1, -1.0)] {
         let mut z = c.q[seed][2];
         let mut misses = 0;
+        let mut v_ref = v0;
         for k in 1.. {
             let xc = c.q[seed][0] + side * k as f64 * col_w;
             let col: Vec<usize> = region
@@ -1237,8 +1302,23 @@ fn slit_track(
             if col.is_empty() && side * (xc - t[0]) > 0.5 * p.mouth_band * (c.hi[0] - c.lo[0]) {
                 break;
             }
-            match rank_desc(&col, valley).first() {
-                Some(&b) if valley(b) >= p.slit_stop * v0 => {
+            // On an opening's rim, follow the edge nearest in height.
+            match rank_desc(&col, |i| {
+                if opening[i] {
+                    OPENING - (c.q[i][2] - z).abs()
+                } else {
+                    depth(i)
+                }
+            })
+            .first()
+            {
+                Some(&b) if valley(b) >= p.slit_stop * v_ref => {
+                    // Along an opening the reference grows to the deepest
+                    // crease met, so that a shallow seed band does not
+                    // let the track run on past the corner.
+                    if !opening[b] {
+                        v_ref = v_ref.max(depth(b));
+                    }
                     ends[e] = b;
                     z = c.q[b][2];
                     zs = [zs[0].min(z), zs[1].max(z)];
