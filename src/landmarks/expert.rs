@@ -92,6 +92,16 @@
 //!   `slit_stop` 0.25 and `slit_gap` 0.025 were chosen among 0.08 to 0.3
 //!   and 0.015 to 0.03 on the Surrey faces (a lower stop or a longer gap
 //!   overshoots on the real scans, a shorter gap stops inside the slit).
+//!   The openings and the growing reference depth then took the synthetic
+//!   faces without colour to 1.20/1.34 mm, left the 10 neutral Surrey
+//!   faces (2.45/1.84) and the real scans as they were (`cargo bench
+//!   --bench landmarks -- --faces 10`), and took the Surrey corpus of
+//!   `recipes/sfm.toml` (30 % of its faces with an expression, often an
+//!   open mouth) from 8.25/7.99 to 2.21/2.75 mm on its test faces and from
+//!   29 faces failing the sanity check to none. Counting every hole as an
+//!   opening, not only those reaching the midline, moved the corners of
+//!   neutral Surrey faces toward small holes beyond them (2.45/1.84 to
+//!   3.32/3.49 mm).
 //!   The `component` rule (kept selectable): the vertices of the search
 //!   region whose shape index is at most [`ExpertParams::slit_shape_index`]
 //!   (ruts and cups); the slit is their edge-connected component that spans
