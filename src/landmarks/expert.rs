@@ -11,7 +11,7 @@
 //! divided by the face's height `mm_per_unit`, thesis 3.2.2); the rules
 //! compare `p / mm_per_unit` with them and return points in mm. Every
 //! "averaged, snapped" rule averages the selected vertices in mm and takes
-//! the closest point of the surface ([`SurfaceIndex::closest`]). Ties in a
+//! the closest point of the surface ([`SurfaceScan::closest`]). Ties in a
 //! ranking are broken by vertex index, so the result is deterministic.
 //!
 //! Choices where the thesis is vague or where we depart from it:
@@ -164,7 +164,7 @@
 
 use crate::error::{Error, Result};
 use crate::geometry::features::VertexFeatures;
-use crate::geometry::spatial::SurfaceIndex;
+use crate::geometry::spatial::SurfaceScan;
 use crate::landmarks::{LandmarkName, Landmarks};
 use crate::mesh::Mesh;
 use serde::{Deserialize, Serialize};
@@ -488,14 +488,25 @@ pub struct ExpertResult {
 /// Least y component of a throat vertex's normal (the neck test).
 const THROAT_NORMAL_Y: f64 = 0.7;
 
-/// Vertex indices sorted by `key` descending (NaN last), ties by index.
-fn rank_desc(cands: &[usize], key: impl Fn(usize) -> f64) -> Vec<usize> {
+/// The first `k` vertex indices by `key` descending, ties by index; NaN
+/// and infinite keys are left out. A partial selection first, so that
+/// ranking all of a face's vertices for a few costs linear time; the result
+/// is the first `k` of the full sort.
+fn rank_desc(cands: &[usize], k: usize, key: impl Fn(usize) -> f64) -> Vec<usize> {
     let mut v: Vec<(f64, usize)> = cands
         .iter()
         .map(|&i| (key(i), i))
         .filter(|(k, _)| k.is_finite())
         .collect();
-    v.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let order = |a: &(f64, usize), b: &(f64, usize)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
+    if k == 0 {
+        return Vec::new();
+    }
+    if k < v.len() {
+        v.select_nth_unstable_by(k - 1, order);
+        v.truncate(k);
+    }
+    v.sort_by(order);
     v.into_iter().map(|(_, i)| i).collect()
 }
 
@@ -510,7 +521,7 @@ struct Ctx<'a> {
     /// Far enough from the boundary for the HKS rules.
     interior: Vec<bool>,
     adj: crate::mesh::Adjacency,
-    index: SurfaceIndex,
+    index: SurfaceScan<'a>,
     lo: [f64; 3],
     hi: [f64; 3],
 }
@@ -528,7 +539,8 @@ impl Ctx<'_> {
             m = crate::mesh::add(m, self.mesh.positions[v]);
         }
         let m = crate::mesh::scale(m, 1.0 / verts.len() as f64);
-        self.index.closest(m).point
+        // Without triangles (no surface to snap to), the mean itself.
+        self.index.closest(m).map_or(m, |(q, _)| q)
     }
 
     /// First-step HKS, when computed.
@@ -705,7 +717,7 @@ pub fn expert_landmarks(
             .collect(),
         interior,
         adj,
-        index: SurfaceIndex::new(mesh)?,
+        index: SurfaceScan::new(mesh),
         lo: lo.map(|c| c / mm_per_unit),
         hi: hi.map(|c| c / mm_per_unit),
     };
@@ -751,7 +763,7 @@ fn run(c: &Ctx) -> ExpertResult {
     };
     let floor = nasion.map_or(t[2], |nz| c.unit(nz)[2]);
     let cands = c.select(|_, q| q[2] > floor && (q[0] - fx).abs() <= p.forehead_half_width);
-    let r = rank_desc(&cands, |i| c.q[i][2]);
+    let r = rank_desc(&cands, p.forehead_vertices, |i| c.q[i][2]);
     let forehead = if r.is_empty() {
         Err(format!(
             "no vertex above the nasion within {} in x of {fx:.3}",
@@ -823,7 +835,7 @@ fn run(c: &Ctx) -> ExpertResult {
             (Ok((b, _)), true) => {
                 let cands =
                     c.select(|i, q| c.interior[i] && q[2] < b.z[0] && side * (q[0] - t[0]) > 0.0);
-                let r = rank_desc(&cands, |i| c.hks0(i).unwrap_or(f64::NAN));
+                let r = rank_desc(&cands, 1, |i| c.hks0(i).unwrap_or(f64::NAN));
                 match r.first() {
                     Some(&v) => Ok(c.mesh.positions[v]),
                     None => Err("no interior vertex below the mouth on this side".into()),
@@ -843,7 +855,7 @@ fn run(c: &Ctx) -> ExpertResult {
             let cands = c.select(|_, q| {
                 q[2] < chq[2] && q[1] < chq[1] && (q[0] - nx).abs() <= p.neck_half_width
             });
-            let r = rank_desc(&cands, |i| -c.q[i][2]);
+            let r = rank_desc(&cands, p.neck_vertices, |i| -c.q[i][2]);
             if r.is_empty() {
                 Err(format!(
                     "no vertex below and behind the chin within {} in x of {nx:.3}",
@@ -926,7 +938,9 @@ fn nasion_hks(c: &Ctx, t: [f64; 3]) -> std::result::Result<[f64; 3], String> {
             && q[2] <= t[2] + p.nasion_above
             && (q[0] - t[0]).abs() <= p.nasion_half_width
     });
-    let r = rank_desc(&cands, |i| -c.hks0(i).unwrap_or(f64::NAN));
+    let r = rank_desc(&cands, p.nasion_vertices, |i| {
+        -c.hks0(i).unwrap_or(f64::NAN)
+    });
     if r.is_empty() {
         Err(format!(
             "no interior vertex within {} in x of the nose tip and up to {} above it",
@@ -975,7 +989,7 @@ fn subnasal_curvature(c: &Ctx, t: [f64; 3]) -> std::result::Result<[f64; 3], Str
             && q[2] >= t[2] - p.subnasal_below
             && (q[0] - t[0]).abs() <= p.subnasal_half_width
     });
-    let r = rank_desc(&cands, |i| -c.f.gaussian[i]);
+    let r = rank_desc(&cands, p.subnasal_vertices, |i| -c.f.gaussian[i]);
     if r.is_empty() {
         Err(format!(
             "no vertex within {} in x of the nose tip and up to {} below it",
@@ -1044,7 +1058,7 @@ fn nose_tip(c: &Ctx) -> std::result::Result<[f64; 3], String> {
     let all: Vec<usize> = (0..c.q.len()).collect();
     match p.nose_tip {
         NoseTipRule::Closest => {
-            let r = rank_desc(&all, |i| c.q[i][1]);
+            let r = rank_desc(&all, p.tip_vertices, |i| c.q[i][1]);
             if r.is_empty() {
                 return Err("no finite vertex".into());
             }
@@ -1056,9 +1070,9 @@ fn nose_tip(c: &Ctx) -> std::result::Result<[f64; 3], String> {
             // Step `rotation_step` of 100, scaled to the computed steps.
             let s = rotation_step_index(p, steps);
             let inner: Vec<usize> = all.iter().copied().filter(|&i| c.interior[i]).collect();
-            let cool = rank_desc(&inner, |i| -h.vertex(i)[s]);
-            let k = ((p.rotation_coolest * c.q.len() as f64).ceil() as usize).min(cool.len());
-            let best = rank_desc(&cool[..k], |i| h.vertex(i)[0]);
+            let k = (p.rotation_coolest * c.q.len() as f64).ceil() as usize;
+            let cool = rank_desc(&inner, k, |i| -h.vertex(i)[s]);
+            let best = rank_desc(&cool, 1, |i| h.vertex(i)[0]);
             best.first()
                 .map(|&v| c.mesh.positions[v])
                 .ok_or_else(|| "no interior vertex with a finite HKS".into())
@@ -1278,7 +1292,7 @@ fn slit_track(
                 && q[2] >= sz - p.slit_below[1]
         })
         .collect();
-    let seed = *rank_desc(&seeds, valley)
+    let seed = *rank_desc(&seeds, 1, valley)
         .first()
         .filter(|&&i| valley(i) > 0.0)
         .ok_or_else(|| {
@@ -1289,7 +1303,7 @@ fn slit_track(
         })?;
     // The stop threshold refers to the deepest crease among the seeds, not
     // to an opening's rim.
-    let v0 = match rank_desc(&seeds, depth).first() {
+    let v0 = match rank_desc(&seeds, 1, depth).first() {
         Some(&i) if depth(i) > 0.0 => depth(i),
         _ => valley(seed),
     };
@@ -1313,7 +1327,7 @@ fn slit_track(
                 break;
             }
             // On an opening's rim, follow the edge nearest in height.
-            match rank_desc(&col, |i| {
+            match rank_desc(&col, 1, |i| {
                 if opening[i] {
                     OPENING - (c.q[i][2] - z).abs()
                 } else {
@@ -1388,7 +1402,7 @@ fn corners(
                 inx && q[2] >= b.z[0] && q[2] <= b.z[1] && !c.f.boundary[i]
             })
             .collect();
-        rank_desc(&slab, |i| c.f.gaussian[i])
+        rank_desc(&slab, 1, |i| c.f.gaussian[i])
             .first()
             .map(|&v| c.mesh.positions[v])
     };
@@ -1424,7 +1438,7 @@ fn pogonion(c: &Ctx, b: &MouthBox, cx: f64) -> std::result::Result<[f64; 3], Str
             (a.0.min(c.q[i][1]), a.1.max(c.q[i][1]))
         });
     let span = (yhi - ylo).max(f64::MIN_POSITIVE);
-    let r = rank_desc(&cands, |i| {
+    let r = rank_desc(&cands, p.chin_vertices, |i| {
         let pn = crate::mesh::dot(c.f.normals[i], p.chin_normal);
         p.chin_alpha * pn + p.chin_beta * (c.q[i][1] - ylo) / span
     });
