@@ -40,7 +40,7 @@ use crate::geometry::spikes::{self, DespikeParams, DespikeReport};
 use crate::geometry::{normalise, smooth, spatial::SurfaceIndex};
 use crate::io::{self, landmarks as lmio};
 use crate::landmarks::detect::{self, FaceLandmarks};
-use crate::landmarks::trained::{TrainReport, TrainedModel, TrainingFace};
+use crate::landmarks::trained::{ControlSource, TrainReport, TrainedModel, TrainingFace};
 use crate::landmarks::{Anchor, LandmarkName, Landmarks};
 use crate::measure::{self, Stats};
 use crate::mesh::clean::{self, CleanReport};
@@ -1205,9 +1205,16 @@ pub fn train(plan: &Plan, opts: &BuildOptions) -> Result<TrainOutcome> {
     })
 }
 
-/// A training face's scan and features, or why it was skipped.
-type TrainInput =
-    std::result::Result<(PreparedScan, crate::geometry::features::VertexFeatures), String>;
+/// A training face's scan, features and (with detected control) expert
+/// landmarks, or why it was skipped.
+type TrainInput = std::result::Result<
+    (
+        PreparedScan,
+        crate::geometry::features::VertexFeatures,
+        Option<Landmarks>,
+    ),
+    String,
+>;
 
 fn train_in_pool(
     plan: &Plan,
@@ -1250,9 +1257,22 @@ fn train_in_pool(
                 } else {
                     a.features.expand_local()
                 };
+                let control = match plan.train.control_source {
+                    ControlSource::Truth => None,
+                    ControlSource::Detected => Some(
+                        crate::landmarks::expert::expert_landmarks(
+                            &fr.scan.mesh,
+                            &feats,
+                            fr.scan.mm_per_unit,
+                            &plan.expert,
+                        )
+                        .map_err(|e| e.to_string())?
+                        .landmarks,
+                    ),
+                };
                 feats.dir1 = Vec::new();
                 feats.dir2 = Vec::new();
-                Ok((fr.scan, feats))
+                Ok((fr.scan, feats, control))
             })();
             pb.faces.inc(1);
             pb.stage("", "idle");
@@ -1270,11 +1290,12 @@ fn train_in_pool(
     }
     let training: Vec<TrainingFace> = ok
         .iter()
-        .map(|(id, (scan, feats))| TrainingFace {
+        .map(|(id, (scan, feats, control))| TrainingFace {
             id,
             mesh: &scan.mesh,
             features: feats,
             landmarks: &scan.landmarks,
+            control: control.as_ref(),
         })
         .collect();
     if training.is_empty() {

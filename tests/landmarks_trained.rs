@@ -36,6 +36,7 @@ impl Face {
             mesh: &self.mesh,
             features: &self.features,
             landmarks: &self.landmarks,
+            control: None,
         }
     }
 
@@ -607,5 +608,54 @@ fn measure_cluster_sizes() {
                 );
             }
         }
+    }
+}
+
+/// The seeds follow the landmarks the spline is fitted on: control points
+/// 4 mm to the subject's left of the truth (as a detector's systematic
+/// offset would put them) move every seed by about 4 mm the other way in
+/// reference space (+x), since the spline is fitted to undo the offset
+/// (measured: 4.00 to 4.02 mm, under 0.02 mm across).
+#[test]
+fn seeds_follow_the_control_landmarks() {
+    let d = data();
+    let p = TrainParams {
+        cv_folds: 0,
+        train_both: false,
+        ..params()
+    };
+    let faces = &d.faces[..TRAIN];
+    let shifted: Vec<Landmarks> = faces
+        .iter()
+        .map(|f| {
+            Landmarks(
+                f.landmarks
+                    .0
+                    .iter()
+                    .map(|(k, v)| (*k, [v[0] - 4.0, v[1], v[2]]))
+                    .collect(),
+            )
+        })
+        .collect();
+    let truth = train_on(faces, &p).0;
+    let tf: Vec<TrainingFace> = faces
+        .iter()
+        .zip(&shifted)
+        .map(|(f, s)| TrainingFace {
+            control: Some(s),
+            ..f.training()
+        })
+        .collect();
+    let moved = train(&d.reference, &d.reference_landmarks, &tf, &p)
+        .unwrap()
+        .0;
+    for (a, b) in truth.landmarks.iter().zip(&moved.landmarks) {
+        let s = mesh::sub(b.seed, a.seed);
+        eprintln!("{}: seed moved by {s:.2?}", a.name);
+        assert!(
+            (s[0] - 4.0).abs() < 0.1 && s[1].abs() < 0.1 && s[2].abs() < 0.1,
+            "{}: seed moved by {s:?}, expected about +4 mm in x",
+            a.name
+        );
     }
 }

@@ -107,6 +107,19 @@ pub enum ClassifierChoice {
     Adaboost,
 }
 
+/// Which landmarks of a training face the spline that places its ground
+/// truth in reference space (the seeds) is fitted on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlSource {
+    /// The ground truth (thesis 4.2.1).
+    #[default]
+    Truth,
+    /// The expert rules' landmarks, as online: the seeds then absorb the
+    /// rules' systematic offsets.
+    Detected,
+}
+
 /// How one point is picked from a scored cluster.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -155,6 +168,8 @@ pub struct TrainParams {
     /// Control landmarks of the spline (those present on both the face and
     /// the reference are used, at least [`MIN_CONTROL`]).
     pub control: Vec<LandmarkName>,
+    /// Which landmarks of a training face the seeds' spline is fitted on.
+    pub control_source: ControlSource,
     /// Polynomial part of the spline.
     pub tps_poly: PolyPart,
     /// Spline regularisation (mm; 0 interpolates).
@@ -184,6 +199,7 @@ impl Default for TrainParams {
             cluster_size: 100,
             pick: Pick::default(),
             control: EXPERT.to_vec(),
+            control_source: ControlSource::Truth,
             tps_poly: PolyPart::Similarity,
             tps_lambda: 0.0,
         }
@@ -261,6 +277,10 @@ pub struct TrainingFace<'a> {
     pub features: &'a VertexFeatures,
     /// Its ground-truth landmarks.
     pub landmarks: &'a Landmarks,
+    /// The landmarks the face's spline to the reference is fitted on
+    /// (`None`: the ground truth); with [`ControlSource::Detected`], the
+    /// expert rules' landmarks, as online.
+    pub control: Option<&'a Landmarks>,
 }
 
 /// The classifiers of one landmark.
@@ -528,8 +548,9 @@ fn face_samples(
         return Err(Error::invalid(&ctx, "the mesh has no vertices"));
     }
     check_features(layout, face.features, n, &ctx)?;
-    let names = control_names(&params.control, face.landmarks, reference_landmarks);
-    let tps = fit_warp(&ctx, &names, face.landmarks, reference_landmarks, params)?;
+    let control = face.control.unwrap_or(face.landmarks);
+    let names = control_names(&params.control, control, reference_landmarks);
+    let tps = fit_warp(&ctx, &names, control, reference_landmarks, params)?;
     let diam = diameter(face.mesh);
     let pos = &face.mesh.positions;
     let mut mapped = Vec::with_capacity(TRAINED.len());
