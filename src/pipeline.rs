@@ -1397,6 +1397,19 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         }
         let m = ModelInfo::load(plan, &plan.model)?;
         check_model_reference(m.model.as_ref(), &reference.landmarks, &plan.model)?;
+        if let Some(tm) = &m.model {
+            // The cross-validation folds may have been capped at the faces.
+            let mut trained_with = tm.params.clone();
+            trained_with.cv_folds = plan.train.cv_folds;
+            if trained_with != plan.train {
+                say(format!(
+                    "warning: the landmark model {} was trained with other [train] settings than \
+                     the recipe's; it is used as it is: retrain it with `build-corpus train` (or \
+                     delete it) to apply the recipe's",
+                    plan.model.display()
+                ));
+            }
+        }
         m
     } else {
         ModelInfo::none(plan)
