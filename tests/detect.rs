@@ -4,6 +4,7 @@
 
 mod common;
 
+use facecorpus::landmarks::trained::{ControlSource, TrainedModel};
 use facecorpus::pipeline::{self, BuildOptions, BuildSummary};
 use facecorpus::recipe::Plan;
 use facecorpus::synth::{self, SynthOptions};
@@ -125,6 +126,37 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
     .unwrap();
     assert_eq!(t.model_blake3, model_hash);
     assert!(t.markdown.contains("| exocanthion_right |"));
+    // With the seeds' spline on the expert rules' landmarks, the pipeline
+    // runs the rules on the training faces: the seeds move (the rules are
+    // not the ground truth) but stay near.
+    let truth_model = TrainedModel::load(&model).unwrap();
+    let r = recipe(&dir, "control_source = \"detected\"\n");
+    std::fs::remove_file(&model).unwrap();
+    pipeline::train(
+        &Plan::load(&r).unwrap(),
+        &BuildOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let detected_model = TrainedModel::load(&model).unwrap();
+    assert_eq!(
+        detected_model.params.control_source,
+        ControlSource::Detected
+    );
+    let moved: Vec<f64> = truth_model
+        .landmarks
+        .iter()
+        .zip(&detected_model.landmarks)
+        .map(|(a, b)| facecorpus::mesh::dist(a.seed, b.seed))
+        .collect();
+    assert!(
+        moved.iter().any(|&d| d > 0.01) && moved.iter().all(|&d| d < 10.0),
+        "seeds moved by {moved:?} mm"
+    );
+    let s = build(&r);
+    assert_eq!(s.faces_ok, 10, "{:?}", s.rejected);
 }
 
 #[test]
