@@ -1337,9 +1337,9 @@ fn slit_track(
             .first()
             {
                 Some(&b) if valley(b) >= p.slit_stop * v_ref => {
-                    // Along an opening the reference grows to the deepest
-                    // crease met, so that a shallow seed band does not
-                    // let the track run on past the corner.
+                    // The reference grows to the deepest crease met on
+                    // this side, so that a shallow seed band (beside an
+                    // opening) does not let the track run past the corner.
                     if !opening[b] {
                         v_ref = v_ref.max(depth(b));
                     }
