@@ -659,3 +659,86 @@ fn seeds_follow_the_control_landmarks() {
         );
     }
 }
+
+/// `expert_offsets`: the learnt offset of each expert landmark is the
+/// per-axis median of truth minus control over the training faces (one
+/// face far off does not move it), applying it moves the landmark and
+/// snaps it, and the setting needs detected control.
+#[test]
+fn expert_offsets_are_medians_and_need_detected_control() {
+    let d = data();
+    let p = TrainParams {
+        cv_folds: 0,
+        train_both: false,
+        control_source: facecorpus::landmarks::trained::ControlSource::Detected,
+        expert_offsets: true,
+        ..params()
+    };
+    let faces = &d.faces[..TRAIN];
+    // Controls 1 mm left, 2 mm behind and 3 mm below the truth; the last
+    // face's are 50 mm off instead.
+    let controls: Vec<Landmarks> = faces
+        .iter()
+        .enumerate()
+        .map(|(k, f)| {
+            let o = if k + 1 == faces.len() {
+                [-50.0, -50.0, -50.0]
+            } else {
+                [-1.0, -2.0, -3.0]
+            };
+            Landmarks(
+                f.landmarks
+                    .0
+                    .iter()
+                    .map(|(n, v)| (*n, mesh::add(*v, o)))
+                    .collect(),
+            )
+        })
+        .collect();
+    let tf: Vec<TrainingFace> = faces
+        .iter()
+        .zip(&controls)
+        .map(|(f, c)| TrainingFace {
+            control: Some(c),
+            ..f.training()
+        })
+        .collect();
+    let m = train(&d.reference, &d.reference_landmarks, &tf, &p)
+        .unwrap()
+        .0;
+    let names: Vec<LandmarkName> = m.expert_offsets.iter().map(|o| o.name).collect();
+    assert_eq!(names, facecorpus::landmarks::trained::EXPERT.to_vec());
+    for o in &m.expert_offsets {
+        assert_eq!(o.faces, TRAIN);
+        assert!(
+            mesh::dist(o.offset_mm, [1.0, 2.0, 3.0]) < 1e-9,
+            "{}: {:?}",
+            o.name,
+            o.offset_mm
+        );
+    }
+    // Applying: offset added, then snapped (here onto a plane z = 0).
+    let mut l = Landmarks::new();
+    l.insert(LandmarkName::Nasion, [5.0, 5.0, 5.0]);
+    l.insert(LandmarkName::ExocanthionRight, [7.0, 7.0, 7.0]);
+    m.apply_expert_offsets(&mut l, |q| [q[0], q[1], 0.0]);
+    assert_eq!(l.get(LandmarkName::Nasion), Some([6.0, 7.0, 0.0]));
+    assert_eq!(l.get(LandmarkName::ExocanthionRight), Some([7.0, 7.0, 7.0]));
+    // The file keeps them.
+    let back =
+        TrainedModel::from_bytes(&m.to_bytes().unwrap(), std::path::Path::new("m.json")).unwrap();
+    assert_eq!(back.expert_offsets, m.expert_offsets);
+    // Without detected control: an error naming the setting.
+    let e = train(
+        &d.reference,
+        &d.reference_landmarks,
+        &faces.iter().map(Face::training).collect::<Vec<_>>(),
+        &TrainParams {
+            control_source: Default::default(),
+            ..p
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("control_source"), "{e}");
+}

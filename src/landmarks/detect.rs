@@ -121,6 +121,14 @@ pub fn detect_face(
         }
         None => (Vec::new(), None),
     };
+    // The learnt offsets move the expert landmarks after they seeded the
+    // trained detector (which was trained on the uncorrected ones).
+    if let Some((m, _)) = model {
+        if !m.expert_offsets.is_empty() {
+            let surface = crate::geometry::spatial::SurfaceScan::new(mesh);
+            m.apply_expert_offsets(&mut landmarks, |p| surface.closest(p).map_or(p, |(q, _)| q));
+        }
+    }
     let ms_trained = t.elapsed().as_secs_f64() * 1e3;
     let mut problems = expert::sanity(&landmarks);
     // A trained detector that cannot run leaves its 6 landmarks out (the

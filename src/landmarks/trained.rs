@@ -170,6 +170,12 @@ pub struct TrainParams {
     pub control: Vec<LandmarkName>,
     /// Which landmarks of a training face the seeds' spline is fitted on.
     pub control_source: ControlSource,
+    /// Learn, for each expert landmark, the median offset from the expert
+    /// rules' point to the ground truth over the training faces, and add it
+    /// online (then snap to the surface): a calibration for data sets whose
+    /// landmark definitions differ from the rules'. Needs
+    /// `control_source = "detected"`.
+    pub expert_offsets: bool,
     /// Polynomial part of the spline.
     pub tps_poly: PolyPart,
     /// Spline regularisation (mm; 0 interpolates).
@@ -200,6 +206,7 @@ impl Default for TrainParams {
             pick: Pick::default(),
             control: EXPERT.to_vec(),
             control_source: ControlSource::Truth,
+            expert_offsets: false,
             tps_poly: PolyPart::Similarity,
             tps_lambda: 0.0,
         }
@@ -237,6 +244,13 @@ impl TrainParams {
                     "control lists {} landmarks; list at least {MIN_CONTROL}",
                     self.control.len()
                 ),
+            ));
+        }
+        if self.expert_offsets && self.control_source != ControlSource::Detected {
+            return Err(Error::invalid(
+                ctx,
+                "expert_offsets = true needs the expert rules' landmarks of the training faces; \
+                 set control_source = \"detected\"",
             ));
         }
         if !(self.tps_lambda >= 0.0 && self.tps_lambda.is_finite()) {
@@ -317,6 +331,85 @@ pub struct TrainedModel {
     pub reference_landmarks: Landmarks,
     /// One entry per [`TRAINED`] landmark, in that order.
     pub landmarks: Vec<LandmarkModel>,
+    /// Offsets added to the expert landmarks online (`expert_offsets`;
+    /// empty otherwise).
+    #[serde(default)]
+    pub expert_offsets: Vec<ExpertOffset>,
+}
+
+/// The learnt offset of one expert landmark (`[train] expert_offsets`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExpertOffset {
+    /// The landmark.
+    pub name: LandmarkName,
+    /// Per axis, the median of ground truth minus expert point over the
+    /// training faces (mm, canonical frame).
+    pub offset_mm: [f64; 3],
+    /// Training faces that had both.
+    pub faces: usize,
+}
+
+impl TrainedModel {
+    /// Adds the learnt offsets to the expert landmarks in `landmarks`
+    /// (those it has) and moves each to `snap` of the result (the closest
+    /// surface point).
+    pub fn apply_expert_offsets(
+        &self,
+        landmarks: &mut Landmarks,
+        snap: impl Fn([f64; 3]) -> [f64; 3],
+    ) {
+        for o in &self.expert_offsets {
+            if let Some(p) = landmarks.get(o.name) {
+                landmarks.insert(o.name, snap(mesh::add(p, o.offset_mm)));
+            }
+        }
+    }
+}
+
+/// The median of `v` (the mean of the middle two for an even count).
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The median offsets of the expert landmarks over `faces` (see
+/// [`TrainParams::expert_offsets`]).
+fn expert_offsets(faces: &[TrainingFace]) -> Result<Vec<ExpertOffset>> {
+    if let Some(f) = faces.iter().find(|f| f.control.is_none()) {
+        return Err(Error::invalid(
+            format!("training face {}", f.id),
+            "expert_offsets needs the expert rules' landmarks of every training face (its control); \
+             set control_source = \"detected\"",
+        ));
+    }
+    let mut out = Vec::new();
+    for name in EXPERT {
+        let d: Vec<[f64; 3]> = faces
+            .iter()
+            .filter_map(|f| Some(mesh::sub(f.landmarks.get(name)?, f.control?.get(name)?)))
+            .filter(|d| d.iter().all(|v| v.is_finite()))
+            .collect();
+        if d.is_empty() {
+            continue;
+        }
+        let mut offset_mm = [0.0; 3];
+        for (k, o) in offset_mm.iter_mut().enumerate() {
+            let mut axis: Vec<f64> = d.iter().map(|v| v[k]).collect();
+            *o = median(&mut axis);
+        }
+        out.push(ExpertOffset {
+            name,
+            offset_mm,
+            faces: d.len(),
+        });
+    }
+    Ok(out)
 }
 
 /// Training facts of one landmark.
@@ -651,6 +744,11 @@ pub fn train(
         models.push(m);
         reports.push(rep);
     }
+    let offsets = if params.expert_offsets {
+        expert_offsets(faces)?
+    } else {
+        Vec::new()
+    };
     Ok((
         TrainedModel {
             format: FORMAT_VERSION,
@@ -659,6 +757,7 @@ pub fn train(
             reference_vertices: reference.n_vertices(),
             reference_landmarks: control_ref,
             landmarks: models,
+            expert_offsets: offsets,
         },
         TrainReport {
             faces: faces.len(),
