@@ -1178,6 +1178,18 @@ pub fn train_markdown(report: &TrainReport, blake3: &str) -> String {
             cv(&l.cv_adaboost)
         );
     }
+    if !report.expert_offsets.is_empty() {
+        s.push_str("\nLearnt offsets added to the expert landmarks online (`[train] expert_offsets`; per axis, the median of ground truth minus expert point over the training faces; mm, canonical frame: x the subject's right, y toward the viewer, z up):\n\n| landmark | faces | x | y | z |\n|---|---:|---:|---:|---:|\n");
+        for o in &report.expert_offsets {
+            let [x, y, z] = o.offset_mm;
+            let _ = writeln!(
+                s,
+                "| {} | {} | {x:+.2} | {y:+.2} | {z:+.2} |",
+                o.name.as_str(),
+                o.faces
+            );
+        }
+    }
     s
 }
 
@@ -1257,18 +1269,29 @@ fn train_in_pool(
                 } else {
                     a.features.expand_local()
                 };
+                // The expert rules see the features as online (with the
+                // HKS steps they read), whatever the descriptor needs.
                 let control = match plan.train.control_source {
                     ControlSource::Truth => None,
-                    ControlSource::Detected => Some(
-                        crate::landmarks::expert::expert_landmarks(
-                            &fr.scan.mesh,
-                            &feats,
-                            fr.scan.mm_per_unit,
-                            &plan.expert,
+                    ControlSource::Detected => {
+                        let full;
+                        let seen = if need_hks {
+                            &feats
+                        } else {
+                            full = a.features.expand();
+                            &full
+                        };
+                        Some(
+                            crate::landmarks::expert::expert_landmarks(
+                                &fr.scan.mesh,
+                                seen,
+                                fr.scan.mm_per_unit,
+                                &plan.expert,
+                            )
+                            .map_err(|e| e.to_string())?
+                            .landmarks,
                         )
-                        .map_err(|e| e.to_string())?
-                        .landmarks,
-                    ),
+                    }
                 };
                 feats.dir1 = Vec::new();
                 feats.dir2 = Vec::new();

@@ -128,11 +128,14 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
     assert!(t.markdown.contains("| exocanthion_right |"));
     // With the seeds' spline on the expert rules' landmarks, the pipeline
     // runs the rules on the training faces: the seeds move (the rules are
-    // not the ground truth) but stay near.
+    // not the ground truth) but stay near, and the offsets are learnt.
     let truth_model = TrainedModel::load(&model).unwrap();
-    let r = recipe(&dir, "control_source = \"detected\"\n");
+    let r = recipe(
+        &dir,
+        "control_source = \"detected\"\nexpert_offsets = true\n",
+    );
     std::fs::remove_file(&model).unwrap();
-    pipeline::train(
+    let t = pipeline::train(
         &Plan::load(&r).unwrap(),
         &BuildOptions {
             quiet: true,
@@ -145,6 +148,24 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
         detected_model.params.control_source,
         ControlSource::Detected
     );
+    // Every expert landmark gets an offset, listed in the report: the rules
+    // run on the training faces with the HKS steps they read, as online
+    // (without them the neck sides went missing).
+    let names: Vec<facecorpus::LandmarkName> = detected_model
+        .expert_offsets
+        .iter()
+        .map(|o| o.name)
+        .collect();
+    assert_eq!(names, facecorpus::landmarks::trained::EXPERT.to_vec());
+    assert!(
+        t.markdown.contains("Learnt offsets") && t.markdown.contains("| subnasal | "),
+        "{}",
+        t.markdown
+    );
+    assert!(detected_model
+        .expert_offsets
+        .iter()
+        .all(|o| o.faces >= 1 && o.faces <= 10 && o.offset_mm.iter().all(|v| v.is_finite())));
     let moved: Vec<f64> = truth_model
         .landmarks
         .iter()

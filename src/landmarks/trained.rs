@@ -442,6 +442,10 @@ pub struct TrainReport {
     pub colour_note: Option<String>,
     /// Per landmark, in [`TRAINED`] order.
     pub landmarks: Vec<LandmarkReport>,
+    /// The learnt expert-landmark offsets (as in the model; empty without
+    /// `expert_offsets`).
+    #[serde(default)]
+    pub expert_offsets: Vec<ExpertOffset>,
 }
 
 /// The descriptor layout for these settings and colour availability.
@@ -757,13 +761,14 @@ pub fn train(
             reference_vertices: reference.n_vertices(),
             reference_landmarks: control_ref,
             landmarks: models,
-            expert_offsets: offsets,
+            expert_offsets: offsets.clone(),
         },
         TrainReport {
             faces: faces.len(),
             colour,
             colour_note,
             landmarks: reports,
+            expert_offsets: offsets,
         },
     ))
 }
