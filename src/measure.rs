@@ -6,7 +6,8 @@
 //!   triangle touching the scan's boundary is beyond the scanned area (the
 //!   reference usually covers more than a scan does) and is left out, since
 //!   its distance measures the scan's extent, not the fit;
-//! - [`Stats`]: mean, median, 95th percentile and maximum of a sample;
+//! - [`Stats`]: mean, median, 95th percentile and maximum of a sample,
+//!   and [`median`], the interpolated median of a sample;
 //! - [`correspondence_errors`]: where a scan has dense ground truth, the
 //!   distance between registered vertex i and the true position of the
 //!   anatomical point that is reference vertex i, over the vertices whose
@@ -49,6 +50,18 @@ impl Stats {
             p95: rank(0.95),
             max: v[n - 1],
         }
+    }
+}
+
+/// The median of `x` (mean of the middle two for an even count); `x` is
+/// reordered. `x` must not be empty.
+pub fn median(x: &mut [f64]) -> f64 {
+    x.sort_by(f64::total_cmp);
+    let m = x.len() / 2;
+    if x.len() % 2 == 1 {
+        x[m]
+    } else {
+        0.5 * (x[m - 1] + x[m])
     }
 }
 
@@ -100,6 +113,13 @@ pub fn correspondence_errors(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert_eq!(median(&mut [7.0]), 7.0);
+    }
 
     #[test]
     fn stats_of_a_known_sample() {

@@ -247,7 +247,7 @@ pub fn despike(mesh: &mut Mesh, params: &DespikeParams) -> DespikeReport {
             }
             scratch.clear();
             scratch.extend(nb.iter().map(|&u| mesh.positions[u as usize][FRONT_AXIS]));
-            let y = median(&mut scratch);
+            let y = crate::measure::median(&mut scratch);
             let d = mesh.positions[v][FRONT_AXIS] - y;
             if !(d.abs() > tiny) || (params.toward_viewer && d < 0.0) {
                 continue;
@@ -287,28 +287,9 @@ pub fn despike(mesh: &mut Mesh, params: &DespikeParams) -> DespikeReport {
     }
 }
 
-/// The median of `x` (mean of the middle two for an even count); `x` is
-/// reordered. `x` must not be empty.
-fn median(x: &mut [f64]) -> f64 {
-    x.sort_by(f64::total_cmp);
-    let m = x.len() / 2;
-    if x.len() % 2 == 1 {
-        x[m]
-    } else {
-        0.5 * (x[m - 1] + x[m])
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn median_of_odd_and_even_counts() {
-        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), 2.5);
-        assert_eq!(median(&mut [7.0]), 7.0);
-    }
 
     #[test]
     fn nothing_moves_without_candidates_or_rounds() {

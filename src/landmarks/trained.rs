@@ -367,17 +367,6 @@ impl TrainedModel {
     }
 }
 
-/// The median of `v` (the mean of the middle two for an even count).
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 /// The median offsets of the expert landmarks over `faces` (see
 /// [`TrainParams::expert_offsets`]).
 fn expert_offsets(faces: &[TrainingFace]) -> Result<Vec<ExpertOffset>> {
@@ -401,7 +390,7 @@ fn expert_offsets(faces: &[TrainingFace]) -> Result<Vec<ExpertOffset>> {
         let mut offset_mm = [0.0; 3];
         for (k, o) in offset_mm.iter_mut().enumerate() {
             let mut axis: Vec<f64> = d.iter().map(|v| v[k]).collect();
-            *o = median(&mut axis);
+            *o = crate::measure::median(&mut axis);
         }
         out.push(ExpertOffset {
             name,
