@@ -489,25 +489,18 @@ pub struct ExpertResult {
 const THROAT_NORMAL_Y: f64 = 0.7;
 
 /// The first `k` vertex indices by `key` descending, ties by index; NaN
-/// and infinite keys are left out. A partial selection first, so that
-/// ranking all of a face's vertices for a few costs linear time; the result
-/// is the first `k` of the full sort.
+/// and infinite keys are left out ([`super::first_k`]: linear time for a
+/// few of many; the result is the first `k` of the full sort).
 fn rank_desc(cands: &[usize], k: usize, key: impl Fn(usize) -> f64) -> Vec<usize> {
-    let mut v: Vec<(f64, usize)> = cands
+    let v: Vec<(f64, usize)> = cands
         .iter()
         .map(|&i| (key(i), i))
         .filter(|(k, _)| k.is_finite())
         .collect();
-    let order = |a: &(f64, usize), b: &(f64, usize)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
-    if k == 0 {
-        return Vec::new();
-    }
-    if k < v.len() {
-        v.select_nth_unstable_by(k - 1, order);
-        v.truncate(k);
-    }
-    v.sort_by(order);
-    v.into_iter().map(|(_, i)| i).collect()
+    super::first_k(v, k, |a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)))
+        .into_iter()
+        .map(|(_, i)| i)
+        .collect()
 }
 
 /// The state shared by the rules of one face.

@@ -12,6 +12,7 @@ pub mod expert;
 pub mod trained;
 
 use serde::{Deserialize, Serialize};
+use std::cmp::Ordering;
 use std::collections::BTreeMap;
 use std::fmt;
 use std::str::FromStr;
@@ -231,9 +232,34 @@ pub fn transfer(
     ))
 }
 
+/// The first `k` items of `v` in the total order `cmp`, sorted: a partial
+/// selection first, so that picking a few of many costs linear time. The
+/// rankings of the expert rules and the trained detector's clusters use it.
+pub(crate) fn first_k<T>(mut v: Vec<T>, k: usize, cmp: impl Fn(&T, &T) -> Ordering) -> Vec<T> {
+    if k == 0 {
+        return Vec::new();
+    }
+    if k < v.len() {
+        v.select_nth_unstable_by(k - 1, &cmp);
+        v.truncate(k);
+    }
+    v.sort_by(cmp);
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn first_k_is_the_prefix_of_the_full_sort() {
+        let v: Vec<(u32, u32)> = (0..50).map(|i| ((i * 37) % 11, i)).collect();
+        let mut all = v.clone();
+        all.sort();
+        for k in [0, 1, 7, 49, 50, 80] {
+            assert_eq!(first_k(v.clone(), k, |a, b| a.cmp(b)), all[..k.min(50)]);
+        }
+    }
 
     #[test]
     fn names_round_trip() {

@@ -547,22 +547,12 @@ fn diameter(m: &Mesh) -> f64 {
 
 /// The `k` vertices nearest `p` by (distance, index), nearest first.
 fn nearest(positions: &[[f64; 3]], p: [f64; 3], k: usize) -> Vec<(f64, u32)> {
-    let mut d: Vec<(f64, u32)> = positions
+    let d: Vec<(f64, u32)> = positions
         .iter()
         .enumerate()
         .map(|(i, q)| (mesh::dist(p, *q), i as u32))
         .collect();
-    let cmp = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
-    let k = k.min(d.len());
-    if k == 0 {
-        return Vec::new();
-    }
-    if k < d.len() {
-        d.select_nth_unstable_by(k - 1, cmp);
-        d.truncate(k);
-    }
-    d.sort_unstable_by(cmp);
-    d
+    super::first_k(d, k, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
 }
 
 /// The control names used for one face: `wanted` present on both sets.
