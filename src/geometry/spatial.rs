@@ -179,6 +179,12 @@ impl<'a> SurfaceScan<'a> {
         }
     }
 
+    /// The closest surface point to `p`, or `p` itself when there is no
+    /// surface (no triangles).
+    pub fn snap(&self, p: [f64; 3]) -> [f64; 3] {
+        self.closest(p).map_or(p, |(q, _)| q)
+    }
+
     /// The closest surface point to `p` and its triangle (the lowest index
     /// among equally close ones); `None` without triangles.
     pub fn closest(&self, p: [f64; 3]) -> Option<([f64; 3], u32)> {
@@ -331,9 +337,16 @@ mod tests {
                 a.t
             );
         }
-        assert!(SurfaceScan::new(&Mesh::new(vec![], vec![]))
-            .closest([0.0; 3])
-            .is_none());
+        let empty = Mesh::new(vec![], vec![]);
+        assert!(SurfaceScan::new(&empty).closest([0.0; 3]).is_none());
+        assert_eq!(
+            SurfaceScan::new(&empty).snap([1.0, 2.0, 3.0]),
+            [1.0, 2.0, 3.0]
+        );
+        assert_eq!(
+            scan.snap([5.0, 5.0, 9.0]),
+            scan.closest([5.0, 5.0, 9.0]).unwrap().0
+        );
     }
 
     #[test]

@@ -126,7 +126,7 @@ pub fn detect_face(
     if let Some((m, _)) = model {
         if !m.expert_offsets.is_empty() {
             let surface = crate::geometry::spatial::SurfaceScan::new(mesh);
-            m.apply_expert_offsets(&mut landmarks, |p| surface.closest(p).map_or(p, |(q, _)| q));
+            m.apply_expert_offsets(&mut landmarks, |p| surface.snap(p));
         }
     }
     let ms_trained = t.elapsed().as_secs_f64() * 1e3;

@@ -532,8 +532,7 @@ impl Ctx<'_> {
             m = crate::mesh::add(m, self.mesh.positions[v]);
         }
         let m = crate::mesh::scale(m, 1.0 / verts.len() as f64);
-        // Without triangles (no surface to snap to), the mean itself.
-        self.index.closest(m).map_or(m, |(q, _)| q)
+        self.index.snap(m)
     }
 
     /// First-step HKS, when computed.
