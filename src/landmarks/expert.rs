@@ -1019,30 +1019,28 @@ fn deepest_valley(c: &Ctx, prof: &[Option<usize>]) -> Option<[f64; 3]> {
         .enumerate()
         .filter_map(|(k, v)| v.map(|i| (k, c.q[i][1])))
         .collect();
-    let mut best: Option<(f64, usize)> = None;
-    for k in 1..ys.len().saturating_sub(1) {
-        let y = ys[k].1;
-        let below = ys[..k]
-            .iter()
-            .map(|a| a.1)
-            .fold(f64::NEG_INFINITY, f64::max)
-            - y;
-        let above = ys[k + 1..]
-            .iter()
-            .map(|a| a.1)
-            .fold(f64::NEG_INFINITY, f64::max)
-            - y;
-        let depth = below.min(above);
-        if depth > 0.0 && best.is_none_or(|(d, _)| depth > d) {
-            best = Some((depth, k));
-        }
-    }
-    let (_, k) = best?;
+    let k = deepest_dip(&ys, |d| d > 0.0)?;
     let verts: Vec<usize> = ys[k - 1..=k + 1]
         .iter()
         .filter_map(|&(b, _)| prof[b])
         .collect();
     Some(c.snap_mean(&verts))
+}
+
+/// The position in `ys` (profile bins and their y, in order) of the
+/// deepest dip: the bin whose depth, the smaller of the profile's highest
+/// y before it and after it minus its own, is largest among those `accept`
+/// takes (the first of equally deep ones); never the first or last bin.
+fn deepest_dip(ys: &[(usize, f64)], accept: impl Fn(f64) -> bool) -> Option<usize> {
+    let highest = |s: &[(usize, f64)]| s.iter().map(|a| a.1).fold(f64::NEG_INFINITY, f64::max);
+    let mut best: Option<(f64, usize)> = None;
+    for k in 1..ys.len().saturating_sub(1) {
+        let depth = (highest(&ys[..k]) - ys[k].1).min(highest(&ys[k + 1..]) - ys[k].1);
+        if accept(depth) && best.is_none_or(|(d, _)| depth > d) {
+            best = Some((depth, k));
+        }
+    }
+    best.map(|(_, k)| k)
 }
 
 fn nose_tip(c: &Ctx) -> std::result::Result<[f64; 3], String> {
@@ -1455,28 +1453,8 @@ fn sulcus(c: &Ctx, strip: &[usize], top: f64) -> Option<f64> {
         .collect();
     // The deepest valley of the profile: the smaller of its rises above
     // (the lower lip) and below (the chin).
-    let mut best: Option<(f64, usize)> = None;
-    for k in 1..bins.len().saturating_sub(1) {
-        let y = bins[k].1;
-        let up = bins[..k]
-            .iter()
-            .map(|n| n.1)
-            .fold(f64::NEG_INFINITY, f64::max)
-            - y;
-        let down = bins[k + 1..]
-            .iter()
-            .map(|n| n.1)
-            .fold(f64::NEG_INFINITY, f64::max)
-            - y;
-        let depth = up.min(down);
-        if depth >= c.p.chin_rise && best.is_none_or(|(d, _)| depth > d) {
-            best = Some((depth, bins[k].0));
-        }
-    }
-    if let Some((_, b)) = best {
-        return Some(top - b as f64 * BIN);
-    }
-    None
+    let k = deepest_dip(&bins, |d| d >= c.p.chin_rise)?;
+    Some(top - bins[k].0 as f64 * BIN)
 }
 
 /// Gross errors in a landmark set (empty when none): right and left
