@@ -1193,17 +1193,23 @@ pub fn train_markdown(report: &TrainReport, blake3: &str) -> String {
     s
 }
 
+/// A pool of `threads` workers (default: one per core) for a build or a
+/// training run.
+fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        builder = builder.num_threads(n);
+    }
+    builder
+        .build()
+        .map_err(|e| Error::invalid("threads", e.to_string()))
+}
+
 /// Trains the landmark model of `plan` from the faces of its train split
 /// that have landmark files, and writes it to `plan.model` with its
 /// report (`<model>.report.md`, `.report.json`).
 pub fn train(plan: &Plan, opts: &BuildOptions) -> Result<TrainOutcome> {
-    let mut builder = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = opts.threads {
-        builder = builder.num_threads(n);
-    }
-    let pool = builder
-        .build()
-        .map_err(|e| Error::invalid("threads", e.to_string()))?;
+    let pool = thread_pool(opts.threads)?;
     pool.install(|| {
         if let Some(m) = ensure_input(plan)? {
             if !opts.quiet {
@@ -1380,13 +1386,7 @@ fn train_in_pool(
 /// Builds (or updates) the corpus that `plan` describes.
 pub fn build(plan: &Plan, opts: &BuildOptions) -> Result<BuildSummary> {
     let start = Instant::now();
-    let mut builder = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = opts.threads {
-        builder = builder.num_threads(n);
-    }
-    let pool = builder
-        .build()
-        .map_err(|e| Error::invalid("threads", e.to_string()))?;
+    let pool = thread_pool(opts.threads)?;
     pool.install(|| build_in_pool(plan, opts, start))
 }
 
