@@ -611,6 +611,32 @@ fn measure_cluster_sizes() {
     }
 }
 
+/// The model trained on `faces` whose control landmarks are face `k`'s
+/// ground truth moved by `offset(k)` (mm).
+fn train_with_control(
+    faces: &[Face],
+    offset: impl Fn(usize) -> [f64; 3],
+    p: &TrainParams,
+) -> TrainedModel {
+    let d = data();
+    let controls: Vec<Landmarks> = faces
+        .iter()
+        .enumerate()
+        .map(|(k, f)| f.landmarks.map(|v| mesh::add(v, offset(k))))
+        .collect();
+    let tf: Vec<TrainingFace> = faces
+        .iter()
+        .zip(&controls)
+        .map(|(f, c)| TrainingFace {
+            control: Some(c),
+            ..f.training()
+        })
+        .collect();
+    train(&d.reference, &d.reference_landmarks, &tf, p)
+        .unwrap()
+        .0
+}
+
 /// The seeds follow the landmarks the spline is fitted on: control points
 /// 4 mm to the subject's left of the truth (as a detector's systematic
 /// offset would put them) move every seed by about 4 mm the other way in
@@ -625,30 +651,8 @@ fn seeds_follow_the_control_landmarks() {
         ..params()
     };
     let faces = &d.faces[..TRAIN];
-    let shifted: Vec<Landmarks> = faces
-        .iter()
-        .map(|f| {
-            Landmarks(
-                f.landmarks
-                    .0
-                    .iter()
-                    .map(|(k, v)| (*k, [v[0] - 4.0, v[1], v[2]]))
-                    .collect(),
-            )
-        })
-        .collect();
     let truth = train_on(faces, &p).0;
-    let tf: Vec<TrainingFace> = faces
-        .iter()
-        .zip(&shifted)
-        .map(|(f, s)| TrainingFace {
-            control: Some(s),
-            ..f.training()
-        })
-        .collect();
-    let moved = train(&d.reference, &d.reference_landmarks, &tf, &p)
-        .unwrap()
-        .0;
+    let moved = train_with_control(faces, |_| [-4.0, 0.0, 0.0], &p);
     for (a, b) in truth.landmarks.iter().zip(&moved.landmarks) {
         let s = mesh::sub(b.seed, a.seed);
         eprintln!("{}: seed moved by {s:.2?}", a.name);
@@ -677,35 +681,17 @@ fn expert_offsets_are_medians_and_need_detected_control() {
     let faces = &d.faces[..TRAIN];
     // Controls 1 mm left, 2 mm behind and 3 mm below the truth; the last
     // face's are 50 mm off instead.
-    let controls: Vec<Landmarks> = faces
-        .iter()
-        .enumerate()
-        .map(|(k, f)| {
-            let o = if k + 1 == faces.len() {
+    let m = train_with_control(
+        faces,
+        |k| {
+            if k + 1 == faces.len() {
                 [-50.0, -50.0, -50.0]
             } else {
                 [-1.0, -2.0, -3.0]
-            };
-            Landmarks(
-                f.landmarks
-                    .0
-                    .iter()
-                    .map(|(n, v)| (*n, mesh::add(*v, o)))
-                    .collect(),
-            )
-        })
-        .collect();
-    let tf: Vec<TrainingFace> = faces
-        .iter()
-        .zip(&controls)
-        .map(|(f, c)| TrainingFace {
-            control: Some(c),
-            ..f.training()
-        })
-        .collect();
-    let m = train(&d.reference, &d.reference_landmarks, &tf, &p)
-        .unwrap()
-        .0;
+            }
+        },
+        &p,
+    );
     let names: Vec<LandmarkName> = m.expert_offsets.iter().map(|o| o.name).collect();
     assert_eq!(names, facecorpus::landmarks::trained::EXPERT.to_vec());
     for o in &m.expert_offsets {
