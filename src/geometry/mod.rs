@@ -4,6 +4,8 @@
 //!
 //! - [`smooth`]: Taubin's lambda|mu smoothing (thesis 3.2.2).
 //! - [`normalise`]: scaling a face to unit height (thesis 3.2.2).
+//! - [`depthmap`]: the front-most height over the `xz` grid (the trained
+//!   detector's relief features).
 //! - [`spatial`]: closest-point and ray queries over a bounding-volume hierarchy.
 //! - [`features`]: every per-vertex feature of a face in one call, and its
 //!   Parquet table (the `features` stage).
@@ -21,6 +23,7 @@
 
 pub mod color;
 pub mod curvature;
+pub mod depthmap;
 pub mod features;
 pub mod hks;
 pub mod laplacian;
