@@ -1154,7 +1154,13 @@ pub fn train_markdown(report: &TrainReport, blake3: &str) -> String {
             )
         }
     );
-    s.push_str("Cross-validated true-positive rates (%, folds grouped by face; class 0: not the landmark, class 1: the landmark), as in thesis table 4.1:\n\n");
+    s.push_str("Cross-validated true-positive rates (%, folds grouped by face; class 0: not the landmark, class 1: the landmark), as in thesis table 4.1");
+    if report.landmarks.len() > crate::landmarks::trained::TRAINED.len() {
+        s.push_str(
+            "; the rows after the six eye corners and nostrils are expert landmarks refined by classifiers of their own (`[train] refine`; their clusters surround the expert point, so the seed spread does not apply to them)",
+        );
+    }
+    s.push_str(":\n\n");
     s.push_str("| landmark | faces | positives | negatives | seed spread (mm) | MLP class 0 | MLP class 1 | MLP average | AdaBoost class 0 | AdaBoost class 1 | AdaBoost average |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     let cv = |c: &Option<crate::learn::CvReport>| match c {
         Some(c) => format!(

@@ -132,7 +132,7 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
     let truth_model = TrainedModel::load(&model).unwrap();
     let r = recipe(
         &dir,
-        "control_source = \"detected\"\nexpert_offsets = true\n",
+        "control_source = \"detected\"\nexpert_offsets = true\nrelief = [3.0, 6.0]\nrecentre = 1\nrefine = [\"subnasal\", \"pogonion\"]\n",
     );
     std::fs::remove_file(&model).unwrap();
     let t = pipeline::train(
@@ -159,6 +159,23 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
     assert_eq!(names, facecorpus::landmarks::trained::EXPERT.to_vec());
     assert!(
         t.markdown.contains("Learnt offsets") && t.markdown.contains("| subnasal | "),
+        "{}",
+        t.markdown
+    );
+    // The refined expert landmarks have classifiers of their own, listed
+    // after the six in the report.
+    let refined: Vec<facecorpus::LandmarkName> =
+        detected_model.refined.iter().map(|l| l.name).collect();
+    assert_eq!(
+        refined,
+        vec![
+            facecorpus::LandmarkName::Subnasal,
+            facecorpus::LandmarkName::Pogonion
+        ]
+    );
+    assert!(
+        t.markdown.contains("refined by classifiers")
+            && t.markdown.matches("\n| pogonion | ").count() == 2,
         "{}",
         t.markdown
     );

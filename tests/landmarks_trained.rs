@@ -601,6 +601,7 @@ fn measure_cluster_sizes() {
                     pick,
                     classifier,
                     cluster_size: size,
+                    recentre: 0,
                 };
                 print_errors(
                     &format!("{size:3} {classifier:?} {pick:?}"),
@@ -727,4 +728,131 @@ fn expert_offsets_are_medians_and_need_detected_control() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("control_source"), "{e}");
+}
+
+/// `refine`, `relief`, `bands` and `recentre`: expert landmarks moved 2.5 mm
+/// off the truth (as a rule's error would put them) are pulled back by
+/// their own classifiers, a landmark the face lacks is left out, the model
+/// file keeps the refined classifiers, and bad settings are errors that
+/// name the key.
+#[test]
+fn refined_expert_landmarks_move_back_toward_the_truth() {
+    use facecorpus::landmarks::trained::{refine, Band};
+    let d = data();
+    let refined = [
+        LandmarkName::Nasion,
+        LandmarkName::Subnasal,
+        LandmarkName::CheilionRight,
+    ];
+    let p = TrainParams {
+        cv_folds: 0,
+        train_both: false,
+        relief: vec![3.0, 6.0, 10.0],
+        recentre: 1,
+        refine: refined.to_vec(),
+        refine_band: Band {
+            alpha: 0.04,
+            beta: 0.015,
+        },
+        bands: [(
+            LandmarkName::ExocanthionRight,
+            Band {
+                alpha: 0.06,
+                beta: 0.025,
+            },
+        )]
+        .into_iter()
+        .collect(),
+        ..params()
+    };
+    let (m, report) = train_on(&d.faces[..TRAIN], &p);
+    let names: Vec<LandmarkName> = m.refined.iter().map(|l| l.name).collect();
+    assert_eq!(names, refined.to_vec());
+    assert_eq!(report.landmarks.len(), 6 + refined.len());
+    let opts = DetectOptions::of(&m);
+    let shift = [2.5, 0.0, 0.0];
+    let (mut before, mut after) = (0.0, 0.0);
+    for f in &d.faces[TRAIN..] {
+        let mut moved = control(&f.landmarks);
+        for n in refined {
+            let q = moved.get(n).unwrap();
+            moved.insert(n, mesh::add(q, shift));
+        }
+        let out = refine(&m, &f.mesh, &f.features, &moved, &opts).unwrap();
+        assert_eq!(out.iter().map(|o| o.name).collect::<Vec<_>>(), refined);
+        for o in &out {
+            let truth = f.landmarks.get(o.name).unwrap();
+            before += mesh::dist(moved.get(o.name).unwrap(), truth);
+            after += mesh::dist(o.position, truth);
+        }
+        // A landmark the face lacks is left out.
+        let mut lacking = moved.clone();
+        lacking.0.remove(&LandmarkName::Subnasal);
+        let out = refine(&m, &f.mesh, &f.features, &lacking, &opts).unwrap();
+        assert_eq!(out.len(), refined.len() - 1);
+    }
+    let k = (TEST * refined.len()) as f64;
+    let (before, after) = (before / k, after / k);
+    eprintln!("refined landmarks: {before:.2} mm before, {after:.2} mm after");
+    assert!(after < 0.6 * before, "{before:.2} -> {after:.2} mm");
+    // The eye corners and nostrils still come out near the truth.
+    let e = errors(&m, &d.reference_landmarks, &d.faces[TRAIN..], &opts);
+    print_errors("test, relief and recentre", &e);
+    for (i, n) in TRAINED.iter().enumerate() {
+        assert!(e[i] < BOUND_MM, "{n}: mean error {:.2} mm", e[i]);
+    }
+    // The file keeps the refined classifiers; a model whose classifiers do
+    // not match its settings is refused.
+    let bytes = m.to_bytes().unwrap();
+    let back = TrainedModel::from_bytes(&bytes, std::path::Path::new("m.json")).unwrap();
+    assert_eq!(back, m);
+    let mut broken = m.clone();
+    broken.refined.pop();
+    let e = broken.validate().unwrap_err().to_string();
+    assert!(e.contains("refined"), "{e}");
+    // Bad settings name their key.
+    let faces: Vec<TrainingFace> = d.faces[..TRAIN].iter().map(Face::training).collect();
+    for (bad, key) in [
+        (
+            TrainParams {
+                refine: vec![LandmarkName::AlareLeft],
+                ..p.clone()
+            },
+            "refine",
+        ),
+        (
+            TrainParams {
+                refine: vec![LandmarkName::Nasion, LandmarkName::Nasion],
+                ..p.clone()
+            },
+            "refine",
+        ),
+        (
+            TrainParams {
+                bands: [(
+                    LandmarkName::ExocanthionLeft,
+                    Band {
+                        alpha: 0.01,
+                        beta: 0.02,
+                    },
+                )]
+                .into_iter()
+                .collect(),
+                ..p.clone()
+            },
+            "bands.exocanthion_left",
+        ),
+        (
+            TrainParams {
+                relief: vec![3.0, -1.0],
+                ..p.clone()
+            },
+            "relief",
+        ),
+    ] {
+        let e = train(&d.reference, &d.reference_landmarks, &faces, &bad)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(key), "{key}: {e}");
+    }
 }

@@ -1,7 +1,9 @@
 //! Automatic landmarks of one face, the way the build finds them: the
 //! expert rules for 10 ([`super::expert`], thesis 3.2.3), then the trained
 //! detector for the eye corners and nostrils ([`super::trained`], thesis
-//! 4.2.2) seeded by the expert landmarks, then the sanity check
+//! 4.2.2) seeded by the expert landmarks, then the learnt offsets and the
+//! refining classifiers of expert landmarks (`[train] expert_offsets`,
+//! `[train] refine`; not in the thesis), then the sanity check
 //! ([`super::expert::sanity`]). A face whose landmarks fail the check is
 //! reported by the caller instead of being registered.
 
@@ -107,7 +109,7 @@ pub fn detect_face(
     let ms_expert = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
     let mut landmarks = e.landmarks.clone();
-    let (details, trained_error) = match model {
+    let (mut details, mut trained_error) = match model {
         Some((m, reference_landmarks)) => {
             match trained::detect(m, reference_landmarks, mesh, features, &e.landmarks) {
                 Ok(d) => {
@@ -128,13 +130,32 @@ pub fn detect_face(
             let surface = crate::geometry::spatial::SurfaceScan::new(mesh);
             m.apply_expert_offsets(&mut landmarks, |p| surface.snap(p));
         }
+        // Then the refined expert landmarks move to their classifiers' points.
+        if trained_error.is_none() && !m.refined.is_empty() {
+            match trained::refine(
+                m,
+                mesh,
+                features,
+                &landmarks,
+                &trained::DetectOptions::of(m),
+            ) {
+                Ok(r) => {
+                    for d in r {
+                        landmarks.insert(d.name, d.position);
+                        details.push(d);
+                    }
+                }
+                Err(err) => trained_error = Some(err.to_string()),
+            }
+        }
     }
     let ms_trained = t.elapsed().as_secs_f64() * 1e3;
     let mut problems = expert::sanity(&landmarks);
     // A trained detector that cannot run leaves its 6 landmarks out (the
     // face is registered on the expert landmarks); it is not implausible.
     let mut missing = e.missing;
-    if let Some(err) = &trained_error {
+    let found_trained = details.iter().any(|d| trained::TRAINED.contains(&d.name));
+    if let (Some(err), false) = (&trained_error, found_trained) {
         for n in trained::TRAINED {
             missing.push((n, format!("trained detector: {err}")));
         }

@@ -17,11 +17,20 @@
 //! classifier scores them and one point per cluster is picked
 //! ([`Pick`]), reported in scan coordinates.
 //!
+//! Beyond the thesis (all off by default, each measured in
+//! `recipes/sfm.toml`): relief rings in the descriptor
+//! ([`Feature::Relief`], read from a [`DepthMap`]), per-landmark negative
+//! bands ([`TrainParams::bands`]), more passes re-centred on the last pick
+//! ([`TrainParams::recentre`]), learnt offsets of the expert landmarks and
+//! classifiers that refine chosen expert landmarks around the rules' points
+//! ([`TrainParams::refine`], [`refine`]).
+//!
 //! Nearest-vertex queries are brute force over the vertex array (one pass
 //! per landmark and face, partial selection with `select_nth_unstable`):
 //! 6 passes over 65,000 vertices cost about a millisecond, so no k-d tree.
 
 use crate::error::{Error, Location, Result};
+use crate::geometry::depthmap::DepthMap;
 use crate::geometry::features::VertexFeatures;
 use crate::geometry::spatial::SurfaceIndex;
 use crate::landmarks::{LandmarkName, Landmarks};
@@ -33,6 +42,7 @@ use crate::mesh::{self, Mesh};
 use crate::register::tps::{PolyPart, Tps};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Version of the model file layout; [`TrainedModel::load`] refuses others.
@@ -83,7 +93,18 @@ pub enum Feature {
     ShapeIndex,
     /// Heat-kernel signature at this time-step index.
     Hks(usize),
+    /// Relief: the front-most surface's height (along `+y`, toward the
+    /// viewer) at a fixed offset in the `xz` plane, minus the vertex's
+    /// height (mm). Entry `8 r + k` is ring `r` of [`TrainParams::relief`]
+    /// in direction `k` (angle `k` x 45 degrees from `+x` toward `+z`).
+    Relief(usize),
 }
+
+/// Directions per relief ring.
+pub const RELIEF_DIRECTIONS: usize = 8;
+
+/// Grid spacing of the depth map the relief is read from (mm).
+const RELIEF_CELL_MM: f64 = 0.5;
 
 /// The negative-sample band: vertices whose distance from the landmark is
 /// between `beta` and `alpha` times the face's diameter.
@@ -149,6 +170,9 @@ pub struct TrainParams {
     /// Heat-kernel time-step indices added to the descriptor (empty = none;
     /// the faces' features must then carry HKS).
     pub hks_steps: Vec<usize>,
+    /// Radii (mm) of the relief rings added to the descriptor, 8 offsets
+    /// each (empty = none, the thesis's descriptor).
+    pub relief: Vec<f64>,
     /// The classifier used online.
     pub classifier: ClassifierChoice,
     /// Train (and cross-validate) both kinds, not only `classifier`.
@@ -165,11 +189,25 @@ pub struct TrainParams {
     pub cluster_size: usize,
     /// How a cluster's point is picked online.
     pub pick: Pick,
+    /// Passes after the first online: each scores the `cluster_size` scan
+    /// vertices nearest the point the last pass picked (0 = the thesis's
+    /// single pass around the seed).
+    pub recentre: usize,
     /// Control landmarks of the spline (those present on both the face and
     /// the reference are used, at least [`MIN_CONTROL`]).
     pub control: Vec<LandmarkName>,
     /// Which landmarks of a training face the seeds' spline is fitted on.
     pub control_source: ControlSource,
+    /// Expert landmarks that get classifiers of their own, trained like the
+    /// 6 [`TRAINED`] ones: online, the `cluster_size` scan vertices nearest
+    /// the expert point (after any learnt offset) are scored and one point
+    /// is picked, which replaces the expert point (empty = none, the thesis).
+    pub refine: Vec<LandmarkName>,
+    /// Negative band of the refined landmarks.
+    pub refine_band: Band,
+    /// Per-landmark negative bands, overriding `eye`, `nostril` and
+    /// `refine_band`.
+    pub bands: BTreeMap<LandmarkName, Band>,
     /// Learn, for each expert landmark, the median offset from the expert
     /// rules' point to the ground truth over the training faces, and add it
     /// online (then snap to the surface): a calibration for data sets whose
@@ -196,6 +234,7 @@ impl Default for TrainParams {
             neighbours: 4,
             use_colour: true,
             hks_steps: Vec::new(),
+            relief: Vec::new(),
             classifier: ClassifierChoice::Mlp,
             train_both: true,
             mlp: MlpParams::default(),
@@ -204,9 +243,16 @@ impl Default for TrainParams {
             cv_folds: 10,
             cluster_size: 100,
             pick: Pick::default(),
+            recentre: 0,
             control: EXPERT.to_vec(),
             control_source: ControlSource::Truth,
             expert_offsets: false,
+            refine: Vec::new(),
+            refine_band: Band {
+                alpha: 0.025,
+                beta: 0.015,
+            },
+            bands: BTreeMap::new(),
             tps_poly: PolyPart::Similarity,
             tps_lambda: 0.0,
         }
@@ -217,13 +263,42 @@ impl TrainParams {
     /// Checks the settings; the message names the field.
     pub fn validate(&self) -> Result<()> {
         let ctx = "trained landmark parameters";
-        for (name, b) in [("eye", self.eye), ("nostril", self.nostril)] {
+        let named: Vec<(String, Band)> = [
+            ("eye".to_string(), self.eye),
+            ("nostril".to_string(), self.nostril),
+            ("refine_band".to_string(), self.refine_band),
+        ]
+        .into_iter()
+        .chain(self.bands.iter().map(|(n, b)| (format!("bands.{n}"), *b)))
+        .collect();
+        for (name, b) in named {
             if !(b.beta >= 0.0 && b.alpha > b.beta && b.alpha.is_finite()) {
                 return Err(Error::invalid(
                     ctx,
                     format!(
                         "{name}: alpha = {}, beta = {}; need 0 <= beta < alpha (fractions of the face diameter)",
                         b.alpha, b.beta
+                    ),
+                ));
+            }
+        }
+        if let Some(r) = self.relief.iter().find(|r| !(**r > 0.0 && r.is_finite())) {
+            return Err(Error::invalid(
+                ctx,
+                format!("relief lists the radius {r}; give radii in mm > 0"),
+            ));
+        }
+        for (i, n) in self.refine.iter().enumerate() {
+            if TRAINED.contains(n) || self.refine[..i].contains(n) {
+                return Err(Error::invalid(
+                    ctx,
+                    format!(
+                        "refine lists {n} {}; list each expert landmark once",
+                        if TRAINED.contains(n) {
+                            "(a trained landmark)"
+                        } else {
+                            "twice"
+                        }
                     ),
                 ));
             }
@@ -267,10 +342,19 @@ impl TrainParams {
     }
 
     fn band(&self, name: LandmarkName) -> Band {
+        if let Some(b) = self.bands.get(&name) {
+            return *b;
+        }
         match name {
             LandmarkName::AlareRight | LandmarkName::AlareLeft => self.nostril,
+            n if self.refine.contains(&n) => self.refine_band,
             _ => self.eye,
         }
+    }
+
+    /// The landmarks that get classifiers: the 6 [`TRAINED`], then `refine`.
+    fn classified(&self) -> Vec<LandmarkName> {
+        TRAINED.iter().chain(&self.refine).copied().collect()
     }
 
     fn trains(&self, c: ClassifierChoice) -> bool {
@@ -335,6 +419,10 @@ pub struct TrainedModel {
     /// empty otherwise).
     #[serde(default)]
     pub expert_offsets: Vec<ExpertOffset>,
+    /// One entry per `refine` landmark, in that order (their seeds are
+    /// unused: their clusters surround the expert point).
+    #[serde(default)]
+    pub refined: Vec<LandmarkModel>,
 }
 
 /// The learnt offset of one expert landmark (`[train] expert_offsets`).
@@ -450,6 +538,7 @@ fn layout(params: &TrainParams, colour: bool) -> Vec<Feature> {
         Feature::ShapeIndex,
     ]);
     l.extend(params.hks_steps.iter().map(|&s| Feature::Hks(s)));
+    l.extend((0..params.relief.len() * RELIEF_DIRECTIONS).map(Feature::Relief));
     l
 }
 
@@ -522,18 +611,63 @@ fn check_features(layout: &[Feature], f: &VertexFeatures, n: usize, ctx: &str) -
     Ok(())
 }
 
-/// Appends vertex `v`'s descriptor to `out` (features checked beforehand).
-fn descriptor(layout: &[Feature], f: &VertexFeatures, v: usize, out: &mut Vec<f64>) {
-    for x in layout {
-        out.push(match x {
-            Feature::Hue => f.hsv.as_ref().map_or(0.0, |h| h[v][0]),
-            Feature::Saturation => f.hsv.as_ref().map_or(0.0, |h| h[v][1]),
-            Feature::K1 => f.k1[v],
-            Feature::K2 => f.k2[v],
-            Feature::Gaussian => f.gaussian[v],
-            Feature::ShapeIndex => f.shape_index[v],
-            Feature::Hks(s) => f.hks.as_ref().map_or(0.0, |h| h.vertex(v)[*s]),
-        });
+/// What a face's descriptors are read from: its features and, when the
+/// descriptor has relief entries, its depth map.
+struct Source<'a> {
+    features: &'a VertexFeatures,
+    positions: &'a [[f64; 3]],
+    depth: Option<DepthMap>,
+    radii: &'a [f64],
+    incident: Incidence,
+}
+
+impl<'a> Source<'a> {
+    fn new(
+        layout: &[Feature],
+        radii: &'a [f64],
+        mesh: &'a Mesh,
+        features: &'a VertexFeatures,
+    ) -> Source<'a> {
+        let relief = layout.iter().any(|f| matches!(f, Feature::Relief(_)));
+        Source {
+            features,
+            positions: &mesh.positions,
+            depth: relief.then(|| DepthMap::new(mesh, RELIEF_CELL_MM)),
+            radii,
+            incident: Incidence::new(mesh),
+        }
+    }
+
+    /// Appends vertex `v`'s descriptor to `out` (features checked
+    /// beforehand). A relief offset off the surface reads as a drop of the
+    /// ring's radius.
+    fn descriptor(&self, layout: &[Feature], v: usize, out: &mut Vec<f64>) {
+        let f = self.features;
+        for x in layout {
+            out.push(match x {
+                Feature::Hue => f.hsv.as_ref().map_or(0.0, |h| h[v][0]),
+                Feature::Saturation => f.hsv.as_ref().map_or(0.0, |h| h[v][1]),
+                Feature::K1 => f.k1[v],
+                Feature::K2 => f.k2[v],
+                Feature::Gaussian => f.gaussian[v],
+                Feature::ShapeIndex => f.shape_index[v],
+                Feature::Hks(s) => f.hks.as_ref().map_or(0.0, |h| h.vertex(v)[*s]),
+                Feature::Relief(i) => {
+                    let r = self
+                        .radii
+                        .get(i / RELIEF_DIRECTIONS)
+                        .copied()
+                        .unwrap_or(0.0);
+                    let angle = std::f64::consts::TAU * (i % RELIEF_DIRECTIONS) as f64
+                        / RELIEF_DIRECTIONS as f64;
+                    let p = self.positions[v];
+                    self.depth
+                        .as_ref()
+                        .and_then(|d| d.height(p[0] + r * angle.cos(), p[2] + r * angle.sin()))
+                        .map_or(-r, |h| h - p[1])
+                }
+            });
+        }
     }
 }
 
@@ -629,10 +763,12 @@ fn face_samples(
     let tps = fit_warp(&ctx, &names, control, reference_landmarks, params)?;
     let diam = diameter(face.mesh);
     let pos = &face.mesh.positions;
-    let mut mapped = Vec::with_capacity(TRAINED.len());
-    let mut rows = Vec::with_capacity(TRAINED.len());
+    let names = params.classified();
+    let mut mapped = Vec::with_capacity(names.len());
+    let mut rows = Vec::with_capacity(names.len());
     let mut buf = Vec::with_capacity(layout.len());
-    for name in TRAINED {
+    let source = Source::new(layout, &params.relief, face.mesh, face.features);
+    for name in names {
         let mut s = Samples::new(layout.len());
         let Some(gt) = face.landmarks.get(name) else {
             mapped.push(None);
@@ -654,14 +790,14 @@ fn face_samples(
         for &(_, v) in &positives {
             is_pos[v as usize] = true;
             buf.clear();
-            descriptor(layout, face.features, v as usize, &mut buf);
+            source.descriptor(layout, v as usize, &mut buf);
             s.push(&buf, true);
         }
         for (v, p) in pos.iter().enumerate() {
             let d = mesh::dist(*p, gt);
             if d >= r0 && d <= r1 && !is_pos[v] {
                 buf.clear();
-                descriptor(layout, face.features, v, &mut buf);
+                source.descriptor(layout, v, &mut buf);
                 s.push(&buf, false);
             }
         }
@@ -715,9 +851,10 @@ pub fn train(
             .map(|(k, v)| (*k, *v))
             .collect(),
     );
-    let mut models = Vec::with_capacity(TRAINED.len());
-    let mut reports = Vec::with_capacity(TRAINED.len());
-    let results: Vec<Result<(LandmarkModel, LandmarkReport)>> = TRAINED
+    let classified = params.classified();
+    let mut models = Vec::with_capacity(classified.len());
+    let mut reports = Vec::with_capacity(classified.len());
+    let results: Vec<Result<(LandmarkModel, LandmarkReport)>> = classified
         .par_iter()
         .enumerate()
         .map(|(li, &name)| train_landmark(li, name, &per_face, params, layout.len()))
@@ -727,6 +864,7 @@ pub fn train(
         models.push(m);
         reports.push(rep);
     }
+    let refined = models.split_off(TRAINED.len());
     let offsets = if params.expert_offsets {
         expert_offsets(faces)?
     } else {
@@ -741,6 +879,7 @@ pub fn train(
             reference_landmarks: control_ref,
             landmarks: models,
             expert_offsets: offsets.clone(),
+            refined,
         },
         TrainReport {
             faces: faces.len(),
@@ -925,8 +1064,18 @@ impl TrainedModel {
                 format!("holds landmarks {names:?}; expected {TRAINED:?}; retrain the model"),
             ));
         }
+        let refined: Vec<LandmarkName> = self.refined.iter().map(|l| l.name).collect();
+        if refined != self.params.refine {
+            return Err(Error::invalid(
+                ctx,
+                format!(
+                    "holds refined landmarks {refined:?}; its settings list {:?}; retrain the model",
+                    self.params.refine
+                ),
+            ));
+        }
         let d = self.layout.len();
-        for l in &self.landmarks {
+        for l in self.landmarks.iter().chain(&self.refined) {
             let dims_ok = l.standardiser.dim() == d
                 && l.standardiser.std.len() == d
                 && [&l.mlp, &l.adaboost]
@@ -949,35 +1098,72 @@ impl TrainedModel {
 /// The surface of the triangles with a vertex in `cluster`, for snapping
 /// the cluster's weighted centre (a convex combination of its vertices)
 /// without indexing the whole scan; `None` when no triangle touches it.
-fn local_surface(m: &Mesh, cluster: &[(f64, u32)]) -> Option<Result<SurfaceIndex>> {
-    let mut remap = vec![u32::MAX; m.n_vertices()];
-    for &(_, v) in cluster {
-        remap[v as usize] = 0;
-    }
-    let touching: Vec<[u32; 3]> = m
-        .triangles
+/// The triangles are taken in index order, through the vertex-triangle
+/// incidence `incident`.
+fn local_surface(
+    m: &Mesh,
+    incident: &Incidence,
+    cluster: &[(f64, u32)],
+) -> Option<Result<SurfaceIndex>> {
+    let mut ids: Vec<u32> = cluster
         .iter()
-        .filter(|t| t.iter().any(|&v| remap[v as usize] == 0))
+        .flat_map(|&(_, v)| incident.of(v))
         .copied()
         .collect();
-    if touching.is_empty() {
+    if ids.is_empty() {
         return None;
     }
-    remap.fill(u32::MAX);
+    ids.sort_unstable();
+    ids.dedup();
+    let mut remap: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
     let mut positions = Vec::new();
-    let triangles = touching
+    let triangles = ids
         .iter()
-        .map(|t| {
-            t.map(|v| {
-                if remap[v as usize] == u32::MAX {
-                    remap[v as usize] = positions.len() as u32;
+        .map(|&t| {
+            m.triangles[t as usize].map(|v| {
+                *remap.entry(v).or_insert_with(|| {
                     positions.push(m.positions[v as usize]);
-                }
-                remap[v as usize]
+                    (positions.len() - 1) as u32
+                })
             })
         })
         .collect();
     Some(SurfaceIndex::new(&Mesh::new(positions, triangles)))
+}
+
+/// The triangles around each vertex (compressed rows, ascending).
+struct Incidence {
+    start: Vec<u32>,
+    triangles: Vec<u32>,
+}
+
+impl Incidence {
+    fn new(m: &Mesh) -> Incidence {
+        let n = m.n_vertices();
+        let mut start = vec![0u32; n + 1];
+        for t in &m.triangles {
+            for &v in t {
+                start[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..n {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut triangles = vec![0u32; 3 * m.triangles.len()];
+        for (ti, t) in m.triangles.iter().enumerate() {
+            for &v in t {
+                triangles[fill[v as usize] as usize] = ti as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        Incidence { start, triangles }
+    }
+
+    fn of(&self, v: u32) -> &[u32] {
+        let v = v as usize;
+        &self.triangles[self.start[v] as usize..self.start[v + 1] as usize]
+    }
 }
 
 /// One detected landmark.
@@ -1018,6 +1204,8 @@ pub struct DetectOptions {
     pub classifier: ClassifierChoice,
     /// Scan vertices per cluster.
     pub cluster_size: usize,
+    /// Passes after the first, each on a cluster around the last pick.
+    pub recentre: usize,
 }
 
 impl DetectOptions {
@@ -1027,6 +1215,7 @@ impl DetectOptions {
             pick: model.params.pick,
             classifier: model.params.classifier,
             cluster_size: model.params.cluster_size,
+            recentre: model.params.recentre,
         }
     }
 }
@@ -1101,106 +1290,229 @@ pub fn detect_with(
     let mapped: Vec<[f64; 3]> = mesh.positions.par_iter().map(|&p| tps.apply(p)).collect();
     let mut out = Landmarks::new();
     let mut details = Vec::with_capacity(TRAINED.len());
-    let mut row = Vec::with_capacity(model.layout.len());
+    let source = Source::new(&model.layout, &model.params.relief, mesh, features);
     for lm in &model.landmarks {
-        let clf = match opts.classifier {
-            ClassifierChoice::Mlp => lm.mlp.as_ref(),
-            ClassifierChoice::Adaboost => lm.adaboost.as_ref(),
-        }
-        .ok_or_else(|| {
-            Error::invalid(
-                ctx,
-                format!(
-                    "the model holds no {:?} classifier for {}; train with train_both = true or that classifier",
-                    opts.classifier, lm.name
-                ),
-            )
-        })?;
         let cluster = nearest(&mapped, lm.seed, opts.cluster_size);
-        let probs: Vec<f64> = cluster
-            .iter()
-            .map(|&(_, v)| {
-                row.clear();
-                descriptor(&model.layout, features, v as usize, &mut row);
-                lm.standardiser.apply_in_place(&mut row);
-                clf.predict_proba(&row)
-            })
-            .collect();
-        if probs.iter().any(|p| !p.is_finite()) {
-            return Err(Error::invalid(
-                ctx,
-                format!(
-                    "a descriptor near {} is not finite; check the features",
-                    lm.name
-                ),
-            ));
-        }
-        let mut best = 0;
-        for (i, p) in probs.iter().enumerate() {
-            if *p > probs[best] {
-                best = i;
-            }
-        }
-        let positives = probs.iter().filter(|&&p| p >= 0.5).count();
-        let (position, vertex) = match opts.pick {
-            Pick::MaxProbability => {
-                let v = cluster[best].1;
-                (mesh.positions[v as usize], v)
-            }
-            Pick::WeightedCentre => {
-                let use_all = positives == 0;
-                let (mut c, mut wsum) = ([0.0; 3], 0.0);
-                for (&(_, v), &p) in cluster.iter().zip(&probs) {
-                    if use_all || p >= 0.5 {
-                        c = mesh::add(c, mesh::scale(mesh.positions[v as usize], p));
-                        wsum += p;
-                    }
-                }
-                if wsum > 0.0 {
-                    let centre = mesh::scale(c, 1.0 / wsum);
-                    let nearest_vertex = |p: [f64; 3]| {
-                        cluster
-                            .iter()
-                            .map(|&(_, v)| v)
-                            .min_by(|&a, &b| {
-                                mesh::dist(mesh.positions[a as usize], p)
-                                    .total_cmp(&mesh::dist(mesh.positions[b as usize], p))
-                            })
-                            .unwrap_or(cluster[best].1)
-                    };
-                    match local_surface(mesh, &cluster) {
-                        Some(ix) => {
-                            let hit = ix?.closest(centre).point;
-                            (hit, nearest_vertex(hit))
-                        }
-                        None => {
-                            let v = nearest_vertex(centre);
-                            (mesh.positions[v as usize], v)
-                        }
-                    }
-                } else {
-                    let v = cluster[best].1;
-                    (mesh.positions[v as usize], v)
-                }
-            }
-        };
-        let probability = cluster
-            .iter()
-            .position(|&(_, v)| v == vertex)
-            .map_or(probs[best], |i| probs[i]);
-        out.insert(lm.name, position);
-        details.push(DetectedLandmark {
-            name: lm.name,
-            position,
-            vertex,
-            probability,
-            cluster_max: probs[best],
-            positives,
-        });
+        let d = score_cluster(model, lm, &source, mesh, &cluster, opts)?;
+        let d = recentre(model, lm, &source, mesh, d, opts)?;
+        out.insert(lm.name, d.position);
+        details.push(d);
     }
     Ok(Detection {
         landmarks: out,
         details,
         control: names,
     })
+}
+
+/// Scores `cluster` (distance, vertex) with landmark model `lm`'s classifier
+/// and picks one point (see [`Pick`]).
+fn score_cluster(
+    model: &TrainedModel,
+    lm: &LandmarkModel,
+    source: &Source,
+    mesh: &Mesh,
+    cluster: &[(f64, u32)],
+    opts: &DetectOptions,
+) -> Result<DetectedLandmark> {
+    let ctx = "trained landmark detection";
+    let clf = match opts.classifier {
+        ClassifierChoice::Mlp => lm.mlp.as_ref(),
+        ClassifierChoice::Adaboost => lm.adaboost.as_ref(),
+    }
+    .ok_or_else(|| {
+        Error::invalid(
+            ctx,
+            format!(
+                "the model holds no {:?} classifier for {}; train with train_both = true or that classifier",
+                opts.classifier, lm.name
+            ),
+        )
+    })?;
+    let mut row = Vec::with_capacity(model.layout.len());
+    let probs: Vec<f64> = cluster
+        .iter()
+        .map(|&(_, v)| {
+            row.clear();
+            source.descriptor(&model.layout, v as usize, &mut row);
+            lm.standardiser.apply_in_place(&mut row);
+            clf.predict_proba(&row)
+        })
+        .collect();
+    if probs.iter().any(|p| !p.is_finite()) {
+        return Err(Error::invalid(
+            ctx,
+            format!(
+                "a descriptor near {} is not finite; check the features",
+                lm.name
+            ),
+        ));
+    }
+    let mut best = 0;
+    for (i, p) in probs.iter().enumerate() {
+        if *p > probs[best] {
+            best = i;
+        }
+    }
+    let positives = probs.iter().filter(|&&p| p >= 0.5).count();
+    let (position, vertex) = match opts.pick {
+        Pick::MaxProbability => {
+            let v = cluster[best].1;
+            (mesh.positions[v as usize], v)
+        }
+        Pick::WeightedCentre => {
+            let use_all = positives == 0;
+            let (mut c, mut wsum) = ([0.0; 3], 0.0);
+            for (&(_, v), &p) in cluster.iter().zip(&probs) {
+                if use_all || p >= 0.5 {
+                    c = mesh::add(c, mesh::scale(mesh.positions[v as usize], p));
+                    wsum += p;
+                }
+            }
+            if wsum > 0.0 {
+                let centre = mesh::scale(c, 1.0 / wsum);
+                let nearest_vertex = |p: [f64; 3]| {
+                    cluster
+                        .iter()
+                        .map(|&(_, v)| v)
+                        .min_by(|&a, &b| {
+                            mesh::dist(mesh.positions[a as usize], p)
+                                .total_cmp(&mesh::dist(mesh.positions[b as usize], p))
+                        })
+                        .unwrap_or(cluster[best].1)
+                };
+                match local_surface(mesh, &source.incident, cluster) {
+                    Some(ix) => {
+                        let hit = ix?.closest(centre).point;
+                        (hit, nearest_vertex(hit))
+                    }
+                    None => {
+                        let v = nearest_vertex(centre);
+                        (mesh.positions[v as usize], v)
+                    }
+                }
+            } else {
+                let v = cluster[best].1;
+                (mesh.positions[v as usize], v)
+            }
+        }
+    };
+    let probability = cluster
+        .iter()
+        .position(|&(_, v)| v == vertex)
+        .map_or(probs[best], |i| probs[i]);
+    Ok(DetectedLandmark {
+        name: lm.name,
+        position,
+        vertex,
+        probability,
+        cluster_max: probs[best],
+        positives,
+    })
+}
+
+/// `opts.recentre` more passes of [`score_cluster`], each on the
+/// `cluster_size` scan vertices nearest the point the last one picked.
+fn recentre(
+    model: &TrainedModel,
+    lm: &LandmarkModel,
+    source: &Source,
+    mesh: &Mesh,
+    mut d: DetectedLandmark,
+    opts: &DetectOptions,
+) -> Result<DetectedLandmark> {
+    for _ in 0..opts.recentre {
+        let cluster = nearest(&mesh.positions, d.position, opts.cluster_size);
+        d = score_cluster(model, lm, source, mesh, &cluster, opts)?;
+    }
+    Ok(d)
+}
+
+/// Refines the model's `refine` landmarks of `landmarks` (the expert
+/// rules' points on `mesh`, after any learnt offsets): each is replaced by
+/// the point its classifier picks among the `cluster_size` scan vertices
+/// nearest it. A landmark `landmarks` lacks is left out. Fails as
+/// [`detect_with`] does on features the model needs.
+pub fn refine(
+    model: &TrainedModel,
+    mesh: &Mesh,
+    features: &VertexFeatures,
+    landmarks: &Landmarks,
+    opts: &DetectOptions,
+) -> Result<Vec<DetectedLandmark>> {
+    let ctx = "refining expert landmarks";
+    if model.refined.is_empty() {
+        return Ok(Vec::new());
+    }
+    model.validate()?;
+    mesh.validate(ctx)?;
+    if mesh.n_vertices() == 0 || opts.cluster_size == 0 {
+        return Err(Error::invalid(
+            ctx,
+            "an empty mesh or cluster_size = 0; give a mesh with vertices and cluster_size >= 1",
+        ));
+    }
+    check_features(&model.layout, features, mesh.n_vertices(), ctx)?;
+    let source = Source::new(&model.layout, &model.params.relief, mesh, features);
+    let mut out = Vec::with_capacity(model.refined.len());
+    for lm in &model.refined {
+        let Some(p) = landmarks.get(lm.name) else {
+            continue;
+        };
+        let cluster = nearest(&mesh.positions, p, opts.cluster_size);
+        let d = score_cluster(model, lm, &source, mesh, &cluster, opts)?;
+        out.push(recentre(model, lm, &source, mesh, d, opts)?);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::features::local_features;
+    use crate::geometry::primitives;
+
+    /// On the plane y = 0.3 x - 0.2 z the relief at radius r in direction
+    /// k is exactly 0.3 r cos(45 k) - 0.2 r sin(45 k); off the plane it
+    /// reads as a drop of r.
+    #[test]
+    fn relief_of_a_tilted_plane_is_its_slope_times_the_offset() {
+        let plane = primitives::height_field(41, 41, 20.0, |x, z| 0.3 * x - 0.2 * z);
+        let features = local_features(&plane, &Default::default()).unwrap();
+        let params = TrainParams {
+            relief: vec![2.0, 5.0],
+            ..TrainParams::default()
+        };
+        let layout = layout(&params, false);
+        let source = Source::new(&layout, &params.relief, &plane, &features);
+        let centre = plane
+            .positions
+            .iter()
+            .position(|p| p[0].abs() < 1e-9 && p[2].abs() < 1e-9)
+            .unwrap();
+        let mut out = Vec::new();
+        source.descriptor(&layout, centre, &mut out);
+        let first = layout
+            .iter()
+            .position(|f| *f == Feature::Relief(0))
+            .unwrap();
+        assert_eq!(out.len() - first, 2 * RELIEF_DIRECTIONS);
+        for (i, got) in out[first..].iter().enumerate() {
+            let r = params.relief[i / RELIEF_DIRECTIONS];
+            let a = std::f64::consts::TAU * (i % RELIEF_DIRECTIONS) as f64 / 8.0;
+            let want = 0.3 * r * a.cos() - 0.2 * r * a.sin();
+            assert!((got - want).abs() < 1e-9, "entry {i}: {got} vs {want}");
+        }
+        // A corner vertex: the offsets outside the plane read -r.
+        let corner = plane
+            .positions
+            .iter()
+            .position(|p| p[0] > 19.9 && p[2] > 19.9)
+            .unwrap();
+        out.clear();
+        source.descriptor(&layout, corner, &mut out);
+        // Direction 1 (45 degrees, toward +x and +z) leaves the plane.
+        assert_eq!(out[first + 1], -2.0);
+        assert_eq!(out[first + RELIEF_DIRECTIONS + 1], -5.0);
+    }
 }
