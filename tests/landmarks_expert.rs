@@ -480,3 +480,55 @@ fn an_open_mouth_is_followed_along_its_rim() {
         }
     }
 }
+
+/// `chin_gamma`: with the chin rule aimed at ibug 9 (downward normal only,
+/// recipes/sfm.toml), the lower lip's underside, which faces down too, wins
+/// on Surrey faces whose mentolabial sulcus is not found, about 30 mm above
+/// the chin; the lowness term moves the point to the chin's underside.
+/// Faces 7, 52 and 112 of the recipe's data set (two neutral, one with
+/// anger). Bounds: the measured errors, with about 15 % to spare.
+#[test]
+fn a_lowness_term_takes_the_chin_below_the_lower_lip() {
+    use facecorpus::synth::sfm::{dataset_face, SfmDatasetOptions};
+    let m = model();
+    let opts = SfmDatasetOptions {
+        model: common::samples().join("sfm"),
+        faces: 150,
+        scan_vertices: 30_000,
+        seed: 1,
+        expression_fraction: 0.3,
+        ..Default::default()
+    };
+    let base = ExpertParams {
+        mouth_below: [0.03, 0.25],
+        slit_stop: 0.45,
+        slit_gap: 0.08,
+        chin_alpha: 1.0,
+        chin_beta: 0.0,
+        chin_below: 0.3,
+        ..Default::default()
+    };
+    for k in [7, 52, 112] {
+        let f = dataset_face(&m, k, &opts).unwrap();
+        let case = preprocess(f.scan, f.landmarks);
+        let chin = case.truth.get(Pogonion).unwrap();
+        let err = |gamma: f64| {
+            let p = ExpertParams {
+                chin_gamma: gamma,
+                ..base
+            };
+            let r = expert_landmarks(&case.mesh, &case.features, case.mm, &p).unwrap();
+            dist(r.landmarks.get(Pogonion).unwrap(), chin)
+        };
+        let (without, with) = (err(0.0), err(0.5));
+        eprintln!("chin of face {k}: {without:.2} mm without the lowness term, {with:.2} with");
+        // Measured 31.25, 31.41, 35.64 mm without; 7.07, 9.11, 6.02 with
+        // (the expert rule alone; the learnt offset and the refining
+        // classifier come after it in a build).
+        assert!(
+            without > 26.0,
+            "face {k}: {without:.2} mm without the lowness term"
+        );
+        assert!(with < 10.5, "face {k}: {with:.2} mm with the lowness term");
+    }
+}

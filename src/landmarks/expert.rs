@@ -137,7 +137,13 @@
 //!   ibug 9 on average). A downward normal alone targets ibug 9:
 //!   `chin_alpha = 1, chin_beta = 0, chin_below = 0.3` gives 6.25 mm on
 //!   the Surrey re-scans (9 of 10 within 10 mm) but 39.6 mm on the
-//!   synthetic faces, whose pogonion is the anterior one.
+//!   synthetic faces, whose pogonion is the anterior one. On Surrey faces
+//!   whose mentolabial sulcus is not found, the lower lip's underside
+//!   (also facing down) wins, about 30 mm above ibug 9;
+//!   [`ExpertParams::chin_gamma`] adds a lowness term that favours the
+//!   chin's underside: with `chin_gamma = 0.5` the Surrey test faces went
+//!   from 4.66 mm (88.7 % within 10 mm) to 2.84 mm (100 %), with the
+//!   refining classifier of `[train] refine` after it.
 //! - *Neck.* The thesis's faces have necks; ours may not (Surrey model faces
 //!   stop at the chin). The neck landmarks are searched only when at least
 //!   [`ExpertParams::neck_min_vertices`] vertices below the chin, within
@@ -308,6 +314,9 @@ pub struct ExpertParams {
     pub chin_alpha: f64,
     /// Weight β of the depth term of the chin score (thesis 0.6).
     pub chin_beta: f64,
+    /// Weight γ of a lowness term of the chin score, `(z_max - z)` rescaled
+    /// to `[0, 1]` over the candidates (not in the thesis: 0).
+    pub chin_gamma: f64,
     /// The chin's desired unit normal `v` (thesis `(0, 0, -1)`).
     pub chin_normal: [f64; 3],
     /// Best-scoring vertices averaged for the chin (thesis 2).
@@ -361,6 +370,7 @@ impl Default for ExpertParams {
             chin_rise: 0.005,
             chin_alpha: 0.4,
             chin_beta: 0.6,
+            chin_gamma: 0.0,
             chin_normal: [0.0, 0.0, -1.0],
             chin_vertices: 2,
             neck_half_width: 0.01,
@@ -435,6 +445,7 @@ impl ExpertParams {
             ("chin_alpha", self.chin_alpha),
             ("chin_rise", self.chin_rise),
             ("chin_beta", self.chin_beta),
+            ("chin_gamma", self.chin_gamma),
         ];
         for (k, v) in unit {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
@@ -1428,9 +1439,17 @@ fn pogonion(c: &Ctx, b: &MouthBox, cx: f64) -> std::result::Result<[f64; 3], Str
             (a.0.min(c.q[i][1]), a.1.max(c.q[i][1]))
         });
     let span = (yhi - ylo).max(f64::MIN_POSITIVE);
+    let (zlo, zhi) = cands
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, &i| {
+            (a.0.min(c.q[i][2]), a.1.max(c.q[i][2]))
+        });
+    let zspan = (zhi - zlo).max(f64::MIN_POSITIVE);
     let r = rank_desc(&cands, p.chin_vertices, |i| {
         let pn = crate::mesh::dot(c.f.normals[i], p.chin_normal);
-        p.chin_alpha * pn + p.chin_beta * (c.q[i][1] - ylo) / span
+        p.chin_alpha * pn
+            + p.chin_beta * (c.q[i][1] - ylo) / span
+            + p.chin_gamma * (zhi - c.q[i][2]) / zspan
     });
     Ok(c.snap_mean(&r[..r.len().min(p.chin_vertices)]))
 }
