@@ -109,9 +109,13 @@ pub fn detect_face(
     let ms_expert = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
     let mut landmarks = e.landmarks.clone();
-    let (mut details, mut trained_error) = match model {
-        Some((m, reference_landmarks)) => {
-            match trained::detect(m, reference_landmarks, mesh, features, &e.landmarks) {
+    // One source per face: the detector and the refinement share its
+    // depth map and incidence.
+    let source = model.map(|(m, _)| trained::Source::of(m, mesh, features));
+    let (mut details, mut trained_error) = match (model, &source) {
+        (Some((m, reference_landmarks)), Some(source)) => {
+            let opts = trained::DetectOptions::of(m);
+            match trained::detect_in(m, reference_landmarks, source, &e.landmarks, &opts) {
                 Ok(d) => {
                     for (n, p) in &d.landmarks.0 {
                         landmarks.insert(*n, *p);
@@ -121,24 +125,18 @@ pub fn detect_face(
                 Err(err) => (Vec::new(), Some(err.to_string())),
             }
         }
-        None => (Vec::new(), None),
+        _ => (Vec::new(), None),
     };
     // The learnt offsets move the expert landmarks after they seeded the
     // trained detector (which was trained on the uncorrected ones).
-    if let Some((m, _)) = model {
+    if let (Some((m, _)), Some(source)) = (model, &source) {
         if !m.expert_offsets.is_empty() {
             let surface = crate::geometry::spatial::SurfaceScan::new(mesh);
             m.apply_expert_offsets(&mut landmarks, |p| surface.snap(p));
         }
         // Then the refined expert landmarks move to their classifiers' points.
         if trained_error.is_none() && !m.refined.is_empty() {
-            match trained::refine(
-                m,
-                mesh,
-                features,
-                &landmarks,
-                &trained::DetectOptions::of(m),
-            ) {
+            match trained::refine_in(m, source, &landmarks, &trained::DetectOptions::of(m)) {
                 Ok(r) => {
                     for d in r {
                         landmarks.insert(d.name, d.position);

@@ -42,6 +42,7 @@ use crate::mesh::{self, Mesh};
 use crate::register::tps::{PolyPart, Tps};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::cell::OnceCell;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -611,31 +612,40 @@ fn check_features(layout: &[Feature], f: &VertexFeatures, n: usize, ctx: &str) -
     Ok(())
 }
 
-/// What a face's descriptors are read from: its features and, when the
-/// descriptor has relief entries, its depth map.
-struct Source<'a> {
+/// One face as the classifiers read it: its mesh, its features, and what
+/// is derived from the mesh on first use (the depth map of the relief
+/// entries, the vertex-triangle incidence of the snaps), so that the
+/// trained detector and the refinement of one face share them.
+pub(crate) struct Source<'a> {
     features: &'a VertexFeatures,
-    positions: &'a [[f64; 3]],
-    depth: Option<DepthMap>,
+    mesh: &'a Mesh,
     radii: &'a [f64],
-    incident: Incidence,
+    depth: OnceCell<DepthMap>,
+    incident: OnceCell<Incidence>,
 }
 
 impl<'a> Source<'a> {
-    fn new(
-        layout: &[Feature],
-        radii: &'a [f64],
+    fn new(radii: &'a [f64], mesh: &'a Mesh, features: &'a VertexFeatures) -> Source<'a> {
+        Source {
+            features,
+            mesh,
+            radii,
+            depth: OnceCell::new(),
+            incident: OnceCell::new(),
+        }
+    }
+
+    /// The face `mesh` with `features`, read with `model`'s descriptor.
+    pub(crate) fn of(
+        model: &'a TrainedModel,
         mesh: &'a Mesh,
         features: &'a VertexFeatures,
     ) -> Source<'a> {
-        let relief = layout.iter().any(|f| matches!(f, Feature::Relief(_)));
-        Source {
-            features,
-            positions: &mesh.positions,
-            depth: relief.then(|| DepthMap::new(mesh, RELIEF_CELL_MM)),
-            radii,
-            incident: Incidence::new(mesh),
-        }
+        Source::new(&model.params.relief, mesh, features)
+    }
+
+    fn incident(&self) -> &Incidence {
+        self.incident.get_or_init(|| Incidence::new(self.mesh))
     }
 
     /// Appends vertex `v`'s descriptor to `out` (features checked
@@ -660,10 +670,10 @@ impl<'a> Source<'a> {
                         .unwrap_or(0.0);
                     let angle = std::f64::consts::TAU * (i % RELIEF_DIRECTIONS) as f64
                         / RELIEF_DIRECTIONS as f64;
-                    let p = self.positions[v];
+                    let p = self.mesh.positions[v];
                     self.depth
-                        .as_ref()
-                        .and_then(|d| d.height(p[0] + r * angle.cos(), p[2] + r * angle.sin()))
+                        .get_or_init(|| DepthMap::new(self.mesh, RELIEF_CELL_MM))
+                        .height(p[0] + r * angle.cos(), p[2] + r * angle.sin())
                         .map_or(-r, |h| h - p[1])
                 }
             });
@@ -767,7 +777,7 @@ fn face_samples(
     let mut mapped = Vec::with_capacity(names.len());
     let mut rows = Vec::with_capacity(names.len());
     let mut buf = Vec::with_capacity(layout.len());
-    let source = Source::new(layout, &params.relief, face.mesh, face.features);
+    let source = Source::new(&params.relief, face.mesh, face.features);
     for name in names {
         let mut s = Samples::new(layout.len());
         let Some(gt) = face.landmarks.get(name) else {
@@ -1254,17 +1264,47 @@ pub fn detect_with(
     control: &Landmarks,
     opts: &DetectOptions,
 ) -> Result<Detection> {
-    let ctx = "trained landmark detection";
+    detect_in(
+        model,
+        reference_landmarks,
+        &Source::of(model, mesh, features),
+        control,
+        opts,
+    )
+}
+
+/// Checks what detection and refinement need of the model, the face and
+/// the options; `ctx` names the step in the message.
+fn check_inputs(
+    model: &TrainedModel,
+    source: &Source,
+    opts: &DetectOptions,
+    ctx: &str,
+) -> Result<()> {
     model.validate()?;
+    let mesh = source.mesh;
     mesh.validate(ctx)?;
-    let n = mesh.n_vertices();
-    if n == 0 || opts.cluster_size == 0 {
+    if mesh.n_vertices() == 0 || opts.cluster_size == 0 {
         return Err(Error::invalid(
             ctx,
             "an empty mesh or cluster_size = 0; give a mesh with vertices and cluster_size >= 1",
         ));
     }
-    check_features(&model.layout, features, n, ctx)?;
+    check_features(&model.layout, source.features, mesh.n_vertices(), ctx)
+}
+
+/// [`detect_with`] on a face whose [`Source`] the caller keeps (to refine
+/// with it afterwards).
+pub(crate) fn detect_in(
+    model: &TrainedModel,
+    reference_landmarks: &Landmarks,
+    source: &Source,
+    control: &Landmarks,
+    opts: &DetectOptions,
+) -> Result<Detection> {
+    let ctx = "trained landmark detection";
+    check_inputs(model, source, opts, ctx)?;
+    let mesh = source.mesh;
     for (name, p) in &model.reference_landmarks.0 {
         match reference_landmarks.get(*name) {
             Some(q) if mesh::dist(*p, q) <= 1e-6 => {}
@@ -1290,11 +1330,10 @@ pub fn detect_with(
     let mapped: Vec<[f64; 3]> = mesh.positions.par_iter().map(|&p| tps.apply(p)).collect();
     let mut out = Landmarks::new();
     let mut details = Vec::with_capacity(TRAINED.len());
-    let source = Source::new(&model.layout, &model.params.relief, mesh, features);
     for lm in &model.landmarks {
         let cluster = nearest(&mapped, lm.seed, opts.cluster_size);
-        let d = score_cluster(model, lm, &source, mesh, &cluster, opts)?;
-        let d = recentre(model, lm, &source, mesh, d, opts)?;
+        let d = score_cluster(model, lm, source, &cluster, opts)?;
+        let d = recentre(model, lm, source, d, opts)?;
         out.insert(lm.name, d.position);
         details.push(d);
     }
@@ -1311,11 +1350,11 @@ fn score_cluster(
     model: &TrainedModel,
     lm: &LandmarkModel,
     source: &Source,
-    mesh: &Mesh,
     cluster: &[(f64, u32)],
     opts: &DetectOptions,
 ) -> Result<DetectedLandmark> {
     let ctx = "trained landmark detection";
+    let mesh = source.mesh;
     let clf = match opts.classifier {
         ClassifierChoice::Mlp => lm.mlp.as_ref(),
         ClassifierChoice::Adaboost => lm.adaboost.as_ref(),
@@ -1381,7 +1420,7 @@ fn score_cluster(
                         })
                         .unwrap_or(cluster[best].1)
                 };
-                match local_surface(mesh, &source.incident, cluster) {
+                match local_surface(mesh, source.incident(), cluster) {
                     Some(ix) => {
                         let hit = ix?.closest(centre).point;
                         (hit, nearest_vertex(hit))
@@ -1417,13 +1456,12 @@ fn recentre(
     model: &TrainedModel,
     lm: &LandmarkModel,
     source: &Source,
-    mesh: &Mesh,
     mut d: DetectedLandmark,
     opts: &DetectOptions,
 ) -> Result<DetectedLandmark> {
     for _ in 0..opts.recentre {
-        let cluster = nearest(&mesh.positions, d.position, opts.cluster_size);
-        d = score_cluster(model, lm, source, mesh, &cluster, opts)?;
+        let cluster = nearest(&source.mesh.positions, d.position, opts.cluster_size);
+        d = score_cluster(model, lm, source, &cluster, opts)?;
     }
     Ok(d)
 }
@@ -1440,28 +1478,28 @@ pub fn refine(
     landmarks: &Landmarks,
     opts: &DetectOptions,
 ) -> Result<Vec<DetectedLandmark>> {
-    let ctx = "refining expert landmarks";
+    refine_in(model, &Source::of(model, mesh, features), landmarks, opts)
+}
+
+/// [`refine`] on a face whose [`Source`] the caller keeps.
+pub(crate) fn refine_in(
+    model: &TrainedModel,
+    source: &Source,
+    landmarks: &Landmarks,
+    opts: &DetectOptions,
+) -> Result<Vec<DetectedLandmark>> {
     if model.refined.is_empty() {
         return Ok(Vec::new());
     }
-    model.validate()?;
-    mesh.validate(ctx)?;
-    if mesh.n_vertices() == 0 || opts.cluster_size == 0 {
-        return Err(Error::invalid(
-            ctx,
-            "an empty mesh or cluster_size = 0; give a mesh with vertices and cluster_size >= 1",
-        ));
-    }
-    check_features(&model.layout, features, mesh.n_vertices(), ctx)?;
-    let source = Source::new(&model.layout, &model.params.relief, mesh, features);
+    check_inputs(model, source, opts, "refining expert landmarks")?;
     let mut out = Vec::with_capacity(model.refined.len());
     for lm in &model.refined {
         let Some(p) = landmarks.get(lm.name) else {
             continue;
         };
-        let cluster = nearest(&mesh.positions, p, opts.cluster_size);
-        let d = score_cluster(model, lm, &source, mesh, &cluster, opts)?;
-        out.push(recentre(model, lm, &source, mesh, d, opts)?);
+        let cluster = nearest(&source.mesh.positions, p, opts.cluster_size);
+        let d = score_cluster(model, lm, source, &cluster, opts)?;
+        out.push(recentre(model, lm, source, d, opts)?);
     }
     Ok(out)
 }
@@ -1484,7 +1522,7 @@ mod tests {
             ..TrainParams::default()
         };
         let layout = layout(&params, false);
-        let source = Source::new(&layout, &params.relief, &plane, &features);
+        let source = Source::new(&params.relief, &plane, &features);
         let centre = plane
             .positions
             .iter()
