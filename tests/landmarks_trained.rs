@@ -113,6 +113,16 @@ fn params() -> TrainParams {
     }
 }
 
+/// [`params`] with one classifier and no cross-validation, for tests that
+/// train models of their own.
+fn quick_params() -> TrainParams {
+    TrainParams {
+        cv_folds: 0,
+        train_both: false,
+        ..params()
+    }
+}
+
 fn train_on(faces: &[Face], p: &TrainParams) -> (TrainedModel, TrainReport) {
     let d = data();
     let tf: Vec<TrainingFace> = faces.iter().map(Face::training).collect();
@@ -368,10 +378,8 @@ fn bad_input_is_reported() {
     assert!(e.contains("model's reference"), "{e}");
     // An AdaBoost-only model has no MLP to use.
     let p = TrainParams {
-        cv_folds: 0,
-        train_both: false,
         classifier: ClassifierChoice::Adaboost,
-        ..params()
+        ..quick_params()
     };
     let (ada, _) = train_on(&d.faces[..6], &p);
     assert!(ada.landmarks.iter().all(|l| l.mlp.is_none()));
@@ -646,11 +654,7 @@ fn train_with_control(
 #[test]
 fn seeds_follow_the_control_landmarks() {
     let d = data();
-    let p = TrainParams {
-        cv_folds: 0,
-        train_both: false,
-        ..params()
-    };
+    let p = quick_params();
     let faces = &d.faces[..TRAIN];
     let truth = train_on(faces, &p).0;
     let moved = train_with_control(faces, |_| [-4.0, 0.0, 0.0], &p);
@@ -673,11 +677,9 @@ fn seeds_follow_the_control_landmarks() {
 fn expert_offsets_are_medians_and_need_detected_control() {
     let d = data();
     let p = TrainParams {
-        cv_folds: 0,
-        train_both: false,
         control_source: facecorpus::landmarks::trained::ControlSource::Detected,
         expert_offsets: true,
-        ..params()
+        ..quick_params()
     };
     let faces = &d.faces[..TRAIN];
     // Controls 1 mm left, 2 mm behind and 3 mm below the truth; the last
@@ -745,8 +747,6 @@ fn refined_expert_landmarks_move_back_toward_the_truth() {
         LandmarkName::CheilionRight,
     ];
     let p = TrainParams {
-        cv_folds: 0,
-        train_both: false,
         relief: vec![3.0, 6.0, 10.0],
         recentre: 1,
         refine: refined.to_vec(),
@@ -763,7 +763,7 @@ fn refined_expert_landmarks_move_back_toward_the_truth() {
         )]
         .into_iter()
         .collect(),
-        ..params()
+        ..quick_params()
     };
     let (m, report) = train_on(&d.faces[..TRAIN], &p);
     let names: Vec<LandmarkName> = m.refined.iter().map(|l| l.name).collect();
