@@ -67,6 +67,53 @@ fn mlp_learns_xor() {
 }
 
 #[test]
+fn an_mlp_ensemble_averages_its_members_and_its_first_is_the_single_network() {
+    // A disc: class 1 inside radius 0.3 around (0.5, 0.5).
+    let data = balance(&grid(15, |x, y| {
+        (x - 0.5).powi(2) + (y - 0.5).powi(2) < 0.09
+    }));
+    let single = MlpParams {
+        hidden: vec![8],
+        epochs: 400,
+        learning_rate: 0.03,
+        l2: 0.0,
+        ..MlpParams::default()
+    };
+    let five = MlpParams {
+        ensemble: 5,
+        ..single.clone()
+    };
+    let one = Classifier::fit(&ClassifierSpec::Mlp(single.clone()), &data, 11).unwrap();
+    let ens = Classifier::fit(&ClassifierSpec::Mlp(five.clone()), &data, 11).unwrap();
+    let Classifier::MlpEnsemble(members) = &ens else {
+        panic!("ensemble = 5 gave {ens:?}");
+    };
+    assert_eq!(members.len(), 5);
+    assert_eq!(Classifier::Mlp(members[0].clone()), one);
+    assert_ne!(members[0], members[1]);
+    for i in 0..data.rows() {
+        let mean = members
+            .iter()
+            .map(|m| m.predict_proba(data.row(i)))
+            .sum::<f64>()
+            / 5.0;
+        assert!((ens.predict_proba(data.row(i)) - mean).abs() < 1e-15);
+    }
+    assert!(accuracy(&ens, &data) >= 0.95, "{}", accuracy(&ens, &data));
+    // The same seed gives the same ensemble; ensemble = 0 is refused.
+    assert_eq!(
+        Classifier::fit(&ClassifierSpec::Mlp(five), &data, 11).unwrap(),
+        ens
+    );
+    let bad = MlpParams {
+        ensemble: 0,
+        ..single
+    };
+    let e = Classifier::fit(&ClassifierSpec::Mlp(bad), &data, 11).unwrap_err();
+    assert!(e.to_string().contains("ensemble"), "{e}");
+}
+
+#[test]
 fn one_stump_is_exact_on_a_threshold() {
     // Feature 0 is noise-like, feature 1 decides: class 1 iff x1 > 0.5.
     let mut s = Samples::new(2);

@@ -40,6 +40,14 @@ pub struct MlpParams {
     pub l2: f64,
     /// Rows per mini-batch.
     pub batch: usize,
+    /// Networks trained from different seeds whose probabilities are
+    /// averaged (1: a single network). Member 0 is the single network.
+    #[serde(skip_serializing_if = "is_one")]
+    pub ensemble: usize,
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
 }
 
 impl Default for MlpParams {
@@ -51,6 +59,7 @@ impl Default for MlpParams {
             learning_rate: 0.01,
             l2: 1e-4,
             batch: 32,
+            ensemble: 1,
         }
     }
 }
@@ -68,8 +77,11 @@ impl MlpParams {
                 ),
             ));
         }
-        if self.epochs == 0 || self.batch == 0 {
-            return Err(Error::invalid(ctx, "epochs and batch must be at least 1"));
+        if self.epochs == 0 || self.batch == 0 || self.ensemble == 0 {
+            return Err(Error::invalid(
+                ctx,
+                "epochs, batch and ensemble must be at least 1",
+            ));
         }
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
             return Err(Error::invalid(

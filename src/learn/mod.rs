@@ -243,12 +243,30 @@ pub enum Classifier {
     Mlp(Mlp),
     /// AdaBoost over decision stumps.
     Adaboost(AdaBoost),
+    /// Perceptrons trained from different seeds (`MlpParams::ensemble`
+    /// above 1); the probability is their mean.
+    MlpEnsemble(Vec<Mlp>),
 }
 
 impl Classifier {
     /// Trains the classifier `spec` on `data` with randomness from `seed`.
+    /// An MLP ensemble's member 0 is trained from `seed` itself, so it is
+    /// the network a single MLP would be; member `j` from
+    /// `mix_seed(seed, j)`.
     pub fn fit(spec: &ClassifierSpec, data: &Samples, seed: u64) -> Result<Classifier> {
         Ok(match spec {
+            ClassifierSpec::Mlp(p) if p.ensemble > 1 => Classifier::MlpEnsemble(
+                (0..p.ensemble)
+                    .map(|j| {
+                        let s = if j == 0 {
+                            seed
+                        } else {
+                            mix_seed(seed, j as u64)
+                        };
+                        Mlp::fit(data, p, s)
+                    })
+                    .collect::<Result<_>>()?,
+            ),
             ClassifierSpec::Mlp(p) => Classifier::Mlp(Mlp::fit(data, p, seed)?),
             ClassifierSpec::Adaboost(p) => Classifier::Adaboost(AdaBoost::fit(data, p)?),
         })
@@ -259,6 +277,9 @@ impl Classifier {
         match self {
             Classifier::Mlp(m) => m.predict_proba(row),
             Classifier::Adaboost(a) => a.predict_proba(row),
+            Classifier::MlpEnsemble(ms) => {
+                ms.iter().map(|m| m.predict_proba(row)).sum::<f64>() / ms.len().max(1) as f64
+            }
         }
     }
 
@@ -272,6 +293,7 @@ impl Classifier {
         match self {
             Classifier::Mlp(m) => m.dim(),
             Classifier::Adaboost(a) => a.dim(),
+            Classifier::MlpEnsemble(ms) => ms.first().map_or(0, Mlp::dim),
         }
     }
 }
