@@ -1184,6 +1184,22 @@ pub fn train_markdown(report: &TrainReport, blake3: &str) -> String {
             cv(&l.cv_adaboost)
         );
     }
+    if let Some(sh) = &report.shape {
+        let _ = writeln!(
+            s,
+            "\nShape model (`[train.shape]`): {} landmarks, {} modes from the ground truth of {} training faces; mode standard deviations {} mm. Online, a landmark more than {} mm from the fit is detected again around the fit's prediction (at most {} per face).",
+            sh.params.landmarks.len(),
+            sh.modes.len(),
+            sh.faces,
+            sh.variances
+                .iter()
+                .map(|v| format!("{:.2}", v.sqrt()))
+                .collect::<Vec<_>>()
+                .join(", "),
+            sh.params.threshold_mm,
+            sh.params.max_flagged
+        );
+    }
     if !report.expert_offsets.is_empty() {
         s.push_str("\nLearnt offsets added to the expert landmarks online (`[train] expert_offsets`; per axis, the median of ground truth minus expert point over the training faces; mm, canonical frame: x the subject's right, y toward the viewer, z up):\n\n| landmark | faces | x | y | z |\n|---|---:|---:|---:|---:|\n");
         for o in &report.expert_offsets {

@@ -132,7 +132,9 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
     let truth_model = TrainedModel::load(&model).unwrap();
     let r = recipe(
         &dir,
-        "control_source = \"detected\"\nexpert_offsets = true\nrelief = [3.0, 6.0]\nrecentre = 1\nrefine = [\"subnasal\", \"pogonion\"]\n",
+        "control_source = \"detected\"\nexpert_offsets = true\nrelief = [3.0, 6.0]\nrecentre = 1\nrefine = [\"subnasal\", \"pogonion\"]\n\
+         mlp = { ensemble = 2 }\n\
+         shape = { landmarks = [\"nasion\", \"pronasal\", \"subnasal\", \"cheilion_right\", \"cheilion_left\", \"endocanthion_right\", \"endocanthion_left\", \"alare_right\", \"alare_left\"], modes = 3 }\n",
     );
     std::fs::remove_file(&model).unwrap();
     let t = pipeline::train(
@@ -179,6 +181,22 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
         "{}",
         t.markdown
     );
+    // The MLPs are ensembles of two, and the shape model is fitted on the
+    // training faces' ground truth (the file round trip checked it).
+    assert!(
+        t.markdown
+            .contains("Shape model (`[train.shape]`): 9 landmarks, 3 modes"),
+        "{}",
+        t.markdown
+    );
+    assert!(detected_model.landmarks.iter().all(|l| matches!(
+        &l.mlp,
+        Some(facecorpus::learn::Classifier::MlpEnsemble(m)) if m.len() == 2
+    )));
+    let shape = detected_model.shape.as_ref().expect("a shape model");
+    assert_eq!(shape.modes.len(), 3);
+    assert_eq!(shape.mean.len(), 9);
+    assert_eq!(shape.faces, t.report.faces);
     assert!(detected_model
         .expert_offsets
         .iter()

@@ -423,6 +423,26 @@ pub fn write_corpus(
                     .collect(),
             ),
         )
+        .col(
+            "landmarks_reshaped",
+            Column::OptStr(
+                records
+                    .iter()
+                    .map(|r| {
+                        r.detected
+                            .as_ref()
+                            .filter(|d| !d.reshaped.is_empty())
+                            .map(|d| {
+                                d.reshaped
+                                    .iter()
+                                    .map(|f| format!("{} {:.1} mm", f.name.as_str(), f.residual_mm))
+                                    .collect::<Vec<_>>()
+                                    .join("; ")
+                            })
+                    })
+                    .collect(),
+            ),
+        )
         .col("distance_mean_mm", fsurf(&|s| s.mean))
         .col("distance_median_mm", fsurf(&|s| s.median))
         .col("distance_p95_mm", fsurf(&|s| s.p95))

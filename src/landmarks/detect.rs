@@ -3,16 +3,19 @@
 //! detector for the eye corners and nostrils ([`super::trained`], thesis
 //! 4.2.2) seeded by the expert landmarks, then the learnt offsets and the
 //! refining classifiers of expert landmarks (`[train] expert_offsets`,
-//! `[train] refine`; not in the thesis), then the sanity check
+//! `[train] refine`; not in the thesis), then the shape model's check and
+//! the second detection of what it flags (`[train.shape]`; not in the
+//! thesis), then the sanity check
 //! ([`super::expert::sanity`]). A face whose landmarks fail the check is
 //! reported by the caller instead of being registered.
 
 use super::expert::{self, ExpertParams, MouthRule};
+use super::shape::Flagged;
 use super::trained::{self, DetectedLandmark, TrainedModel};
 use super::{LandmarkName, Landmarks};
 use crate::error::Result;
 use crate::geometry::features::VertexFeatures;
-use crate::mesh::Mesh;
+use crate::mesh::{self, Mesh};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -33,6 +36,11 @@ pub struct FaceLandmarks {
     /// landmarks puts them (name, residual in mm): left out of the
     /// registration.
     pub outliers: Vec<(LandmarkName, f64)>,
+    /// Landmarks the model's shape check flagged (`[train.shape]`), each
+    /// detected again around the point the shape model predicts (or, for
+    /// a landmark without a classifier, moved to that point on the surface).
+    #[serde(default)]
+    pub reshaped: Vec<Flagged>,
     /// Problems the sanity check found (empty: the landmarks are plausible).
     pub problems: Vec<String>,
     /// ms of the expert rules.
@@ -92,6 +100,47 @@ pub fn shape_outliers(
     out
 }
 
+/// Checks `landmarks` with the model's `shape` model and detects each
+/// flagged landmark again around its predicted point: with its classifier
+/// (replacing its entry in `details`), or, without one, by moving it to
+/// the closest surface point of the prediction.
+fn reshape(
+    model: &TrainedModel,
+    shape: &super::shape::ShapeModel,
+    source: &trained::Source,
+    mesh: &Mesh,
+    landmarks: &mut Landmarks,
+    details: &mut [DetectedLandmark],
+) -> Result<Vec<Flagged>> {
+    let flagged = shape.check(landmarks)?;
+    let opts = trained::DetectOptions::of(model);
+    let mut surface = None;
+    for f in &flagged {
+        match trained::redetect_in(model, source, f.name, f.predicted, &opts)? {
+            // The second detection is kept only when it lies closer to the
+            // prediction than the first: a face the model fits badly (a
+            // wrong prediction) keeps its first points.
+            Some(d) => {
+                let before = landmarks
+                    .get(f.name)
+                    .map_or(f64::INFINITY, |p| mesh::dist(p, f.predicted));
+                if mesh::dist(d.position, f.predicted) < before {
+                    landmarks.insert(f.name, d.position);
+                    if let Some(old) = details.iter_mut().find(|o| o.name == f.name) {
+                        *old = d;
+                    }
+                }
+            }
+            None => {
+                let s =
+                    surface.get_or_insert_with(|| crate::geometry::spatial::SurfaceScan::new(mesh));
+                landmarks.insert(f.name, s.snap(f.predicted));
+            }
+        }
+    }
+    Ok(flagged)
+}
+
 /// Finds the landmarks of `mesh` (canonical frame, mm, smoothed and spike
 /// free) from its `features`. `mm_per_unit` is the face's height;
 /// `reference_landmarks` are the landmarks of the reference the model was
@@ -147,6 +196,17 @@ pub fn detect_face(
             }
         }
     }
+    // Then the shape model flags landmarks far from its fit, and each is
+    // detected again around the point the fit predicts.
+    let mut reshaped = Vec::new();
+    if let (Some((m, _)), Some(source), None) = (model, &source, &trained_error) {
+        if let Some(shape) = &m.shape {
+            match reshape(m, shape, source, mesh, &mut landmarks, &mut details) {
+                Ok(r) => reshaped = r,
+                Err(err) => trained_error = Some(err.to_string()),
+            }
+        }
+    }
     let ms_trained = t.elapsed().as_secs_f64() * 1e3;
     let mut problems = expert::sanity(&landmarks);
     // A trained detector that cannot run leaves its 6 landmarks out (the
@@ -182,6 +242,7 @@ pub fn detect_face(
         trained: details,
         trained_error,
         outliers,
+        reshaped,
         problems,
         ms_expert,
         ms_trained,

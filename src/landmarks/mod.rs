@@ -9,6 +9,7 @@
 pub mod detect;
 pub mod eval;
 pub mod expert;
+pub mod shape;
 pub mod trained;
 
 use serde::{Deserialize, Serialize};

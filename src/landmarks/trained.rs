@@ -33,6 +33,7 @@ use crate::error::{Error, Location, Result};
 use crate::geometry::depthmap::DepthMap;
 use crate::geometry::features::VertexFeatures;
 use crate::geometry::spatial::SurfaceIndex;
+use crate::landmarks::shape::{ShapeModel, ShapeParams};
 use crate::landmarks::{LandmarkName, Landmarks};
 use crate::learn::{
     self, AdaBoostParams, Classifier, ClassifierSpec, CvOptions, CvReport, MlpParams, Samples,
@@ -43,7 +44,7 @@ use crate::register::tps::{PolyPart, Tps};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::cell::OnceCell;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 /// Version of the model file layout; [`TrainedModel::load`] refuses others.
@@ -219,6 +220,12 @@ pub struct TrainParams {
     pub tps_poly: PolyPart,
     /// Spline regularisation (mm; 0 interpolates).
     pub tps_lambda: f64,
+    /// A statistical shape model of the ground-truth landmarks that checks
+    /// each face's detected landmarks online; a flagged landmark is
+    /// detected again around the model's prediction (see
+    /// [`super::shape`]; `None`, the default: no check, the thesis).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shape: Option<ShapeParams>,
 }
 
 impl Default for TrainParams {
@@ -256,6 +263,7 @@ impl Default for TrainParams {
             bands: BTreeMap::new(),
             tps_poly: PolyPart::Similarity,
             tps_lambda: 0.0,
+            shape: None,
         }
     }
 }
@@ -334,6 +342,9 @@ impl TrainParams {
                 ctx,
                 format!("tps_lambda = {}; give a finite value >= 0", self.tps_lambda),
             ));
+        }
+        if let Some(sp) = &self.shape {
+            sp.validate()?;
         }
         self.mlp.validate()?;
         if self.adaboost.rounds == 0 {
@@ -424,6 +435,9 @@ pub struct TrainedModel {
     /// unused: their clusters surround the expert point).
     #[serde(default)]
     pub refined: Vec<LandmarkModel>,
+    /// The shape model (`[train.shape]`; absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shape: Option<ShapeModel>,
 }
 
 /// The learnt offset of one expert landmark (`[train] expert_offsets`).
@@ -524,6 +538,9 @@ pub struct TrainReport {
     /// `expert_offsets`).
     #[serde(default)]
     pub expert_offsets: Vec<ExpertOffset>,
+    /// The shape model (as in the model; `None` without `[train.shape]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shape: Option<ShapeModel>,
 }
 
 /// The descriptor layout for these settings and colour availability.
@@ -880,6 +897,16 @@ pub fn train(
     } else {
         Vec::new()
     };
+    let shape = match &params.shape {
+        Some(sp) => {
+            let configurations: Vec<Vec<[f64; 3]>> = faces
+                .iter()
+                .filter_map(|f| sp.landmarks.iter().map(|n| f.landmarks.get(*n)).collect())
+                .collect();
+            Some(ShapeModel::fit(sp, &configurations)?)
+        }
+        None => None,
+    };
     Ok((
         TrainedModel {
             format: FORMAT_VERSION,
@@ -890,6 +917,7 @@ pub fn train(
             landmarks: models,
             expert_offsets: offsets.clone(),
             refined,
+            shape: shape.clone(),
         },
         TrainReport {
             faces: faces.len(),
@@ -897,6 +925,7 @@ pub fn train(
             colour_note,
             landmarks: reports,
             expert_offsets: offsets,
+            shape,
         },
     ))
 }
@@ -1083,6 +1112,15 @@ impl TrainedModel {
                     self.params.refine
                 ),
             ));
+        }
+        if self.shape.as_ref().map(|m| &m.params) != self.params.shape.as_ref() {
+            return Err(Error::invalid(
+                ctx,
+                "its shape model does not match its [train.shape] settings; retrain the model",
+            ));
+        }
+        if let Some(m) = &self.shape {
+            m.validate()?;
         }
         let d = self.layout.len();
         for l in self.landmarks.iter().chain(&self.refined) {
@@ -1332,8 +1370,7 @@ pub(crate) fn detect_in(
     let mut details = Vec::with_capacity(TRAINED.len());
     for lm in &model.landmarks {
         let cluster = nearest(&mapped, lm.seed, opts.cluster_size);
-        let d = score_cluster(model, lm, source, &cluster, opts)?;
-        let d = recentre(model, lm, source, d, opts)?;
+        let d = locate(model, lm, source, &cluster, opts)?;
         out.insert(lm.name, d.position);
         details.push(d);
     }
@@ -1352,6 +1389,7 @@ fn score_cluster(
     source: &Source,
     cluster: &[(f64, u32)],
     opts: &DetectOptions,
+    memo: &mut HashMap<u32, f64>,
 ) -> Result<DetectedLandmark> {
     let ctx = "trained landmark detection";
     let mesh = source.mesh;
@@ -1372,10 +1410,12 @@ fn score_cluster(
     let probs: Vec<f64> = cluster
         .iter()
         .map(|&(_, v)| {
-            row.clear();
-            source.descriptor(&model.layout, v as usize, &mut row);
-            lm.standardiser.apply_in_place(&mut row);
-            clf.predict_proba(&row)
+            *memo.entry(v).or_insert_with(|| {
+                row.clear();
+                source.descriptor(&model.layout, v as usize, &mut row);
+                lm.standardiser.apply_in_place(&mut row);
+                clf.predict_proba(&row)
+            })
         })
         .collect();
     if probs.iter().any(|p| !p.is_finite()) {
@@ -1450,18 +1490,22 @@ fn score_cluster(
     })
 }
 
-/// `opts.recentre` more passes of [`score_cluster`], each on the
-/// `cluster_size` scan vertices nearest the point the last one picked.
-fn recentre(
+/// Scores `cluster` with landmark model `lm`'s classifier and picks a
+/// point, then makes `opts.recentre` more passes, each on the
+/// `cluster_size` scan vertices nearest the last pick. Each vertex is
+/// scored once (the passes' clusters overlap).
+fn locate(
     model: &TrainedModel,
     lm: &LandmarkModel,
     source: &Source,
-    mut d: DetectedLandmark,
+    cluster: &[(f64, u32)],
     opts: &DetectOptions,
 ) -> Result<DetectedLandmark> {
+    let mut memo = HashMap::new();
+    let mut d = score_cluster(model, lm, source, cluster, opts, &mut memo)?;
     for _ in 0..opts.recentre {
         let cluster = nearest(&source.mesh.positions, d.position, opts.cluster_size);
-        d = score_cluster(model, lm, source, &cluster, opts)?;
+        d = score_cluster(model, lm, source, &cluster, opts, &mut memo)?;
     }
     Ok(d)
 }
@@ -1498,10 +1542,34 @@ pub(crate) fn refine_in(
             continue;
         };
         let cluster = nearest(&source.mesh.positions, p, opts.cluster_size);
-        let d = score_cluster(model, lm, source, &cluster, opts)?;
-        out.push(recentre(model, lm, source, d, opts)?);
+        out.push(locate(model, lm, source, &cluster, opts)?);
     }
     Ok(out)
+}
+
+/// Detects landmark `name` again around `around` (scan coordinates, for
+/// example where the shape model predicts it): its classifier, trained or
+/// refined, scores the `cluster_size` scan vertices nearest that point,
+/// with the recentring passes. `None` when the model has no classifier for
+/// `name`.
+pub(crate) fn redetect_in(
+    model: &TrainedModel,
+    source: &Source,
+    name: LandmarkName,
+    around: [f64; 3],
+    opts: &DetectOptions,
+) -> Result<Option<DetectedLandmark>> {
+    let Some(lm) = model
+        .landmarks
+        .iter()
+        .chain(&model.refined)
+        .find(|l| l.name == name)
+    else {
+        return Ok(None);
+    };
+    check_inputs(model, source, opts, "detecting a flagged landmark again")?;
+    let cluster = nearest(&source.mesh.positions, around, opts.cluster_size);
+    Ok(Some(locate(model, lm, source, &cluster, opts)?))
 }
 
 #[cfg(test)]
