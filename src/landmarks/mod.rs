@@ -99,6 +99,25 @@ impl LandmarkName {
         }
     }
 
+    /// The landmark on the other side of the face (right and left
+    /// swapped); a midline landmark is its own mirror.
+    pub fn mirror(self) -> LandmarkName {
+        use LandmarkName::*;
+        match self {
+            CheilionRight => CheilionLeft,
+            CheilionLeft => CheilionRight,
+            CervicalRight => CervicalLeft,
+            CervicalLeft => CervicalRight,
+            ExocanthionRight => ExocanthionLeft,
+            ExocanthionLeft => ExocanthionRight,
+            EndocanthionRight => EndocanthionLeft,
+            EndocanthionLeft => EndocanthionRight,
+            AlareRight => AlareLeft,
+            AlareLeft => AlareRight,
+            n => n,
+        }
+    }
+
     /// The list of valid names, comma-separated, for error messages.
     pub fn all_names() -> String {
         LandmarkName::ALL

@@ -226,6 +226,13 @@ pub struct TrainParams {
     /// [`super::shape`]; `None`, the default: no check, the thesis).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shape: Option<ShapeParams>,
+    /// Train each sided landmark's classifiers on the other side too: the
+    /// samples around the mirror landmark's ground truth, with their
+    /// descriptors mirrored (relief directions reflected in x; curvatures,
+    /// HKS and colour are unchanged by a reflection). Twice the samples of
+    /// the sided landmarks (not in the thesis).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub mirror: bool,
 }
 
 impl Default for TrainParams {
@@ -264,6 +271,7 @@ impl Default for TrainParams {
             tps_poly: PolyPart::Similarity,
             tps_lambda: 0.0,
             shape: None,
+            mirror: false,
         }
     }
 }
@@ -789,11 +797,9 @@ fn face_samples(
     let names = control_names(&params.control, control, reference_landmarks);
     let tps = fit_warp(&ctx, &names, control, reference_landmarks, params)?;
     let diam = diameter(face.mesh);
-    let pos = &face.mesh.positions;
     let names = params.classified();
     let mut mapped = Vec::with_capacity(names.len());
     let mut rows = Vec::with_capacity(names.len());
-    let mut buf = Vec::with_capacity(layout.len());
     let source = Source::new(&params.relief, face.mesh, face.features);
     for name in names {
         let mut s = Samples::new(layout.len());
@@ -802,35 +808,105 @@ fn face_samples(
             rows.push((s, 0));
             continue;
         };
-        if !gt.iter().all(|v| v.is_finite()) {
-            return Err(Error::invalid(
-                &ctx,
-                format!("ground truth {name} is not finite; check the landmark file"),
-            ));
-        }
-        mapped.push(Some(tps.apply(gt)));
-        let gv = nearest(pos, gt, 1)[0].1 as usize;
-        let positives = nearest(pos, pos[gv], params.neighbours + 1);
         let band = params.band(name);
-        let (r0, r1) = (band.beta * diam, band.alpha * diam);
-        let mut is_pos = vec![false; n];
-        for &(_, v) in &positives {
-            is_pos[v as usize] = true;
-            buf.clear();
-            source.descriptor(layout, v as usize, &mut buf);
-            s.push(&buf, true);
-        }
-        for (v, p) in pos.iter().enumerate() {
-            let d = mesh::dist(*p, gt);
-            if d >= r0 && d <= r1 && !is_pos[v] {
-                buf.clear();
-                source.descriptor(layout, v, &mut buf);
-                s.push(&buf, false);
+        let band = (band.beta * diam, band.alpha * diam);
+        let mut positives = landmark_samples(
+            &ctx,
+            &source,
+            layout,
+            name,
+            gt,
+            params.neighbours,
+            band,
+            false,
+            &mut s,
+        )?;
+        mapped.push(Some(tps.apply(gt)));
+        let partner = name.mirror();
+        if params.mirror && partner != name {
+            if let Some(other) = face.landmarks.get(partner) {
+                positives += landmark_samples(
+                    &ctx,
+                    &source,
+                    layout,
+                    partner,
+                    other,
+                    params.neighbours,
+                    band,
+                    true,
+                    &mut s,
+                )?;
             }
         }
-        rows.push((s, positives.len()));
+        rows.push((s, positives));
     }
     Ok(FaceSamples { mapped, rows })
+}
+
+/// Appends to `s` the samples of one ground-truth point `gt` of `name`:
+/// positives at its nearest vertex and that vertex's `neighbours` nearest,
+/// negatives at the vertices between `band.0` and `band.1` mm from it;
+/// with `mirrored`, each descriptor as the mirror image of the face would
+/// give it. Returns the number of positives.
+#[allow(clippy::too_many_arguments)]
+fn landmark_samples(
+    ctx: &str,
+    source: &Source,
+    layout: &[Feature],
+    name: LandmarkName,
+    gt: [f64; 3],
+    neighbours: usize,
+    band: (f64, f64),
+    mirrored: bool,
+    s: &mut Samples,
+) -> Result<usize> {
+    if !gt.iter().all(|v| v.is_finite()) {
+        return Err(Error::invalid(
+            ctx,
+            format!("ground truth {name} is not finite; check the landmark file"),
+        ));
+    }
+    let pos = &source.mesh.positions;
+    let gv = nearest(pos, gt, 1)[0].1 as usize;
+    let positives = nearest(pos, pos[gv], neighbours + 1);
+    let mut is_pos = vec![false; pos.len()];
+    let mut buf = Vec::with_capacity(layout.len());
+    let mut push = |v: usize, label: bool, s: &mut Samples| {
+        buf.clear();
+        source.descriptor(layout, v, &mut buf);
+        if mirrored {
+            mirror_descriptor(layout, &mut buf);
+        }
+        s.push(&buf, label);
+    };
+    for &(_, v) in &positives {
+        is_pos[v as usize] = true;
+        push(v as usize, true, s);
+    }
+    for (v, p) in pos.iter().enumerate() {
+        let d = mesh::dist(*p, gt);
+        if d >= band.0 && d <= band.1 && !is_pos[v] {
+            push(v, false, s);
+        }
+    }
+    Ok(positives.len())
+}
+
+/// Reflects a descriptor in x: relief direction k (angle 45 k degrees from
+/// +x toward +z) becomes direction 4 - k (mod 8); every other entry is
+/// unchanged by a reflection.
+fn mirror_descriptor(layout: &[Feature], d: &mut [f64]) {
+    let orig = d.to_vec();
+    for (i, f) in layout.iter().enumerate() {
+        if let Feature::Relief(r) = f {
+            let (ring, k) = (r / RELIEF_DIRECTIONS, r % RELIEF_DIRECTIONS);
+            let k2 = (RELIEF_DIRECTIONS + RELIEF_DIRECTIONS / 2 - k) % RELIEF_DIRECTIONS;
+            let want = Feature::Relief(ring * RELIEF_DIRECTIONS + k2);
+            if let Some(j) = layout.iter().position(|g| *g == want) {
+                d[i] = orig[j];
+            }
+        }
+    }
 }
 
 /// Trains the detector on `faces` (see the module documentation).
@@ -1577,6 +1653,48 @@ mod tests {
     use super::*;
     use crate::geometry::features::local_features;
     use crate::geometry::primitives;
+
+    /// The mirrored descriptor of the plane y = 0.3 x - 0.2 z is the
+    /// descriptor of its mirror image y = -0.3 x - 0.2 z, entry by entry.
+    #[test]
+    fn a_mirrored_descriptor_is_the_descriptor_of_the_mirror_image() {
+        let params = TrainParams {
+            relief: vec![2.0, 5.0],
+            hks_steps: Vec::new(),
+            ..TrainParams::default()
+        };
+        let layout = layout(&params, false);
+        let centre_of = |m: &Mesh| {
+            m.positions
+                .iter()
+                .position(|p| p[0].abs() < 1e-9 && p[2].abs() < 1e-9)
+                .unwrap()
+        };
+        let read = |slope: f64| {
+            let plane = primitives::height_field(41, 41, 20.0, |x, z| slope * x - 0.2 * z);
+            let features = local_features(&plane, &Default::default()).unwrap();
+            let source = Source::new(&params.relief, &plane, &features);
+            let mut out = Vec::new();
+            source.descriptor(&layout, centre_of(&plane), &mut out);
+            out
+        };
+        let mut mirrored = read(0.3);
+        mirror_descriptor(&layout, &mut mirrored);
+        let image = read(-0.3);
+        assert_eq!(mirrored.len(), image.len());
+        for (i, (a, b)) in mirrored.iter().zip(&image).enumerate() {
+            assert!(
+                (a - b).abs() < 1e-9,
+                "entry {i} ({:?}): {a} vs {b}",
+                layout[i]
+            );
+        }
+        // And the relief did change: the plane is not its own mirror image.
+        assert!(read(0.3)
+            .iter()
+            .zip(&image)
+            .any(|(a, b)| (a - b).abs() > 0.1));
+    }
 
     /// On the plane y = 0.3 x - 0.2 z the relief at radius r in direction
     /// k is exactly 0.3 r cos(45 k) - 0.2 r sin(45 k); off the plane it
