@@ -849,6 +849,14 @@ fn refined_expert_landmarks_move_back_toward_the_truth() {
             },
             "relief",
         ),
+        (
+            TrainParams {
+                refined_seeds: true,
+                refine: Vec::new(),
+                ..p.clone()
+            },
+            "refined_seeds",
+        ),
     ] {
         let e = train(&d.reference, &d.reference_landmarks, &faces, &bad)
             .unwrap_err()

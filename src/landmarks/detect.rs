@@ -100,6 +100,61 @@ pub fn shape_outliers(
     out
 }
 
+/// Detects the six trained landmarks seeded by `control`, writing them
+/// into `landmarks` and their details into `details`; returns the error
+/// that stopped it, if any.
+fn detect_six(
+    model: &TrainedModel,
+    reference_landmarks: &Landmarks,
+    source: &trained::Source,
+    control: &Landmarks,
+    landmarks: &mut Landmarks,
+    details: &mut Vec<DetectedLandmark>,
+) -> Option<String> {
+    let opts = trained::DetectOptions::of(model);
+    match trained::detect_in(model, reference_landmarks, source, control, &opts) {
+        Ok(d) => {
+            for (n, p) in &d.landmarks.0 {
+                landmarks.insert(*n, *p);
+            }
+            details.extend(d.details);
+            None
+        }
+        Err(err) => Some(err.to_string()),
+    }
+}
+
+/// Adds the model's learnt offsets to the expert landmarks in `landmarks`
+/// (snapped to the surface), then, with `refine`, moves the refined ones
+/// to their classifiers' picks (details appended to `details`); returns
+/// the refinement's error, if any.
+fn offsets_and_refine(
+    model: &TrainedModel,
+    source: &trained::Source,
+    mesh: &Mesh,
+    landmarks: &mut Landmarks,
+    details: &mut Vec<DetectedLandmark>,
+    refine: bool,
+) -> Option<String> {
+    if !model.expert_offsets.is_empty() {
+        let surface = crate::geometry::spatial::SurfaceScan::new(mesh);
+        model.apply_expert_offsets(landmarks, |p| surface.snap(p));
+    }
+    if !refine || model.refined.is_empty() {
+        return None;
+    }
+    match trained::refine_in(model, source, landmarks, &trained::DetectOptions::of(model)) {
+        Ok(r) => {
+            for d in r {
+                landmarks.insert(d.name, d.position);
+                details.push(d);
+            }
+            None
+        }
+        Err(err) => Some(err.to_string()),
+    }
+}
+
 /// Checks `landmarks` with the model's `shape` model and detects each
 /// flagged landmark again around its predicted point: with its classifier
 /// (replacing its entry in `details`), or, without one, by moving it to
@@ -161,38 +216,41 @@ pub fn detect_face(
     // One source per face: the detector and the refinement share its
     // depth map and incidence.
     let source = model.map(|(m, _)| trained::Source::of(m, mesh, features));
-    let (mut details, mut trained_error) = match (model, &source) {
-        (Some((m, reference_landmarks)), Some(source)) => {
-            let opts = trained::DetectOptions::of(m);
-            match trained::detect_in(m, reference_landmarks, source, &e.landmarks, &opts) {
-                Ok(d) => {
-                    for (n, p) in &d.landmarks.0 {
-                        landmarks.insert(*n, *p);
-                    }
-                    (d.details, None)
-                }
-                Err(err) => (Vec::new(), Some(err.to_string())),
+    let mut details = Vec::new();
+    let mut trained_error = None;
+    if let (Some((m, reference_landmarks)), Some(source)) = (model, &source) {
+        if m.params.refined_seeds {
+            // The refined expert landmarks seed the six.
+            trained_error = offsets_and_refine(m, source, mesh, &mut landmarks, &mut details, true);
+            if trained_error.is_none() {
+                let control = landmarks.clone();
+                let mut six = Vec::new();
+                trained_error = detect_six(
+                    m,
+                    reference_landmarks,
+                    source,
+                    &control,
+                    &mut landmarks,
+                    &mut six,
+                );
+                details.splice(0..0, six);
             }
-        }
-        _ => (Vec::new(), None),
-    };
-    // The learnt offsets move the expert landmarks after they seeded the
-    // trained detector (which was trained on the uncorrected ones).
-    if let (Some((m, _)), Some(source)) = (model, &source) {
-        if !m.expert_offsets.is_empty() {
-            let surface = crate::geometry::spatial::SurfaceScan::new(mesh);
-            m.apply_expert_offsets(&mut landmarks, |p| surface.snap(p));
-        }
-        // Then the refined expert landmarks move to their classifiers' points.
-        if trained_error.is_none() && !m.refined.is_empty() {
-            match trained::refine_in(m, source, &landmarks, &trained::DetectOptions::of(m)) {
-                Ok(r) => {
-                    for d in r {
-                        landmarks.insert(d.name, d.position);
-                        details.push(d);
-                    }
-                }
-                Err(err) => trained_error = Some(err.to_string()),
+        } else {
+            // The rules' points seed the six (as in training); the learnt
+            // offsets and the refinement move them afterwards.
+            trained_error = detect_six(
+                m,
+                reference_landmarks,
+                source,
+                &e.landmarks,
+                &mut landmarks,
+                &mut details,
+            );
+            let refine_ok = trained_error.is_none();
+            if let Some(err) =
+                offsets_and_refine(m, source, mesh, &mut landmarks, &mut details, refine_ok)
+            {
+                trained_error = Some(err);
             }
         }
     }

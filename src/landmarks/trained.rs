@@ -233,6 +233,14 @@ pub struct TrainParams {
     /// the sided landmarks (not in the thesis).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub mirror: bool,
+    /// Seed the six trained landmarks from a spline fitted on the refined
+    /// expert landmarks (after the learnt offsets and the `refine`
+    /// classifiers), in training as online, instead of the rules' raw
+    /// points; online the refinement then runs before the six are
+    /// detected. Needs `control_source = "detected"` and a `refine` list
+    /// (not in the thesis).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub refined_seeds: bool,
 }
 
 impl Default for TrainParams {
@@ -272,6 +280,7 @@ impl Default for TrainParams {
             tps_lambda: 0.0,
             shape: None,
             mirror: false,
+            refined_seeds: false,
         }
     }
 }
@@ -353,6 +362,15 @@ impl TrainParams {
         }
         if let Some(sp) = &self.shape {
             sp.validate()?;
+        }
+        if self.refined_seeds
+            && (self.control_source != ControlSource::Detected || self.refine.is_empty())
+        {
+            return Err(Error::invalid(
+                ctx,
+                "refined_seeds = true needs the expert rules' landmarks of the training faces and classifiers to refine them; \
+                 set control_source = \"detected\" and list landmarks in refine",
+            ));
         }
         self.mlp.validate()?;
         if self.adaboost.rounds == 0 {
@@ -909,6 +927,39 @@ fn mirror_descriptor(layout: &[Feature], d: &mut [f64]) {
     }
 }
 
+/// The mean of `mapped` (warped ground-truth points, not empty) and the
+/// root-mean-square distance from it.
+fn seed_of(mapped: &[[f64; 3]]) -> ([f64; 3], f64) {
+    let mut seed = [0.0; 3];
+    for p in mapped {
+        seed = mesh::add(seed, *p);
+    }
+    seed = mesh::scale(seed, 1.0 / mapped.len() as f64);
+    let spread = (mapped
+        .iter()
+        .map(|p| mesh::dist(*p, seed).powi(2))
+        .sum::<f64>()
+        / mapped.len() as f64)
+        .sqrt();
+    (seed, spread)
+}
+
+/// The control landmarks of training face `f` as online with
+/// `refined_seeds`: its expert landmarks after `model`'s learnt offsets
+/// and refinement.
+fn refined_control(model: &TrainedModel, f: &TrainingFace) -> Result<Landmarks> {
+    let mut c = f.control.unwrap_or(f.landmarks).clone();
+    if !model.expert_offsets.is_empty() {
+        let surface = crate::geometry::spatial::SurfaceScan::new(f.mesh);
+        model.apply_expert_offsets(&mut c, |p| surface.snap(p));
+    }
+    let source = Source::of(model, f.mesh, f.features);
+    for d in refine_in(model, &source, &c, &DetectOptions::of(model))? {
+        c.insert(d.name, d.position);
+    }
+    Ok(c)
+}
+
 /// Trains the detector on `faces` (see the module documentation).
 ///
 /// Colour is used when `params.use_colour` is set and every face has
@@ -983,18 +1034,47 @@ pub fn train(
         }
         None => None,
     };
+    let mut model = TrainedModel {
+        format: FORMAT_VERSION,
+        params: params.clone(),
+        layout,
+        reference_vertices: reference.n_vertices(),
+        reference_landmarks: control_ref,
+        landmarks: models,
+        expert_offsets: offsets.clone(),
+        refined,
+        shape: shape.clone(),
+    };
+    if params.refined_seeds {
+        // The seeds again, from splines on each face's refined control.
+        let mapped: Vec<Vec<Option<[f64; 3]>>> = faces
+            .par_iter()
+            .map(|f| {
+                let ctx = format!("training face {}", f.id);
+                let c =
+                    refined_control(&model, f).map_err(|e| Error::invalid(&ctx, e.to_string()))?;
+                let names = control_names(&params.control, &c, reference_landmarks);
+                let tps = fit_warp(&ctx, &names, &c, reference_landmarks, params)?;
+                Ok(TRAINED
+                    .iter()
+                    .map(|n| f.landmarks.get(*n).map(|gt| tps.apply(gt)))
+                    .collect())
+            })
+            .collect::<Result<_>>()?;
+        for (li, (lm, rep)) in model
+            .landmarks
+            .iter_mut()
+            .zip(reports.iter_mut())
+            .enumerate()
+        {
+            let pts: Vec<[f64; 3]> = mapped.iter().filter_map(|m| m[li]).collect();
+            let (seed, spread) = seed_of(&pts);
+            lm.seed = seed;
+            rep.seed_spread_mm = spread;
+        }
+    }
     Ok((
-        TrainedModel {
-            format: FORMAT_VERSION,
-            params: params.clone(),
-            layout,
-            reference_vertices: reference.n_vertices(),
-            reference_landmarks: control_ref,
-            landmarks: models,
-            expert_offsets: offsets.clone(),
-            refined,
-            shape: shape.clone(),
-        },
+        model,
         TrainReport {
             faces: faces.len(),
             colour,
@@ -1021,17 +1101,7 @@ fn train_landmark(
             format!("no training face has a ground-truth {name}; add it to the landmark files"),
         ));
     }
-    let mut seed = [0.0; 3];
-    for p in &mapped {
-        seed = mesh::add(seed, *p);
-    }
-    seed = mesh::scale(seed, 1.0 / mapped.len() as f64);
-    let spread = (mapped
-        .iter()
-        .map(|p| mesh::dist(*p, seed).powi(2))
-        .sum::<f64>()
-        / mapped.len() as f64)
-        .sqrt();
+    let (seed, spread) = seed_of(&mapped);
     let mut data = Samples::new(dim);
     let mut groups = Vec::new();
     let mut positives = 0;
