@@ -3,7 +3,9 @@
 //! detector for the eye corners and nostrils ([`super::trained`], thesis
 //! 4.2.2) seeded by the expert landmarks, then the learnt offsets and the
 //! refining classifiers of expert landmarks (`[train] expert_offsets`,
-//! `[train] refine`; not in the thesis), then the shape model's check and
+//! `[train] refine`; not in the thesis; with `[train] refined_seeds` these
+//! two come first and the refined landmarks seed the detector), then the
+//! shape model's check and
 //! the second detection of what it flags (`[train.shape]`; not in the
 //! thesis), then the sanity check
 //! ([`super::expert::sanity`]). A face whose landmarks fail the check is
@@ -172,9 +174,9 @@ fn reshape(
     let mut surface = None;
     for f in &flagged {
         match trained::redetect_in(model, source, f.name, f.predicted, &opts)? {
-            // The second detection is kept only when it lies closer to the
-            // prediction than the first: a face the model fits badly (a
-            // wrong prediction) keeps its first points.
+            // The second pick is kept only when it lies closer to the
+            // prediction than the first (a pick that wanders off again is
+            // dropped; a wrong prediction is not caught by this).
             Some(d) => {
                 let before = landmarks
                     .get(f.name)

@@ -23,7 +23,10 @@
 //! bands ([`TrainParams::bands`]), more passes re-centred on the last pick
 //! ([`TrainParams::recentre`]), learnt offsets of the expert landmarks and
 //! classifiers that refine chosen expert landmarks around the rules' points
-//! ([`TrainParams::refine`], [`refine`]).
+//! ([`TrainParams::refine`], [`refine`]), seeds from the refined landmarks
+//! ([`TrainParams::refined_seeds`]), MLP ensembles (`mlp.ensemble`),
+//! mirrored training samples ([`TrainParams::mirror`]) and a shape model
+//! of the landmarks ([`TrainParams::shape`], [`super::shape`]).
 //!
 //! Nearest-vertex queries are brute force over the vertex array (one pass
 //! per landmark and face, partial selection with `select_nth_unstable`):
