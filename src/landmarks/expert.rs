@@ -1433,18 +1433,17 @@ fn pogonion(c: &Ctx, b: &MouthBox, cx: f64) -> std::result::Result<[f64; 3], Str
         Some(z) => cands.into_iter().filter(|&i| c.q[i][2] < z).collect(),
         None => cands,
     };
-    let (ylo, yhi) = cands
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, &i| {
-            (a.0.min(c.q[i][1]), a.1.max(c.q[i][1]))
-        });
-    let span = (yhi - ylo).max(f64::MIN_POSITIVE);
-    let (zlo, zhi) = cands
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, &i| {
-            (a.0.min(c.q[i][2]), a.1.max(c.q[i][2]))
-        });
-    let zspan = (zhi - zlo).max(f64::MIN_POSITIVE);
+    // The candidates' range along an axis: (low, high, span > 0).
+    let range = |ax: usize| {
+        let (lo, hi) = cands
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |a, &i| {
+                (a.0.min(c.q[i][ax]), a.1.max(c.q[i][ax]))
+            });
+        (lo, hi, (hi - lo).max(f64::MIN_POSITIVE))
+    };
+    let (ylo, _, span) = range(1);
+    let (_, zhi, zspan) = range(2);
     let r = rank_desc(&cands, p.chin_vertices, |i| {
         let pn = crate::mesh::dot(c.f.normals[i], p.chin_normal);
         p.chin_alpha * pn
