@@ -891,14 +891,20 @@ fn landmark_samples(
     let gv = nearest(pos, gt, 1)[0].1 as usize;
     let positives = nearest(pos, pos[gv], neighbours + 1);
     let mut is_pos = vec![false; pos.len()];
+    let mirror = mirrored.then(|| mirror_permutation(layout));
     let mut buf = Vec::with_capacity(layout.len());
+    let mut reflected = Vec::with_capacity(layout.len());
     let mut push = |v: usize, label: bool, s: &mut Samples| {
         buf.clear();
         source.descriptor(layout, v, &mut buf);
-        if mirrored {
-            mirror_descriptor(layout, &mut buf);
+        match &mirror {
+            Some(perm) => {
+                reflected.clear();
+                reflected.extend(perm.iter().map(|&j| buf[j]));
+                s.push(&reflected, label);
+            }
+            None => s.push(&buf, label),
         }
-        s.push(&buf, label);
     };
     for &(_, v) in &positives {
         is_pos[v as usize] = true;
@@ -913,21 +919,24 @@ fn landmark_samples(
     Ok(positives.len())
 }
 
-/// Reflects a descriptor in x: relief direction k (angle 45 k degrees from
-/// +x toward +z) becomes direction 4 - k (mod 8); every other entry is
-/// unchanged by a reflection.
-fn mirror_descriptor(layout: &[Feature], d: &mut [f64]) {
-    let orig = d.to_vec();
-    for (i, f) in layout.iter().enumerate() {
-        if let Feature::Relief(r) = f {
-            let (ring, k) = (r / RELIEF_DIRECTIONS, r % RELIEF_DIRECTIONS);
-            let k2 = (RELIEF_DIRECTIONS + RELIEF_DIRECTIONS / 2 - k) % RELIEF_DIRECTIONS;
-            let want = Feature::Relief(ring * RELIEF_DIRECTIONS + k2);
-            if let Some(j) = layout.iter().position(|g| *g == want) {
-                d[i] = orig[j];
+/// Where each entry of a descriptor reflected in x comes from: entry `i`
+/// of the reflection is entry `perm[i]` of the original. Relief direction
+/// k (angle 45 k degrees from +x toward +z) becomes direction 4 - k
+/// (mod 8); every other entry is unchanged by a reflection.
+fn mirror_permutation(layout: &[Feature]) -> Vec<usize> {
+    layout
+        .iter()
+        .enumerate()
+        .map(|(i, f)| match f {
+            Feature::Relief(r) => {
+                let (ring, k) = (r / RELIEF_DIRECTIONS, r % RELIEF_DIRECTIONS);
+                let k2 = (RELIEF_DIRECTIONS + RELIEF_DIRECTIONS / 2 - k) % RELIEF_DIRECTIONS;
+                let want = Feature::Relief(ring * RELIEF_DIRECTIONS + k2);
+                layout.iter().position(|g| *g == want).unwrap_or(i)
             }
-        }
-    }
+            _ => i,
+        })
+        .collect()
 }
 
 /// The mean of `mapped` (warped ground-truth points, not empty) and the
@@ -1312,7 +1321,7 @@ fn local_surface(
     }
     ids.sort_unstable();
     ids.dedup();
-    let mut remap: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
+    let mut remap: HashMap<u32, u32> = HashMap::new();
     let mut positions = Vec::new();
     let triangles = ids
         .iter()
@@ -1751,8 +1760,11 @@ mod tests {
             source.descriptor(&layout, centre_of(&plane), &mut out);
             out
         };
-        let mut mirrored = read(0.3);
-        mirror_descriptor(&layout, &mut mirrored);
+        let original = read(0.3);
+        let mirrored: Vec<f64> = mirror_permutation(&layout)
+            .iter()
+            .map(|&j| original[j])
+            .collect();
         let image = read(-0.3);
         assert_eq!(mirrored.len(), image.len());
         for (i, (a, b)) in mirrored.iter().zip(&image).enumerate() {
