@@ -126,31 +126,18 @@ fn detect_six(
     }
 }
 
-/// Adds the model's learnt offsets to the expert landmarks in `landmarks`
-/// (snapped to the surface), then, with `refine`, moves the refined ones
-/// to their classifiers' picks (details appended to `details`); returns
-/// the refinement's error, if any.
+/// [`trained::offsets_and_refine`], the picks appended to `details`;
+/// returns the refinement's error, if any.
 fn offsets_and_refine(
     model: &TrainedModel,
     source: &trained::Source,
-    mesh: &Mesh,
     landmarks: &mut Landmarks,
     details: &mut Vec<DetectedLandmark>,
     refine: bool,
 ) -> Option<String> {
-    if !model.expert_offsets.is_empty() {
-        let surface = crate::geometry::spatial::SurfaceScan::new(mesh);
-        model.apply_expert_offsets(landmarks, |p| surface.snap(p));
-    }
-    if !refine || model.refined.is_empty() {
-        return None;
-    }
-    match trained::refine_in(model, source, landmarks, &trained::DetectOptions::of(model)) {
-        Ok(r) => {
-            for d in r {
-                landmarks.insert(d.name, d.position);
-                details.push(d);
-            }
+    match trained::offsets_and_refine(model, source, landmarks, refine) {
+        Ok(picks) => {
+            details.extend(picks);
             None
         }
         Err(err) => Some(err.to_string()),
@@ -223,7 +210,7 @@ pub fn detect_face(
     if let (Some((m, reference_landmarks)), Some(source)) = (model, &source) {
         if m.params.refined_seeds {
             // The refined expert landmarks seed the six.
-            trained_error = offsets_and_refine(m, source, mesh, &mut landmarks, &mut details, true);
+            trained_error = offsets_and_refine(m, source, &mut landmarks, &mut details, true);
             if trained_error.is_none() {
                 let control = landmarks.clone();
                 let mut six = Vec::new();
@@ -250,7 +237,7 @@ pub fn detect_face(
             );
             let refine_ok = trained_error.is_none();
             if let Some(err) =
-                offsets_and_refine(m, source, mesh, &mut landmarks, &mut details, refine_ok)
+                offsets_and_refine(m, source, &mut landmarks, &mut details, refine_ok)
             {
                 trained_error = Some(err);
             }

@@ -961,14 +961,7 @@ fn seed_of(mapped: &[[f64; 3]]) -> ([f64; 3], f64) {
 /// and refinement.
 fn refined_control(model: &TrainedModel, f: &TrainingFace) -> Result<Landmarks> {
     let mut c = f.control.unwrap_or(f.landmarks).clone();
-    if !model.expert_offsets.is_empty() {
-        let surface = crate::geometry::spatial::SurfaceScan::new(f.mesh);
-        model.apply_expert_offsets(&mut c, |p| surface.snap(p));
-    }
-    let source = Source::of(model, f.mesh, f.features);
-    for d in refine_in(model, &source, &c, &DetectOptions::of(model))? {
-        c.insert(d.name, d.position);
-    }
+    offsets_and_refine(model, &Source::of(model, f.mesh, f.features), &mut c, true)?;
     Ok(c)
 }
 
@@ -1703,6 +1696,30 @@ pub(crate) fn refine_in(
         out.push(locate(model, lm, source, &cluster, opts)?);
     }
     Ok(out)
+}
+
+/// Adds the model's learnt offsets to the expert landmarks in `landmarks`
+/// (each snapped to the surface), then, with `refine`, moves the refined
+/// ones to their classifiers' picks; returns those picks. Online and in
+/// training with `refined_seeds` alike.
+pub(crate) fn offsets_and_refine(
+    model: &TrainedModel,
+    source: &Source,
+    landmarks: &mut Landmarks,
+    refine: bool,
+) -> Result<Vec<DetectedLandmark>> {
+    if !model.expert_offsets.is_empty() {
+        let surface = crate::geometry::spatial::SurfaceScan::new(source.mesh);
+        model.apply_expert_offsets(landmarks, |p| surface.snap(p));
+    }
+    if !refine {
+        return Ok(Vec::new());
+    }
+    let picks = refine_in(model, source, landmarks, &DetectOptions::of(model))?;
+    for d in &picks {
+        landmarks.insert(d.name, d.position);
+    }
+    Ok(picks)
 }
 
 /// Detects landmark `name` again around `around` (scan coordinates, for
