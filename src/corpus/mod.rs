@@ -271,6 +271,22 @@ pub fn write_corpus(
                 .collect(),
         )
     };
+    // A per-face list of the detection's, joined by "; " (null: no
+    // detection, or an empty list).
+    let listed = |f: &dyn Fn(&crate::landmarks::detect::FaceLandmarks) -> Vec<String>| {
+        Column::OptStr(
+            records
+                .iter()
+                .map(|r| {
+                    r.detected
+                        .as_ref()
+                        .map(f)
+                        .filter(|l| !l.is_empty())
+                        .map(|l| l.join("; "))
+                })
+                .collect(),
+        )
+    };
     let faces = Table::new()
         .col(
             "face",
@@ -405,43 +421,21 @@ pub fn write_corpus(
         )
         .col(
             "landmarks_missing",
-            Column::OptStr(
-                records
+            listed(&|d| {
+                d.missing
                     .iter()
-                    .map(|r| {
-                        r.detected
-                            .as_ref()
-                            .filter(|d| !d.missing.is_empty())
-                            .map(|d| {
-                                d.missing
-                                    .iter()
-                                    .map(|(n, why)| format!("{}: {why}", n.as_str()))
-                                    .collect::<Vec<_>>()
-                                    .join("; ")
-                            })
-                    })
-                    .collect(),
-            ),
+                    .map(|(n, why)| format!("{}: {why}", n.as_str()))
+                    .collect()
+            }),
         )
         .col(
             "landmarks_reshaped",
-            Column::OptStr(
-                records
+            listed(&|d| {
+                d.reshaped
                     .iter()
-                    .map(|r| {
-                        r.detected
-                            .as_ref()
-                            .filter(|d| !d.reshaped.is_empty())
-                            .map(|d| {
-                                d.reshaped
-                                    .iter()
-                                    .map(|f| format!("{} {:.1} mm", f.name.as_str(), f.residual_mm))
-                                    .collect::<Vec<_>>()
-                                    .join("; ")
-                            })
-                    })
-                    .collect(),
-            ),
+                    .map(|f| format!("{} {:.1} mm", f.name.as_str(), f.residual_mm))
+                    .collect()
+            }),
         )
         .col("distance_mean_mm", fsurf(&|s| s.mean))
         .col("distance_median_mm", fsurf(&|s| s.median))
