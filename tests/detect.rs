@@ -133,7 +133,7 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
     let r = recipe(
         &dir,
         "control_source = \"detected\"\nexpert_offsets = true\nrelief = [3.0, 6.0]\nrecentre = 1\nrefine = [\"subnasal\", \"pogonion\"]\n\
-         mlp = { ensemble = 2 }\nrefined_seeds = true\n\
+         mlp = { ensemble = 2 }\nrefined_seeds = true\nhole_distance = true\n\
          shape = { landmarks = [\"nasion\", \"pronasal\", \"subnasal\", \"cheilion_right\", \"cheilion_left\", \"endocanthion_right\", \"endocanthion_left\", \"alare_right\", \"alare_left\"], modes = 3 }\n",
     );
     std::fs::remove_file(&model).unwrap();
@@ -193,8 +193,13 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
         &l.mlp,
         Some(facecorpus::learn::Classifier::MlpEnsemble(m)) if m.len() == 2
     )));
-    // The six are seeded from the refined expert landmarks.
+    // The six are seeded from the refined expert landmarks, and the
+    // descriptor ends with the hole distance.
     assert!(detected_model.params.refined_seeds);
+    assert_eq!(
+        detected_model.layout.last(),
+        Some(&facecorpus::landmarks::trained::Feature::HoleDistance)
+    );
     let shape = detected_model.shape.as_ref().expect("a shape model");
     assert_eq!(shape.modes.len(), 3);
     assert_eq!(shape.mean.len(), 9);

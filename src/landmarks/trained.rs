@@ -25,8 +25,10 @@
 //! classifiers that refine chosen expert landmarks around the rules' points
 //! ([`TrainParams::refine`], [`refine`]), seeds from the refined landmarks
 //! ([`TrainParams::refined_seeds`]), MLP ensembles (`mlp.ensemble`),
-//! mirrored training samples ([`TrainParams::mirror`]) and a shape model
-//! of the landmarks ([`TrainParams::shape`], [`super::shape`]).
+//! mirrored training samples ([`TrainParams::mirror`]), a shape model
+//! of the landmarks ([`TrainParams::shape`], [`super::shape`]) and the
+//! distance to the nearest hole in the descriptor
+//! ([`TrainParams::hole_distance`]).
 //!
 //! Nearest-vertex queries are brute force over the vertex array (one pass
 //! per landmark and face, partial selection with `select_nth_unstable`):
@@ -36,6 +38,7 @@ use crate::error::{Error, Location, Result};
 use crate::geometry::depthmap::DepthMap;
 use crate::geometry::features::VertexFeatures;
 use crate::geometry::spatial::SurfaceIndex;
+use crate::geometry::topology::hole_vertices;
 use crate::landmarks::shape::{ShapeModel, ShapeParams};
 use crate::landmarks::{LandmarkName, Landmarks};
 use crate::learn::{
@@ -103,7 +106,16 @@ pub enum Feature {
     /// height (mm). Entry `8 r + k` is ring `r` of [`TrainParams::relief`]
     /// in direction `k` (angle `k` x 45 degrees from `+x` toward `+z`).
     Relief(usize),
+    /// Distance (mm) to the nearest vertex on the rim of a hole in the
+    /// scan (a boundary loop other than the outer border, see
+    /// [`hole_vertices`]), at most [`HOLE_MAX_MM`]: the eye
+    /// corners and the corners of an open mouth lie at the ends of holes.
+    HoleDistance,
 }
+
+/// The largest hole distance in the descriptor (mm): farther vertices, and
+/// every vertex of a scan without holes, read this.
+pub const HOLE_MAX_MM: f64 = 10.0;
 
 /// Directions per relief ring.
 pub const RELIEF_DIRECTIONS: usize = 8;
@@ -244,6 +256,10 @@ pub struct TrainParams {
     /// (not in the thesis).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub refined_seeds: bool,
+    /// Add [`Feature::HoleDistance`] to the descriptor: how far each vertex
+    /// lies from the rim of a hole (not in the thesis).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub hole_distance: bool,
 }
 
 impl Default for TrainParams {
@@ -284,6 +300,7 @@ impl Default for TrainParams {
             shape: None,
             mirror: false,
             refined_seeds: false,
+            hole_distance: false,
         }
     }
 }
@@ -586,6 +603,9 @@ fn layout(params: &TrainParams, colour: bool) -> Vec<Feature> {
     ]);
     l.extend(params.hks_steps.iter().map(|&s| Feature::Hks(s)));
     l.extend((0..params.relief.len() * RELIEF_DIRECTIONS).map(Feature::Relief));
+    if params.hole_distance {
+        l.push(Feature::HoleDistance);
+    }
     l
 }
 
@@ -668,6 +688,7 @@ pub(crate) struct Source<'a> {
     radii: &'a [f64],
     depth: OnceCell<DepthMap>,
     incident: OnceCell<Incidence>,
+    holes: OnceCell<Vec<[f64; 3]>>,
 }
 
 impl<'a> Source<'a> {
@@ -678,6 +699,7 @@ impl<'a> Source<'a> {
             radii,
             depth: OnceCell::new(),
             incident: OnceCell::new(),
+            holes: OnceCell::new(),
         }
     }
 
@@ -721,6 +743,19 @@ impl<'a> Source<'a> {
                         .get_or_init(|| DepthMap::new(self.mesh, RELIEF_CELL_MM))
                         .height(p[0] + r * angle.cos(), p[2] + r * angle.sin())
                         .map_or(-r, |h| h - p[1])
+                }
+                Feature::HoleDistance => {
+                    let p = self.mesh.positions[v];
+                    self.holes
+                        .get_or_init(|| {
+                            hole_vertices(self.mesh.n_vertices(), &self.mesh.triangles)
+                                .iter()
+                                .map(|&h| self.mesh.positions[h as usize])
+                                .collect()
+                        })
+                        .iter()
+                        .map(|&q| mesh::dist(p, q))
+                        .fold(HOLE_MAX_MM, f64::min)
                 }
             });
         }
@@ -1796,6 +1831,64 @@ mod tests {
             .iter()
             .zip(&image)
             .any(|(a, b)| (a - b).abs() > 0.1));
+    }
+
+    /// On a flat 40 mm square with 1 mm spacing and the squares inside
+    /// |x|, |z| < 3 mm cut out, the hole distance is the exact distance to
+    /// the hole's square rim, capped at [`HOLE_MAX_MM`]; the outer border
+    /// does not count, and without the hole every vertex reads the cap.
+    #[test]
+    fn hole_distance_is_the_distance_to_the_rim_of_the_hole_only() {
+        let params = TrainParams {
+            hole_distance: true,
+            hks_steps: Vec::new(),
+            ..TrainParams::default()
+        };
+        let layout = layout(&params, false);
+        assert_eq!(layout.last(), Some(&Feature::HoleDistance));
+        let plane = primitives::height_field(41, 41, 20.0, |_, _| 0.0);
+        let inside = |t: &[u32; 3]| {
+            t.iter().all(|&v| {
+                let p = plane.positions[v as usize];
+                p[0].abs() <= 3.0 + 1e-9 && p[2].abs() <= 3.0 + 1e-9
+            })
+        };
+        let holed = Mesh::new(
+            plane.positions.clone(),
+            plane
+                .triangles
+                .iter()
+                .filter(|t| !inside(t))
+                .copied()
+                .collect(),
+        );
+        let at = |m: &Mesh, x: f64, z: f64| {
+            m.positions
+                .iter()
+                .position(|p| (p[0] - x).abs() < 1e-9 && (p[2] - z).abs() < 1e-9)
+                .unwrap()
+        };
+        let read = |m: &Mesh, x: f64, z: f64| {
+            let features = local_features(m, &Default::default()).unwrap();
+            let source = Source::new(&params.relief, m, &features);
+            let mut out = Vec::new();
+            source.descriptor(&layout, at(m, x, z), &mut out);
+            *out.last().unwrap()
+        };
+        for (x, z, want) in [
+            (3.0, 0.0, 0.0),
+            (-3.0, 2.0, 0.0),
+            (8.0, 0.0, 5.0),
+            (0.0, -12.0, 9.0),
+            (6.0, 7.0, 5.0),
+            (15.0, 15.0, HOLE_MAX_MM),
+            (20.0, 0.0, HOLE_MAX_MM),
+        ] {
+            let got = read(&holed, x, z);
+            assert!((got - want).abs() < 1e-9, "({x}, {z}): {got} vs {want}");
+        }
+        assert_eq!(read(&plane, 8.0, 0.0), HOLE_MAX_MM);
+        assert_eq!(read(&plane, 20.0, 0.0), HOLE_MAX_MM);
     }
 
     /// On the plane y = 0.3 x - 0.2 z the relief at radius r in direction
