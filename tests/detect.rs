@@ -133,7 +133,7 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
     let r = recipe(
         &dir,
         "control_source = \"detected\"\nexpert_offsets = true\nrelief = [3.0, 6.0]\nrecentre = 1\nrefine = [\"subnasal\", \"pogonion\"]\n\
-         mlp = { ensemble = 2 }\nrefined_seeds = true\nhole_distance = true\n\
+         mlp = { ensemble = 2 }\nrefined_seeds = true\nhole_distance = true\nmirror = [\"alare_right\", \"alare_left\"]\n\
          shape = { landmarks = [\"nasion\", \"pronasal\", \"subnasal\", \"cheilion_right\", \"cheilion_left\", \"endocanthion_right\", \"endocanthion_left\", \"alare_right\", \"alare_left\"], modes = 3 }\n",
     );
     std::fs::remove_file(&model).unwrap();
@@ -193,6 +193,21 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
         &l.mlp,
         Some(facecorpus::learn::Classifier::MlpEnsemble(m)) if m.len() == 2
     )));
+    // The nostrils alone train on their mirror partner's samples too:
+    // twice the positives of the eye corners (every face has all six).
+    let positives = |n: facecorpus::LandmarkName| {
+        t.report
+            .landmarks
+            .iter()
+            .find(|l| l.name == n)
+            .map(|l| l.positives)
+            .unwrap()
+    };
+    let eye = positives(facecorpus::LandmarkName::ExocanthionRight);
+    assert!(eye > 0);
+    assert_eq!(positives(facecorpus::LandmarkName::AlareRight), 2 * eye);
+    assert_eq!(positives(facecorpus::LandmarkName::AlareLeft), 2 * eye);
+    assert_eq!(positives(facecorpus::LandmarkName::EndocanthionLeft), eye);
     // The six are seeded from the refined expert landmarks, and the
     // descriptor ends with the hole distance.
     assert!(detected_model.params.refined_seeds);

@@ -172,6 +172,44 @@ pub enum Pick {
     WeightedCentre,
 }
 
+/// Which landmarks train on their mirror partner's samples too
+/// ([`TrainParams::mirror`]): `true` or `false` for every sided landmark,
+/// or a list of landmarks.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Mirror {
+    /// Every sided landmark (`true`) or none (`false`, the default).
+    Every(bool),
+    /// The listed landmarks only (each sided and classified).
+    Only(Vec<LandmarkName>),
+}
+
+impl Default for Mirror {
+    fn default() -> Self {
+        Mirror::Every(false)
+    }
+}
+
+impl Mirror {
+    /// No landmark is mirrored.
+    pub fn is_off(&self) -> bool {
+        match self {
+            Mirror::Every(on) => !on,
+            Mirror::Only(names) => names.is_empty(),
+        }
+    }
+
+    /// Whether `name` trains on its partner's samples too (a landmark
+    /// without a partner never does).
+    pub fn covers(&self, name: LandmarkName) -> bool {
+        name.mirror() != name
+            && match self {
+                Mirror::Every(on) => *on,
+                Mirror::Only(names) => names.contains(&name),
+            }
+    }
+}
+
 /// Training and detection settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -241,13 +279,13 @@ pub struct TrainParams {
     /// [`super::shape`]; `None`, the default: no check, the thesis).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shape: Option<ShapeParams>,
-    /// Train each sided landmark's classifiers on the other side too: the
+    /// Train sided landmarks' classifiers on the other side too: the
     /// samples around the mirror landmark's ground truth, with their
     /// descriptors mirrored (relief directions reflected in x; curvatures,
-    /// HKS and colour are unchanged by a reflection). Twice the samples of
-    /// the sided landmarks (not in the thesis).
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
-    pub mirror: bool,
+    /// HKS, colour and the hole distance are unchanged by a reflection).
+    /// Twice the samples of those landmarks (not in the thesis).
+    #[serde(skip_serializing_if = "Mirror::is_off")]
+    pub mirror: Mirror,
     /// Seed the six trained landmarks from a spline fitted on the refined
     /// expert landmarks (after the learnt offsets and the `refine`
     /// classifiers), in training as online, instead of the rules' raw
@@ -298,7 +336,7 @@ impl Default for TrainParams {
             tps_poly: PolyPart::Similarity,
             tps_lambda: 0.0,
             shape: None,
-            mirror: false,
+            mirror: Mirror::default(),
             refined_seeds: false,
             hole_distance: false,
         }
@@ -346,6 +384,24 @@ impl TrainParams {
                             "twice"
                         }
                     ),
+                ));
+            }
+        }
+        if let Mirror::Only(names) = &self.mirror {
+            let classified = self.classified();
+            for (i, n) in names.iter().enumerate() {
+                let why = if n.mirror() == *n {
+                    "has no other side"
+                } else if !classified.contains(n) {
+                    "has no classifier (list the six trained landmarks or refined ones)"
+                } else if names[..i].contains(n) {
+                    "is listed twice"
+                } else {
+                    continue;
+                };
+                return Err(Error::invalid(
+                    ctx,
+                    format!("mirror lists {n}, which {why}; give true, false or sided classified landmarks"),
                 ));
             }
         }
@@ -879,7 +935,7 @@ fn face_samples(
         )?;
         mapped.push(Some(tps.apply(gt)));
         let partner = name.mirror();
-        if params.mirror && partner != name {
+        if params.mirror.covers(name) && partner != name {
             if let Some(other) = face.landmarks.get(partner) {
                 positives += landmark_samples(
                     &ctx,
@@ -1831,6 +1887,42 @@ mod tests {
             .iter()
             .zip(&image)
             .any(|(a, b)| (a - b).abs() > 0.1));
+    }
+
+    /// `mirror` reads as a bool or a list; a list mirrors only its sided,
+    /// classified landmarks, and anything else is an error naming it.
+    #[test]
+    fn mirror_is_every_sided_landmark_or_a_list() {
+        let read = |toml_text: &str| -> TrainParams { toml::from_str(toml_text).unwrap() };
+        assert!(TrainParams::default().mirror.is_off());
+        let every = read("mirror = true");
+        assert!(every.mirror.covers(LandmarkName::CheilionLeft));
+        assert!(!every.mirror.covers(LandmarkName::Nasion));
+        let some = read("mirror = [\"alare_right\", \"alare_left\"]");
+        assert_eq!(
+            some.mirror,
+            Mirror::Only(vec![LandmarkName::AlareRight, LandmarkName::AlareLeft])
+        );
+        some.validate().unwrap();
+        assert!(some.mirror.covers(LandmarkName::AlareLeft));
+        assert!(!some.mirror.covers(LandmarkName::EndocanthionLeft));
+        for (list, named) in [
+            ("[\"nasion\"]", "nasion, which has no other side"),
+            (
+                "[\"cheilion_right\"]",
+                "cheilion_right, which has no classifier",
+            ),
+            (
+                "[\"alare_left\", \"alare_left\"]",
+                "alare_left, which is listed twice",
+            ),
+        ] {
+            let e = read(&format!("mirror = {list}")).validate().unwrap_err();
+            assert!(e.to_string().contains(named), "{e}");
+        }
+        // Off, the key is not written (model files stay as they were).
+        let json = serde_json::to_string(&TrainParams::default()).unwrap();
+        assert!(!json.contains("mirror"), "{json}");
     }
 
     /// On a flat 40 mm square with 1 mm spacing and the squares inside
