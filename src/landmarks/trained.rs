@@ -191,6 +191,12 @@ impl Default for Mirror {
 }
 
 impl Mirror {
+    /// `false`, the default (not written to model files, so that they
+    /// keep their bytes; an empty list is written as it is).
+    fn is_default(&self) -> bool {
+        *self == Mirror::Every(false)
+    }
+
     /// No landmark is mirrored.
     pub fn is_off(&self) -> bool {
         match self {
@@ -284,7 +290,7 @@ pub struct TrainParams {
     /// descriptors mirrored (relief directions reflected in x; curvatures,
     /// HKS, colour and the hole distance are unchanged by a reflection).
     /// Twice the samples of those landmarks (not in the thesis).
-    #[serde(skip_serializing_if = "Mirror::is_off")]
+    #[serde(skip_serializing_if = "Mirror::is_default")]
     pub mirror: Mirror,
     /// Seed the six trained landmarks from a spline fitted on the refined
     /// expert landmarks (after the learnt offsets and the `refine`
@@ -1920,9 +1926,15 @@ mod tests {
             let e = read(&format!("mirror = {list}")).validate().unwrap_err();
             assert!(e.to_string().contains(named), "{e}");
         }
-        // Off, the key is not written (model files stay as they were).
+        // Off, the key is not written (model files stay as they were); an
+        // empty list is off but round-trips as itself.
         let json = serde_json::to_string(&TrainParams::default()).unwrap();
         assert!(!json.contains("mirror"), "{json}");
+        let empty = read("mirror = []");
+        assert!(empty.mirror.is_off());
+        let back: TrainParams =
+            serde_json::from_str(&serde_json::to_string(&empty).unwrap()).unwrap();
+        assert_eq!(back, empty);
     }
 
     /// On a flat 40 mm square with 1 mm spacing and the squares inside
