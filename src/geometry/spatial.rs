@@ -220,27 +220,13 @@ impl<'a> SurfaceScan<'a> {
 
 /// For every triangle, whether one of its vertices lies on a boundary edge.
 pub fn border_triangles(triangles: &[[u32; 3]]) -> Vec<bool> {
-    let mut edges: Vec<(u32, u32)> = Vec::with_capacity(triangles.len() * 3);
-    for t in triangles {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            edges.push((a.min(b), a.max(b)));
-        }
-    }
-    edges.sort_unstable();
-    let mut boundary_vertex = std::collections::HashSet::new();
-    let mut i = 0;
-    while i < edges.len() {
-        let mut j = i + 1;
-        while j < edges.len() && edges[j] == edges[i] {
-            j += 1;
-        }
-        if j - i == 1 {
-            boundary_vertex.insert(edges[i].0);
-            boundary_vertex.insert(edges[i].1);
-        }
-        i = j;
-    }
+    let sides = triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |k| [t[k], t[(k + 1) % 3]]));
+    let boundary_vertex: std::collections::HashSet<u32> = super::topology::boundary_edges(sides)
+        .into_iter()
+        .flatten()
+        .collect();
     triangles
         .iter()
         .map(|t| t.iter().any(|v| boundary_vertex.contains(v)))

@@ -190,47 +190,19 @@ impl EdgeTopology {
 /// non-manifold pinches join loops. The boundary edges come from one sort
 /// of the edge keys (about 7 ms at 65,000 vertices).
 pub fn hole_vertices(n_vertices: usize, triangles: &[[u32; 3]]) -> Vec<u32> {
-    let mut keys: Vec<u64> = triangles
-        .iter()
-        .filter(|t| !repeats_vertex(t))
-        .flat_map(|t| {
-            (0..3).map(move |k| {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                (u64::from(a.min(b)) << 32) | u64::from(a.max(b))
-            })
-        })
-        .collect();
-    keys.sort_unstable();
-    let mut boundary = Vec::new();
-    let mut i = 0;
-    while i < keys.len() {
-        let mut j = i + 1;
-        while j < keys.len() && keys[j] == keys[i] {
-            j += 1;
-        }
-        if j - i == 1 {
-            boundary.push([(keys[i] >> 32) as u32, keys[i] as u32]);
-        }
-        i = j;
-    }
-    let mut parent: Vec<u32> = (0..n_vertices as u32).collect();
-    fn root(parent: &mut [u32], mut v: u32) -> u32 {
-        while parent[v as usize] != v {
-            let up = parent[parent[v as usize] as usize];
-            parent[v as usize] = up;
-            v = up;
-        }
-        v
-    }
+    let boundary = boundary_edges(
+        triangles
+            .iter()
+            .filter(|t| !repeats_vertex(t))
+            .flat_map(|t| (0..3).map(move |k| [t[k], t[(k + 1) % 3]])),
+    );
+    let mut sets = crate::mesh::VertexSets::new(n_vertices);
     for &[a, b] in &boundary {
-        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
-        if ra != rb {
-            parent[ra.max(rb) as usize] = ra.min(rb);
-        }
+        sets.join(a, b);
     }
     let mut edges_of: std::collections::BTreeMap<u32, usize> = Default::default();
     for &[a, _] in &boundary {
-        *edges_of.entry(root(&mut parent, a)).or_insert(0) += 1;
+        *edges_of.entry(sets.root(a)).or_insert(0) += 1;
     }
     let outer = edges_of
         .iter()
@@ -240,11 +212,34 @@ pub fn hole_vertices(n_vertices: usize, triangles: &[[u32; 3]]) -> Vec<u32> {
         .iter()
         .flatten()
         .copied()
-        .filter(|&v| Some(root(&mut parent, v)) != outer)
+        .filter(|&v| Some(sets.root(v)) != outer)
         .collect();
     out.sort_unstable();
     out.dedup();
     out
+}
+
+/// The undirected edges that occur exactly once among `edges` (each
+/// `[a, b]` in either order), as `[lo, hi]`, sorted: the boundary edges
+/// when `edges` are the triangles' sides.
+pub fn boundary_edges(edges: impl Iterator<Item = [u32; 2]>) -> Vec<[u32; 2]> {
+    let mut keys: Vec<u64> = edges
+        .map(|[a, b]| (u64::from(a.min(b)) << 32) | u64::from(a.max(b)))
+        .collect();
+    keys.sort_unstable();
+    let mut once = Vec::new();
+    let mut i = 0;
+    while i < keys.len() {
+        let mut j = i + 1;
+        while j < keys.len() && keys[j] == keys[i] {
+            j += 1;
+        }
+        if j - i == 1 {
+            once.push([(keys[i] >> 32) as u32, keys[i] as u32]);
+        }
+        i = j;
+    }
+    once
 }
 
 #[cfg(test)]

@@ -95,29 +95,15 @@ pub fn clean(mesh: &Mesh, keep: KeepComponents) -> Cleaned {
 
     // 4. Connected components over triangles (union-find on vertices).
     if keep == KeepComponents::Largest && !tris.is_empty() {
-        let mut parent: Vec<u32> = (0..n as u32).collect();
-        fn find(parent: &mut [u32], mut x: u32) -> u32 {
-            while parent[x as usize] != x {
-                let g = parent[parent[x as usize] as usize];
-                parent[x as usize] = g;
-                x = g;
-            }
-            x
-        }
+        // Each set's root is its smallest vertex, whatever the union order.
+        let mut sets = super::VertexSets::new(n);
         for t in &tris {
-            let a = find(&mut parent, t[0]);
             for &v in &t[1..] {
-                let b = find(&mut parent, v);
-                if a != b {
-                    // Union by smaller index keeps the result order-independent.
-                    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-                    parent[hi as usize] = lo;
-                }
+                sets.join(t[0], v);
             }
-            // Re-find to keep `a` current for the next triangle.
         }
         let mut count: HashMap<u32, u32> = HashMap::new();
-        let roots: Vec<u32> = tris.iter().map(|t| find(&mut parent, t[0])).collect();
+        let roots: Vec<u32> = tris.iter().map(|t| sets.root(t[0])).collect();
         for &r in &roots {
             *count.entry(r).or_insert(0) += 1;
         }

@@ -171,6 +171,40 @@ pub fn vertex_normals(positions: &[[f64; 3]], triangles: &[[u32; 3]]) -> Vec<[f6
     n
 }
 
+/// Union-find over vertex indices. A set's root is always its smallest
+/// member (the larger root joins the smaller), so roots do not depend on
+/// the order of the unions.
+pub(crate) struct VertexSets {
+    parent: Vec<u32>,
+}
+
+impl VertexSets {
+    /// `n` singleton sets.
+    pub(crate) fn new(n: usize) -> Self {
+        VertexSets {
+            parent: (0..n as u32).collect(),
+        }
+    }
+
+    /// The root of `v`'s set (with path halving).
+    pub(crate) fn root(&mut self, mut v: u32) -> u32 {
+        while self.parent[v as usize] != v {
+            let up = self.parent[self.parent[v as usize] as usize];
+            self.parent[v as usize] = up;
+            v = up;
+        }
+        v
+    }
+
+    /// Joins the sets of `a` and `b`.
+    pub(crate) fn join(&mut self, a: u32, b: u32) {
+        let (ra, rb) = (self.root(a), self.root(b));
+        if ra != rb {
+            self.parent[ra.max(rb) as usize] = ra.min(rb);
+        }
+    }
+}
+
 /// The 1-ring adjacency of `n` vertices under `triangles`.
 pub fn adjacency(n: usize, triangles: &[[u32; 3]]) -> Adjacency {
     let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(triangles.len() * 6);
