@@ -205,6 +205,270 @@ impl Mlp {
         let mut adam_b: Vec<Adam> = layers.iter().map(|l| Adam::new(l.b.len())).collect();
         let mut gw: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.w.len()]).collect();
         let mut gb: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.b.len()]).collect();
+        let mut work = Batch::new(&sizes, params.batch);
+        let mut order: Vec<usize> = (0..data.rows()).collect();
+        let nl = layers.len();
+        let mut t = 0i32;
+        for _ in 0..params.epochs {
+            order.shuffle(&mut rng);
+            let mut batches = order.chunks(params.batch).peekable();
+            while let Some(batch) = batches.next() {
+                if let Some(next) = batches.peek() {
+                    prefetch_rows(data, next);
+                }
+                gw.iter_mut().for_each(|g| g.fill(0.0));
+                gb.iter_mut().for_each(|g| g.fill(0.0));
+                work.forward(&layers, params.activation, data, batch);
+                work.backward(&layers, params.activation, data, batch, &mut gw, &mut gb);
+                t = t.saturating_add(1);
+                let inv = 1.0 / batch.len() as f64;
+                for l in 0..nl {
+                    for (g, w) in gw[l].iter_mut().zip(&layers[l].w) {
+                        *g = *g * inv + params.l2 * w;
+                    }
+                    gb[l].iter_mut().for_each(|g| *g *= inv);
+                    adam_w[l].step(&mut layers[l].w, &gw[l], params.learning_rate, t);
+                    adam_b[l].step(&mut layers[l].b, &gb[l], params.learning_rate, t);
+                }
+            }
+        }
+        if layers
+            .iter()
+            .any(|l| l.w.iter().chain(&l.b).any(|v| !v.is_finite()))
+        {
+            return Err(Error::invalid(
+                "mlp training",
+                "the weights diverged to non-finite values; lower learning_rate or standardise the features",
+            ));
+        }
+        Ok(Mlp {
+            activation: params.activation,
+            layers,
+        })
+    }
+
+    /// Number of input features.
+    pub fn dim(&self) -> usize {
+        self.layers.first().map_or(0, |l| l.inputs)
+    }
+
+    /// The output logit for `row` (which must hold [`dim`](Self::dim) values).
+    pub fn logit(&self, row: &[f64]) -> f64 {
+        let mut cur = row.to_vec();
+        let nl = self.layers.len();
+        for (l, layer) in self.layers.iter().enumerate() {
+            let mut next = vec![0.0; layer.outputs];
+            layer.forward(&cur, &mut next);
+            if l + 1 < nl {
+                activate(self.activation, &mut next);
+            }
+            cur = next;
+        }
+        cur.first().copied().unwrap_or(0.0)
+    }
+
+    /// The sigmoid of the output: the network's estimate of P(class 1).
+    pub fn predict_proba(&self, row: &[f64]) -> f64 {
+        sigmoid(self.logit(row))
+    }
+}
+
+/// One mini-batch's activations and errors, laid out so that the inner
+/// loops run over the batch's rows (and vectorise) while every sum keeps
+/// the order of a row-at-a-time pass: each row's dot products add their
+/// terms input by input, and each gradient adds the rows in batch order,
+/// so the weights come out bit for bit as they would one row at a time.
+struct Batch {
+    sizes: Vec<usize>,
+    /// Per layer (input first), activations feature-major: `[unit * b + row]`.
+    cols: Vec<Vec<f64>>,
+    /// Per layer's input, activations row-major: `[row * units + unit]`.
+    rows: Vec<Vec<f64>>,
+    /// Per layer (index 0 unused), errors feature-major.
+    deltas: Vec<Vec<f64>>,
+    /// One sum per row.
+    acc: Vec<f64>,
+}
+
+impl Batch {
+    fn new(sizes: &[usize], cap: usize) -> Self {
+        let per = |s: &usize| vec![0.0; s * cap];
+        Batch {
+            sizes: sizes.to_vec(),
+            cols: sizes.iter().map(per).collect(),
+            rows: sizes.iter().map(per).collect(),
+            deltas: sizes.iter().map(per).collect(),
+            acc: vec![0.0; cap],
+        }
+    }
+
+    /// Forward pass of the rows `batch` of `data`.
+    fn forward(&mut self, layers: &[Layer], act: Activation, data: &Samples, batch: &[usize]) {
+        let b = batch.len();
+        let n0 = self.sizes[0];
+        for (s, &r) in batch.iter().enumerate() {
+            let row = data.row(r);
+            self.rows[0][s * n0..(s + 1) * n0].copy_from_slice(row);
+            for (i, &v) in row.iter().enumerate() {
+                self.cols[0][i * b + s] = v;
+            }
+        }
+        let nl = layers.len();
+        for (l, layer) in layers.iter().enumerate() {
+            let (lo, hi) = self.cols.split_at_mut(l + 1);
+            let (input, out) = (&lo[l], &mut hi[0]);
+            for o in 0..layer.outputs {
+                let z = &mut out[o * b..(o + 1) * b];
+                z.fill(-0.0);
+                let w = &layer.w[o * layer.inputs..(o + 1) * layer.inputs];
+                for (i, &wi) in w.iter().enumerate() {
+                    for (zs, &a) in z.iter_mut().zip(&input[i * b..(i + 1) * b]) {
+                        *zs += wi * a;
+                    }
+                }
+                let bias = layer.b[o];
+                z.iter_mut().for_each(|zs| *zs += bias);
+            }
+            if l + 1 < nl {
+                let n = layer.outputs;
+                activate(act, &mut out[..n * b]);
+                let rows = &mut self.rows[l + 1];
+                for o in 0..n {
+                    for s in 0..b {
+                        rows[s * n + o] = out[o * b + s];
+                    }
+                }
+            }
+        }
+    }
+
+    /// Backward pass after [`forward`](Self::forward): adds the batch's
+    /// gradients (not yet averaged) to `gw` and `gb`.
+    fn backward(
+        &mut self,
+        layers: &[Layer],
+        act: Activation,
+        data: &Samples,
+        batch: &[usize],
+        gw: &mut [Vec<f64>],
+        gb: &mut [Vec<f64>],
+    ) {
+        let b = batch.len();
+        let nl = layers.len();
+        for (s, &r) in batch.iter().enumerate() {
+            let p = sigmoid(self.cols[nl][s]);
+            self.deltas[nl][s] = p - if data.y[r] { 1.0 } else { 0.0 };
+        }
+        for l in (1..nl).rev() {
+            let layer = &layers[l];
+            let (lo, hi) = self.deltas.split_at_mut(l + 1);
+            let (below, above) = (&mut lo[l], &hi[0]);
+            let acc = &mut self.acc[..b];
+            for i in 0..layer.inputs {
+                acc.fill(-0.0);
+                for o in 0..layer.outputs {
+                    let w = layer.w[o * layer.inputs + i];
+                    for (a, &d) in acc.iter_mut().zip(&above[o * b..(o + 1) * b]) {
+                        *a += w * d;
+                    }
+                }
+                let cur = &self.cols[l][i * b..(i + 1) * b];
+                for ((dst, &sum), &a) in below[i * b..(i + 1) * b].iter_mut().zip(&*acc).zip(cur) {
+                    *dst = sum
+                        * match act {
+                            Activation::Tanh => 1.0 - a * a,
+                            Activation::Relu => {
+                                if a > 0.0 {
+                                    1.0
+                                } else {
+                                    0.0
+                                }
+                            }
+                        };
+                }
+            }
+        }
+        for (l, layer) in layers.iter().enumerate() {
+            let n = layer.inputs;
+            let rows = &self.rows[l];
+            let d = &self.deltas[l + 1];
+            for o in 0..layer.outputs {
+                let g = &mut gw[l][o * n..(o + 1) * n];
+                for s in 0..b {
+                    let ds = d[o * b + s];
+                    gb[l][o] += ds;
+                    for (gi, &a) in g.iter_mut().zip(&rows[s * n..(s + 1) * n]) {
+                        *gi += ds * a;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Asks the processor to start loading the rows `batch` of `data` (a
+/// shuffled batch reads rows from all over the samples, and the wait for
+/// them was a sixth of the training time). A hint only: results do not
+/// depend on it.
+fn prefetch_rows(data: &Samples, batch: &[usize]) {
+    #[cfg(target_arch = "x86_64")]
+    for &r in batch {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let row = data.row(r);
+        // One hint per 64-byte cache line (8 values), and the row's last.
+        for v in row.iter().step_by(8).chain(row.last()) {
+            // SAFETY: a prefetch is a hint that never faults or reads into
+            // the program, whatever the address; this one is in bounds.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>((v as *const f64).cast::<i8>()) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (data, batch);
+}
+
+fn activate(a: Activation, v: &mut [f64]) {
+    match a {
+        Activation::Tanh => v.iter_mut().for_each(|x| *x = x.tanh()),
+        Activation::Relu => v.iter_mut().for_each(|x| *x = x.max(0.0)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The training loop as it was before the batched pass: one row at a
+    /// time, every sum in its natural order. The batched pass must give the
+    /// same weights bit for bit.
+    fn fit_row_at_a_time(data: &Samples, params: &MlpParams, seed: u64) -> Result<Mlp> {
+        params.validate()?;
+        data.validate_two_classes("mlp training")?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut sizes = vec![data.dim];
+        sizes.extend(&params.hidden);
+        sizes.push(1);
+        let mut layers: Vec<Layer> = sizes
+            .windows(2)
+            .map(|s| {
+                let (i, o) = (s[0], s[1]);
+                let limit = match params.activation {
+                    Activation::Tanh => (6.0 / (i + o) as f64).sqrt(),
+                    Activation::Relu => (6.0 / i as f64).sqrt(),
+                };
+                Layer {
+                    inputs: i,
+                    outputs: o,
+                    w: (0..i * o)
+                        .map(|_| rng.random_range(-limit..limit))
+                        .collect(),
+                    b: vec![0.0; o],
+                }
+            })
+            .collect();
+        let mut adam_w: Vec<Adam> = layers.iter().map(|l| Adam::new(l.w.len())).collect();
+        let mut adam_b: Vec<Adam> = layers.iter().map(|l| Adam::new(l.b.len())).collect();
+        let mut gw: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.w.len()]).collect();
+        let mut gb: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.b.len()]).collect();
         // Activations per layer (input included) and back-propagated errors.
         let mut acts: Vec<Vec<f64>> = sizes.iter().map(|&s| vec![0.0; s]).collect();
         let mut deltas: Vec<Vec<f64>> = sizes.iter().map(|&s| vec![0.0; s]).collect();
@@ -286,35 +550,50 @@ impl Mlp {
         })
     }
 
-    /// Number of input features.
-    pub fn dim(&self) -> usize {
-        self.layers.first().map_or(0, |l| l.inputs)
-    }
-
-    /// The output logit for `row` (which must hold [`dim`](Self::dim) values).
-    pub fn logit(&self, row: &[f64]) -> f64 {
-        let mut cur = row.to_vec();
-        let nl = self.layers.len();
-        for (l, layer) in self.layers.iter().enumerate() {
-            let mut next = vec![0.0; layer.outputs];
-            layer.forward(&cur, &mut next);
-            if l + 1 < nl {
-                activate(self.activation, &mut next);
-            }
-            cur = next;
+    fn samples(rows: usize, dim: usize) -> Samples {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut s = Samples::new(dim);
+        for r in 0..rows {
+            let row: Vec<f64> = (0..dim).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let label = row.iter().map(|v| v * v).sum::<f64>() < dim as f64 || r % 7 == 0;
+            s.push(&row, label);
         }
-        cur.first().copied().unwrap_or(0.0)
+        s
     }
 
-    /// The sigmoid of the output: the network's estimate of P(class 1).
-    pub fn predict_proba(&self, row: &[f64]) -> f64 {
-        sigmoid(self.logit(row))
-    }
-}
-
-fn activate(a: Activation, v: &mut [f64]) {
-    match a {
-        Activation::Tanh => v.iter_mut().for_each(|x| *x = x.tanh()),
-        Activation::Relu => v.iter_mut().for_each(|x| *x = x.max(0.0)),
+    #[test]
+    fn the_batched_pass_gives_the_row_at_a_time_weights_bit_for_bit() {
+        // 203 rows: the last batch is partial for every batch size tried.
+        let data = samples(203, 5);
+        for (hidden, activation, batch) in [
+            (vec![6], Activation::Tanh, 32),
+            (vec![6, 4], Activation::Tanh, 17),
+            (vec![6, 3], Activation::Relu, 1),
+            (vec![4], Activation::Relu, 500),
+        ] {
+            let params = MlpParams {
+                hidden: hidden.clone(),
+                activation,
+                epochs: 4,
+                batch,
+                ..MlpParams::default()
+            };
+            let fast = Mlp::fit(&data, &params, 11).unwrap();
+            let slow = fit_row_at_a_time(&data, &params, 11).unwrap();
+            for (a, b) in fast.layers.iter().zip(&slow.layers) {
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&a.w),
+                    bits(&b.w),
+                    "{hidden:?} {activation:?} batch {batch}"
+                );
+                assert_eq!(
+                    bits(&a.b),
+                    bits(&b.b),
+                    "{hidden:?} {activation:?} batch {batch}"
+                );
+            }
+            assert_eq!(fast.layers.len(), hidden.len() + 1);
+        }
     }
 }
