@@ -75,25 +75,19 @@ impl AdaBoost {
             ));
         }
         let n = data.rows();
+        if u32::try_from(n).is_err() {
+            return Err(Error::invalid(
+                "adaboost training",
+                format!("{n} rows; at most {} fit the row index", u32::MAX),
+            ));
+        }
         let d = data.dim;
         let y: Vec<f64> = data.y.iter().map(|&b| if b { 1.0 } else { -1.0 }).collect();
-        // Rows sorted by each feature, once.
-        let sorted: Vec<Vec<usize>> = (0..d)
-            .map(|f| {
-                let mut idx: Vec<usize> = (0..n).collect();
-                idx.sort_by(|&a, &b| {
-                    data.x[a * d + f]
-                        .total_cmp(&data.x[b * d + f])
-                        .then(a.cmp(&b))
-                });
-                idx
-            })
-            .collect();
+        let columns = Columns::new(data, &y);
         let mut w = vec![1.0 / n as f64; n];
         let mut stumps = Vec::new();
         for _ in 0..params.rounds {
-            let Some((feature, threshold, polarity, err)) = best_stump(data, &y, &w, &sorted)
-            else {
+            let Some((feature, threshold, polarity, err)) = best_stump(&columns, &y, &w) else {
                 break;
             };
             if err >= 0.5 - 1e-12 {
@@ -145,15 +139,46 @@ impl AdaBoost {
     }
 }
 
+/// The training rows sorted by each feature, once, with the values and
+/// labels copied into that order so that the stump search reads them in
+/// sequence (only the weights are gathered).
+struct Columns {
+    /// Per feature, row indices in ascending order of the value (ties by row).
+    order: Vec<Vec<u32>>,
+    /// Per feature, the values in that order.
+    values: Vec<Vec<f64>>,
+    /// Per feature, whether each row in that order is a positive.
+    positive: Vec<Vec<bool>>,
+}
+
+impl Columns {
+    fn new(data: &Samples, y: &[f64]) -> Self {
+        let (n, d) = (data.rows(), data.dim);
+        let mut order = Vec::with_capacity(d);
+        let mut values = Vec::with_capacity(d);
+        let mut positive = Vec::with_capacity(d);
+        for f in 0..d {
+            let mut idx: Vec<u32> = (0..n as u32).collect();
+            idx.sort_by(|&a, &b| {
+                data.x[a as usize * d + f]
+                    .total_cmp(&data.x[b as usize * d + f])
+                    .then(a.cmp(&b))
+            });
+            values.push(idx.iter().map(|&i| data.x[i as usize * d + f]).collect());
+            positive.push(idx.iter().map(|&i| y[i as usize] > 0.0).collect());
+            order.push(idx);
+        }
+        Columns {
+            order,
+            values,
+            positive,
+        }
+    }
+}
+
 /// The stump with the smallest weighted error: (feature, threshold,
 /// polarity, error), or `None` when there are no rows.
-fn best_stump(
-    data: &Samples,
-    y: &[f64],
-    w: &[f64],
-    sorted: &[Vec<usize>],
-) -> Option<(usize, f64, f64, f64)> {
-    let d = data.dim;
+fn best_stump(columns: &Columns, y: &[f64], w: &[f64]) -> Option<(usize, f64, f64, f64)> {
     let total_pos: f64 = (0..y.len()).filter(|&i| y[i] > 0.0).map(|i| w[i]).sum();
     let total_neg: f64 = (0..y.len()).filter(|&i| y[i] < 0.0).map(|i| w[i]).sum();
     let mut best: Option<(usize, f64, f64, f64)> = None;
@@ -165,24 +190,26 @@ fn best_stump(
             }
         }
     };
-    for (f, idx) in sorted.iter().enumerate() {
-        let first = match idx.first() {
-            Some(&i) => data.x[i * d + f],
-            None => return None,
-        };
+    for (f, ((idx, vals), pos)) in columns
+        .order
+        .iter()
+        .zip(&columns.values)
+        .zip(&columns.positive)
+        .enumerate()
+    {
+        let first = *vals.first()?;
         // Everything above: polarity +1 errs on every negative.
         consider(f, first - 1.0, total_neg);
         let (mut left_pos, mut left_neg) = (0.0, 0.0);
         for j in 0..idx.len() {
-            let i = idx[j];
-            if y[i] > 0.0 {
-                left_pos += w[i];
+            let wi = w[idx[j] as usize];
+            if pos[j] {
+                left_pos += wi;
             } else {
-                left_neg += w[i];
+                left_neg += wi;
             }
-            let v = data.x[i * d + f];
-            let Some(&next) = idx.get(j + 1) else { break };
-            let vn = data.x[next * d + f];
+            let v = vals[j];
+            let Some(&vn) = vals.get(j + 1) else { break };
             if vn > v {
                 consider(f, 0.5 * (v + vn), left_pos + (total_neg - left_neg));
             }
