@@ -257,6 +257,7 @@ impl Classifier {
         Ok(match spec {
             ClassifierSpec::Mlp(p) if p.ensemble > 1 => Classifier::MlpEnsemble(
                 (0..p.ensemble)
+                    .into_par_iter()
                     .map(|j| {
                         let s = if j == 0 {
                             seed
