@@ -177,6 +177,10 @@ impl Adam {
 impl Mlp {
     /// Trains on `data` (both classes required, features finite).
     pub fn fit(data: &Samples, params: &MlpParams, seed: u64) -> Result<Mlp> {
+        Self::fit_with(data, params, seed, Simd::detect())
+    }
+
+    fn fit_with(data: &Samples, params: &MlpParams, seed: u64, simd: Simd) -> Result<Mlp> {
         params.validate()?;
         data.validate_two_classes("mlp training")?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -205,7 +209,7 @@ impl Mlp {
         let mut adam_b: Vec<Adam> = layers.iter().map(|l| Adam::new(l.b.len())).collect();
         let mut gw: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.w.len()]).collect();
         let mut gb: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.b.len()]).collect();
-        let mut work = Batch::new(&sizes, params.batch);
+        let mut work = Batch::new(&sizes, params.batch, simd);
         let mut order: Vec<usize> = (0..data.rows()).collect();
         let nl = layers.len();
         let mut t = 0i32;
@@ -218,8 +222,7 @@ impl Mlp {
                 }
                 gw.iter_mut().for_each(|g| g.fill(0.0));
                 gb.iter_mut().for_each(|g| g.fill(0.0));
-                work.forward(&layers, params.activation, data, batch);
-                work.backward(&layers, params.activation, data, batch, &mut gw, &mut gb);
+                work.pass(&layers, params.activation, data, batch, &mut gw, &mut gb);
                 t = t.saturating_add(1);
                 let inv = 1.0 / batch.len() as f64;
                 for l in 0..nl {
@@ -288,10 +291,32 @@ struct Batch {
     deltas: Vec<Vec<f64>>,
     /// One sum per row.
     acc: Vec<f64>,
+    /// The instructions [`pass`](Self::pass) runs on.
+    simd: Simd,
+}
+
+/// The instructions the batched pass is compiled for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Simd {
+    /// The target's baseline.
+    Baseline,
+    /// AVX2, on an x86-64 processor that has it.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+}
+
+impl Simd {
+    fn detect() -> Simd {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Simd::Avx2;
+        }
+        Simd::Baseline
+    }
 }
 
 impl Batch {
-    fn new(sizes: &[usize], cap: usize) -> Self {
+    fn new(sizes: &[usize], cap: usize, simd: Simd) -> Self {
         let per = |s: &usize| vec![0.0; s * cap];
         Batch {
             sizes: sizes.to_vec(),
@@ -299,10 +324,51 @@ impl Batch {
             rows: sizes.iter().map(per).collect(),
             deltas: sizes.iter().map(per).collect(),
             acc: vec![0.0; cap],
+            simd,
         }
     }
 
+    /// Forward and backward pass of the rows `batch` of `data`: adds the
+    /// batch's gradients (not yet averaged) to `gw` and `gb`. On x86-64
+    /// processors with AVX2 the same code runs compiled for it (twice the
+    /// values per instruction, no fused multiply-adds, so the same bits).
+    fn pass(
+        &mut self,
+        layers: &[Layer],
+        act: Activation,
+        data: &Samples,
+        batch: &[usize],
+        gw: &mut [Vec<f64>],
+        gb: &mut [Vec<f64>],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if self.simd == Simd::Avx2 {
+            // SAFETY: `Simd::detect` gives `Avx2` only when the processor
+            // has AVX2.
+            unsafe { self.pass_avx2(layers, act, data, batch, gw, gb) };
+            return;
+        }
+        self.forward(layers, act, data, batch);
+        self.backward(layers, act, data, batch, gw, gb);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn pass_avx2(
+        &mut self,
+        layers: &[Layer],
+        act: Activation,
+        data: &Samples,
+        batch: &[usize],
+        gw: &mut [Vec<f64>],
+        gb: &mut [Vec<f64>],
+    ) {
+        self.forward(layers, act, data, batch);
+        self.backward(layers, act, data, batch, gw, gb);
+    }
+
     /// Forward pass of the rows `batch` of `data`.
+    #[inline(always)]
     fn forward(&mut self, layers: &[Layer], act: Activation, data: &Samples, batch: &[usize]) {
         let b = batch.len();
         let n0 = self.sizes[0];
@@ -344,6 +410,7 @@ impl Batch {
 
     /// Backward pass after [`forward`](Self::forward): adds the batch's
     /// gradients (not yet averaged) to `gw` and `gb`.
+    #[inline(always)]
     fn backward(
         &mut self,
         layers: &[Layer],
@@ -578,22 +645,22 @@ mod tests {
                 batch,
                 ..MlpParams::default()
             };
-            let fast = Mlp::fit(&data, &params, 11).unwrap();
             let slow = fit_row_at_a_time(&data, &params, 11).unwrap();
-            for (a, b) in fast.layers.iter().zip(&slow.layers) {
-                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(
-                    bits(&a.w),
-                    bits(&b.w),
-                    "{hidden:?} {activation:?} batch {batch}"
-                );
-                assert_eq!(
-                    bits(&a.b),
-                    bits(&b.b),
-                    "{hidden:?} {activation:?} batch {batch}"
-                );
+            // Both compilations of the pass that this processor can run.
+            let mut paths = vec![Simd::Baseline];
+            if Simd::detect() != Simd::Baseline {
+                paths.push(Simd::detect());
             }
-            assert_eq!(fast.layers.len(), hidden.len() + 1);
+            for simd in paths {
+                let fast = Mlp::fit_with(&data, &params, 11, simd).unwrap();
+                let what = format!("{hidden:?} {activation:?} batch {batch} {simd:?}");
+                for (a, b) in fast.layers.iter().zip(&slow.layers) {
+                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&a.w), bits(&b.w), "{what}");
+                    assert_eq!(bits(&a.b), bits(&b.b), "{what}");
+                }
+                assert_eq!(fast.layers.len(), hidden.len() + 1);
+            }
         }
     }
 }
