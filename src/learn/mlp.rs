@@ -183,10 +183,23 @@ impl Mlp {
     fn fit_with(data: &Samples, params: &MlpParams, seed: u64, simd: Simd) -> Result<Mlp> {
         params.validate()?;
         data.validate_two_classes("mlp training")?;
+        let mut work = Batch::new(&layer_sizes(data.dim, params), params.batch, simd);
+        Self::descend(data, params, seed, |layers, batch, gw, gb| {
+            work.pass(layers, params.activation, data, batch, gw, gb)
+        })
+    }
+
+    /// Mini-batch Adam from a seeded start, with `gradients(layers, batch,
+    /// gw, gb)` adding a batch's summed loss gradients to the zeroed `gw`
+    /// and `gb`. `params` and `data` must be valid.
+    fn descend(
+        data: &Samples,
+        params: &MlpParams,
+        seed: u64,
+        mut gradients: impl FnMut(&[Layer], &[usize], &mut [Vec<f64>], &mut [Vec<f64>]),
+    ) -> Result<Mlp> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut sizes = vec![data.dim];
-        sizes.extend(&params.hidden);
-        sizes.push(1);
+        let sizes = layer_sizes(data.dim, params);
         let mut layers: Vec<Layer> = sizes
             .windows(2)
             .map(|s| {
@@ -209,7 +222,6 @@ impl Mlp {
         let mut adam_b: Vec<Adam> = layers.iter().map(|l| Adam::new(l.b.len())).collect();
         let mut gw: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.w.len()]).collect();
         let mut gb: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.b.len()]).collect();
-        let mut work = Batch::new(&sizes, params.batch, simd);
         let mut order: Vec<usize> = (0..data.rows()).collect();
         let nl = layers.len();
         let mut t = 0i32;
@@ -222,7 +234,7 @@ impl Mlp {
                 }
                 gw.iter_mut().for_each(|g| g.fill(0.0));
                 gb.iter_mut().for_each(|g| g.fill(0.0));
-                work.pass(&layers, params.activation, data, batch, &mut gw, &mut gb);
+                gradients(&layers, batch, &mut gw, &mut gb);
                 t = t.saturating_add(1);
                 let inv = 1.0 / batch.len() as f64;
                 for l in 0..nl {
@@ -441,17 +453,7 @@ impl Batch {
                 }
                 let cur = &self.cols[l][i * b..(i + 1) * b];
                 for ((dst, &sum), &a) in below[i * b..(i + 1) * b].iter_mut().zip(&*acc).zip(cur) {
-                    *dst = sum
-                        * match act {
-                            Activation::Tanh => 1.0 - a * a,
-                            Activation::Relu => {
-                                if a > 0.0 {
-                                    1.0
-                                } else {
-                                    0.0
-                                }
-                            }
-                        };
+                    *dst = sum * slope(act, a);
                 }
             }
         }
@@ -471,6 +473,14 @@ impl Batch {
             }
         }
     }
+}
+
+/// Units per layer, input first: `dim`, the hidden sizes, 1.
+fn layer_sizes(dim: usize, params: &MlpParams) -> Vec<usize> {
+    let mut sizes = vec![dim];
+    sizes.extend(&params.hidden);
+    sizes.push(1);
+    sizes
 }
 
 /// Asks the processor to start loading the rows `batch` of `data` (a
@@ -493,6 +503,20 @@ fn prefetch_rows(data: &Samples, batch: &[usize]) {
     let _ = (data, batch);
 }
 
+/// The activation's derivative, from its output `a`.
+fn slope(act: Activation, a: f64) -> f64 {
+    match act {
+        Activation::Tanh => 1.0 - a * a,
+        Activation::Relu => {
+            if a > 0.0 {
+                1.0
+            } else {
+                0.0
+            }
+        }
+    }
+}
+
 fn activate(a: Activation, v: &mut [f64]) {
     match a {
         Activation::Tanh => v.iter_mut().for_each(|x| *x = x.tanh()),
@@ -504,117 +528,57 @@ fn activate(a: Activation, v: &mut [f64]) {
 mod tests {
     use super::*;
 
-    /// The training loop as it was before the batched pass: one row at a
-    /// time, every sum in its natural order. The batched pass must give the
-    /// same weights bit for bit.
-    fn fit_row_at_a_time(data: &Samples, params: &MlpParams, seed: u64) -> Result<Mlp> {
-        params.validate()?;
-        data.validate_two_classes("mlp training")?;
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut sizes = vec![data.dim];
-        sizes.extend(&params.hidden);
-        sizes.push(1);
-        let mut layers: Vec<Layer> = sizes
-            .windows(2)
-            .map(|s| {
-                let (i, o) = (s[0], s[1]);
-                let limit = match params.activation {
-                    Activation::Tanh => (6.0 / (i + o) as f64).sqrt(),
-                    Activation::Relu => (6.0 / i as f64).sqrt(),
-                };
-                Layer {
-                    inputs: i,
-                    outputs: o,
-                    w: (0..i * o)
-                        .map(|_| rng.random_range(-limit..limit))
-                        .collect(),
-                    b: vec![0.0; o],
-                }
-            })
-            .collect();
-        let mut adam_w: Vec<Adam> = layers.iter().map(|l| Adam::new(l.w.len())).collect();
-        let mut adam_b: Vec<Adam> = layers.iter().map(|l| Adam::new(l.b.len())).collect();
-        let mut gw: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.w.len()]).collect();
-        let mut gb: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.b.len()]).collect();
-        // Activations per layer (input included) and back-propagated errors.
-        let mut acts: Vec<Vec<f64>> = sizes.iter().map(|&s| vec![0.0; s]).collect();
-        let mut deltas: Vec<Vec<f64>> = sizes.iter().map(|&s| vec![0.0; s]).collect();
-        let mut order: Vec<usize> = (0..data.rows()).collect();
+    /// The gradients as they were computed before the batched pass: one
+    /// row at a time, every sum in its natural order. The batched pass must
+    /// give the same weights bit for bit.
+    fn row_at_a_time(
+        layers: &[Layer],
+        act: Activation,
+        data: &Samples,
+        batch: &[usize],
+        gw: &mut [Vec<f64>],
+        gb: &mut [Vec<f64>],
+    ) {
         let nl = layers.len();
-        let mut t = 0i32;
-        for _ in 0..params.epochs {
-            order.shuffle(&mut rng);
-            for batch in order.chunks(params.batch) {
-                gw.iter_mut().for_each(|g| g.fill(0.0));
-                gb.iter_mut().for_each(|g| g.fill(0.0));
-                for &r in batch {
-                    acts[0].copy_from_slice(data.row(r));
-                    for l in 0..nl {
-                        let (lo, hi) = acts.split_at_mut(l + 1);
-                        layers[l].forward(&lo[l], &mut hi[0]);
-                        if l + 1 < nl {
-                            activate(params.activation, &mut hi[0]);
-                        }
-                    }
-                    let p = sigmoid(acts[nl][0]);
-                    deltas[nl][0] = p - if data.y[r] { 1.0 } else { 0.0 };
-                    for l in (0..nl).rev() {
-                        let layer = &layers[l];
-                        for o in 0..layer.outputs {
-                            let d = deltas[l + 1][o];
-                            gb[l][o] += d;
-                            let row = &mut gw[l][o * layer.inputs..(o + 1) * layer.inputs];
-                            for (g, a) in row.iter_mut().zip(&acts[l]) {
-                                *g += d * a;
-                            }
-                        }
-                        if l > 0 {
-                            for i in 0..layer.inputs {
-                                let s: f64 = deltas[l + 1]
-                                    .iter()
-                                    .enumerate()
-                                    .map(|(o, d)| layer.w[o * layer.inputs + i] * d)
-                                    .sum();
-                                let a = acts[l][i];
-                                deltas[l][i] = s * match params.activation {
-                                    Activation::Tanh => 1.0 - a * a,
-                                    Activation::Relu => {
-                                        if a > 0.0 {
-                                            1.0
-                                        } else {
-                                            0.0
-                                        }
-                                    }
-                                };
-                            }
-                        }
+        let mut acts: Vec<Vec<f64>> = std::iter::once(data.dim)
+            .chain(layers.iter().map(|l| l.outputs))
+            .map(|n| vec![0.0; n])
+            .collect();
+        let mut deltas = acts.clone();
+        for &r in batch {
+            acts[0].copy_from_slice(data.row(r));
+            for l in 0..nl {
+                let (lo, hi) = acts.split_at_mut(l + 1);
+                layers[l].forward(&lo[l], &mut hi[0]);
+                if l + 1 < nl {
+                    activate(act, &mut hi[0]);
+                }
+            }
+            let p = sigmoid(acts[nl][0]);
+            deltas[nl][0] = p - if data.y[r] { 1.0 } else { 0.0 };
+            for l in (0..nl).rev() {
+                let layer = &layers[l];
+                for o in 0..layer.outputs {
+                    let d = deltas[l + 1][o];
+                    gb[l][o] += d;
+                    let row = &mut gw[l][o * layer.inputs..(o + 1) * layer.inputs];
+                    for (g, a) in row.iter_mut().zip(&acts[l]) {
+                        *g += d * a;
                     }
                 }
-                t = t.saturating_add(1);
-                let inv = 1.0 / batch.len() as f64;
-                for l in 0..nl {
-                    for (g, w) in gw[l].iter_mut().zip(&layers[l].w) {
-                        *g = *g * inv + params.l2 * w;
+                if l > 0 {
+                    for i in 0..layer.inputs {
+                        let s: f64 = deltas[l + 1]
+                            .iter()
+                            .enumerate()
+                            .map(|(o, d)| layer.w[o * layer.inputs + i] * d)
+                            .sum();
+                        let a = acts[l][i];
+                        deltas[l][i] = s * slope(act, a);
                     }
-                    gb[l].iter_mut().for_each(|g| *g *= inv);
-                    adam_w[l].step(&mut layers[l].w, &gw[l], params.learning_rate, t);
-                    adam_b[l].step(&mut layers[l].b, &gb[l], params.learning_rate, t);
                 }
             }
         }
-        if layers
-            .iter()
-            .any(|l| l.w.iter().chain(&l.b).any(|v| !v.is_finite()))
-        {
-            return Err(Error::invalid(
-                "mlp training",
-                "the weights diverged to non-finite values; lower learning_rate or standardise the features",
-            ));
-        }
-        Ok(Mlp {
-            activation: params.activation,
-            layers,
-        })
     }
 
     fn samples(rows: usize, dim: usize) -> Samples {
@@ -645,7 +609,10 @@ mod tests {
                 batch,
                 ..MlpParams::default()
             };
-            let slow = fit_row_at_a_time(&data, &params, 11).unwrap();
+            let slow = Mlp::descend(&data, &params, 11, |layers, rows, gw, gb| {
+                row_at_a_time(layers, activation, &data, rows, gw, gb)
+            })
+            .unwrap();
             // Both compilations of the pass that this processor can run.
             let mut paths = vec![Simd::Baseline];
             if Simd::detect() != Simd::Baseline {
