@@ -183,7 +183,9 @@ impl Mlp {
     fn fit_with(data: &Samples, params: &MlpParams, seed: u64, simd: Simd) -> Result<Mlp> {
         params.validate()?;
         data.validate_two_classes("mlp training")?;
-        let mut work = Batch::new(&layer_sizes(data.dim, params), params.batch, simd);
+        // No batch is longer than the data (however large `batch` is set).
+        let cap = params.batch.min(data.rows());
+        let mut work = Batch::new(&layer_sizes(data.dim, params), cap, simd);
         Self::descend(data, params, seed, |layers, batch, gw, gb| {
             work.pass(layers, params.activation, data, batch, gw, gb)
         })
@@ -299,7 +301,7 @@ struct Batch {
     cols: Vec<Vec<f64>>,
     /// Per layer's input, activations row-major: `[row * units + unit]`.
     rows: Vec<Vec<f64>>,
-    /// Per layer (index 0 unused), errors feature-major.
+    /// Per layer (index 0, the input, left empty), errors feature-major.
     deltas: Vec<Vec<f64>>,
     /// One sum per row.
     acc: Vec<f64>,
@@ -334,7 +336,11 @@ impl Batch {
             sizes: sizes.to_vec(),
             cols: sizes.iter().map(per).collect(),
             rows: sizes.iter().map(per).collect(),
-            deltas: sizes.iter().map(per).collect(),
+            deltas: sizes
+                .iter()
+                .enumerate()
+                .map(|(l, s)| if l == 0 { Vec::new() } else { per(s) })
+                .collect(),
             acc: vec![0.0; cap],
             simd,
         }
@@ -629,5 +635,21 @@ mod tests {
                 assert_eq!(fast.layers.len(), hidden.len() + 1);
             }
         }
+    }
+
+    #[test]
+    fn a_batch_longer_than_the_data_is_one_batch_of_all_rows() {
+        let data = samples(50, 3);
+        let fit = |batch| {
+            let params = MlpParams {
+                batch,
+                epochs: 3,
+                ..MlpParams::default()
+            };
+            Mlp::fit(&data, &params, 5).unwrap()
+        };
+        // usize::MAX would not fit in memory as a buffer length.
+        assert_eq!(fit(usize::MAX), fit(50));
+        assert_ne!(fit(25), fit(50));
     }
 }
