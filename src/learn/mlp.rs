@@ -4,7 +4,10 @@
 //! cross-entropy with L2 weight decay, trained by mini-batch Adam. Weights
 //! start from a Glorot (tanh) or He (ReLU) uniform draw and batches are
 //! shuffled each epoch, all from one `ChaCha8Rng` seeded by the caller, so
-//! training is reproducible bit for bit.
+//! training is reproducible bit for bit. A mini-batch runs as one pass
+//! with its rows as the inner loop, which vectorises, yet adds every sum
+//! in the order a row-at-a-time pass would: the weights do not depend on
+//! the processor's vector width.
 
 use super::Samples;
 use crate::error::{Error, Result};
