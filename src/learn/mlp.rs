@@ -308,7 +308,8 @@ struct Batch {
     deltas: Vec<Vec<f64>>,
     /// One sum per row.
     acc: Vec<f64>,
-    /// The instructions [`pass`](Self::pass) runs on.
+    /// The instructions [`pass`](Self::pass) runs on (only read on x86-64).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     simd: Simd,
 }
 
