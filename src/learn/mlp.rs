@@ -299,7 +299,6 @@ impl Mlp {
 /// terms input by input, and each gradient adds the rows in batch order,
 /// so the weights come out bit for bit as they would one row at a time.
 struct Batch {
-    sizes: Vec<usize>,
     /// Per layer (input first), activations feature-major: `[unit * b + row]`.
     cols: Vec<Vec<f64>>,
     /// Per layer's input, activations row-major: `[row * units + unit]`.
@@ -337,7 +336,6 @@ impl Batch {
     fn new(sizes: &[usize], cap: usize, simd: Simd) -> Self {
         let per = |s: &usize| vec![0.0; s * cap];
         Batch {
-            sizes: sizes.to_vec(),
             cols: sizes.iter().map(per).collect(),
             rows: sizes.iter().map(per).collect(),
             deltas: sizes
@@ -393,7 +391,7 @@ impl Batch {
     #[inline(always)]
     fn forward(&mut self, layers: &[Layer], act: Activation, data: &Samples, batch: &[usize]) {
         let b = batch.len();
-        let n0 = self.sizes[0];
+        let n0 = data.dim;
         for (s, &r) in batch.iter().enumerate() {
             let row = data.row(r);
             self.rows[0][s * n0..(s + 1) * n0].copy_from_slice(row);
