@@ -19,10 +19,34 @@ pub fn samples() -> PathBuf {
     p
 }
 
-/// A fresh, empty temporary folder for one test.
-pub fn tempdir(name: &str) -> PathBuf {
+/// A fresh, empty temporary folder for one test, removed with everything
+/// in it when the value is dropped (also when the test fails), so that
+/// repeated test runs do not fill the disk.
+pub struct TempDir(PathBuf);
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for TempDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A fresh, empty [`TempDir`] for one test.
+pub fn tempdir(name: &str) -> TempDir {
     let d = std::env::temp_dir().join(format!("facecorpus-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    TempDir(d)
 }
