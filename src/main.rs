@@ -213,6 +213,9 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
             eprintln!("rejected {id}: {why}");
         }
     }
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
+    }
     eprintln!("done in {:.1} s", s.seconds);
 }
 

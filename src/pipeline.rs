@@ -280,6 +280,9 @@ pub struct BuildSummary {
     pub stage_runs: BTreeMap<String, usize>,
     /// Wall time of the whole build (s).
     pub seconds: f64,
+    /// Things the user should know that did not stop the build (damaged
+    /// cache entries that were recomputed, ...).
+    pub warnings: Vec<String>,
 }
 
 /// Hex blake3 of a file, or an I/O error naming it.
@@ -1524,6 +1527,7 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
     }
     say("writing the corpus".into());
     crate::corpus::write_corpus(plan, &cache, &reference, &records)?;
+    summary.warnings = cache.warnings();
     summary.seconds = start.elapsed().as_secs_f64();
     Ok(summary)
 }

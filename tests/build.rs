@@ -177,6 +177,40 @@ fn same_bytes_whatever_the_thread_count() {
 }
 
 #[test]
+fn a_damaged_cache_entry_is_recomputed_with_a_warning_not_published() {
+    let dir = common::tempdir("cache-damage");
+    synth::write_dataset(&dir.join("scans"), &small()).unwrap();
+    let r = folder_recipe(&dir, "");
+    build(&r, None);
+    let first = corpus_bytes(&dir.join("out"));
+    // One flipped byte in the middle of a registered face's positions.
+    let reg = dir.join("out/.cache/register");
+    let entry = std::fs::read_dir(&reg)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .min()
+        .unwrap();
+    let mut bytes = std::fs::read(&entry).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x40;
+    std::fs::write(&entry, &bytes).unwrap();
+    let s = build(&r, None);
+    assert_eq!((s.computed, s.reused), (1, 3), "{:?}", s.rejected);
+    assert_eq!(s.stage_runs.get("icp"), Some(&1));
+    assert_eq!(s.warnings.len(), 1, "{:?}", s.warnings);
+    assert!(
+        s.warnings[0].contains(&entry.display().to_string()) && s.warnings[0].contains("damaged"),
+        "{}",
+        s.warnings[0]
+    );
+    assert_eq!(corpus_bytes(&dir.join("out")), first);
+    // The entry was rewritten whole: the next build reuses everything.
+    let s = build(&r, None);
+    assert_eq!((s.computed, s.reused), (0, 4));
+    assert!(s.warnings.is_empty());
+}
+
+#[test]
 fn changing_an_icp_parameter_reruns_only_registration() {
     let dir = common::tempdir("icp-change");
     synth::write_dataset(&dir.join("scans"), &small()).unwrap();

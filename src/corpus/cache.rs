@@ -5,13 +5,24 @@
 //! sorted fields) and a stage version that is bumped when the stage's code
 //! changes its output ([`StageKey`]). Artefacts live in
 //! `<output>/.cache/<stage>/<key>.bin`, serialised with postcard (a
-//! stable, little-endian binary encoding) and written atomically. A missing
-//! or unreadable entry is simply recomputed.
+//! stable, little-endian binary encoding) and written atomically.
+//!
+//! An entry is checked on every read: it starts with a magic tag and the
+//! blake3 of the payload that follows ([`encode`]), so a flipped bit, a
+//! truncated file or a file from another tool is never decoded into a
+//! published face. A missing entry is simply recomputed; a damaged one
+//! (hash mismatch, wrong length, undecodable payload) is recomputed too,
+//! and noted in [`Cache::warnings`] so that the build can say so. Entries
+//! written before the check existed (no magic tag) are recomputed quietly.
 
 use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+/// The first bytes of every cache entry (format version 1).
+pub const MAGIC: &[u8; 8] = b"fccache1";
 
 /// A stage's content key (hex blake3).
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -54,6 +65,45 @@ impl StageKey {
 #[derive(Debug, Clone)]
 pub struct Cache {
     root: PathBuf,
+    damaged: Arc<Mutex<Vec<String>>>,
+}
+
+/// Why an entry could not be used.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Damage {
+    /// No magic tag: an entry of an older facecorpus (recomputed quietly).
+    OldFormat,
+    /// Shorter than its header.
+    Truncated,
+    /// The payload's blake3 differs from the one in the header.
+    HashMismatch,
+    /// The payload has the right hash but does not decode (a stage version
+    /// that was not bumped).
+    Undecodable(String),
+}
+
+/// An entry's bytes: [`MAGIC`], the payload's blake3 (32 bytes), the payload.
+pub fn encode(payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(MAGIC.len() + 32 + payload.len());
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(blake3::hash(payload).as_bytes());
+    out.extend_from_slice(payload);
+    out
+}
+
+/// The payload of an entry's bytes, after checking its tag and hash.
+pub fn decode(bytes: &[u8]) -> std::result::Result<&[u8], Damage> {
+    let Some(rest) = bytes.strip_prefix(MAGIC.as_slice()) else {
+        return Err(Damage::OldFormat);
+    };
+    if rest.len() < 32 {
+        return Err(Damage::Truncated);
+    }
+    let (hash, payload) = rest.split_at(32);
+    if blake3::hash(payload).as_bytes() != hash {
+        return Err(Damage::HashMismatch);
+    }
+    Ok(payload)
 }
 
 impl Cache {
@@ -61,6 +111,7 @@ impl Cache {
     pub fn new(output: &Path) -> Self {
         Cache {
             root: output.join(".cache"),
+            damaged: Arc::default(),
         }
     }
 
@@ -68,22 +119,66 @@ impl Cache {
         self.root.join(stage).join(format!("{}.bin", key.0))
     }
 
-    /// The artefact of `stage` under `key`, if present and readable.
+    /// The artefact of `stage` under `key`, if present and intact. A
+    /// damaged entry reads as absent (so it is recomputed) and is noted in
+    /// [`Cache::warnings`].
     pub fn get<T: DeserializeOwned>(&self, stage: &str, key: &StageKey) -> Option<T> {
-        let bytes = std::fs::read(self.path(stage, key)).ok()?;
-        postcard::from_bytes(&bytes).ok()
+        let (path, bytes) = self.read_checked(stage, key)?;
+        match postcard::from_bytes(&bytes[MAGIC.len() + 32..]) {
+            Ok(v) => Some(v),
+            Err(e) => {
+                self.note(&path, &Damage::Undecodable(e.to_string()));
+                None
+            }
+        }
     }
 
-    /// True when an entry for `stage` under `key` exists.
+    /// True when an intact entry for `stage` under `key` exists (its tag
+    /// and hash are checked, a damaged one noted; the payload is not decoded).
     pub fn contains(&self, stage: &str, key: &StageKey) -> bool {
-        self.path(stage, key).is_file()
+        self.read_checked(stage, key).is_some()
+    }
+
+    /// The entry's path and bytes when it exists and its tag and hash hold.
+    fn read_checked(&self, stage: &str, key: &StageKey) -> Option<(PathBuf, Vec<u8>)> {
+        let path = self.path(stage, key);
+        let bytes = std::fs::read(&path).ok()?;
+        match decode(&bytes) {
+            Ok(_) => Some((path, bytes)),
+            Err(d) => {
+                self.note(&path, &d);
+                None
+            }
+        }
+    }
+
+    fn note(&self, path: &Path, damage: &Damage) {
+        let why = match damage {
+            Damage::OldFormat => return,
+            Damage::Truncated => "it is shorter than its header".to_string(),
+            Damage::HashMismatch => {
+                "its content does not match the blake3 it was written with".to_string()
+            }
+            Damage::Undecodable(e) => format!("it does not decode ({e})"),
+        };
+        if let Ok(mut w) = self.damaged.lock() {
+            w.push(format!(
+                "cache entry {} is damaged ({why}); recomputed",
+                path.display()
+            ));
+        }
     }
 
     /// Stores the artefact of `stage` under `key`.
     pub fn put<T: Serialize>(&self, stage: &str, key: &StageKey, value: &T) -> Result<()> {
         let bytes = postcard::to_stdvec(value)
             .map_err(|e| Error::invalid("cache", format!("cannot serialise {stage}: {e}")))?;
-        crate::io::write_atomic(&self.path(stage, key), &bytes)
+        crate::io::write_atomic(&self.path(stage, key), &encode(&bytes))
+    }
+
+    /// The damaged entries met so far (each once per read), as messages.
+    pub fn warnings(&self) -> Vec<String> {
+        self.damaged.lock().map(|w| w.clone()).unwrap_or_default()
     }
 }
 
@@ -111,6 +206,41 @@ mod tests {
         c.put("s", &k, &vec![1.5f64, -2.0]).unwrap();
         assert_eq!(c.get::<Vec<f64>>("s", &k), Some(vec![1.5, -2.0]));
         assert_eq!(c.get::<Vec<f64>>("s", &StageKey::of_bytes("x", b"2")), None);
+        assert!(c.warnings().is_empty());
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn damaged_entries_read_as_absent_and_are_reported() {
+        let dir = std::env::temp_dir().join(format!("fc-cache-damage-{}", std::process::id()));
+        let c = Cache::new(&dir);
+        let k = StageKey::of_bytes("x", b"1");
+        let value = vec![3.25f64; 8];
+        c.put("s", &k, &value).unwrap();
+        let path = c.path("s", &k);
+        let good = std::fs::read(&path).unwrap();
+        assert!(c.contains("s", &k));
+        // One flipped bit anywhere in the payload, or in the stored hash.
+        for at in [MAGIC.len() + 3, good.len() - 1] {
+            let mut bad = good.clone();
+            bad[at] ^= 0x10;
+            std::fs::write(&path, &bad).unwrap();
+            assert_eq!(c.get::<Vec<f64>>("s", &k), None, "flip at byte {at}");
+        }
+        // Truncated to less than the header.
+        std::fs::write(&path, &good[..20]).unwrap();
+        assert!(!c.contains("s", &k));
+        let w = c.warnings();
+        assert_eq!(w.len(), 3, "{w:?}");
+        assert!(w[0].contains("does not match the blake3"), "{}", w[0]);
+        assert!(w[2].contains("shorter than its header"), "{}", w[2]);
+        // An entry of the old format (bare postcard) is recomputed quietly.
+        std::fs::write(&path, postcard::to_stdvec(&value).unwrap()).unwrap();
+        assert_eq!(c.get::<Vec<f64>>("s", &k), None);
+        assert_eq!(c.warnings().len(), 3);
+        // Rewritten, it reads again.
+        c.put("s", &k, &value).unwrap();
+        assert_eq!(c.get::<Vec<f64>>("s", &k), Some(value));
         std::fs::remove_dir_all(dir).ok();
     }
 }
