@@ -180,6 +180,10 @@ enum Command {
     Verify {
         /// The release folder (`<releases>/X.Y.Z`).
         dir: PathBuf,
+        /// The blake3 of the release's manifest.json as published (printed
+        /// by `release` and `verify`); the release must have exactly it.
+        #[arg(long)]
+        manifest_blake3: Option<String>,
     },
 }
 
@@ -536,6 +540,12 @@ fn main() -> ExitCode {
                         s.bytes as f64 / 1e6,
                         s.changelog.one_line()
                     );
+                    eprintln!(
+                        "manifest blake3 {} (cite it; `build-corpus verify {} --manifest-blake3 {}` checks it)",
+                        s.manifest_blake3,
+                        s.dir.display(),
+                        s.manifest_blake3
+                    );
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
@@ -544,8 +554,20 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Some(Command::Verify { dir }) => match facecorpus::release::verify(&dir) {
-            Ok(r) => {
+        Some(Command::Verify {
+            dir,
+            manifest_blake3,
+        }) => match facecorpus::release::verify(&dir) {
+            Ok(mut r) => {
+                if let Some(want) = manifest_blake3 {
+                    if want.trim().to_ascii_lowercase() != r.manifest_blake3 {
+                        r.problems.push(format!(
+                            "manifest.json has blake3 {}, not the {} given with --manifest-blake3",
+                            r.manifest_blake3,
+                            want.trim()
+                        ));
+                    }
+                }
                 for m in &r.missing {
                     eprintln!("missing: {m}");
                 }
@@ -558,20 +580,25 @@ fn main() -> ExitCode {
                 for x in &r.extra {
                     eprintln!("extra: {x} (not in the manifest)");
                 }
+                for p in &r.problems {
+                    eprintln!("problem: {p}");
+                }
                 if r.ok() {
                     eprintln!(
-                        "ok: the {} files listed in {} match",
+                        "ok: the {} files listed in {} match; manifest blake3 {}",
                         r.files,
-                        dir.join("manifest.json").display()
+                        dir.join("manifest.json").display(),
+                        r.manifest_blake3
                     );
                     ExitCode::SUCCESS
                 } else {
                     eprintln!(
-                        "error: {} does not match its manifest: {} missing, {} changed, {} extra",
+                        "error: {} does not match its manifest: {} missing, {} changed, {} extra, {} other problems",
                         dir.display(),
                         r.missing.len(),
                         r.changed.len(),
-                        r.extra.len()
+                        r.extra.len(),
+                        r.problems.len()
                     );
                     ExitCode::from(1)
                 }

@@ -399,6 +399,218 @@ fn verify_names_a_flipped_byte_a_missing_and_an_extra_file() {
     );
 }
 
+/// Rewrites the release manifest in `rel` through `edit`, and its sidecar
+/// hash too when `reseal` (what someone covering their tracks would do).
+fn edit_manifest(rel: &Path, reseal: bool, edit: impl FnOnce(&mut serde_json::Value)) {
+    let p = rel.join("manifest.json");
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    edit(&mut m);
+    let text = format!("{}\n", serde_json::to_string_pretty(&m).unwrap());
+    std::fs::write(&p, &text).unwrap();
+    if reseal {
+        let h = blake3::hash(text.as_bytes()).to_hex().to_string();
+        std::fs::write(rel.join(release::MANIFEST_HASH_FILE), format!("{h}\n")).unwrap();
+    }
+}
+
+/// The release folder's files as they were, to put back after each case.
+fn snapshot(rel: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    walk(rel)
+        .into_iter()
+        .map(|p| {
+            let b = std::fs::read(&p).unwrap();
+            (p, b)
+        })
+        .collect()
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if std::fs::symlink_metadata(&p).unwrap().is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+fn restore(rel: &Path, snap: &[(PathBuf, Vec<u8>)]) {
+    for p in walk(rel) {
+        std::fs::remove_file(p).unwrap();
+    }
+    for (p, b) in snap {
+        std::fs::write(p, b).unwrap();
+    }
+}
+
+fn problems(rel: &Path) -> Vec<String> {
+    let r = release::verify(rel).unwrap();
+    assert!(!r.ok());
+    r.problems
+}
+
+#[test]
+fn verify_checks_the_manifest_itself_its_fields_duplicates_and_symlinks() {
+    let dir = common::tempdir("release-verify-manifest");
+    synth::write_dataset(&dir.join("scans"), &small()).unwrap();
+    let plan = build(&folder_recipe(&dir));
+    let s = release::release(&plan, None).unwrap();
+    let rel = s.dir.clone();
+    let text = std::fs::read(rel.join("manifest.json")).unwrap();
+    assert_eq!(s.manifest_blake3, blake3::hash(&text).to_hex().to_string());
+    let r = release::verify(&rel).unwrap();
+    assert!(r.ok(), "{r:?}");
+    assert_eq!(r.manifest_blake3, s.manifest_blake3);
+    let snap = snapshot(&rel);
+
+    // An edited field of the manifest itself: the sidecar hash no longer
+    // matches, and the field contradicts the frozen corpus.
+    edit_manifest(&rel, false, |m| m["faces_ok"] = 40.into());
+    let p = problems(&rel);
+    assert!(
+        p.iter()
+            .any(|x| x.contains("changed after the release was made")),
+        "{p:?}"
+    );
+    assert!(
+        p.iter()
+            .any(|x| x.contains("faces_ok in manifest.json is 40")),
+        "{p:?}"
+    );
+    // Resealed, the contradiction is still found.
+    edit_manifest(&rel, true, |m| m["faces_ok"] = 40.into());
+    let p = problems(&rel);
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert!(p[0].contains("faces_ok"), "{p:?}");
+    restore(&rel, &snap);
+    edit_manifest(&rel, true, |m| m["version"] = "0.9.0".into());
+    let p = problems(&rel);
+    assert!(
+        p.iter().any(|x| x.contains("the release folder is 0.1.0")),
+        "{p:?}"
+    );
+    restore(&rel, &snap);
+    edit_manifest(&rel, true, |m| m["corpus_manifest_blake3"] = "00".into());
+    let p = problems(&rel);
+    assert!(
+        p.iter().any(|x| x.contains("corpus_manifest_blake3")),
+        "{p:?}"
+    );
+    restore(&rel, &snap);
+
+    // A corpus file deleted together with its manifest entry.
+    let gone = "corpus/meshes/face_002.off";
+    std::fs::remove_file(rel.join(gone)).unwrap();
+    edit_manifest(&rel, true, |m| {
+        m["files"]
+            .as_array_mut()
+            .unwrap()
+            .retain(|f| f["path"] != gone)
+    });
+    let r = release::verify(&rel).unwrap();
+    assert!(r.missing.is_empty() && r.changed.is_empty() && r.extra.is_empty());
+    assert!(
+        r.problems
+            .iter()
+            .any(|x| x.contains(gone) && x.contains("not in manifest.json")),
+        "{:?}",
+        r.problems
+    );
+    restore(&rel, &snap);
+    // A card figure deleted together with its entry.
+    let fig = "figures/timings.png";
+    std::fs::remove_file(rel.join(fig)).unwrap();
+    edit_manifest(&rel, true, |m| {
+        m["files"]
+            .as_array_mut()
+            .unwrap()
+            .retain(|f| f["path"] != fig)
+    });
+    let p = problems(&rel);
+    assert!(
+        p.iter().any(|x| x.contains(fig) && x.contains("data card")),
+        "{p:?}"
+    );
+    restore(&rel, &snap);
+
+    // A duplicated entry.
+    edit_manifest(&rel, true, |m| {
+        let files = m["files"].as_array_mut().unwrap();
+        let first = files[0].clone();
+        files.insert(1, first);
+    });
+    let p = problems(&rel);
+    assert!(p.iter().any(|x| x.contains("listed twice")), "{p:?}");
+    restore(&rel, &snap);
+
+    // A listed file replaced by a symbolic link to a file outside the
+    // release with the same bytes, and a stray link.
+    #[cfg(unix)]
+    {
+        let target = "corpus/reference.off";
+        let outside = dir.join("outside.off");
+        std::fs::copy(rel.join(target), &outside).unwrap();
+        std::fs::remove_file(rel.join(target)).unwrap();
+        std::os::unix::fs::symlink(&outside, rel.join(target)).unwrap();
+        std::os::unix::fs::symlink(&outside, rel.join("figures/extra.png")).unwrap();
+        let p = problems(&rel);
+        assert!(
+            p.iter()
+                .any(|x| x.starts_with(target) && x.contains("symbolic link")),
+            "{p:?}"
+        );
+        assert!(
+            p.iter().any(|x| x.starts_with("figures/extra.png")),
+            "{p:?}"
+        );
+        restore(&rel, &snap);
+    }
+    assert!(release::verify(&rel).unwrap().ok());
+
+    // The sidecar deleted: the manifest cannot be checked, which is said.
+    std::fs::remove_file(rel.join(release::MANIFEST_HASH_FILE)).unwrap();
+    let p = problems(&rel);
+    assert!(p.iter().any(|x| x.contains("is missing")), "{p:?}");
+    restore(&rel, &snap);
+
+    // The command line checks a published hash.
+    let rs = rel.to_str().unwrap();
+    let o = run(&["verify", rs, "--manifest-blake3", &s.manifest_blake3]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains(&s.manifest_blake3));
+    let o = run(&["verify", rs, "--manifest-blake3", &"0".repeat(64)]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("not the 0000") && err.contains("--manifest-blake3"),
+        "{err}"
+    );
+
+    // A second release records the first one's manifest; the first one
+    // changed afterwards (resealed) is caught from the second.
+    let s2 = release::release(&plan, Some("0.2.0")).unwrap();
+    let m2 = release::read_release_manifest(&s2.dir).unwrap();
+    assert_eq!(
+        m2.previous_manifest_blake3.as_deref(),
+        Some(s.manifest_blake3.as_str())
+    );
+    assert!(release::verify(&s2.dir).unwrap().ok());
+    edit_manifest(&rel, true, |m| m["tool_version"] = "9.9.9".into());
+    assert!(
+        release::verify(&rel).unwrap().ok(),
+        "resealed: the first alone looks fine"
+    );
+    let p = problems(&s2.dir);
+    assert!(
+        p.iter().any(|x| x.contains("previous release 0.1.0")),
+        "{p:?}"
+    );
+}
+
 #[test]
 fn a_second_release_after_adding_scans_lists_exactly_the_added_faces() {
     let dir = common::tempdir("release-grow");

@@ -71,6 +71,10 @@ pub struct ReleaseManifest {
     pub version: String,
     /// The release it follows (the highest earlier version), if any.
     pub previous_version: Option<String>,
+    /// blake3 of the previous release's `manifest.json` when this one was
+    /// made, so that the releases form a chain `verify` can check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub previous_manifest_blake3: Option<String>,
     /// blake3 of the recipe file.
     pub recipe_blake3: String,
     /// blake3 of `corpus/manifest.json`.
@@ -106,6 +110,8 @@ pub struct ReleaseSummary {
     pub changelog: Changelog,
     /// Things the release's author should fix (no licence stated, ...).
     pub warnings: Vec<String>,
+    /// blake3 of the release's `manifest.json` (its identity, to cite).
+    pub manifest_blake3: String,
 }
 
 /// A file whose size or hash differs from the manifest.
@@ -134,14 +140,41 @@ pub struct VerifyReport {
     pub extra: Vec<String>,
     /// Listed files whose size or blake3 differs.
     pub changed: Vec<Mismatch>,
+    /// What is wrong with the manifest itself or the folder beyond single
+    /// files: the manifest changed after the release (its sidecar hash),
+    /// fields that contradict the frozen corpus, entries listed twice,
+    /// symbolic links, corpus files or card figures the manifest lacks, a
+    /// previous release changed since this one was made.
+    pub problems: Vec<String>,
+    /// blake3 of `manifest.json`: the release's identity, to cite and to
+    /// check with `verify --manifest-blake3`.
+    pub manifest_blake3: String,
 }
 
 impl VerifyReport {
-    /// True when every listed file is there, unchanged, and nothing else is.
+    /// True when every listed file is there, unchanged, nothing else is,
+    /// and the manifest itself holds.
     pub fn ok(&self) -> bool {
-        self.missing.is_empty() && self.extra.is_empty() && self.changed.is_empty()
+        self.missing.is_empty()
+            && self.extra.is_empty()
+            && self.changed.is_empty()
+            && self.problems.is_empty()
     }
 }
+
+/// The file beside a release's `manifest.json` holding the manifest's own
+/// blake3 (hex and a newline), written last.
+pub const MANIFEST_HASH_FILE: &str = "manifest.json.blake3";
+
+/// The files every release has (besides its manifest and the sidecar).
+const RELEASE_FILES: [&str; 6] = [
+    "README.md",
+    "croissant.json",
+    "CHANGELOG.md",
+    "changelog.json",
+    "recipe.toml",
+    "corpus/manifest.json",
+];
 
 /// A parsed `X.Y.Z`.
 type Version = (u64, u64, u64);
@@ -547,15 +580,18 @@ fn assemble(
             let pdir = plan.releases.join(v);
             let pm = read_release_manifest(&pdir)?;
             let pc = read::Corpus::read(&pdir.join("corpus"))?;
-            Some((v.to_string(), pm, pc))
+            let (ph, _) = hash_file(&pdir.join("manifest.json"))?;
+            Some((v.to_string(), pm, pc, ph))
         }
         None => None,
     };
-    let prev = prev_loaded.as_ref().map(|(v, pm, pc)| changelog::Previous {
-        version: v,
-        corpus: pc,
-        parameters: &pm.parameters,
-    });
+    let prev = prev_loaded
+        .as_ref()
+        .map(|(v, pm, pc, _)| changelog::Previous {
+            version: v,
+            corpus: pc,
+            parameters: &pm.parameters,
+        });
     let log = changelog::compare(version, &corpus, &params, prev.as_ref())?;
     crate::io::write_atomic(
         &dir.join("CHANGELOG.md"),
@@ -594,7 +630,7 @@ fn assemble(
     // The manifest, last.
     let mut files = Vec::new();
     for rel in list_files(dir)? {
-        if rel == "manifest.json" {
+        if rel == "manifest.json" || rel == MANIFEST_HASH_FILE {
             continue;
         }
         let (blake3, size) = hash_file(&dir.join(&rel))?;
@@ -611,6 +647,7 @@ fn assemble(
         name: plan.name.clone(),
         version: version.to_string(),
         previous_version: previous.map(str::to_string),
+        previous_manifest_blake3: prev_loaded.as_ref().map(|p| p.3.clone()),
         recipe_blake3: plan.recipe_hash.clone(),
         corpus_manifest_blake3: corpus.manifest_blake3.clone(),
         faces_ok: corpus.manifest.faces_ok,
@@ -621,7 +658,13 @@ fn assemble(
     };
     let text =
         serde_json::to_string_pretty(&m).map_err(|e| Error::invalid("manifest", e.to_string()))?;
-    crate::io::write_atomic(&dir.join("manifest.json"), format!("{text}\n").as_bytes())?;
+    let manifest_text = format!("{text}\n");
+    crate::io::write_atomic(&dir.join("manifest.json"), manifest_text.as_bytes())?;
+    let manifest_blake3 = blake3::hash(manifest_text.as_bytes()).to_hex().to_string();
+    crate::io::write_atomic(
+        &dir.join(MANIFEST_HASH_FILE),
+        format!("{manifest_blake3}\n").as_bytes(),
+    )?;
     let bytes = m.files.iter().map(|f| f.size).sum::<u64>() + text.len() as u64 + 1;
     Ok(ReleaseSummary {
         version: version.to_string(),
@@ -632,6 +675,7 @@ fn assemble(
         figures: figures.iter().map(|f| f.spec.file.to_string()).collect(),
         changelog: log,
         warnings,
+        manifest_blake3,
     })
 }
 
@@ -648,16 +692,26 @@ pub fn read_release_manifest(dir: &Path) -> Result<ReleaseManifest> {
 }
 
 /// Checks the release in `dir` against its `manifest.json`: every listed
-/// file must be there with its size and blake3, and no other file may be.
+/// file must be there with its size and blake3, and no other file may be;
+/// the manifest itself must match the hash written beside it
+/// ([`MANIFEST_HASH_FILE`]), list no file twice, agree with the frozen
+/// corpus's manifest (its hash, face counts, name and every file it
+/// lists), list the files every release has and the figures its card
+/// shows, and match the previous release's manifest hash when that
+/// release is beside it; the folder may hold no symbolic link.
 /// Fails only when the manifest cannot be read or names a path outside
-/// the folder; mismatches are in the report.
+/// the folder; everything else is in the report.
 pub fn verify(dir: &Path) -> Result<VerifyReport> {
+    let mpath = dir.join("manifest.json");
     let m = read_release_manifest(dir)?;
+    let (manifest_blake3, _) = hash_file(&mpath)?;
     let mut r = VerifyReport {
         files: m.files.len(),
+        manifest_blake3,
         ..Default::default()
     };
-    let mut listed = BTreeSet::new();
+    check_manifest_hash(dir, &r.manifest_blake3.clone(), &mut r.problems);
+    let mut listed: BTreeMap<String, &FileEntry> = BTreeMap::new();
     for f in &m.files {
         let rel = Path::new(&f.path);
         if rel.is_absolute()
@@ -666,15 +720,26 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
                 .any(|c| !matches!(c, std::path::Component::Normal(_)))
         {
             return Err(Error::invalid(
-                dir.join("manifest.json").display().to_string(),
+                mpath.display().to_string(),
                 format!(
                     "lists `{}`, a path outside the release folder; the manifest is damaged",
                     f.path
                 ),
             ));
         }
-        listed.insert(f.path.clone());
+        if listed.insert(f.path.clone(), f).is_some() {
+            r.problems
+                .push(format!("{} is listed twice in manifest.json", f.path));
+            continue;
+        }
         let p = dir.join(rel);
+        if let Some(link) = symlink_on_path(dir, rel) {
+            r.problems.push(format!(
+                "{} is reached through the symbolic link {link}; a release holds only plain files",
+                f.path
+            ));
+            continue;
+        }
         if !p.is_file() {
             r.missing.push(f.path.clone());
             continue;
@@ -690,10 +755,175 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
             });
         }
     }
-    for rel in list_files(dir)? {
-        if rel != "manifest.json" && !listed.contains(&rel) {
+    for e in walkdir::WalkDir::new(dir).min_depth(1).sort_by_file_name() {
+        let Ok(e) = e else { continue };
+        let rel = e
+            .path()
+            .strip_prefix(dir)
+            .map(|p| p.to_string_lossy().replace('\\', "/"))
+            .unwrap_or_default();
+        if e.path_is_symlink() {
+            let to = std::fs::read_link(e.path())
+                .map(|t| t.display().to_string())
+                .unwrap_or_default();
+            r.problems.push(format!(
+                "{rel} is a symbolic link (to {to}); a release holds only plain files"
+            ));
+        } else if e.file_type().is_file()
+            && rel != "manifest.json"
+            && rel != MANIFEST_HASH_FILE
+            && !listed.contains_key(&rel)
+        {
             r.extra.push(rel);
         }
     }
+    for required in RELEASE_FILES {
+        if !listed.contains_key(required) {
+            r.problems.push(format!(
+                "manifest.json does not list {required}, which every release has"
+            ));
+        }
+    }
+    check_against_corpus(dir, &m, &listed, &mut r.problems);
+    check_card_figures(dir, &listed, &mut r.problems);
+    check_previous(dir, &m, &mut r.problems);
     Ok(r)
+}
+
+/// The first symbolic link among the components of `rel` under `dir`.
+fn symlink_on_path(dir: &Path, rel: &Path) -> Option<String> {
+    let mut p = dir.to_path_buf();
+    for c in rel.components() {
+        p.push(c);
+        if std::fs::symlink_metadata(&p).is_ok_and(|m| m.file_type().is_symlink()) {
+            return Some(
+                p.strip_prefix(dir)
+                    .unwrap_or(&p)
+                    .to_string_lossy()
+                    .into_owned(),
+            );
+        }
+    }
+    None
+}
+
+/// The manifest's blake3 against the sidecar written with it.
+fn check_manifest_hash(dir: &Path, actual: &str, problems: &mut Vec<String>) {
+    match std::fs::read_to_string(dir.join(MANIFEST_HASH_FILE)) {
+        Ok(t) if t.trim() == actual => {}
+        Ok(t) => problems.push(format!(
+            "manifest.json changed after the release was made: its blake3 is {actual}, {MANIFEST_HASH_FILE} says {}",
+            t.trim()
+        )),
+        Err(_) => problems.push(format!(
+            "{MANIFEST_HASH_FILE} is missing, so manifest.json itself cannot be checked (it was deleted, or the release predates it)"
+        )),
+    }
+}
+
+/// The release manifest's own fields and file list against the frozen
+/// corpus's manifest (`corpus/manifest.json`).
+fn check_against_corpus(
+    dir: &Path,
+    m: &ReleaseManifest,
+    listed: &BTreeMap<String, &FileEntry>,
+    problems: &mut Vec<String>,
+) {
+    let cdir = dir.join("corpus");
+    let Ok((cm, ch)) = read::manifest(&cdir) else {
+        problems.push("corpus/manifest.json cannot be read as a corpus manifest".into());
+        return;
+    };
+    if ch != m.corpus_manifest_blake3 {
+        problems.push(format!(
+            "corpus_manifest_blake3 in manifest.json is {}, but corpus/manifest.json has blake3 {ch}",
+            m.corpus_manifest_blake3
+        ));
+    }
+    let fields = [
+        ("faces_ok", m.faces_ok, cm.faces_ok),
+        ("faces_rejected", m.faces_rejected, cm.faces_rejected),
+        (
+            "reference_vertices",
+            m.reference_vertices,
+            cm.reference_vertices,
+        ),
+    ];
+    for (name, ours, theirs) in fields {
+        if ours != theirs {
+            problems.push(format!(
+                "{name} in manifest.json is {ours}, but the frozen corpus's manifest says {theirs}"
+            ));
+        }
+    }
+    if m.name != cm.name {
+        problems.push(format!(
+            "name in manifest.json is `{}`, but the frozen corpus's is `{}`",
+            m.name, cm.name
+        ));
+    }
+    if let Some(folder) = dir.file_name().and_then(|n| n.to_str()) {
+        if parse_version(folder).is_some() && folder != m.version {
+            problems.push(format!(
+                "version in manifest.json is {}, but the release folder is {folder}",
+                m.version
+            ));
+        }
+    }
+    for f in &cm.files {
+        let rel = format!("corpus/{}", f.path);
+        match listed.get(&rel) {
+            None => problems.push(format!(
+                "{rel} is in the frozen corpus's manifest but not in manifest.json"
+            )),
+            Some(e) if e.blake3 != f.blake3 || e.size != f.size => problems.push(format!(
+                "{rel} has another blake3 or size in manifest.json than in the frozen corpus's manifest"
+            )),
+            Some(_) => {}
+        }
+    }
+}
+
+/// Every `figures/*.png` the data card shows must be listed.
+fn check_card_figures(
+    dir: &Path,
+    listed: &BTreeMap<String, &FileEntry>,
+    problems: &mut Vec<String>,
+) {
+    let Ok(card) = std::fs::read_to_string(dir.join("README.md")) else {
+        return;
+    };
+    let mut seen: BTreeSet<&str> = BTreeSet::new();
+    for (i, _) in card.match_indices("figures/") {
+        let rest = &card[i..];
+        let end = rest
+            .find(|c: char| !(c.is_ascii_alphanumeric() || matches!(c, '/' | '_' | '-' | '.')))
+            .unwrap_or(rest.len());
+        let name = rest[..end].trim_end_matches('.');
+        if name.ends_with(".png") && seen.insert(name) && !listed.contains_key(name) {
+            problems.push(format!(
+                "the data card shows {name}, which manifest.json does not list"
+            ));
+        }
+    }
+}
+
+/// The previous release beside this one must still have the manifest
+/// this release recorded.
+fn check_previous(dir: &Path, m: &ReleaseManifest, problems: &mut Vec<String>) {
+    let (Some(v), Some(h), Some(parent)) = (
+        &m.previous_version,
+        &m.previous_manifest_blake3,
+        dir.parent(),
+    ) else {
+        return;
+    };
+    let p = parent.join(v).join("manifest.json");
+    match hash_file(&p) {
+        Ok((ph, _)) if &ph == h => {}
+        Ok((ph, _)) => problems.push(format!(
+            "the previous release {v} beside this one has manifest blake3 {ph}, but this release was made after one with {h}"
+        )),
+        Err(_) => {}
+    }
 }
