@@ -11,7 +11,7 @@
 use clap::{Args, Parser, Subcommand};
 use facecorpus::pipeline::{self, BuildOptions, BuildSummary};
 use facecorpus::recipe::Plan;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -32,8 +32,8 @@ struct Cli {
 struct BuildArgs {
     /// The recipe (TOML) describing the corpus.
     recipe: Option<PathBuf>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
+    /// Worker threads, 1 to 1024 (default: all cores).
+    #[arg(long, value_parser = threads_arg)]
     threads: Option<usize>,
     /// Exit non-zero when any scan is rejected.
     #[arg(long)]
@@ -89,8 +89,8 @@ enum Command {
         /// Spike-removal rounds applied to the scan after smoothing (thesis: 5; 0 disables).
         #[arg(long, default_value_t = 5)]
         despike_iterations: usize,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
     },
     /// Find the 16 landmarks of one scan (expert rules, and the trained
@@ -117,8 +117,8 @@ enum Command {
         /// Units of the scan: mm, cm or m.
         #[arg(long, default_value = "mm")]
         units: String,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
     },
     /// Train the landmark detector (eye corners, nostrils) on the recipe's
@@ -126,8 +126,8 @@ enum Command {
     Train {
         /// The recipe.
         recipe: PathBuf,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
         /// No progress output.
         #[arg(long)]
@@ -138,8 +138,8 @@ enum Command {
     Eval {
         /// The recipe.
         recipe: PathBuf,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
         /// No progress output.
         #[arg(long)]
@@ -162,8 +162,8 @@ enum Command {
         /// Seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
     },
     /// Freeze the built corpus into `<releases>/X.Y.Z/` with a data card,
@@ -223,6 +223,71 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
     eprintln!("done in {:.1} s", s.seconds);
 }
 
+/// Parses `--threads`: a whole number from 1 to
+/// [`pipeline::MAX_THREADS`] (more threads than that only exhaust the
+/// system's thread limit, after minutes of trying).
+fn threads_arg(s: &str) -> Result<usize, String> {
+    let max = pipeline::MAX_THREADS;
+    match s.parse::<usize>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "`{s}` is not a thread count: give a whole number from 1 to {max} (by default, one per core)"
+        )),
+    }
+}
+
+/// `p` with its folder resolved (symbolic links, `.` and `..`) when that
+/// folder exists: two spellings of one path compare equal.
+fn resolved(p: &Path) -> PathBuf {
+    let name = p.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    let dir = p
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    match std::fs::canonicalize(dir) {
+        Ok(d) => d.join(name),
+        Err(_) => p.to_path_buf(),
+    }
+}
+
+/// True when `a` and `b` are one file: the same path, or (both existing)
+/// the same file under two names (a hard or symbolic link).
+fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+            return x.dev() == y.dev() && x.ino() == y.ino();
+        }
+    }
+    resolved(a) == resolved(b)
+}
+
+/// Refuses files to write that are one of the command's inputs, or one
+/// another (`outputs` and `inputs`: the option and the path).
+fn check_outputs(outputs: &[(&str, &Path)], inputs: &[(&str, &Path)]) -> Result<(), String> {
+    for (k, (oname, out)) in outputs.iter().enumerate() {
+        for (iname, input) in inputs {
+            if same_file(out, input) {
+                return Err(format!(
+                    "{oname} {} is also an input ({iname} {}): writing it would replace that file; choose another file for {oname}",
+                    out.display(),
+                    input.display()
+                ));
+            }
+        }
+        for (other, o2) in &outputs[k + 1..] {
+            if same_file(out, o2) {
+                return Err(format!(
+                    "{oname} and {other} name the same file {}: give each its own file",
+                    out.display()
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 fn in_pool<T>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T, String>
 where
     T: Send,
@@ -246,6 +311,11 @@ fn detect_command(
     front: &str,
     units: &str,
 ) -> Result<(), String> {
+    let mut outputs = vec![("--out", out.as_path())];
+    outputs.extend(report.as_deref().map(|r| ("--report", r)));
+    let mut inputs = vec![("the scan", scan.as_path())];
+    inputs.extend(model.as_deref().map(|m| ("--model", m)));
+    check_outputs(&outputs, &inputs)?;
     let units: facecorpus::frame::Units =
         serde_json::from_value(serde_json::Value::String(units.into()))
             .map_err(|_| format!("--units must be mm, cm or m, not {units}"))?;
@@ -301,6 +371,22 @@ fn register_command(
     smooth_iterations: u32,
     despike_iterations: usize,
 ) -> Result<(), String> {
+    let default_ref_lm = reference.with_extension("landmarks.json");
+    let mut outputs = vec![("--out", out.as_path())];
+    outputs.extend(report.as_deref().map(|r| ("--report", r)));
+    let mut inputs = vec![
+        ("the scan", scan.as_path()),
+        ("--reference", reference.as_path()),
+        (
+            "--reference-landmarks",
+            reference_landmarks
+                .as_deref()
+                .unwrap_or(default_ref_lm.as_path()),
+        ),
+    ];
+    inputs.extend(landmarks.as_deref().map(|l| ("--landmarks", l)));
+    inputs.extend(model.as_deref().map(|m| ("--model", m)));
+    check_outputs(&outputs, &inputs)?;
     let params = facecorpus::register::RegisterParams::preset(preset)
         .ok_or_else(|| format!("--preset must be thesis or default, not {preset}"))?;
     let units: facecorpus::frame::Units =

@@ -307,7 +307,20 @@ pub fn split_of(id: &str, seed: u64, test_fraction: f64) -> &'static str {
     }
 }
 
+/// The glob a recipe gets when it names none: every file with a scan
+/// extension, except the companions of scans ([`discover`]).
+pub const DEFAULT_GLOB: &str = "*";
+
 /// Lists the scans the plan's folder and glob select, sorted by path.
+///
+/// Never taken as scans: the reference mesh and its landmarks, and every
+/// file that is the landmark or truth file of a scan (by `input.landmarks`
+/// and `input.truth`). With the default glob ([`DEFAULT_GLOB`]) only files
+/// with a scan extension (`.txt`, `.bjut`, `.off`, `.obj`, `.ply`) are
+/// scans, and a file `<stem>.<tag>.<ext>` beside a scan `<stem>.<ext>` is
+/// that scan's companion (the generator's `<stem>.truth.off`), not a scan.
+/// Symbolic links are followed; a match that is a folder or a broken link
+/// is listed, so that the build rejects it by name instead of dropping it.
 pub fn discover(plan: &Plan) -> Result<Vec<FaceInput>> {
     let glob = globset::Glob::new(&plan.glob)
         .map_err(|e| Error::invalid("input.glob", e.to_string()))?
@@ -318,11 +331,12 @@ pub fn discover(plan: &Plan) -> Result<Vec<FaceInput>> {
             "the input folder does not exist; check input.folder in the recipe",
         ));
     }
-    let mut out = Vec::new();
+    let default = plan.glob == DEFAULT_GLOB;
+    let mut found = Vec::new();
     for entry in walkdir::WalkDir::new(&plan.folder).sort_by_file_name() {
         let entry =
             entry.map_err(|e| Error::invalid(plan.folder.display().to_string(), e.to_string()))?;
-        if !entry.file_type().is_file() {
+        if entry.depth() == 0 {
             continue;
         }
         let path = entry.path().to_path_buf();
@@ -334,20 +348,65 @@ pub fn discover(plan: &Plan) -> Result<Vec<FaceInput>> {
         if !glob.is_match(&rel) {
             continue;
         }
-        let stem = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-        let lm = dir.join(plan.landmarks.replace("{stem}", &stem));
-        if lm == path {
+        // A folder is listed (to be rejected by name) only when its name
+        // has a scan extension.
+        let scan_ext = io::Format::from_path(&path).is_some();
+        if (entry.file_type().is_dir() || default) && !scan_ext {
             continue;
         }
+        found.push((path, rel));
+    }
+    let same = |a: &Path, b: &Path| {
+        a == b
+            || matches!((std::fs::canonicalize(a), std::fs::canonicalize(b)), (Ok(x), Ok(y)) if x == y)
+    };
+    let stem_of = |p: &Path| {
+        p.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    };
+    let companions = |p: &Path| {
+        let stem = stem_of(p);
+        let dir = p.parent().unwrap_or(Path::new(".")).to_path_buf();
+        let lm = dir.join(plan.landmarks.replace("{stem}", &stem));
         let truth = plan
             .truth
             .as_ref()
-            .map(|t| dir.join(t.replace("{stem}", &stem)))
-            .filter(|t| t.is_file());
+            .map(|t| dir.join(t.replace("{stem}", &stem)));
+        (dir, stem, lm, truth)
+    };
+    // Landmark and truth files of the candidates, and the bare stems of
+    // candidates (`face_000` of `face_000.txt`) per folder.
+    let mut taken: std::collections::BTreeSet<PathBuf> = std::collections::BTreeSet::new();
+    let mut stems: std::collections::BTreeSet<(PathBuf, String)> = Default::default();
+    for (p, _) in &found {
+        let (dir, stem, lm, truth) = companions(p);
+        taken.insert(lm);
+        taken.extend(truth);
+        if !stem.contains('.') {
+            stems.insert((dir, stem));
+        }
+    }
+    let mut out = Vec::new();
+    for (path, rel) in found {
+        if taken.contains(&path)
+            || same(&path, &plan.reference_mesh)
+            || same(&path, &plan.reference_landmarks)
+        {
+            continue;
+        }
+        let (dir, stem, lm, truth) = companions(&path);
+        if lm == path {
+            continue;
+        }
+        if default {
+            if let Some((base, _)) = stem.split_once('.') {
+                if stems.contains(&(dir.clone(), base.to_string())) {
+                    continue;
+                }
+            }
+        }
+        let truth = truth.filter(|t| t.is_file());
         let id_rel = match rel.rfind('.') {
             Some(i) if !rel[i..].contains('/') => &rel[..i],
             _ => &rel[..],
@@ -965,6 +1024,12 @@ fn front(
 /// The inputs' hashes and bytes: (scan hash, scan bytes, landmark hash,
 /// landmark file readable, truth hash).
 fn hash_inputs(face: &FaceInput) -> Result<(String, Vec<u8>, String, bool, String)> {
+    if face.path.is_dir() {
+        return Err(Error::invalid(
+            face.path.display().to_string(),
+            "not a file but a folder whose name matches input.glob: rename it, or narrow input.glob",
+        ));
+    }
     let (src_hash, scan_bytes) = hash_file(&face.path)?;
     let (lm_hash, lm_ok) = match hash_file(&face.landmarks) {
         Ok((h, _)) => (h, true),
@@ -1218,11 +1283,21 @@ pub fn train_markdown(report: &TrainReport, blake3: &str) -> String {
     s
 }
 
+/// The most worker threads a build, a training run or a one-scan command
+/// accepts (`--threads`, [`BuildOptions::threads`]).
+pub const MAX_THREADS: usize = 1024;
+
 /// A pool of `threads` workers (default: one per core) for a build or a
-/// training run.
+/// training run; from 1 to [`MAX_THREADS`].
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(n) = threads {
+        if !(1..=MAX_THREADS).contains(&n) {
+            return Err(Error::invalid(
+                "threads",
+                format!("{n} worker threads: give 1 to {MAX_THREADS}"),
+            ));
+        }
         builder = builder.num_threads(n);
     }
     builder
@@ -1235,6 +1310,10 @@ fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 /// report (`<model>.report.md`, `.report.json`).
 pub fn train(plan: &Plan, opts: &BuildOptions) -> Result<TrainOutcome> {
     let pool = thread_pool(opts.threads)?;
+    let (_lock, notes) = crate::corpus::own::hold(&plan.output, "train")?;
+    for n in notes.iter().filter(|_| !opts.quiet) {
+        eprintln!("note: {n}");
+    }
     pool.install(|| {
         if let Some(m) = ensure_input(plan)? {
             if !opts.quiet {
@@ -1409,10 +1488,32 @@ fn train_in_pool(
 }
 
 /// Builds (or updates) the corpus that `plan` describes.
+///
+/// The build holds the output folder's lock throughout, writes only into a
+/// folder it made, and publishes all or nothing; when no face is accepted
+/// (or, with `strict`, any face is rejected) it fails and keeps the
+/// previous corpus.
 pub fn build(plan: &Plan, opts: &BuildOptions) -> Result<BuildSummary> {
     let start = Instant::now();
     let pool = thread_pool(opts.threads)?;
-    pool.install(|| build_in_pool(plan, opts, start))
+    let (_lock, notes) = crate::corpus::own::hold(&plan.output, "build")?;
+    let mut s = pool.install(|| build_in_pool(plan, opts, start))?;
+    s.warnings.splice(0..0, notes);
+    Ok(s)
+}
+
+/// The error of a build that publishes nothing: `why`, then the rejected
+/// faces with their reasons (the first 20).
+fn kept(plan: &Plan, why: String, rejected: &[(String, String)]) -> Error {
+    let mut m = why;
+    for (id, r) in rejected.iter().take(20) {
+        m.push_str(&format!("\n  rejected {id}: {r}"));
+    }
+    if rejected.len() > 20 {
+        m.push_str(&format!("\n  ... and {} more", rejected.len() - 20));
+    }
+    m.push_str("\nnothing was published: the previous corpus (if any) was kept");
+    Error::invalid(plan.output.display().to_string(), m)
 }
 
 fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<BuildSummary> {
@@ -1524,6 +1625,20 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
                 summary.rejected.push((r.input.id.clone(), e.clone()));
             }
         }
+    }
+    if summary.faces_ok == 0 {
+        let why = format!(
+            "no face was accepted: all {} scans were rejected",
+            summary.rejected.len()
+        );
+        return Err(kept(plan, why, &summary.rejected));
+    }
+    if opts.strict && !summary.rejected.is_empty() {
+        let why = format!(
+            "{} scan(s) rejected and --strict is set",
+            summary.rejected.len()
+        );
+        return Err(kept(plan, why, &summary.rejected));
     }
     say("writing the corpus".into());
     crate::corpus::write_corpus(plan, &cache, &reference, &records)?;

@@ -143,7 +143,7 @@ pub struct RawInput {
 }
 
 fn default_glob() -> String {
-    "*".into()
+    crate::pipeline::DEFAULT_GLOB.into()
 }
 fn default_units() -> Units {
     Units::Mm
@@ -688,6 +688,16 @@ impl Plan {
                     )
                 })?;
         register.validate().map_err(|m| key_err("register", m))?;
+        check_output(
+            path,
+            &raw.corpus.output,
+            &output,
+            (raw.input.mode == InputMode::Folder).then_some(&folder),
+            [
+                ("reference.mesh", &reference_mesh),
+                ("reference.landmarks", &reference_landmarks),
+            ],
+        )?;
         let model = raw
             .landmarks
             .model
@@ -743,13 +753,128 @@ impl Plan {
     }
 }
 
-/// True for `X.Y.Z` with decimal numbers.
+/// `path` made absolute and free of `.`, `..` and symbolic links, also
+/// when its last components do not exist yet (those are taken as written).
+fn canonical_lenient(path: &Path) -> PathBuf {
+    let mut rest = Vec::new();
+    let mut p = path;
+    loop {
+        if let Ok(c) = std::fs::canonicalize(p) {
+            let mut out = c;
+            for part in rest.iter().rev() {
+                match part {
+                    std::path::Component::ParentDir => {
+                        out.pop();
+                    }
+                    std::path::Component::Normal(n) => out.push(n),
+                    _ => {}
+                }
+            }
+            return out;
+        }
+        match (p.parent(), p.components().next_back()) {
+            (Some(parent), Some(last)) => {
+                rest.push(last);
+                p = parent;
+            }
+            _ => return path.to_path_buf(),
+        }
+    }
+}
+
+/// Refuses an output folder the build must not write into: an empty path
+/// (it would be the recipe's own folder), the file system root, the home
+/// folder, and with `mode = "folder"` the scan folder, a folder inside it
+/// or one that holds it, and a folder holding the reference (the build
+/// writes its own `reference.off` there). The synth and sfm modes generate
+/// their input inside the output on purpose. Whether the folder is one the
+/// build made is checked when a build starts ([`crate::corpus::own::claim`]).
+fn check_output(
+    recipe: &Path,
+    written: &Path,
+    output: &Path,
+    folder: Option<&PathBuf>,
+    reference: [(&str, &PathBuf); 2],
+) -> Result<()> {
+    let refuse = |key: &str, found: String, why: &str| {
+        Err(Error::format(
+            recipe,
+            Location::Key(key.into()),
+            "an output folder of its own for the corpus (a new or empty folder, or one an earlier build made)",
+            found,
+            why,
+        ))
+    };
+    if written.as_os_str().is_empty() {
+        return refuse(
+            "corpus.output",
+            "an empty path".into(),
+            "an empty output would be the recipe's own folder; name a new folder, such as output = \"corpus\"",
+        );
+    }
+    let out = canonical_lenient(output);
+    let shown = format!("`{}` ({})", written.display(), out.display());
+    if out.parent().is_none() {
+        return refuse(
+            "corpus.output",
+            format!("{shown}, the file system root"),
+            "name a new folder for the corpus",
+        );
+    }
+    let home = std::env::var_os("HOME")
+        .or_else(|| std::env::var_os("USERPROFILE"))
+        .filter(|h| !h.is_empty())
+        .map(|h| canonical_lenient(Path::new(&h)));
+    if home.as_deref() == Some(out.as_path()) {
+        return refuse(
+            "corpus.output",
+            format!("{shown}, your home folder"),
+            "name a new folder for the corpus, such as ~/corpora/NAME",
+        );
+    }
+    let Some(folder) = folder else {
+        return Ok(());
+    };
+    let scans = canonical_lenient(folder);
+    let clash = if out == scans {
+        Some("the scan folder (input.folder)")
+    } else if out.starts_with(&scans) {
+        Some("inside the scan folder (input.folder), where its files would be read back as scans")
+    } else if scans.starts_with(&out) {
+        Some("a folder that holds the scan folder (input.folder)")
+    } else {
+        None
+    };
+    if let Some(clash) = clash {
+        return refuse(
+            "corpus.output",
+            format!("{shown}: {clash} {}", scans.display()),
+            "the build never writes into its inputs: choose an output folder outside input.folder, and input.folder outside the output",
+        );
+    }
+    for (key, p) in reference {
+        if canonical_lenient(p).starts_with(&out) {
+            return refuse(
+                key,
+                format!("`{}`, inside the output folder {}", p.display(), out.display()),
+                "the build writes the corpus (and its own reference.off) there: keep the reference outside the output folder",
+            );
+        }
+    }
+    Ok(())
+}
+
+/// True for `X.Y.Z` with decimal numbers without leading zeros (`0` itself
+/// is fine), as semantic versioning writes them; pre-release and build tags
+/// (`1.2.3-rc.1`, `1.2.3+abc`) are not accepted.
 pub fn is_semver(v: &str) -> bool {
     let parts: Vec<&str> = v.split('.').collect();
     parts.len() == 3
-        && parts
-            .iter()
-            .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
+        && parts.iter().all(|p| {
+            !p.is_empty()
+                && p.bytes().all(|b| b.is_ascii_digit())
+                && (p.len() == 1 || !p.starts_with('0'))
+        })
 }
 
 #[cfg(test)]

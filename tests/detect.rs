@@ -243,23 +243,36 @@ fn faces_whose_landmarks_fail_the_checks_are_reported_not_registered() {
     let scans = dir.join("scans");
     synth::write_dataset(&scans, &opts()).unwrap();
     // A shape check no face can pass: every face is rejected with its
-    // path and the reason, and its detection still enters the accuracy table.
-    let s = build(&recipe(&dir, "\n[landmarks]\nmax_residual_mm = 0.5\n"));
-    assert_eq!(s.faces_ok, 0);
-    assert_eq!(s.rejected.len(), 10);
-    for (id, why) in &s.rejected {
+    // path and the reason, and a build without a face publishes nothing.
+    let r = recipe(&dir, "\n[landmarks]\nmax_residual_mm = 0.5\n");
+    let opts = BuildOptions {
+        quiet: true,
+        ..Default::default()
+    };
+    let e = pipeline::build(&Plan::load(&r).unwrap(), &opts)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no face was accepted: all 10 scans"), "{e}");
+    for k in 0..10 {
+        let id = format!("face_{k:03}");
+        let line = e
+            .lines()
+            .find(|l| l.contains(&format!("rejected {id}: ")))
+            .unwrap_or_else(|| panic!("{id} is not in: {e}"));
         assert!(
-            why.contains(&format!("{id}.txt"))
-                && why.contains("sanity check")
-                && why.contains("mm from a similarity transform"),
-            "{why}"
+            line.contains(&format!("{id}.txt"))
+                && line.contains("sanity check")
+                && line.contains("mm from a similarity transform"),
+            "{line}"
         );
     }
-    let md = std::fs::read_to_string(dir.join("out/landmark_accuracy.md")).unwrap();
-    assert!(md.contains("| pronasal | all | 10 |"), "{md}");
-    // With the default the same faces pass.
+    assert!(!dir.join("out/manifest.json").exists());
+    // With the default the same faces pass, and their detections enter
+    // the accuracy table.
     let s = build(&recipe(&dir, ""));
     assert_eq!((s.faces_ok, s.rejected.len()), (10, 0), "{:?}", s.rejected);
+    let md = std::fs::read_to_string(dir.join("out/landmark_accuracy.md")).unwrap();
+    assert!(md.contains("| pronasal | all | 10 |"), "{md}");
 }
 
 #[test]

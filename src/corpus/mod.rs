@@ -18,11 +18,13 @@
 //! .cache/              the stage cache
 //! ```
 //!
-//! Everything is first written to `<output>/.staging/` and then moved into
-//! place by renames, the manifest last ([`publish`]), so an interrupted
-//! build leaves the previous corpus as it was (or, if it stops among the
-//! renames, a state the next build completes); the stage cache makes the
-//! next build resume where the last one stopped.
+//! Everything is first written to `<output>/.staging/` and then swapped in
+//! all or nothing ([`publish`]): a failure or an interruption leaves the
+//! previous corpus whole, and the build replaces or deletes only files its
+//! own last manifest lists (a user's files in the folder stay). The build
+//! writes only into a folder it made ([`own::claim`]), holding its lock
+//! ([`own::Lock`]); the stage cache makes the next build resume where the
+//! last one stopped.
 //!
 //! Everything the manifest lists depends only on the inputs and the recipe
 //! (never on the thread count or the clock), so a rebuild writes the same
@@ -32,6 +34,8 @@
 //! with the corpus.
 
 pub mod cache;
+pub mod own;
+pub mod publish;
 pub mod tables;
 
 use crate::error::{Error, Result};
@@ -127,7 +131,7 @@ pub fn write_corpus(
     records: &[FaceRecord],
 ) -> Result<()> {
     let target = &plan.output;
-    let staging = target.join(".staging");
+    let staging = target.join(publish::STAGING);
     if staging.exists() {
         std::fs::remove_dir_all(&staging).map_err(|e| Error::io(&staging, e))?;
     }
@@ -140,7 +144,6 @@ pub fn write_corpus(
     let nv = reference.mesh.n_vertices();
     let mut sum = vec![[0.0f64; 3]; nv];
     let mut n_ok = 0usize;
-    let mut mesh_names = std::collections::BTreeSet::new();
     for r in records {
         let Ok((key, _)) = &r.outcome else { continue };
         let shape: crate::pipeline::FaceShape = cache.get("register", key).ok_or_else(|| {
@@ -163,7 +166,6 @@ pub fn write_corpus(
             colors: None,
         };
         io::write_mesh(&out.join(&name), &m)?;
-        mesh_names.insert(format!("{}.off", r.input.id));
         files.push(name);
         let b = Table::new()
             .col("face", Column::Str(vec![r.input.id.clone(); nv]))
@@ -698,62 +700,11 @@ pub fn write_corpus(
     let bj = serde_json::to_string_pretty(&build_json)
         .map_err(|e| Error::invalid("build.json", e.to_string()))?;
     io::write_atomic(&out.join("build.json"), format!("{bj}\n").as_bytes())?;
-    publish(&staging, target, &files, &mesh_names)
-}
-
-/// Moves the staged corpus into place: every file by rename (the manifest
-/// last, so a reader that trusts the manifest never sees a mix), then
-/// removes the meshes (and feature tables) of faces no longer in the corpus. All the expensive
-/// work happened in the staging folder, so an interruption can only fall
-/// in this short run of renames, and the next build redoes it.
-fn publish(
-    staging: &Path,
-    target: &Path,
-    files: &[String],
-    mesh_names: &std::collections::BTreeSet<String>,
-) -> Result<()> {
-    std::fs::create_dir_all(target.join("meshes")).map_err(|e| Error::io(target, e))?;
-    // Tables or meshes this build did not write (no face registered) go.
-    for f in [
-        "shapes.parquet",
-        "landmark_accuracy.parquet",
-        "landmark_accuracy.md",
-        "landmarks.parquet",
-        "iterations.parquet",
-        "timings.parquet",
-        "average.off",
-    ] {
-        if !staging.join(f).exists() {
-            let _ = std::fs::remove_file(target.join(f));
+    let mut new = files;
+    for f in ["timings.parquet", "build.json", "manifest.json"] {
+        if staging.join(f).is_file() {
+            new.push(f.to_string());
         }
     }
-    let extra = ["timings.parquet", "build.json", "manifest.json"];
-    for f in files.iter().map(|f| f.as_str()).chain(extra) {
-        let from = staging.join(f);
-        if from.exists() {
-            let to = target.join(f);
-            if let Some(dir) = to.parent() {
-                std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-            }
-            std::fs::rename(&from, &to).map_err(|e| Error::io(&to, e))?;
-        }
-    }
-    // Feature tables of faces no longer exported go.
-    if let Ok(rd) = std::fs::read_dir(target.join("features")) {
-        for e in rd.flatten() {
-            let n = format!("features/{}", e.file_name().to_string_lossy());
-            if n.ends_with(".parquet") && !files.contains(&n) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
-    if let Ok(rd) = std::fs::read_dir(target.join("meshes")) {
-        for e in rd.flatten() {
-            let n = e.file_name().to_string_lossy().into_owned();
-            if n.ends_with(".off") && !mesh_names.contains(&n) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
-    std::fs::remove_dir_all(staging).map_err(|e| Error::io(staging, e))
+    publish::publish(&staging, target, &new)
 }

@@ -462,9 +462,14 @@ pub fn release(plan: &Plan, version: Option<&str>) -> Result<ReleaseSummary> {
     let recipe = &plan.recipe_path;
     let version = version.unwrap_or(&plan.version).to_string();
     let Some(ver) = parse_version(&version) else {
+        let tagged = if version.contains(['-', '+']) {
+            " (pre-release and build tags such as -rc.1 are not supported: a release is final; publish the candidate as its own X.Y.Z)"
+        } else {
+            ""
+        };
         return Err(Error::invalid(
             "release",
-            format!("`{version}` is not a version X.Y.Z (three numbers); give --version X.Y.Z or set corpus.version in {}", recipe.display()),
+            format!("`{version}` is not a version X.Y.Z (three whole numbers without leading zeros, such as 1.2.3){tagged}; give --version X.Y.Z or set corpus.version in {}", recipe.display()),
         ));
     };
     let out = &plan.output;
@@ -476,6 +481,13 @@ pub fn release(plan: &Plan, version: Option<&str>) -> Result<ReleaseSummary> {
                 recipe.display()
             ),
         ));
+    }
+    // One writer at a time in the corpus folder (a build publishing while
+    // it is frozen would mix two corpora) and in the releases folder.
+    let corpus_lock = crate::corpus::own::Lock::acquire(out, "release")?;
+    let mut notes: Vec<String> = corpus_lock.note.iter().cloned().collect();
+    if crate::corpus::publish::recover(out)? {
+        notes.push(format!("an earlier build was interrupted while publishing into {}; its previous corpus was put back", out.display()));
     }
     let (manifest, _) = read::manifest(out)?;
     if manifest.recipe_blake3 != plan.recipe_hash {
@@ -528,6 +540,14 @@ pub fn release(plan: &Plan, version: Option<&str>) -> Result<ReleaseSummary> {
         .cloned();
 
     std::fs::create_dir_all(releases).map_err(|e| Error::io(releases, e))?;
+    let same = std::fs::canonicalize(releases).ok() == std::fs::canonicalize(out).ok();
+    let _releases_lock = if same {
+        None
+    } else {
+        let l = crate::corpus::own::Lock::acquire(releases, "release")?;
+        notes.extend(l.note.clone());
+        Some(l)
+    };
     remove_leftovers(releases);
     let tmp = releases.join(format!(".{version}.partial-{}", std::process::id()));
     if tmp.exists() {
@@ -550,6 +570,7 @@ pub fn release(plan: &Plan, version: Option<&str>) -> Result<ReleaseSummary> {
         ));
     }
     summary.dir = final_dir;
+    summary.warnings.splice(0..0, notes);
     Ok(summary)
 }
 
