@@ -1,0 +1,73 @@
+//! Wall time of the mesh readers on a BJUT-size synthetic scan.
+//!
+//! `cargo bench --bench readers -- [--repeat N]` generates one
+//! 65,000-vertex synthetic scan, writes it in every format the project
+//! writes (BJUT text, OFF, OBJ, binary PLY) and times `io::read_mesh` on
+//! each file (the file read from the page cache included), printing the
+//! median and the range over the repeats of the wall time and of the
+//! thread's time on a processor (`/proc/thread-self/schedstat`, which a
+//! busy machine inflates less than the wall time). Nothing is asserted.
+
+use facecorpus::io;
+use facecorpus::synth::{self, SynthOptions};
+use std::time::Instant;
+
+/// Nanoseconds this thread has run on a processor (NaN where unknown).
+fn cpu_ns() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .unwrap_or(f64::NAN)
+}
+
+/// "median (min-max)" of `v`.
+fn spread(mut v: Vec<f64>) -> String {
+    v.sort_by(f64::total_cmp);
+    format!(
+        "{:>7.1} ms ({:.1}-{:.1})",
+        v[v.len() / 2],
+        v[0],
+        v[v.len() - 1]
+    )
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let repeat: usize = args
+        .iter()
+        .position(|a| a == "--repeat")
+        .and_then(|i| args.get(i + 1))
+        .map_or(21, |v| v.parse().expect("--repeat takes a count"));
+    let opts = SynthOptions {
+        faces: 1,
+        ..Default::default()
+    };
+    let face = synth::generate_face(0, &opts).expect("synthetic face");
+    let dir = std::env::temp_dir().join(format!("facecorpus-readers-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch folder");
+    println!(
+        "scan: {} vertices, {} triangles, colours {}; median (min-max) of {repeat} reads",
+        face.scan.n_vertices(),
+        face.scan.n_triangles(),
+        face.scan.colors.is_some()
+    );
+    for name in ["face.txt", "face.off", "face.obj", "face.ply"] {
+        let path = dir.join(name);
+        io::write_mesh(&path, &face.scan).expect("write");
+        let mb = std::fs::metadata(&path).map_or(0.0, |m| m.len() as f64 / 1e6);
+        let (mut wall, mut cpu) = (Vec::new(), Vec::new());
+        for _ in 0..repeat {
+            let (t, c) = (Instant::now(), cpu_ns());
+            let m = io::read_mesh(&path, None, &Default::default()).expect("read");
+            cpu.push((cpu_ns() - c) / 1e6);
+            wall.push(t.elapsed().as_secs_f64() * 1e3);
+            assert_eq!(m.n_vertices(), face.scan.n_vertices());
+        }
+        println!(
+            "{name:<10} {mb:>5.1} MB  wall {}  cpu {}",
+            spread(wall),
+            spread(cpu)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
