@@ -5,7 +5,12 @@
 //! optional `Texture N` section (one colour per vertex) and a `Faces N`
 //! section. [`read`] parses that grammar strictly: every malformed line gives
 //! an [`Error::Format`] naming the file, the 1-based line, what was expected,
-//! what was found and what to do. Counts are checked against the
+//! what was found and what to do. Two defects confined to what the mesh
+//! can do without are dropped with a warning instead
+//! ([`parse_with_report`]): a colour value that is not a number in range
+//! drops the Texture section, and a face line with fewer than 3 indices
+//! drops that face (unless it is the file's last line, cut short without
+//! a newline: a truncated file is refused). Counts are checked against the
 //! [`ReadOptions`] limits and against the file size before anything is
 //! allocated. [`to_bytes`] writes the same grammar (0-based indices, colours
 //! as 0-255 integers, positions in shortest round-trip form), so
@@ -15,7 +20,7 @@
 //! `TextLines`, number and count checks) shared by the OFF, OBJ and ASCII
 //! PLY readers.
 
-use super::{IndexBase, ReadOptions};
+use super::{IndexBase, ReadOptions, ReadReport, Warnings};
 use crate::error::{Error, Location, Result};
 use crate::mesh::Mesh;
 use std::fmt::Write as _;
@@ -41,7 +46,18 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<Mesh> {
 
 /// Parses the bytes of a BJUT-3D text export; `path` is used in errors only.
 pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
+    parse_with_report(bytes, path, opts).map(|(m, _)| m)
+}
+
+/// [`parse`], also saying what was read and dropped.
+pub fn parse_with_report(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Mesh, ReadReport)> {
     let text = as_text(bytes, path, "BJUT-3D text export")?;
+    let mut warnings = Warnings::default();
+    let mut colour_scale = "";
     let mut lines = TextLines::new(text);
 
     // Free header lines, up to the first section keyword.
@@ -103,6 +119,7 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
 
     // Texture (optional), then Faces.
     let mut colors = None;
+    let mut texture_seen = false;
     let (fline, nf) = loop {
         let Some((n, l)) = next_nonblank(&mut lines) else {
             return Err(Error::format(
@@ -119,7 +136,7 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
                 return Err(Error::format(
                     path,
                     Location::Line(n),
-                    if colors.is_none() {
+                    if !texture_seen {
                         "a `Texture <count>` or `Faces <count>` line"
                     } else {
                         "a `Faces <count>` line"
@@ -133,15 +150,18 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
             }
         };
         match kw {
-            KW_TEXTURE if colors.is_none() => {
-                colors = Some(read_texture(&mut lines, path, n, count, nv)?);
+            KW_TEXTURE if !texture_seen => {
+                texture_seen = true;
+                let (c, scale) = read_texture(&mut lines, path, n, count, nv, &mut warnings)?;
+                colors = c;
+                colour_scale = scale;
             }
             KW_FACES => break (n, count),
             _ => {
                 return Err(Error::format(
                     path,
                     Location::Line(n),
-                    if colors.is_none() {
+                    if !texture_seen {
                         "a `Texture <count>` or `Faces <count>` line"
                     } else {
                         "a `Faces <count>` line"
@@ -169,7 +189,36 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
     let mut max_index = 0u32;
     for i in 0..nf {
         let (n, l) = data_line(&mut lines, path, i, nf, "face", fline)?;
-        let t = tokens::<3>(l, path, n, "3 vertex indices `i j k`")?;
+        let mut it = l.split_whitespace();
+        let t = match (it.next(), it.next(), it.next(), it.next()) {
+            (Some(a), Some(b), Some(c), None) => [a, b, c],
+            (a, b, None, None) => {
+                let t: Vec<&str> = [a, b].into_iter().flatten().collect();
+                let cut = lines.bytes_left() == 0 && !text.ends_with('\n');
+                if cut || !t.iter().all(|x| is_uint_literal(x)) {
+                    let hint = if cut {
+                        "the file ends in the middle of this line: it is truncated"
+                    } else {
+                        "each line of this section has a fixed number of fields"
+                    };
+                    return Err(Error::format(
+                        path,
+                        Location::Line(n),
+                        "3 vertex indices `i j k`",
+                        format!("{} fields: `{}`", t.len(), snippet(l)),
+                        hint,
+                    ));
+                }
+                warnings.add("short face", || {
+                    format!(
+                        "line {n}: face {i} has {} vertex indices (a triangle needs 3): dropped",
+                        t.len()
+                    )
+                });
+                continue;
+            }
+            _ => tokens::<3>(l, path, n, "3 vertex indices `i j k`")?,
+        };
         let mut tri = [0u32; 3];
         for k in 0..3 {
             let v = parse_u64(t[k], path, n, "a vertex index")?;
@@ -219,7 +268,7 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
             .map(|&v| (i, v))
     });
     if let Some((i, v)) = bad {
-        let n = nth_data_line(faces_start, i).unwrap_or(fline);
+        let n = nth_face_line(faces_start, i).unwrap_or(fline);
         let base = if one_based { "1-based" } else { "0-based" };
         let why = match opts.index_base {
             IndexBase::Auto => format!(
@@ -243,27 +292,44 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
         ));
     }
     let off = u32::from(one_based);
-    let triangles = raw
+    let triangles: Vec<[u32; 3]> = raw
         .into_iter()
         .map(|t| [t[0] - off, t[1] - off, t[2] - off])
         .collect();
-    Ok(Mesh {
-        positions,
-        triangles,
-        colors,
-    })
+    let report = ReadReport {
+        variant: "BJUT text".into(),
+        file_vertices: nv as u64,
+        file_faces: nf as u64,
+        dropped_faces: (nf - triangles.len()) as u64,
+        colors: colors
+            .is_some()
+            .then(|| format!("per vertex (Texture section, {colour_scale})")),
+        warnings: warnings.into_messages(),
+        ..Default::default()
+    };
+    Ok((
+        Mesh {
+            positions,
+            triangles,
+            colors,
+        },
+        report,
+    ))
 }
 
 /// Reads the `count` lines of a `Texture` section whose keyword is on line
 /// `tline`. Integers only (no `.`, `e` or sign other than none) means 0-255;
-/// otherwise every value is a float in [0, 1].
+/// otherwise every value is a float in [0, 1]. A value that is not a number
+/// in range drops the section (None, with a warning); the lines must still
+/// have 3 fields each. Returns the colours and the scale they were read in.
 fn read_texture(
     lines: &mut TextLines<'_>,
     path: &Path,
     tline: usize,
     count: u64,
     nv: usize,
-) -> Result<Vec<[f32; 3]>> {
+    warnings: &mut Warnings,
+) -> Result<(Option<Vec<[f32; 3]>>, &'static str)> {
     if count != nv as u64 {
         return Err(Error::format(
             path,
@@ -294,36 +360,46 @@ fn read_texture(
             _ => break,
         }
     }
-    let (max, range) = if integers {
-        (255.0, "an integer from 0 to 255")
+    let (max, range, scale) = if integers {
+        (255.0, "an integer from 0 to 255", "0-255")
     } else {
         (
             1.0,
             "a number from 0 to 1 (the section has non-integers, so it is read as 0-1 floats)",
+            "0-1",
         )
     };
-    let mut colors = Vec::with_capacity(nv);
+    let mut colors = Some(Vec::with_capacity(nv));
     for i in 0..nv {
         let (n, l) = data_line(lines, path, i, nv, "colour", tline)?;
         let t = tokens::<3>(l, path, n, "3 colour values `r g b`")?;
+        if colors.is_none() {
+            continue;
+        }
         let mut c = [0f32; 3];
         for k in 0..3 {
-            let v = parse_f64(t[k], path, n, "a colour value")?;
-            if !(0.0..=max).contains(&v) {
-                return Err(Error::format(
-                    path,
-                    Location::Line(n),
-                    range,
-                    format!("`{}`", t[k]),
-                    "write colours either all as 0-255 integers or all as 0-1 floats",
-                ));
+            match t[k].parse::<f64>() {
+                Ok(v) if (0.0..=max).contains(&v) => {
+                    // In f32, so that k/255 reads back as exactly `k as f32 / 255.0`.
+                    c[k] = v as f32 / max as f32;
+                }
+                _ => {
+                    warnings.add("colour", || {
+                        format!(
+                            "line {n}: the colour of vertex {i} has `{}`, not {range}: the Texture section is dropped (the mesh has no colours)",
+                            snippet(t[k])
+                        )
+                    });
+                    colors = None;
+                    break;
+                }
             }
-            // In f32, so that k/255 reads back as exactly `k as f32 / 255.0`.
-            c[k] = v as f32 / max as f32;
         }
-        colors.push(c);
+        if let Some(cs) = colors.as_mut() {
+            cs.push(c);
+        }
     }
-    Ok(colors)
+    Ok((colors, scale))
 }
 
 /// The keyword of a section line, if `line` starts with one.
@@ -387,10 +463,14 @@ fn data_line<'a>(
     }
 }
 
-/// The line number of the `i`-th (0-based) non-blank line from `lines`.
-fn nth_data_line(mut lines: TextLines<'_>, i: usize) -> Option<usize> {
+/// The line number of the `i`-th (0-based) face kept from `lines` (the
+/// non-blank lines with 3 or more fields: shorter ones were dropped).
+fn nth_face_line(mut lines: TextLines<'_>, i: usize) -> Option<usize> {
     let mut k = 0;
-    while let Some((n, _)) = next_nonblank(&mut lines) {
+    while let Some((n, l)) = next_nonblank(&mut lines) {
+        if l.split_whitespace().nth(2).is_none() {
+            continue;
+        }
         if k == i {
             return Some(n);
         }
@@ -772,8 +852,15 @@ mod tests {
         let s = "Vertices 1\n0 0 0\nTexture 1\n0.5 1 0\nFaces 0\n";
         let m = parse_str(s).unwrap();
         assert_eq!(m.colors.unwrap()[0], [0.5, 1.0, 0.0]);
-        let e = err("Vertices 2\n0 0 0\n1 1 1\nTexture 2\n0.5 1 0\n255 0 0\nFaces 0\n");
-        assert!(e.contains("line 6") && e.contains("from 0 to 1"), "{e}");
+        // 255 in a float section: the colours are dropped, with a warning.
+        let (m, r) = parse_with_report(
+            b"Vertices 2\n0 0 0\n1 1 1\nTexture 2\n0.5 1 0\n255 0 0\nFaces 0\n",
+            &p(),
+            &opts(),
+        )
+        .unwrap();
+        assert!(m.colors.is_none());
+        assert_eq!(r.warnings, ["line 6: the colour of vertex 1 has `255`, not a number from 0 to 1 (the section has non-integers, so it is read as 0-1 floats): the Texture section is dropped (the mesh has no colours)"]);
     }
 
     #[test]
@@ -824,8 +911,20 @@ mod tests {
             e.contains("line 1") && e.contains("Vertices <count>"),
             "{e}"
         );
-        let e = err("Vertices 1\n0 0 0\nTexture 1\n300 0 0\nFaces 0\n");
-        assert!(e.contains("line 4") && e.contains("0 to 255"), "{e}");
+        let (m, r) = parse_with_report(
+            b"Vertices 1\n0 0 0\nTexture 1\n300 0 0\nFaces 0\n",
+            &p(),
+            &opts(),
+        )
+        .unwrap();
+        assert!(m.colors.is_none());
+        assert!(
+            r.warnings[0].starts_with(
+                "line 4: the colour of vertex 0 has `300`, not an integer from 0 to 255"
+            ),
+            "{:?}",
+            r.warnings
+        );
     }
 
     #[test]

@@ -1,33 +1,48 @@
 //! Wavefront OBJ meshes, with per-vertex colours from `v x y z r g b` or
 //! sampled from the material's `map_Kd` texture.
 //!
-//! The geometry (`v`, `vt`, `f`) is parsed here, and the `.mtl` material
-//! library through `tobj::load_mtl`. We do not take positions or faces from
-//! `tobj::load_obj`: with `single_index: false` it still renumbers the
-//! vertices of every model in the order the faces first use them (dropping
-//! unused ones), starts a new model with its own numbering at each `o`/`g`
-//! and `usemtl` change, and (without its `use_f64` feature, which this crate
-//! does not enable) rounds positions to f32. This reader instead returns one
-//! mesh whose vertex *i* is the file's *i*-th `v` line, bit-exact, whatever
-//! the groups. Faces of any group are kept in file order; polygons are
-//! fan-triangulated around their first corner (as tobj does). Negative
-//! (relative) indices are supported. `vn`, `vp`, `l`, `p`, `g`, `o`, `s` and
-//! other statements are ignored; `#` starts a comment.
+//! The geometry (`v`, `vt`, `vn`, `f`) is parsed here, and the `.mtl`
+//! material library through `tobj::load_mtl`. We do not take positions or
+//! faces from `tobj::load_obj`: with `single_index: false` it still
+//! renumbers the vertices of every model in the order the faces first use
+//! them (dropping unused ones), starts a new model with its own numbering at
+//! each `o`/`g` and `usemtl` change, and (without its `use_f64` feature,
+//! which this crate does not enable) rounds positions to f32. This reader
+//! instead returns one mesh whose vertex *i* is the file's *i*-th `v` line,
+//! bit-exact, whatever the groups. Faces of any group are kept in file
+//! order; polygons are fan-triangulated around their first corner (as tobj
+//! does). Negative (relative) indices are supported. A line ending in a
+//! backslash continues on the next (the OBJ specification's line
+//! continuation). `#` starts a comment; `vp`, `l`, `p`, free-form geometry,
+//! `g`, `o`, `s` and other statements are ignored.
 //!
-//! Colours: `v x y z r g b` on every `v` line (0-1 floats, or 0-255 when some
-//! value exceeds 1) win. Otherwise, when faces carry texture coordinates and
-//! their material (`usemtl`, from a `mtllib` file next to the OBJ) has a
-//! `map_Kd` image (relative to the `.mtl`), every face corner samples the
-//! image bilinearly at its UV (u across, v up: row = (1 - v)(h - 1), column =
-//! u (w - 1); UVs outside [0, 1] wrap) and a vertex gets the mean of its
-//! corners' samples; vertices no textured corner touches get the mean colour
-//! of the others. A missing `.mtl`, material or image is not an error: the
-//! mesh simply has no colours ([`read_with_color_source`] says why).
+//! Colours: `v x y z r g b` (or `r g b a`, alpha dropped) on every `v` line
+//! (0-1 floats, or 0-255 when some value exceeds 1) win. Otherwise, when
+//! faces carry texture coordinates and their material (`usemtl`, from a
+//! `mtllib` file next to the OBJ) has a `map_Kd` image (relative to the
+//! `.mtl`), every face corner samples the image bilinearly at its UV (u
+//! across, v up: row = (1 - v)(h - 1), column = u (w - 1); UVs outside
+//! [0, 1] wrap) and a vertex gets the mean of its corners' samples;
+//! vertices no textured corner touches get the mean colour of the others.
+//!
+//! Tolerated with a warning ([`parse_with_report`]): colours on only some
+//! `v` lines, or not numbers in range, drop the vertex colours; a `vt` line
+//! that is not one to three finite numbers, or a face's texture index that
+//! is not an index of a `vt` line (including `v/vt` with no `vt` lines at
+//! all), drops the texture coordinates (and so the texture colours); the
+//! same for `vn` lines and normal indices (normals are never kept: the
+//! stages compute their own); a missing `.mtl`, material or image leaves the
+//! mesh without colours; a face with fewer than 3 corners is dropped (but a
+//! file cut short in such a face, without a final newline, is refused as
+//! truncated). Refused with an error naming the line: a `v` line that is
+//! not 3, 4, 6 or 7 numbers, a non-finite position, a vertex index out of
+//! range, a malformed face corner.
 
 use super::bjut::{as_text, check_limit, read_file, snippet, TextLines};
-use super::ReadOptions;
+use super::{ReadOptions, ReadReport, Warnings};
 use crate::error::{Error, Location, Result};
 use crate::mesh::Mesh;
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -61,6 +76,24 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
     parse_with_color_source(bytes, path, opts).map(|(m, _)| m)
 }
 
+/// [`parse`], also saying where the colours came from.
+pub fn parse_with_color_source(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Mesh, ColorSource)> {
+    parse_all(bytes, path, opts).map(|(m, c, _)| (m, c))
+}
+
+/// [`parse`], also saying what was read, kept and dropped.
+pub fn parse_with_report(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Mesh, ReadReport)> {
+    parse_all(bytes, path, opts).map(|(m, _, r)| (m, r))
+}
+
 /// A face corner: vertex, texture coordinate (`NONE` if absent), material
 /// slot (`NONE` if none).
 #[derive(Clone, Copy)]
@@ -85,60 +118,134 @@ fn statement(line: &str) -> (&str, &str) {
     }
 }
 
-/// [`parse`], also saying where the colours came from.
-pub fn parse_with_color_source(
-    bytes: &[u8],
-    path: &Path,
-    opts: &ReadOptions,
-) -> Result<(Mesh, ColorSource)> {
-    let text = as_text(bytes, path, "Wavefront OBJ file")?;
+/// The lines of an OBJ file with backslash continuations joined: each
+/// item is the number of its first physical line and its text.
+struct ObjLines<'a> {
+    lines: TextLines<'a>,
+}
 
-    // Pass 1: how many `v` and `vt` lines (checking the vertex limit).
-    let max_v = opts.max_vertices.min(u32::MAX as usize - 1);
-    let (mut nv, mut nvt) = (0usize, 0usize);
-    for (n, l) in TextLines::new(text) {
-        match statement(l).0 {
-            "v" => {
-                nv += 1;
-                if nv > max_v {
-                    check_limit(
-                        path,
-                        Location::Line(n),
-                        "vertices",
-                        nv as u64,
-                        max_v,
-                        "max_vertices",
-                    )?;
-                }
-            }
-            "vt" => nvt = (nvt + 1).min(u32::MAX as usize - 1),
-            _ => {}
+impl<'a> ObjLines<'a> {
+    fn new(text: &'a str) -> Self {
+        ObjLines {
+            lines: TextLines::new(text),
         }
     }
 
+    /// True when nothing follows the line last returned.
+    fn at_end(&self) -> bool {
+        self.lines.bytes_left() == 0
+    }
+}
+
+/// `l` without its continuation backslash, if it ends in one (comment
+/// lines do not continue).
+fn continued(l: &str) -> Option<&str> {
+    let t = l.trim_end();
+    (t.ends_with('\\') && !t.trim_start().starts_with('#')).then(|| &t[..t.len() - 1])
+}
+
+impl<'a> Iterator for ObjLines<'a> {
+    type Item = (usize, Cow<'a, str>);
+    fn next(&mut self) -> Option<(usize, Cow<'a, str>)> {
+        let (n, l) = self.lines.next()?;
+        let Some(head) = continued(l) else {
+            return Some((n, Cow::Borrowed(l)));
+        };
+        let mut joined = head.to_string();
+        while let Some((_, next)) = self.lines.next() {
+            joined.push(' ');
+            match continued(next) {
+                Some(part) => joined.push_str(part),
+                None => {
+                    joined.push_str(next);
+                    break;
+                }
+            }
+        }
+        Some((n, Cow::Owned(joined)))
+    }
+}
+
+/// Whether the `v` lines carry colours.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum VertexColours {
+    /// No `v` line yet.
+    Unknown,
+    /// Every `v` line so far has a colour; the first `v` line.
+    Yes(usize),
+    /// No `v` line so far has one; the first `v` line.
+    No(usize),
+    /// Dropped (with a warning).
+    Dropped,
+}
+
+/// Counts the statements `keys` in the file (continuations joined),
+/// checking the vertex count against `max_v` on the way.
+fn count_statements(text: &str, path: &Path, max_v: usize) -> Result<[usize; 3]> {
+    let mut n = [0usize; 3];
+    for (line, l) in ObjLines::new(text) {
+        let k = match statement(&l).0 {
+            "v" => 0,
+            "vt" => 1,
+            "vn" => 2,
+            _ => continue,
+        };
+        n[k] = (n[k] + 1).min(u32::MAX as usize - 1);
+        if k == 0 && n[0] > max_v {
+            check_limit(
+                path,
+                Location::Line(line),
+                "vertices",
+                n[0] as u64,
+                max_v,
+                "max_vertices",
+            )?;
+        }
+    }
+    Ok(n)
+}
+
+fn parse_all(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Mesh, ColorSource, ReadReport)> {
+    let text = as_text(bytes, path, "Wavefront OBJ file")?;
+
+    // Pass 1: how many `v`, `vt` and `vn` lines (checking the vertex limit).
+    let max_v = opts.max_vertices.min(u32::MAX as usize - 1);
+    let [nv, nvt, nvn] = count_statements(text, path, max_v)?;
+
     // Pass 2: parse.
+    let mut warnings = Warnings::default();
     let mut positions: Vec<[f64; 3]> = Vec::with_capacity(nv);
     let mut vcolors: Vec<[f32; 3]> = Vec::new();
-    let mut has_vc: Option<(bool, usize)> = None;
+    let mut vc = VertexColours::Unknown;
     let mut vc_over_one = false;
     let mut texcoords: Vec<[f64; 2]> = Vec::with_capacity(nvt);
+    let (mut tex_ok, mut tex_used) = (true, false);
+    let (mut n_normals, mut normals_ok) = (0usize, true);
     let mut triangles: Vec<[u32; 3]> = Vec::new();
     let mut corners: Vec<Corner> = Vec::new();
     let mut materials: Vec<String> = Vec::new();
     let mut current_mat = NONE;
     let mut mtllibs: Vec<String> = Vec::new();
     let mut face: Vec<Corner> = Vec::new();
+    let (mut faces, mut polygons, mut dropped) = (0u64, 0u64, 0u64);
+    let mut ignored: Vec<(&'static str, u64)> = Vec::new();
 
-    for (n, l) in TextLines::new(text) {
+    let mut lines = ObjLines::new(text);
+    while let Some((n, line)) = lines.next() {
+        let l: &str = &line;
         let (kw, rest) = statement(l);
         match kw {
             "v" => {
                 let t: Vec<&str> = rest.split_whitespace().collect();
-                if !matches!(t.len(), 3 | 4 | 6) {
+                if !matches!(t.len(), 3 | 4 | 6 | 7) {
                     return Err(Error::format(
                         path,
                         Location::Line(n),
-                        "`v x y z`, `v x y z w` or `v x y z r g b`",
+                        "`v x y z`, `v x y z w` or `v x y z r g b [a]`",
                         format!("{} values: `{}`", t.len(), snippet(l)),
                         "fix or remove the line",
                     ));
@@ -163,70 +270,88 @@ pub fn parse_with_color_source(
                         p = [p[0] / w, p[1] / w, p[2] / w];
                     }
                 }
-                let colored = t.len() == 6;
-                match has_vc {
-                    None => has_vc = Some((colored, n)),
-                    Some((c, first)) if c != colored => {
-                        return Err(Error::format(
-                            path,
-                            Location::Line(n),
-                            if c {
-                                "a colour on every `v` line (`v x y z r g b`)"
-                            } else {
-                                "no colour on any `v` line"
-                            },
-                            format!("`{}`", snippet(l)),
-                            format!(
-                                "line {first} sets the pattern; give every vertex a colour or none"
-                            ),
-                        ));
+                let i = positions.len();
+                positions.push(p);
+                let colored = t.len() >= 6;
+                vc = match vc {
+                    VertexColours::Unknown if colored => VertexColours::Yes(n),
+                    VertexColours::Unknown => VertexColours::No(n),
+                    VertexColours::Yes(first) if !colored => {
+                        warnings.add("colour", || format!("line {n}: vertex {i} has no colour, but the `v` line {first} and those after it have: the vertex colours are dropped"));
+                        VertexColours::Dropped
                     }
-                    _ => {}
-                }
-                if colored {
+                    VertexColours::No(first) if colored => {
+                        warnings.add("colour", || format!("line {n}: vertex {i} has a colour, but the `v` line {first} and those after it have none: the vertex colours are dropped"));
+                        VertexColours::Dropped
+                    }
+                    v => v,
+                };
+                if colored && matches!(vc, VertexColours::Yes(_)) {
                     let mut c = [0f32; 3];
-                    for k in 0..3 {
+                    for k in 0..t.len() - 3 {
                         let x = t[3 + k].parse::<f32>().ok().filter(|x| x.is_finite());
                         match x {
                             Some(x) if (0.0..=255.0).contains(&x) => {
-                                vc_over_one |= x > 1.0;
-                                c[k] = x;
+                                if k < 3 {
+                                    vc_over_one |= x > 1.0;
+                                    c[k] = x;
+                                }
                             }
                             _ => {
-                                return Err(Error::format(
-                                    path,
-                                    Location::Line(n),
-                                    "a colour value from 0 to 1 (or 0 to 255)",
-                                    format!("`{}`", snippet(t[3 + k])),
-                                    "fix the vertex colour",
-                                ))
+                                warnings.add("colour", || format!(
+                                    "line {n}: the colour of vertex {i} has `{}`, not a number from 0 to 1 (or 0 to 255): the vertex colours are dropped",
+                                    snippet(t[3 + k])
+                                ));
+                                vc = VertexColours::Dropped;
+                                break;
                             }
                         }
                     }
                     vcolors.push(c);
                 }
-                positions.push(p);
             }
             "vt" => {
-                let t: Vec<&str> = rest.split_whitespace().collect();
-                if !(1..=3).contains(&t.len()) {
-                    return Err(Error::format(
-                        path,
-                        Location::Line(n),
-                        "`vt u [v [w]]`",
-                        format!("{} values: `{}`", t.len(), snippet(l)),
-                        "fix or remove the line",
+                let i = texcoords.len();
+                let mut it = rest.split_whitespace();
+                let (u, v, w, more) = (it.next(), it.next(), it.next(), it.next().is_some());
+                let f = |s: Option<&str>| {
+                    s.map_or(Some(0.0), |s| {
+                        s.parse::<f64>().ok().filter(|x| x.is_finite())
+                    })
+                };
+                match (u.is_some() && !more, f(u), f(v), f(w)) {
+                    (true, Some(u), Some(v), Some(_)) => texcoords.push([u, v]),
+                    _ => {
+                        if tex_ok {
+                            warnings.add("texture", || format!(
+                                "line {n}: texture coordinate {} is `{}`, not `vt u [v [w]]` with finite numbers: the texture coordinates are dropped",
+                                i + 1,
+                                snippet(rest)
+                            ));
+                        }
+                        tex_ok = false;
+                        texcoords.push([0.0, 0.0]);
+                    }
+                }
+            }
+            "vn" => {
+                n_normals += 1;
+                let ok = {
+                    let mut it = rest.split_whitespace();
+                    let v: Vec<Option<f64>> = it
+                        .by_ref()
+                        .take(3)
+                        .map(|s| s.parse::<f64>().ok().filter(|x| x.is_finite()))
+                        .collect();
+                    v.len() == 3 && v.iter().all(Option::is_some) && it.next().is_none()
+                };
+                if !ok && normals_ok {
+                    normals_ok = false;
+                    warnings.add("normal", || format!(
+                        "line {n}: normal {n_normals} is `{}`, not `vn x y z` with finite numbers: the normals are dropped",
+                        snippet(rest)
                     ));
                 }
-                let u = num(t[0], path, n, "u")?;
-                let v = match t.get(1) {
-                    Some(s) => num(s, path, n, "v")?,
-                    None => 0.0,
-                };
-                if let Some(s) = t.get(2) {
-                    num(s, path, n, "w")?;
-                }
-                texcoords.push([u, v]);
             }
             "usemtl" => {
                 current_mat = match materials.iter().position(|m| m == rest) {
@@ -248,23 +373,43 @@ pub fn parse_with_color_source(
             "f" => {
                 face.clear();
                 for tok in rest.split_whitespace() {
-                    face.push(corner(
+                    let refs = Refs {
+                        vs: (positions.len(), nv),
+                        vts: (texcoords.len(), nvt),
+                        vns: (n_normals, nvn),
+                    };
+                    let c = corner(
                         tok,
                         path,
                         n,
-                        (positions.len(), nv),
-                        (texcoords.len(), nvt),
+                        refs,
                         current_mat,
-                    )?);
+                        &mut warnings,
+                        &mut tex_ok,
+                        &mut normals_ok,
+                    )?;
+                    face.push(c);
                 }
+                faces += 1;
                 if face.len() < 3 {
-                    return Err(Error::format(
-                        path,
-                        Location::Line(n),
-                        "a face with at least 3 vertices",
-                        format!("{} vertices: `{}`", face.len(), snippet(l)),
-                        "write points and lines with `p` and `l`, or remove the line",
-                    ));
+                    if lines.at_end() && !text.ends_with('\n') {
+                        return Err(Error::format(
+                            path,
+                            Location::Line(n),
+                            "a face with at least 3 vertices",
+                            format!("{} vertices: `{}`", face.len(), snippet(l)),
+                            "the file ends in the middle of this line: it is truncated",
+                        ));
+                    }
+                    dropped += 1;
+                    let k = face.len();
+                    warnings.add("short face", || {
+                        format!(
+                            "line {n}: face {} has {k} vertices (a face needs 3 or more): dropped",
+                            faces - 1
+                        )
+                    });
+                    continue;
                 }
                 let total = triangles.len() + face.len() - 2;
                 if total > opts.max_triangles {
@@ -277,18 +422,34 @@ pub fn parse_with_color_source(
                         "max_triangles",
                     )?;
                 }
+                if face.len() > 3 {
+                    polygons += 1;
+                }
                 for j in 1..face.len() - 1 {
                     triangles.push([face[0].v, face[j].v, face[j + 1].v]);
                 }
                 if face.iter().any(|c| c.vt != NONE) {
+                    tex_used = true;
                     corners.extend_from_slice(&face);
+                }
+            }
+            "l" | "p" | "vp" | "curv" | "curv2" | "surf" => {
+                let key: &'static str = match kw {
+                    "l" => "lines (`l`)",
+                    "p" => "points (`p`)",
+                    "vp" => "parameter-space vertices (`vp`)",
+                    _ => "free-form curves and surfaces (`curv`, `curv2`, `surf`)",
+                };
+                match ignored.iter_mut().find(|(k, _)| *k == key) {
+                    Some(e) => e.1 += 1,
+                    None => ignored.push((key, 1)),
                 }
             }
             _ => {}
         }
     }
 
-    let (colors, source) = if has_vc.is_some_and(|(c, _)| c) {
+    let (colors, source, problems) = if matches!(vc, VertexColours::Yes(_)) {
         if vc_over_one {
             for c in &mut vcolors {
                 for x in c.iter_mut() {
@@ -296,10 +457,46 @@ pub fn parse_with_color_source(
                 }
             }
         }
-        (Some(vcolors), ColorSource::VertexColors)
+        (Some(vcolors), ColorSource::VertexColors, Vec::new())
+    } else if !tex_ok {
+        (
+            None,
+            ColorSource::None("the texture coordinates were dropped".into()),
+            Vec::new(),
+        )
     } else {
         texture_colors(path, &mtllibs, &materials, &corners, &texcoords, nv)
     };
+    for p in problems {
+        warnings.add("material", || {
+            format!("{p}: the mesh has no texture colours from it")
+        });
+    }
+    let mut report = ReadReport {
+        variant: "OBJ".into(),
+        file_vertices: nv as u64,
+        file_faces: faces,
+        polygons,
+        dropped_faces: dropped,
+        colors: match &source {
+            ColorSource::VertexColors => Some("per vertex (`v x y z r g b`)".into()),
+            ColorSource::Texture(_) => {
+                Some("sampled from the texture at the face corners' `vt`".into())
+            }
+            ColorSource::None(_) => None,
+        },
+        normals: (n_normals > 0 && normals_ok).then(|| "per face corner (`vn`)".to_string()),
+        texture_coordinates: (tex_ok && tex_used).then(|| "per face corner (`vt`)".to_string()),
+        textures: match &source {
+            ColorSource::Texture(t) => t.iter().map(|p| p.display().to_string()).collect(),
+            _ => Vec::new(),
+        },
+        warnings: warnings.into_messages(),
+        ..Default::default()
+    };
+    for (k, c) in ignored {
+        report.ignored.push(format!("{c} {k}"));
+    }
     Ok((
         Mesh {
             positions,
@@ -307,6 +504,7 @@ pub fn parse_with_color_source(
             colors,
         },
         source,
+        report,
     ))
 }
 
@@ -315,15 +513,28 @@ fn num(tok: &str, path: &Path, n: usize, what: &str) -> Result<f64> {
     super::bjut::parse_f64(tok, path, n, what)
 }
 
-/// Parses one face corner `v`, `v/vt`, `v//vn` or `v/vt/vn`. `vs` and `vts`
-/// are (defined so far, defined in the whole file).
+/// What a face corner may refer to: (defined so far, defined in the whole
+/// file) for the vertices, texture coordinates and normals.
+#[derive(Clone, Copy)]
+struct Refs {
+    vs: (usize, usize),
+    vts: (usize, usize),
+    vns: (usize, usize),
+}
+
+/// Parses one face corner `v`, `v/vt`, `v//vn` or `v/vt/vn`. A bad vertex
+/// index is an error; a bad texture or normal index drops the texture
+/// coordinates or normals (clearing `tex_ok` or `normals_ok`, with a warning).
+#[allow(clippy::too_many_arguments)]
 fn corner(
     tok: &str,
     path: &Path,
     n: usize,
-    vs: (usize, usize),
-    vts: (usize, usize),
+    refs: Refs,
     mat: u32,
+    warnings: &mut Warnings,
+    tex_ok: &mut bool,
+    normals_ok: &mut bool,
 ) -> Result<Corner> {
     let mut parts = tok.split('/');
     let v = parts.next().unwrap_or_default();
@@ -338,22 +549,51 @@ fn corner(
             "fix the face",
         ));
     }
-    let v = index(v, path, n, vs, "vertex")?;
-    let vt = if vt.is_empty() {
-        NONE
-    } else {
-        index(vt, path, n, vts, "texture coordinate")?
-    };
-    if !vn.is_empty() && vn.parse::<i64>().map_or(true, |x| x == 0) {
-        return Err(Error::format(
-            path,
-            Location::Line(n),
-            "a non-zero normal index",
-            format!("`{}`", snippet(tok)),
-            "fix the face",
-        ));
+    let v = index(v, path, n, refs.vs, "vertex")?;
+    let mut vti = NONE;
+    if !vt.is_empty() && *tex_ok {
+        match index(vt, path, n, refs.vts, "texture coordinate") {
+            Ok(i) => vti = i,
+            Err(e) => {
+                *tex_ok = false;
+                let why = if refs.vts.1 == 0 {
+                    format!("the corner `{}` refers to a texture coordinate, but the file has no `vt` lines", snippet(tok))
+                } else {
+                    error_detail(&e)
+                };
+                warnings.add("texture", || {
+                    format!("line {n}: {why}: the texture coordinates are dropped")
+                });
+            }
+        }
     }
-    Ok(Corner { v, vt, mat })
+    if !vn.is_empty() && *normals_ok {
+        if let Err(e) = index(vn, path, n, refs.vns, "normal") {
+            *normals_ok = false;
+            let why = if refs.vns.1 == 0 {
+                format!(
+                    "the corner `{}` refers to a normal, but the file has no `vn` lines",
+                    snippet(tok)
+                )
+            } else {
+                error_detail(&e)
+            };
+            warnings.add("normal", || {
+                format!("line {n}: {why}: the normals are dropped")
+            });
+        }
+    }
+    Ok(Corner { v, vt: vti, mat })
+}
+
+/// "expected ..., found ..." of a format error, for a warning.
+fn error_detail(e: &Error) -> String {
+    match e {
+        Error::Format {
+            expected, found, ..
+        } => format!("expected {expected}, found {found}"),
+        e => e.to_string(),
+    }
 }
 
 /// A 1-based (or negative, relative) OBJ index as a 0-based one.
@@ -394,7 +634,8 @@ fn index(
     Ok(i as u32)
 }
 
-/// Colours sampled from the texture of each corner's material.
+/// Colours sampled from the texture of each corner's material, and the
+/// problems met (a missing library, material or image).
 fn texture_colors(
     path: &Path,
     mtllibs: &[String],
@@ -402,8 +643,8 @@ fn texture_colors(
     corners: &[Corner],
     texcoords: &[[f64; 2]],
     nv: usize,
-) -> (Option<Vec<[f32; 3]>>, ColorSource) {
-    let none = |why: String| (None, ColorSource::None(why));
+) -> (Option<Vec<[f32; 3]>>, ColorSource, Vec<String>) {
+    let none = |why: String| (None, ColorSource::None(why), Vec::new());
     if corners.is_empty() {
         return none("no face has texture coordinates".into());
     }
@@ -497,7 +738,7 @@ fn texture_colors(
         } else {
             problems.join("; ")
         };
-        return none(why);
+        return (None, ColorSource::None(why), problems);
     }
     let mut mean = [0f64; 3];
     let mut colors: Vec<[f32; 3]> = Vec::with_capacity(nv);
@@ -523,7 +764,7 @@ fn texture_colors(
         .filter_map(|(p, i)| i.map(|_| p))
         .collect();
     used.sort();
-    (Some(colors), ColorSource::Texture(used))
+    (Some(colors), ColorSource::Texture(used), problems)
 }
 
 /// `dir/name` if it exists; else, for names with options or spaces, the
@@ -822,20 +1063,14 @@ mod tests {
             ("v 0 0 0\nv 0 nan 0\n", "line 2"),
             ("v 0 0 0\nv 0 0 inf\n", "line 2"),
             ("v 0 0 0 0\n", "line 1"),
-            ("v 0 0 0\nv 0 0 0 1 1 1\n", "line 2"),
-            ("v 0 0 0 1 1 1\nv 0 0 0\n", "line 2"),
-            ("v 0 0 0 1 1 300\n", "line 1"),
-            ("v 0 0 0 1 1 -1\n", "line 1"),
             ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", "line 4"),
             ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", "line 4"),
             ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n", "line 4"),
-            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n", "line 4"),
             ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n", "line 4"),
-            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3/1\n", "line 4"),
-            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1 2 3/1/0\n", "line 5"),
             ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3/1/1/1\n", "line 4"),
-            ("vt 0 nan\n", "line 1"),
-            ("vt\n", "line 1"),
+            ("v 0 0 0 1 1\n", "line 1"),
+            // Cut short in a face, without a final newline: truncated.
+            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2", "line 4"),
         ];
         for (s, at) in cases {
             let e = err(s);

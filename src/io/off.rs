@@ -1,28 +1,44 @@
-//! OFF and COFF meshes (Geomview's Object File Format).
+//! OFF meshes (Geomview's Object File Format) and their variants.
 //!
 //! Accepted grammar (one record per line, `#` starts a comment that runs to
-//! the end of the line, blank lines are ignored):
+//! the end of the line anywhere, blank lines are ignored):
 //!
 //! ```text
-//! OFF | COFF                      header keyword (counts may follow on the same line)
+//! [ST][C][N][4][n]OFF             header keyword (the counts may follow on its line,
+//!                                 even glued to it: `OFF8 6 12`)
+//! [ndim]                          nOFF only: the space dimension, which must be 3
 //! nv nf ne                        three non-negative integers; ne is ignored
-//! x y z                           nv vertex lines (COFF: x y z r g b [a])
-//! n i0 i1 ... i(n-1) [r g b [a]]  nf face lines, n >= 3, 0-based indices
+//! x y z [w] [nx ny nz] [r g b [a]] [s t]
+//!                                 nv vertex lines: w with 4, the normal with N,
+//!                                 the colour with C, texture coordinates with ST
+//! n i0 i1 ... i(n-1) [colour]     nf face lines, 0-based indices; the colour is
+//!                                 0, 1 (a colour-map index), 3 or 4 values
 //! ```
 //!
-//! COFF colours are 0-255 integers when every colour value in the file is an
-//! integer, otherwise 0-1 floats; alpha is checked and dropped. Face colours
-//! are checked and dropped. A face with n > 3 vertices is fan-triangulated
-//! around its first vertex: (i0, i1, i2), (i0, i2, i3), ... Anything after the
-//! last face (except comments and blank lines) is an error, as are other
-//! header variants (NOFF, STOFF, 4OFF, binary OFF). Counts are checked against
-//! the [`ReadOptions`] limits and the file size before allocating.
+//! The prefix letters may come in any order, each at most once (`CNOFF`,
+//! `NCOFF`, `STCOFF` ...). Positions are returned exactly as written (with
+//! `4`, divided by w when w is not 1; w = 0 is an error). Vertex colours
+//! are 0-255 integers when every colour value in the file is an integer,
+//! otherwise 0-1 floats; alpha is checked and dropped. Normals and texture
+//! coordinates are checked and not kept (the stages compute their own
+//! normals); face colours are not kept. A face with n > 3 vertices is
+//! fan-triangulated around its first vertex: (i0, i1, i2), (i0, i2, i3), ...
+//!
+//! Tolerated with a warning ([`parse_with_report`]): a colour that is not a
+//! number in range drops the vertex colours, a non-finite normal the
+//! normals, a non-finite texture coordinate the texture coordinates; a face
+//! with fewer than 3 vertices is dropped. Refused with an error naming the
+//! line: a vertex or face line with the wrong number of fields, a
+//! non-finite position, an index out of range, a file shorter than its
+//! counts or with anything after the last face, and binary OFF. Counts are
+//! checked against the [`ReadOptions`] limits and the file size before
+//! allocating.
 
 use super::bjut::{
     as_text, check_limit, is_uint_literal, parse_f64, parse_u64, read_file, snippet, to_u8,
     TextLines,
 };
-use super::ReadOptions;
+use super::{ReadOptions, ReadReport, Warnings};
 use crate::error::{Error, Location, Result};
 use crate::mesh::Mesh;
 use std::fmt::Write as _;
@@ -30,13 +46,11 @@ use std::path::Path;
 
 /// Smallest vertex line: `0 0 0\n`.
 const MIN_VERTEX_BYTES: u64 = 6;
-/// Smallest COFF vertex line: `0 0 0 0 0 0\n`.
-const MIN_CVERTEX_BYTES: u64 = 12;
-/// Smallest face line: `3 0 0 0\n`.
-const MIN_FACE_BYTES: u64 = 8;
+/// Smallest face line: `0\n` (a face dropped for having no vertex).
+const MIN_FACE_BYTES: u64 = 2;
 
-/// Reads an OFF or COFF file, keeping the file's vertex order and exact
-/// positions; polygons are fan-triangulated.
+/// Reads an OFF file (any variant), keeping the file's vertex order and
+/// exact positions; polygons are fan-triangulated.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<Mesh> {
     let bytes = read_file(path)?;
     parse(&bytes, path, opts)
@@ -57,68 +71,180 @@ fn next_record<'a>(lines: &mut TextLines<'a>) -> Option<(usize, &'a str)> {
     None
 }
 
-/// Parses the bytes of an OFF or COFF file; `path` is used in errors only.
+/// The next record, which must exist (`what`, after line `after`).
+fn need_line<'a>(
+    lines: &mut TextLines<'a>,
+    path: &Path,
+    after: usize,
+    what: &str,
+) -> Result<(usize, &'a str)> {
+    next_record(lines).ok_or_else(|| {
+        Error::format(
+            path,
+            Location::Line(after + 1),
+            what.to_string(),
+            "end of file",
+            "the file is truncated",
+        )
+    })
+}
+
+/// What the header keyword's prefix letters announce.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Variant {
+    /// `ST`: texture coordinates per vertex.
+    st: bool,
+    /// `C`: a colour per vertex.
+    c: bool,
+    /// `N`: a normal per vertex.
+    n: bool,
+    /// `4`: homogeneous coordinates (x y z w).
+    four: bool,
+    /// `n`: the dimension follows the keyword.
+    ndim: bool,
+}
+
+/// The variant of a header keyword such as `CNOFF` and the digits glued
+/// after `OFF` (the vertex count of `OFF8 6 12`), or None.
+fn keyword(tok: &str) -> Option<(Variant, &str)> {
+    let i = tok.find("OFF")?;
+    let (mut prefix, digits) = (&tok[..i], &tok[i + 3..]);
+    if !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    let mut v = Variant::default();
+    while !prefix.is_empty() {
+        let (flag, len) = if prefix.starts_with("ST") {
+            (&mut v.st, 2)
+        } else {
+            match prefix.as_bytes()[0] {
+                b'C' => (&mut v.c, 1),
+                b'N' => (&mut v.n, 1),
+                b'4' => (&mut v.four, 1),
+                b'n' => (&mut v.ndim, 1),
+                _ => return None,
+            }
+        };
+        if *flag {
+            return None;
+        }
+        *flag = true;
+        prefix = &prefix[len..];
+    }
+    Some((v, digits))
+}
+
+/// Parses the bytes of an OFF file; `path` is used in errors only.
 pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
+    parse_with_report(bytes, path, opts).map(|(m, _)| m)
+}
+
+/// Refuses binary OFF (`OFF BINARY`) by its first line, before the body
+/// is taken for corrupt text.
+fn refuse_binary(bytes: &[u8], path: &Path) -> Result<()> {
+    let head = &bytes[..bytes.len().min(256)];
+    let first = head.split(|&b| b == b'\n').next().unwrap_or_default();
+    let first = String::from_utf8_lossy(first);
+    let mut words = first
+        .split('#')
+        .next()
+        .unwrap_or_default()
+        .split_whitespace();
+    if let (Some(k), Some("BINARY")) = (words.next(), words.next()) {
+        if keyword(k).is_some() {
+            return Err(Error::format(
+                path,
+                Location::Line(1),
+                "a text OFF file",
+                format!("`{}`", snippet(&first)),
+                "binary OFF is not read; convert the file to text OFF or PLY (e.g. with MeshLab)",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// [`parse`], also saying what was read and dropped.
+pub fn parse_with_report(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Mesh, ReadReport)> {
+    refuse_binary(bytes, path)?;
     let text = as_text(bytes, path, "OFF file")?;
     let mut lines = TextLines::new(text);
     let Some((hline, header)) = next_record(&mut lines) else {
         return Err(Error::format(
             path,
             Location::File,
-            "an `OFF` or `COFF` header",
+            "an `OFF` header (or COFF, NOFF, STOFF ...)",
             "a file without content",
             "the file is empty or holds only comments",
         ));
     };
     let mut words = header.split_whitespace();
-    let keyword = words.next().unwrap_or_default();
-    let colored = match keyword {
-        "OFF" => false,
-        "COFF" => true,
-        _ => {
-            let hint = if keyword.ends_with("OFF") {
-                "only plain OFF and COFF are supported; convert the file (e.g. with MeshLab)"
-            } else {
-                "is this an OFF file? the first line must be `OFF` or `COFF`"
-            };
+    let kw = words.next().unwrap_or_default();
+    let Some((var, glued)) = keyword(kw) else {
+        let hint = if kw.contains("OFF") {
+            "the keyword is [ST][C][N][4][n]OFF, each prefix letter at most once"
+        } else {
+            "is this an OFF file? the first line must be `OFF` (or COFF, NOFF, STOFF ...)"
+        };
+        return Err(Error::format(
+            path,
+            Location::Line(hline),
+            "an `OFF` header (or COFF, NOFF, STOFF ...)",
+            format!("`{}`", snippet(header)),
+            hint,
+        ));
+    };
+    let name = &kw[..kw.len() - glued.len()];
+    let mut nums: Vec<&str> = Vec::new();
+    if !glued.is_empty() {
+        nums.push(glued);
+    }
+    nums.extend(words);
+    let mut cline = hline;
+    if var.ndim {
+        if nums.is_empty() {
+            let (n, l) = need_line(
+                &mut lines,
+                path,
+                cline,
+                "the dimension line of an nOFF file",
+            )?;
+            cline = n;
+            nums.extend(l.split_whitespace());
+        }
+        let dim = parse_u64(nums[0], path, cline, "the dimension")?;
+        if dim != 3 {
             return Err(Error::format(
                 path,
-                Location::Line(hline),
-                "`OFF` or `COFF`",
-                format!("`{}`", snippet(header)),
-                hint,
+                Location::Line(cline),
+                "the dimension 3 (facecorpus reads 3D meshes)",
+                format!("`{dim}`"),
+                "convert the file to a 3D OFF",
             ));
         }
-    };
-    let rest: Vec<&str> = words.collect();
-    let (cline, counts) = if rest.is_empty() {
-        match next_record(&mut lines) {
-            Some((n, l)) => (n, l.split_whitespace().collect::<Vec<_>>()),
-            None => {
-                return Err(Error::format(
-                    path,
-                    Location::Line(hline + 1),
-                    "the counts line `nv nf ne`",
-                    "end of file",
-                    "the file is truncated",
-                ))
-            }
-        }
-    } else {
-        (hline, rest)
-    };
-    if counts.len() != 3 {
+        nums.remove(0);
+    }
+    if nums.is_empty() {
+        let (n, l) = need_line(&mut lines, path, cline, "the counts line `nv nf ne`")?;
+        cline = n;
+        nums.extend(l.split_whitespace());
+    }
+    if nums.len() != 3 {
         return Err(Error::format(
             path,
             Location::Line(cline),
             "the counts line `nv nf ne` (three integers)",
-            format!("{} fields: `{}`", counts.len(), snippet(&counts.join(" "))),
+            format!("{} fields: `{}`", nums.len(), snippet(&nums.join(" "))),
             "write the vertex, face and edge counts (the edge count may be 0)",
         ));
     }
-    let nv = parse_u64(counts[0], path, cline, "the vertex count")?;
-    let nf = parse_u64(counts[1], path, cline, "the face count")?;
-    parse_u64(counts[2], path, cline, "the edge count")?;
+    let nv = parse_u64(nums[0], path, cline, "the vertex count")?;
+    let nf = parse_u64(nums[1], path, cline, "the face count")?;
+    parse_u64(nums[2], path, cline, "the edge count")?;
     let nv = check_limit(
         path,
         Location::Line(cline),
@@ -135,13 +261,8 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
         opts.max_triangles,
         "max_triangles",
     )?;
-    let vbytes = if colored {
-        MIN_CVERTEX_BYTES
-    } else {
-        MIN_VERTEX_BYTES
-    };
     let need = (nv as u64)
-        .saturating_mul(vbytes)
+        .saturating_mul(MIN_VERTEX_BYTES)
         .saturating_add((nf as u64).saturating_mul(MIN_FACE_BYTES));
     let left = lines.bytes_left();
     if need > left.saturating_add(1) {
@@ -154,14 +275,39 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
         ));
     }
 
-    // For COFF, decide 0-255 integers vs 0-1 floats over the whole file.
+    // The vertex line layout.
+    let pos = if var.four { 4 } else { 3 };
+    let normal_at = pos;
+    let colour_at = pos + if var.n { 3 } else { 0 };
+    let fixed = colour_at + if var.st { 2 } else { 0 };
+    let layout = format!(
+        "`x y z{}{}{}{}`",
+        if var.four { " w" } else { "" },
+        if var.n { " nx ny nz" } else { "" },
+        if var.c { " r g b [a]" } else { "" },
+        if var.st { " s t" } else { "" }
+    );
+    // The colour values of a vertex line of `len` fields: (start, count).
+    let colour_span = |len: usize| -> Option<(usize, usize)> {
+        let c = len.checked_sub(fixed)?;
+        match (var.c, c) {
+            (true, 3 | 4) => Some((colour_at, c)),
+            (false, 0) => Some((colour_at, 0)),
+            _ => None,
+        }
+    };
+
+    // With colours, decide 0-255 integers vs 0-1 floats over the whole file.
     let mut integers = true;
-    if colored {
+    if var.c {
         let mut scan = lines.clone();
         for _ in 0..nv {
             match next_record(&mut scan) {
                 Some((_, l)) => {
-                    integers &= l.split_whitespace().skip(3).all(is_uint_literal);
+                    let t: Vec<&str> = l.split_whitespace().collect();
+                    if let Some((a, k)) = colour_span(t.len()) {
+                        integers &= t[a..a + k].iter().all(|x| is_uint_literal(x));
+                    }
                 }
                 None => break,
             }
@@ -169,92 +315,118 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
     }
     let cmax: f64 = if integers { 255.0 } else { 1.0 };
 
+    let mut warnings = Warnings::default();
     let mut positions = Vec::with_capacity(nv);
-    let mut colors = if colored {
-        Some(Vec::with_capacity(nv))
-    } else {
-        None
-    };
+    let mut colors: Option<Vec<[f32; 3]>> = var.c.then(|| Vec::with_capacity(nv));
+    let (mut normals_ok, mut st_ok) = (var.n, var.st);
+    let mut t: Vec<&str> = Vec::new();
     for i in 0..nv {
         let Some((n, l)) = next_record(&mut lines) else {
             return Err(truncated(path, &lines, "vertex", i, nv, cline));
         };
-        let t: Vec<&str> = l.split_whitespace().collect();
-        let ok = if colored {
-            t.len() == 6 || t.len() == 7
-        } else {
-            t.len() == 3
-        };
-        if !ok {
+        t.clear();
+        t.extend(l.split_whitespace());
+        let Some((ca, ck)) = colour_span(t.len()) else {
             return Err(Error::format(
                 path,
                 Location::Line(n),
-                format!(
-                    "vertex {} of {nv}: {}",
-                    i + 1,
-                    if colored {
-                        "`x y z r g b [a]`"
-                    } else {
-                        "`x y z`"
-                    }
-                ),
+                format!("vertex {} of {nv}: {layout}", i + 1),
                 format!("{} fields: `{}`", t.len(), snippet(l)),
                 format!("the counts on line {cline} announce {nv} vertices; check them"),
             ));
-        }
-        positions.push([
+        };
+        let mut p = [
             parse_f64(t[0], path, n, "x")?,
             parse_f64(t[1], path, n, "y")?,
             parse_f64(t[2], path, n, "z")?,
-        ]);
-        if let Some(colors) = colors.as_mut() {
+        ];
+        if var.four {
+            let w = parse_f64(t[3], path, n, "the weight w")?;
+            if w == 0.0 {
+                return Err(Error::format(
+                    path,
+                    Location::Line(n),
+                    "a non-zero weight w",
+                    "`0`",
+                    "4OFF positions are divided by w; fix the vertex",
+                ));
+            }
+            if w != 1.0 {
+                p = [p[0] / w, p[1] / w, p[2] / w];
+            }
+        }
+        positions.push(p);
+        let finite = |s: &[&str]| s.iter().all(|x| x.parse::<f64>().is_ok_and(f64::is_finite));
+        if normals_ok && !finite(&t[normal_at..normal_at + 3]) {
+            normals_ok = false;
+            warnings.add("normal", || {
+                format!(
+                    "line {n}: the normal of vertex {i} is `{}`, not three finite numbers: the file's normals are dropped",
+                    t[normal_at..normal_at + 3].join(" ")
+                )
+            });
+        }
+        if st_ok && !finite(&t[t.len() - 2..]) {
+            st_ok = false;
+            warnings.add("texture", || {
+                format!(
+                    "line {n}: the texture coordinates of vertex {i} are `{}`, not two finite numbers: the file's texture coordinates are dropped",
+                    t[t.len() - 2..].join(" ")
+                )
+            });
+        }
+        if let Some(cs) = colors.as_mut() {
             let mut c = [0f32; 3];
-            for (k, tok) in t[3..].iter().enumerate() {
-                let v = parse_f64(tok, path, n, "a colour value")?;
-                if !(0.0..=cmax).contains(&v) {
-                    return Err(Error::format(
-                        path,
-                        Location::Line(n),
-                        if integers {
-                            "a colour value from 0 to 255"
-                        } else {
-                            "a colour value from 0 to 1 (the file has non-integer colours, so all are read as 0-1 floats)"
-                        },
-                        format!("`{tok}`"),
-                        "write colours either all as 0-255 integers or all as 0-1 floats",
-                    ));
-                }
-                if k < 3 {
-                    c[k] = v as f32 / cmax as f32;
+            let bad =
+                t[ca..ca + ck]
+                    .iter()
+                    .enumerate()
+                    .find_map(|(k, tok)| match tok.parse::<f64>() {
+                        Ok(v) if (0.0..=cmax).contains(&v) => {
+                            if k < 3 {
+                                c[k] = v as f32 / cmax as f32;
+                            }
+                            None
+                        }
+                        _ => Some(*tok),
+                    });
+            match bad {
+                None => cs.push(c),
+                Some(tok) => {
+                    let range = if integers {
+                        "a number from 0 to 255"
+                    } else {
+                        "a number from 0 to 1 (the file has non-integer colours, so all are read as 0-1 floats)"
+                    };
+                    warnings.add("colour", || {
+                        format!(
+                            "line {n}: the colour of vertex {i} has `{}`, not {range}: the vertex colours are dropped",
+                            snippet(tok)
+                        )
+                    });
+                    colors = None;
                 }
             }
-            colors.push(c);
         }
     }
 
     let mut triangles: Vec<[u32; 3]> = Vec::with_capacity(nf);
+    let (mut polygons, mut dropped, mut face_colours) = (0u64, 0u64, false);
+    let mut idx: Vec<u32> = Vec::new();
     for i in 0..nf {
         let Some((n, l)) = next_record(&mut lines) else {
             return Err(truncated(path, &lines, "face", i, nf, cline));
         };
-        let t: Vec<&str> = l.split_whitespace().collect();
+        t.clear();
+        t.extend(l.split_whitespace());
         let k = parse_u64(t[0], path, n, "the face's vertex count")?;
-        if k < 3 {
-            return Err(Error::format(
-                path,
-                Location::Line(n),
-                "a face with at least 3 vertices",
-                format!("a face with {k}: `{}`", snippet(l)),
-                "points and edges cannot be faces; remove the line and fix the face count",
-            ));
-        }
         let extra = (t.len() as u64).saturating_sub(1).checked_sub(k);
-        if !matches!(extra, Some(0 | 3 | 4)) {
+        if !matches!(extra, Some(0 | 1 | 3 | 4)) {
             return Err(Error::format(
                 path,
                 Location::Line(n),
                 format!(
-                    "face {} of {nf}: {k} vertex indices (optionally followed by a colour)",
+                    "face {} of {nf}: {k} vertex indices (optionally followed by a colour of 1, 3 or 4 values)",
                     i + 1
                 ),
                 format!("{} fields after the count: `{}`", t.len() - 1, snippet(l)),
@@ -264,7 +436,7 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
             ));
         }
         let k = k as usize;
-        let mut idx = Vec::with_capacity(k);
+        idx.clear();
         for tok in &t[1..=k] {
             let v = parse_u64(tok, path, n, "a vertex index")?;
             if v >= nv as u64 {
@@ -278,8 +450,23 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
             }
             idx.push(v as u32);
         }
-        for tok in &t[k + 1..] {
-            parse_f64(tok, path, n, "a face colour value")?;
+        if t.len() > k + 1 {
+            face_colours = true;
+            if !t[k + 1..].iter().all(|x| x.parse::<f64>().is_ok()) {
+                warnings.add("face colour", || {
+                    format!(
+                        "line {n}: the colour of face {i} is `{}`, not numbers: ignored (face colours are not kept)",
+                        snippet(&t[k + 1..].join(" "))
+                    )
+                });
+            }
+        }
+        if k < 3 {
+            dropped += 1;
+            warnings.add("short face", || {
+                format!("line {n}: face {i} has {k} vertices (a face needs 3 or more): dropped")
+            });
+            continue;
         }
         if triangles.len() + (k - 2) > opts.max_triangles {
             return Err(Error::format(
@@ -292,6 +479,9 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
                 format!("{} triangles", triangles.len() + (k - 2)),
                 "raise `max_triangles` if the file really is this large",
             ));
+        }
+        if k > 3 {
+            polygons += 1;
         }
         for j in 1..k - 1 {
             triangles.push([idx[0], idx[j], idx[j + 1]]);
@@ -307,11 +497,32 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
             format!("the counts on line {cline} announce {nv} vertices and {nf} faces; fix them or remove the trailing lines"),
         ));
     }
-    Ok(Mesh {
-        positions,
-        triangles,
-        colors,
-    })
+    let scale = if integers { "0-255" } else { "0-1" };
+    let mut report = ReadReport {
+        variant: name.to_string(),
+        file_vertices: nv as u64,
+        file_faces: nf as u64,
+        polygons,
+        dropped_faces: dropped,
+        colors: colors
+            .is_some()
+            .then(|| format!("per vertex ({name}, {scale})")),
+        normals: normals_ok.then(|| format!("per vertex ({name})")),
+        texture_coordinates: st_ok.then(|| format!("per vertex ({name})")),
+        warnings: warnings.into_messages(),
+        ..Default::default()
+    };
+    if face_colours {
+        report.ignored.push("face colours".into());
+    }
+    Ok((
+        Mesh {
+            positions,
+            triangles,
+            colors,
+        },
+        report,
+    ))
 }
 
 fn truncated(
@@ -437,7 +648,6 @@ mod tests {
     #[test]
     fn bad_inputs_name_the_line() {
         let cases: &[(&str, &str)] = &[
-            ("NOFF\n1 0 0\n0 0 0\n", "line 1"),
             ("ply\n", "line 1"),
             ("OFF\n1 0\n0 0 0\n", "line 2"),
             ("OFF\n1 x 0\n0 0 0\n", "line 2"),
@@ -447,9 +657,7 @@ mod tests {
             ("OFF\n1 0 0\n0 0 z\n", "line 3"),
             ("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", "line 6"),
             ("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1    \n", "line 6"),
-            ("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1    \n", "line 6"),
             ("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n", "line 6"),
-            ("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 x y z\n", "line 6"),
             (
                 "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 1 2\n",
                 "line 7",
@@ -458,9 +666,16 @@ mod tests {
                 "OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n# the end\n",
                 "line 8",
             ),
-            ("COFF\n1 0 0\n0 0 0 300 0 0\n", "line 3"),
-            ("COFF\n2 0 0\n0 0 0 0.5 0 0\n0 0 0 2 0 0\n", "line 4"),
             ("COFF\n1 0 0\n0 0 0 1 1    \n", "line 3"),
+            ("NOFF\n1 0 0\n0 0 0\n", "line 3"),
+            ("OFF BINARY\n\x00\x00", "line 1"),
+            ("NNOFF\n1 0 0\n0 0 0\n", "line 1"),
+            ("nOFF\n2\n1 0 0\n0 0\n", "line 2"),
+            ("4OFF\n1 0 0\n0 0 0 0\n", "line 3"),
+            (
+                "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 0.5 0.5\n",
+                "line 6",
+            ),
         ];
         for (s, at) in cases {
             let e = err(s);

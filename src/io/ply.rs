@@ -1,28 +1,45 @@
-//! PLY meshes (Stanford polygon files), ASCII and binary little-endian.
+//! PLY meshes (Stanford polygon files): ASCII, binary little- and big-endian.
 //!
-//! The header (`ply`, `format ascii 1.0` or `format binary_little_endian
-//! 1.0`, `comment`/`obj_info` lines, `element` and `property` declarations,
-//! `end_header`) is parsed strictly; `binary_big_endian` is refused with a
-//! clear error. The `vertex` element must have scalar `x`, `y`, `z` of any
-//! type and may have `red`, `green`, `blue` (all three or none): integer
-//! colours are 0-255 (divided by 255), float colours 0-1. The optional `face`
-//! element must have an integer list `vertex_indices` (or `vertex_index`);
-//! faces with more than 3 vertices are fan-triangulated around their first
-//! vertex. Every other property and element is skipped according to its type
-//! (lists included). In ASCII files each element instance is one line with
-//! exactly its values; in binary files nothing may follow the last element.
-//! Counts are checked against the [`ReadOptions`] limits and the body size
-//! before allocating. Errors give the header or ASCII line, or the byte
-//! offset in binary data.
+//! The header (`ply`, `format ascii 1.0`, `format binary_little_endian
+//! 1.0` or `format binary_big_endian 1.0`, `comment`/`obj_info` lines,
+//! `element` and `property` declarations, `end_header`) is parsed strictly.
+//! Any element and property layout is read; what the mesh needs is found by
+//! name, every other property and element is skipped according to its type
+//! (lists included):
+//!
+//! - the `vertex` element (required) has scalar `x`, `y`, `z` of any type;
+//!   optional colours `red`, `green`, `blue` (or `diffuse_red` ...;
+//!   integer colours are 0-255, float colours 0-1; `alpha` is skipped),
+//!   normals `nx`, `ny`, `nz`, texture coordinates `u`/`v`, `s`/`t` or
+//!   `texture_u`/`texture_v`;
+//! - the optional `face` element has an integer list `vertex_indices` (or
+//!   `vertex_index`), and may carry more lists (MeshLab's `property list
+//!   uchar float texcoord` after the indices) and scalars; faces with more
+//!   than 3 vertices are fan-triangulated around their first vertex;
+//! - without a `face` element, a `tristrips` element (an integer list
+//!   `vertex_indices`, strips separated by -1) gives the triangles;
+//! - `comment TextureFile <image>` names a texture (reported, not sampled).
+//!
+//! In ASCII files each element instance is one line with exactly its
+//! values; in binary files nothing may follow the last element. Normals and
+//! texture coordinates are checked but not kept (the stages compute their
+//! own normals). Tolerated with a warning ([`parse_with_report`]): a
+//! colour that is not a number in range, or only some of the three
+//! channels, drops the colours; a non-finite normal the normals; a face
+//! with fewer than 3 vertices is dropped. Refused with an error naming the
+//! header or ASCII line, or the byte offset in binary data: a malformed
+//! header, no `x`/`y`/`z`, a non-finite position, an index out of range, a
+//! body shorter or longer than the header says. Counts are checked against
+//! the [`ReadOptions`] limits and the body size before allocating.
 
 use super::bjut::{as_text, check_limit, next_nonblank, snippet, to_u8, TextLines};
-use super::ReadOptions;
+use super::{ReadOptions, ReadReport, Warnings};
 use crate::error::{Error, Location, Result};
 use crate::mesh::Mesh;
 use std::path::Path;
 
-/// Reads a PLY file (ASCII or binary little-endian), keeping the file's
-/// vertex order and exact positions.
+/// Reads a PLY file (ASCII or binary), keeping the file's vertex order and
+/// exact positions.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<Mesh> {
     let bytes = super::bjut::read_file(path)?;
     parse(&bytes, path, opts)
@@ -107,6 +124,17 @@ struct Element {
 enum Encoding {
     Ascii,
     BinaryLe,
+    BinaryBe,
+}
+
+impl Encoding {
+    fn name(self) -> &'static str {
+        match self {
+            Encoding::Ascii => "PLY ascii",
+            Encoding::BinaryLe => "PLY binary little-endian",
+            Encoding::BinaryBe => "PLY binary big-endian",
+        }
+    }
 }
 
 /// A value read from the body.
@@ -127,10 +155,97 @@ impl Num {
 
 /// Parses the bytes of a PLY file; `path` is used in errors only.
 pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
-    let (encoding, elements, body_start, header_lines) = parse_header(bytes, path)?;
+    parse_with_report(bytes, path, opts).map(|(m, _)| m)
+}
+
+/// The names of the properties of `e`, for messages.
+fn names(e: &Element) -> String {
+    e.props
+        .iter()
+        .map(|p| p.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The first of `names` that `e` has as a scalar property.
+fn scalar(e: &Element, names: &[&str]) -> Option<usize> {
+    names.iter().find_map(|n| {
+        e.props
+            .iter()
+            .position(|p| p.name == *n && matches!(p.kind, Kind::Scalar(_)))
+    })
+}
+
+/// Three scalar properties by name: all of them, or why not (None: none).
+fn triple(e: &Element, sets: &[[&str; 3]]) -> std::result::Result<Option<[usize; 3]>, String> {
+    for set in sets {
+        let found: Vec<Option<usize>> = set.iter().map(|n| scalar(e, &[n])).collect();
+        match (found[0], found[1], found[2]) {
+            (Some(a), Some(b), Some(c)) => return Ok(Some([a, b, c])),
+            (None, None, None) => continue,
+            _ => {
+                let have: Vec<&str> = set
+                    .iter()
+                    .zip(&found)
+                    .filter(|(_, f)| f.is_some())
+                    .map(|(n, _)| *n)
+                    .collect();
+                return Err(format!(
+                    "only {} of `{}`",
+                    have.join(", "),
+                    set.join("`, `")
+                ));
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// What a property of the vertex element is used for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Skip,
+    Position(usize),
+    Colour(usize),
+    Normal,
+}
+
+/// [`parse`], also saying what was read and dropped.
+pub fn parse_with_report(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Mesh, ReadReport)> {
+    let header = parse_header(bytes, path)?;
+    let (encoding, elements, body_start, header_lines) = (
+        header.encoding,
+        header.elements,
+        header.body_start,
+        header.lines,
+    );
     let body_len = (bytes.len() - body_start) as u64;
+    let mut warnings = Warnings::default();
+    let mut report = ReadReport {
+        variant: encoding.name().into(),
+        textures: header.textures,
+        ..Default::default()
+    };
 
     // Roles of the elements and their properties.
+    for (i, e) in elements.iter().enumerate() {
+        for (j, other) in elements[..i].iter().enumerate() {
+            if other.name == e.name && matches!(e.name.as_str(), "vertex" | "face" | "tristrips") {
+                let _ = j;
+                return Err(Error::format(
+                    path,
+                    Location::Line(e.line),
+                    format!("one `{}` element", e.name),
+                    "a second one",
+                    "merge the elements or remove one",
+                ));
+            }
+        }
+    }
     let vi = elements
         .iter()
         .position(|e| e.name == "vertex")
@@ -144,83 +259,120 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
             )
         })?;
     let ve = &elements[vi];
-    let find = |e: &Element, name: &str| e.props.iter().position(|p| p.name == name);
-    let mut xyz = [0usize; 3];
+    let mut roles = vec![Role::Skip; ve.props.len()];
     for (k, name) in ["x", "y", "z"].iter().enumerate() {
-        match find(ve, name) {
-            Some(i) if matches!(ve.props[i].kind, Kind::Scalar(_)) => xyz[k] = i,
-            _ => {
+        match scalar(ve, &[name]) {
+            Some(i) => roles[i] = Role::Position(k),
+            None => {
                 return Err(Error::format(
                     path,
                     Location::Line(ve.line),
                     format!("a scalar property `{name}` in the vertex element"),
-                    format!(
-                        "properties {}",
-                        ve.props
-                            .iter()
-                            .map(|p| p.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ),
+                    format!("properties {}", names(ve)),
                     "the vertex element needs x, y and z",
                 ))
             }
         }
     }
-    let rgb: Vec<Option<usize>> = ["red", "green", "blue"]
-        .iter()
-        .map(|n| find(ve, n).filter(|&i| matches!(ve.props[i].kind, Kind::Scalar(_))))
-        .collect();
-    let rgb = match (rgb[0], rgb[1], rgb[2]) {
-        (Some(r), Some(g), Some(b)) => Some([r, g, b]),
-        (None, None, None) => None,
-        _ => {
-            return Err(Error::format(
-                path,
-                Location::Line(ve.line),
-                "scalar `red`, `green` and `blue` vertex properties, or none of them",
-                "only some of them",
-                "declare all three colour channels or remove them",
-            ))
-        }
-    };
-    let fi = elements.iter().position(|e| e.name == "face");
-    let face_list = match fi {
-        None => None,
-        Some(fi) => {
-            let fe = &elements[fi];
-            let li = fe.props.iter().position(|p| {
-                (p.name == "vertex_indices" || p.name == "vertex_index")
-                    && matches!(p.kind, Kind::List(c, i) if c.is_int() && i.is_int())
-            });
-            match li {
-                Some(li) => Some(li),
-                None => return Err(Error::format(
-                    path,
-                    Location::Line(fe.line),
-                    "a property `list <int type> <int type> vertex_indices` in the face element",
-                    format!(
-                        "properties {}",
-                        fe.props
-                            .iter()
-                            .map(|p| p.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ),
-                    "faces must list their vertex indices as integers",
-                )),
+    let mut has_colours = false;
+    match triple(
+        ve,
+        &[
+            ["red", "green", "blue"],
+            ["diffuse_red", "diffuse_green", "diffuse_blue"],
+        ],
+    ) {
+        Ok(Some(c)) => {
+            has_colours = true;
+            for (k, i) in c.into_iter().enumerate() {
+                roles[i] = Role::Colour(k);
             }
         }
+        Ok(None) => {}
+        Err(why) => warnings.add("colour", || {
+            format!(
+                "line {}: the vertex element has {why}: the colours are dropped",
+                ve.line
+            )
+        }),
+    }
+    let mut normals_ok = false;
+    match triple(ve, &[["nx", "ny", "nz"]]) {
+        Ok(Some(n)) => {
+            normals_ok = true;
+            for i in n {
+                roles[i] = Role::Normal;
+            }
+        }
+        Ok(None) => {}
+        Err(why) => warnings.add("normal", || {
+            format!(
+                "line {}: the vertex element has {why}: the normals are dropped",
+                ve.line
+            )
+        }),
+    }
+    let uv = [
+        ["u", "v"],
+        ["s", "t"],
+        ["texture_u", "texture_v"],
+        ["texture_s", "texture_t"],
+    ]
+    .iter()
+    .find(|[a, b]| scalar(ve, &[a]).is_some() && scalar(ve, &[b]).is_some());
+    if let Some([a, b]) = uv {
+        report.texture_coordinates = Some(format!("per vertex (`{a}`, `{b}`)"));
+    }
+    // The list of vertex indices of the face (or tristrips) element.
+    let index_list = |e: &Element| {
+        e.props.iter().position(|p| {
+            (p.name == "vertex_indices" || p.name == "vertex_index")
+                && matches!(p.kind, Kind::List(c, i) if c.is_int() && i.is_int())
+        })
     };
-    for (i, e) in elements.iter().enumerate() {
-        if (e.name == "vertex" && i != vi) || (e.name == "face" && Some(i) != fi) {
-            return Err(Error::format(
-                path,
-                Location::Line(e.line),
-                format!("one `{}` element", e.name),
-                "a second one",
-                "merge the elements or remove one",
-            ));
+    let fi = elements.iter().position(|e| e.name == "face");
+    let si = match fi {
+        Some(_) => None,
+        None => elements.iter().position(|e| e.name == "tristrips"),
+    };
+    let mut face_list = None;
+    if let Some(k) = fi.or(si) {
+        let fe = &elements[k];
+        match index_list(fe) {
+            Some(li) => face_list = Some(li),
+            None => {
+                return Err(Error::format(
+                    path,
+                    Location::Line(fe.line),
+                    format!(
+                        "a property `list <int type> <int type> vertex_indices` in the {} element",
+                        fe.name
+                    ),
+                    format!("properties {}", names(fe)),
+                    "faces must list their vertex indices as integers",
+                ))
+            }
+        }
+        if fi.is_some() {
+            if let Some(p) = fe
+                .props
+                .iter()
+                .find(|p| p.name.contains("texcoord") && matches!(p.kind, Kind::List(..)))
+            {
+                report.texture_coordinates = Some(format!("per face corner (`{}`)", p.name));
+            }
+        }
+    }
+    // The element the triangles come from, and whether it holds strips.
+    let tri_elem = fi.or(si);
+    let strips = si.is_some();
+    for e in &elements {
+        if !(e.name == "vertex"
+            || Some(e.name.as_str()) == tri_elem.map(|k| elements[k].name.as_str()))
+        {
+            report
+                .ignored
+                .push(format!("element `{}` ({} items)", e.name, e.count));
         }
     }
 
@@ -236,9 +388,10 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
                 line: header_lines,
             }
         }
-        Encoding::BinaryLe => Body::Binary {
+        Encoding::BinaryLe | Encoding::BinaryBe => Body::Binary {
             data: bytes,
             pos: body_start,
+            big: encoding == Encoding::BinaryBe,
         },
     };
 
@@ -251,12 +404,12 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
         opts.max_vertices.min(u32::MAX as usize),
         "max_vertices",
     )?;
-    let nf = match fi {
-        Some(fi) => check_limit(
+    let nf = match tri_elem {
+        Some(k) => check_limit(
             path,
-            Location::Line(elements[fi].line),
-            "faces",
-            elements[fi].count,
+            Location::Line(elements[k].line),
+            if strips { "triangle strips" } else { "faces" },
+            elements[k].count,
             opts.max_triangles,
             "max_triangles",
         )?,
@@ -269,8 +422,8 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
             .iter()
             .map(|p| match (encoding, p.kind) {
                 (Encoding::Ascii, _) => 2,
-                (Encoding::BinaryLe, Kind::Scalar(s)) => s.size() as u64,
-                (Encoding::BinaryLe, Kind::List(c, _)) => c.size() as u64,
+                (_, Kind::Scalar(s)) => s.size() as u64,
+                (_, Kind::List(c, _)) => c.size() as u64,
             })
             .sum();
         need = need.saturating_add(e.count.saturating_mul(each));
@@ -294,9 +447,10 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
     }
 
     let mut positions: Vec<[f64; 3]> = Vec::with_capacity(nv);
-    let mut colors: Option<Vec<[f32; 3]>> = rgb.map(|_| Vec::with_capacity(nv));
+    let mut colors: Option<Vec<[f32; 3]>> = has_colours.then(|| Vec::with_capacity(nv));
     let mut triangles: Vec<[u32; 3]> = Vec::with_capacity(nf);
     let mut poly: Vec<u32> = Vec::new();
+    let (mut polygons, mut dropped) = (0u64, 0u64);
 
     for (ei, e) in elements.iter().enumerate() {
         if e.props.is_empty() {
@@ -307,6 +461,7 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
             body.start(path, e, i)?;
             let mut p = [0f64; 3];
             let mut c = [0f32; 3];
+            let mut colour_ok = colors.is_some();
             for (pi, prop) in e.props.iter().enumerate() {
                 let ctx = Ctx {
                     elem: &e.name,
@@ -320,20 +475,47 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
                         if ei != vi {
                             continue;
                         }
-                        if let Some(k) = xyz.iter().position(|&x| x == pi) {
-                            let f = v.as_f64();
-                            if !f.is_finite() {
-                                return Err(Error::format(
-                                    path,
-                                    at,
-                                    format!("a finite {}", ctx.what()),
-                                    format!("{f}"),
-                                    "NaN and infinite positions are not allowed; fix or remove the vertex",
-                                ));
+                        match roles[pi] {
+                            Role::Skip => {}
+                            Role::Position(k) => {
+                                let f = v.as_f64();
+                                if !f.is_finite() {
+                                    return Err(Error::format(
+                                        path,
+                                        at,
+                                        format!("a finite {}", ctx.what()),
+                                        format!("{f}"),
+                                        "NaN and infinite positions are not allowed; fix or remove the vertex",
+                                    ));
+                                }
+                                p[k] = f;
                             }
-                            p[k] = f;
-                        } else if let Some(k) = rgb.and_then(|q| q.iter().position(|&x| x == pi)) {
-                            c[k] = color(v, t, path, at, ctx)?;
+                            Role::Colour(k) if colour_ok => match color(v, t) {
+                                Ok(x) => c[k] = x,
+                                Err(range) => {
+                                    colour_ok = false;
+                                    warnings.add("colour", || {
+                                        format!(
+                                            "{at}: {} is {}, not {range}: the colours are dropped",
+                                            ctx.what(),
+                                            v.as_f64()
+                                        )
+                                    });
+                                }
+                            },
+                            Role::Colour(_) => {}
+                            Role::Normal => {
+                                if normals_ok && !v.as_f64().is_finite() {
+                                    normals_ok = false;
+                                    warnings.add("normal", || {
+                                        format!(
+                                            "{at}: {} is {}: the normals are dropped",
+                                            ctx.what(),
+                                            v.as_f64()
+                                        )
+                                    });
+                                }
+                            }
                         }
                     }
                     Kind::List(ct, it) => {
@@ -350,21 +532,47 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
                                 ))
                             }
                         };
-                        if Some(ei) == fi && face_list == Some(pi) {
-                            read_face(&mut body, path, it, n, nv, ctx, at.clone(), &mut poly)?;
-                            let total = triangles.len() + poly.len() - 2;
-                            if total > opts.max_triangles {
+                        if Some(ei) == tri_elem && face_list == Some(pi) {
+                            let before = triangles.len();
+                            if strips {
+                                read_strip(
+                                    &mut body,
+                                    path,
+                                    it,
+                                    n,
+                                    nv,
+                                    ctx,
+                                    &mut poly,
+                                    &mut triangles,
+                                )?;
+                            } else {
+                                read_face(&mut body, path, it, n, nv, ctx, at.clone(), &mut poly)?;
+                                if poly.len() < 3 {
+                                    dropped += 1;
+                                    let k = poly.len();
+                                    warnings.add("short face", || {
+                                        format!(
+                                            "{at}: face {i} has {k} vertices (a face needs 3 or more): dropped"
+                                        )
+                                    });
+                                } else {
+                                    if poly.len() > 3 {
+                                        polygons += 1;
+                                    }
+                                    for j in 1..poly.len() - 1 {
+                                        triangles.push([poly[0], poly[j], poly[j + 1]]);
+                                    }
+                                }
+                            }
+                            if triangles.len() > opts.max_triangles && triangles.len() > before {
                                 check_limit(
                                     path,
                                     at,
                                     "triangles after triangulation",
-                                    total as u64,
+                                    triangles.len() as u64,
                                     opts.max_triangles,
                                     "max_triangles",
                                 )?;
-                            }
-                            for j in 1..poly.len() - 1 {
-                                triangles.push([poly[0], poly[j], poly[j + 1]]);
                             }
                         } else {
                             body.skip(path, it, n, ctx)?;
@@ -375,6 +583,9 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
             body.finish(path, e, i)?;
             if ei == vi {
                 positions.push(p);
+                if !colour_ok {
+                    colors = None;
+                }
                 if let Some(cs) = colors.as_mut() {
                     cs.push(c);
                 }
@@ -382,14 +593,25 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Mesh> {
         }
     }
     body.end(path)?;
-    Ok(Mesh {
-        positions,
-        triangles,
-        colors,
-    })
+    report.file_vertices = nv as u64;
+    report.file_faces = tri_elem.map_or(0, |k| elements[k].count);
+    report.polygons = polygons;
+    report.dropped_faces = dropped;
+    report.colors = colors.is_some().then(|| "per vertex".to_string());
+    report.normals = normals_ok.then(|| "per vertex (`nx`, `ny`, `nz`)".to_string());
+    report.warnings = warnings.into_messages();
+    Ok((
+        Mesh {
+            positions,
+            triangles,
+            colors,
+        },
+        report,
+    ))
 }
 
-/// Reads the `n` indices of one face into `poly`.
+/// Reads the `n` indices of one face into `poly` (a face of fewer than 3
+/// is read whole and left for the caller to drop).
 #[allow(clippy::too_many_arguments)]
 fn read_face(
     body: &mut Body<'_>,
@@ -398,63 +620,98 @@ fn read_face(
     n: u64,
     nv: usize,
     ctx: Ctx<'_>,
-    at: Location,
+    _at: Location,
     poly: &mut Vec<u32>,
 ) -> Result<()> {
-    if n < 3 {
-        return Err(Error::format(
-            path,
-            at,
-            format!("at least 3 vertex indices in {}", ctx.what()),
-            format!("{n}"),
-            "points and edges cannot be faces; remove them",
-        ));
-    }
     body.ensure(path, it, n, ctx)?;
     poly.clear();
     for _ in 0..n {
-        let at = body.loc();
-        let v = body.read(path, it, ctx)?;
-        match v {
-            Num::I(x) if x >= 0 && (x as u64) < nv as u64 => poly.push(x as u32),
-            _ => {
-                return Err(Error::format(
-                    path,
-                    at,
-                    format!(
-                        "vertex indices from 0 to {} in {}",
-                        nv as i64 - 1,
-                        ctx.what()
-                    ),
-                    format!("index {}", v.as_f64()),
-                    "the face refers to a vertex that does not exist",
-                ))
-            }
-        }
+        poly.push(read_index(body, path, it, nv, ctx)?);
     }
     Ok(())
 }
 
-/// A colour channel in [0, 1].
-fn color(v: Num, t: Scalar, path: &Path, at: Location, ctx: Ctx<'_>) -> Result<f32> {
-    let bad = |range: &str| {
-        Error::format(
+/// One vertex index, checked against the `nv` vertices.
+fn read_index(
+    body: &mut Body<'_>,
+    path: &Path,
+    it: Scalar,
+    nv: usize,
+    ctx: Ctx<'_>,
+) -> Result<u32> {
+    let at = body.loc();
+    let v = body.read(path, it, ctx)?;
+    match v {
+        Num::I(x) if x >= 0 && (x as u64) < nv as u64 => Ok(x as u32),
+        _ => Err(Error::format(
             path,
             at,
-            format!("{} from {range}", ctx.what()),
-            format!("{}", v.as_f64()),
-            "integer colours are 0-255, float colours 0-1",
-        )
+            format!(
+                "vertex indices from 0 to {} in {}",
+                nv as i64 - 1,
+                ctx.what()
+            ),
+            format!("index {}", v.as_f64()),
+            "the face refers to a vertex that does not exist",
+        )),
+    }
+}
+
+/// Reads one triangle strip of `n` indices (-1 restarts the strip) and
+/// appends its triangles, every second one reversed so that all keep the
+/// strip's orientation.
+#[allow(clippy::too_many_arguments)]
+fn read_strip(
+    body: &mut Body<'_>,
+    path: &Path,
+    it: Scalar,
+    n: u64,
+    nv: usize,
+    ctx: Ctx<'_>,
+    strip: &mut Vec<u32>,
+    triangles: &mut Vec<[u32; 3]>,
+) -> Result<()> {
+    body.ensure(path, it, n, ctx)?;
+    strip.clear();
+    let flush = |strip: &mut Vec<u32>, triangles: &mut Vec<[u32; 3]>| {
+        for j in 2..strip.len() {
+            let (a, b, c) = (strip[j - 2], strip[j - 1], strip[j]);
+            triangles.push(if j % 2 == 0 { [a, b, c] } else { [b, a, c] });
+        }
+        strip.clear();
     };
+    for _ in 0..n {
+        let at = body.loc();
+        match body.read(path, it, ctx)? {
+            Num::I(-1) => flush(strip, triangles),
+            Num::I(x) if x >= 0 && (x as u64) < nv as u64 => strip.push(x as u32),
+            v => {
+                return Err(Error::format(
+                    path,
+                    at,
+                    format!(
+                        "vertex indices from 0 to {} (or -1 between strips) in {}",
+                        nv as i64 - 1,
+                        ctx.what()
+                    ),
+                    format!("index {}", v.as_f64()),
+                    "the strip refers to a vertex that does not exist",
+                ))
+            }
+        }
+    }
+    flush(strip, triangles);
+    Ok(())
+}
+
+/// A colour channel in [0, 1], or the range the value should have been in.
+fn color(v: Num, t: Scalar) -> std::result::Result<f32, &'static str> {
     match v {
         Num::I(i) if (0..=255).contains(&i) => Ok(i as f32 / 255.0),
-        Num::I(_) => Err(bad("0 to 255")),
+        Num::I(_) => Err("an integer from 0 to 255"),
         Num::F(f) if (0.0..=1.0).contains(&f) => Ok(f as f32),
-        Num::F(_) => Err(bad(if t == Scalar::F32 || t == Scalar::F64 {
-            "0 to 1"
-        } else {
-            "0 to 255"
-        })),
+        Num::F(_) if t.is_int() => Err("an integer from 0 to 255"),
+        Num::F(_) => Err("a number from 0 to 1"),
     }
 }
 
@@ -483,6 +740,8 @@ enum Body<'a> {
     Binary {
         data: &'a [u8],
         pos: usize,
+        /// Big-endian values.
+        big: bool,
     },
 }
 
@@ -573,7 +832,7 @@ impl<'a> Body<'a> {
                         .map_err(|_| bad(format!("{} as a number", ctx.what())))
                 }
             }
-            Body::Binary { data, pos } => {
+            Body::Binary { data, pos, big } => {
                 let size = t.size();
                 let left = data.len() - *pos;
                 if left < size {
@@ -585,7 +844,11 @@ impl<'a> Body<'a> {
                         "the file is truncated",
                     ));
                 }
-                let b = &data[*pos..*pos + size];
+                let mut b = [0u8; 8];
+                b[..size].copy_from_slice(&data[*pos..*pos + size]);
+                if *big {
+                    b[..size].reverse();
+                }
                 *pos += size;
                 Ok(match t {
                     Scalar::I8 => Num::I(b[0] as i8 as i64),
@@ -595,9 +858,7 @@ impl<'a> Body<'a> {
                     Scalar::I32 => Num::I(i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as i64),
                     Scalar::U32 => Num::I(u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as i64),
                     Scalar::F32 => Num::F(f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64),
-                    Scalar::F64 => Num::F(f64::from_le_bytes([
-                        b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7],
-                    ])),
+                    Scalar::F64 => Num::F(f64::from_le_bytes(b)),
                 })
             }
         }
@@ -609,7 +870,7 @@ impl<'a> Body<'a> {
             Body::Ascii {
                 toks, next, line, ..
             } => ((toks.len() - *next) as u64, Location::Line(*line), "values"),
-            Body::Binary { data, pos } => (
+            Body::Binary { data, pos, .. } => (
                 ((data.len() - *pos) / t.size()) as u64,
                 Location::Byte(*pos as u64),
                 "values before the end of the file",
@@ -674,7 +935,7 @@ impl<'a> Body<'a> {
                     ));
                 }
             }
-            Body::Binary { data, pos } => {
+            Body::Binary { data, pos, .. } => {
                 if *pos < data.len() {
                     return Err(Error::format(
                         path,
@@ -690,9 +951,22 @@ impl<'a> Body<'a> {
     }
 }
 
-/// Parses the header: (encoding, elements, body offset, header line count).
-fn parse_header(bytes: &[u8], path: &Path) -> Result<(Encoding, Vec<Element>, usize, usize)> {
-    if !(bytes.starts_with(b"ply\n") || bytes.starts_with(b"ply\r\n")) {
+/// A parsed header.
+struct Header {
+    encoding: Encoding,
+    elements: Vec<Element>,
+    /// Byte offset of the body.
+    body_start: usize,
+    /// Lines in the header.
+    lines: usize,
+    /// Images named by `comment TextureFile <name>`.
+    textures: Vec<String>,
+}
+
+/// Parses the header.
+fn parse_header(bytes: &[u8], path: &Path) -> Result<Header> {
+    let first = bytes.split(|&b| b == b'\n').next().unwrap_or_default();
+    if first.trim_ascii() != b"ply" {
         let head: String = String::from_utf8_lossy(&bytes[..bytes.len().min(16)])
             .chars()
             .map(|c| if c.is_control() { ' ' } else { c })
@@ -735,6 +1009,7 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<(Encoding, Vec<Element>, us
     let header = as_text(&bytes[..body_start], path, "PLY header")?;
     let mut encoding = None;
     let mut elements: Vec<Element> = Vec::new();
+    let mut textures = Vec::new();
     let mut n_lines = 0;
     for (n, l) in TextLines::new(header) {
         n_lines = n;
@@ -750,6 +1025,15 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<(Encoding, Vec<Element>, us
         };
         match t.first().copied() {
             _ if n == 1 => {}
+            Some("comment")
+                if t.get(1)
+                    .is_some_and(|w| w.eq_ignore_ascii_case("texturefile")) =>
+            {
+                let name = l.trim_start()[7..].trim_start()[11..].trim();
+                if !name.is_empty() {
+                    textures.push(name.to_string());
+                }
+            }
             Some("comment") | Some("obj_info") | None => {}
             Some("end_header") => break,
             Some("format") => {
@@ -758,23 +1042,17 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<(Encoding, Vec<Element>, us
                 }
                 if t.len() != 3 || !(t[2] == "1.0" || t[2] == "1") {
                     return Err(bad(
-                        "`format ascii 1.0` or `format binary_little_endian 1.0`",
+                        "`format ascii 1.0`, `format binary_little_endian 1.0` or `format binary_big_endian 1.0`",
                         "only PLY version 1.0 exists",
                     ));
                 }
                 encoding = Some(match t[1] {
                     "ascii" => Encoding::Ascii,
                     "binary_little_endian" => Encoding::BinaryLe,
-                    "binary_big_endian" => {
-                        return Err(bad(
-                            "`format ascii 1.0` or `format binary_little_endian 1.0`",
-                            "binary big-endian PLY is not supported; convert the file to \
-                             little-endian or ASCII (e.g. with MeshLab or Python's plyfile)",
-                        ))
-                    }
+                    "binary_big_endian" => Encoding::BinaryBe,
                     _ => {
                         return Err(bad(
-                            "`format ascii 1.0` or `format binary_little_endian 1.0`",
+                            "`format ascii 1.0`, `format binary_little_endian 1.0` or `format binary_big_endian 1.0`",
                             "unknown PLY format",
                         ))
                     }
@@ -860,7 +1138,13 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<(Encoding, Vec<Element>, us
             "add `format ascii 1.0` or `format binary_little_endian 1.0` after `ply`",
         ));
     };
-    Ok((encoding, elements, body_start, n_lines))
+    Ok(Header {
+        encoding,
+        elements,
+        body_start,
+        lines: n_lines,
+        textures,
+    })
 }
 
 /// Writes `mesh` as binary little-endian PLY: `double x y z`, `uchar red
@@ -1069,7 +1353,6 @@ mod tests {
     fn header_errors() {
         let h = |body: &str| format!("ply\nformat ascii 1.0\n{body}end_header\n");
         let cases: Vec<(String, &str, &str)> = vec![
-            ("ply\nformat binary_big_endian 1.0\nend_header\n".into(), "line 2", "not supported"),
             ("plx\n".into(), "line 1", "`ply`"),
             ("ply\nformat ascii 1.0\nelement vertex 0\n".into(), "whole file", "end_header"),
             ("ply\nelement vertex 0\nend_header\n".into(), "line 2", "format"),
@@ -1077,11 +1360,11 @@ mod tests {
             (h("element vertex 1\nproperty float32 x\nproperty half y\n"), "line 5", "types"),
             (h("element vertex 1\nproperty float x\nproperty float y\n"), "line 3", "`z`"),
             (h("element vertex x\n"), "line 3", "count"),
-            (h("element vertex 1\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\n"), "line 3", "red"),
             (h("element vertex 0\nproperty float x\nproperty float y\nproperty float z\nelement face 0\nproperty list uchar float vertex_indices\n"), "line 7", "vertex_indices"),
             (h("element vertex 0\nproperty float x\nproperty float y\nproperty float z\nelement face 0\nproperty list float int vertex_indices\n"), "line 8", "integer type"),
             (h("element vertex 0\nproperty float x\nproperty float x\n"), "line 5", "unique"),
             (h("bogus line\n"), "line 3", "header line"),
+            ("ply\nformat binary_middle_endian 1.0\nend_header\n".into(), "line 2", "unknown PLY format"),
             (h("element face 0\nproperty list uchar int vertex_indices\n"), "whole file", "vertex"),
         ];
         for (s, at, what) in cases {
@@ -1108,7 +1391,6 @@ mod tests {
             ("0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n", "line 11"),
             ("0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", "line 13"),
             ("0 0 0\n1 0 0\n0 1 0\n3 0 1 -1\n", "line 13"),
-            ("0 0 0\n1 0 0\n0 1 0\n2 0 1\n", "line 13"),
             ("0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n", "line 13"),
             ("0 0 0\n1 0 0\n0 1 0      \n", "line 13"),
             ("0 0 0\n1 0 0\n0 1 0\n3 0 1 2\nextra\n", "line 14"),
@@ -1133,8 +1415,14 @@ mod tests {
                     property float red\nproperty float green\nproperty float blue\nend_header\n";
         let m = parse(format!("{head}0 0 0 0.5 1 0\n").as_bytes(), &p(), &opts()).unwrap();
         assert_eq!(m.colors.unwrap()[0], [0.5, 1.0, 0.0]);
-        let e = err(format!("{head}0 0 0 0.5 255 0\n").as_bytes());
-        assert!(e.contains("line 11") && e.contains("0 to 1"), "{e}");
+        let (m, r) =
+            parse_with_report(format!("{head}0 0 0 0.5 255 0\n").as_bytes(), &p(), &opts())
+                .unwrap();
+        assert!(m.colors.is_none());
+        assert_eq!(
+            r.warnings,
+            ["line 11: property `green` of vertex 0 is 255, not a number from 0 to 1: the colours are dropped"]
+        );
     }
 
     #[test]
