@@ -32,6 +32,9 @@ pub const HEADER: &str = "# facecorpus BJUT-3D text export";
 /// Every data line of a section (`x y z`, `r g b`, `i j k`) needs at least
 /// this many bytes: three one-character tokens, two separators and a newline.
 const MIN_LINE_BYTES: u64 = 6;
+/// A face line may be shorter: one with fewer than 3 indices (`0 1`, or
+/// just `0`) is dropped, not refused.
+const MIN_FACE_LINE_BYTES: u64 = 2;
 
 const KW_VERTICES: &str = "Vertices";
 const KW_TEXTURE: &str = "Texture";
@@ -180,7 +183,7 @@ pub fn parse_with_report(
         nf,
         opts.max_triangles,
         "max_triangles",
-        MIN_LINE_BYTES,
+        MIN_FACE_LINE_BYTES,
         lines.bytes_left(),
     )?;
     let faces_start = lines.clone();
@@ -318,8 +321,9 @@ pub fn parse_with_report(
 }
 
 /// Reads the `count` lines of a `Texture` section whose keyword is on line
-/// `tline`. Integers only (no `.`, `e` or sign other than none) means 0-255;
-/// otherwise every value is a float in [0, 1]. A value that is not a number
+/// `tline`. Integers only (no `.`, `e` or sign other than none; tokens that
+/// are not finite numbers do not count) means 0-255; otherwise every value
+/// is a float in [0, 1]. A value that is not a number
 /// in range drops the section (None, with a warning); the lines must still
 /// have 3 fields each. Returns the colours and the scale they were read in.
 fn read_texture(
@@ -355,7 +359,10 @@ fn read_texture(
     for _ in 0..nv {
         match next_nonblank(&mut scan) {
             Some((_, l)) if section_keyword(l).is_none() => {
-                integers &= l.split_whitespace().all(is_uint_literal);
+                integers &= l
+                    .split_whitespace()
+                    .filter(|x| is_finite_number(x))
+                    .all(is_uint_literal);
             }
             _ => break,
         }
@@ -667,6 +674,11 @@ pub(crate) fn parse_u64(tok: &str, path: &Path, n: usize, what: &str) -> Result<
                 "the file is corrupt or not in the format its name suggests",
             )
         })
+}
+
+/// True for a token that is a finite number.
+pub(crate) fn is_finite_number(tok: &str) -> bool {
+    tok.parse::<f64>().is_ok_and(f64::is_finite)
 }
 
 /// True for a token of ASCII digits only.

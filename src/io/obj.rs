@@ -152,7 +152,7 @@ impl<'a> Iterator for ObjLines<'a> {
             return Some((n, Cow::Borrowed(l)));
         };
         let mut joined = head.to_string();
-        while let Some((_, next)) = self.lines.next() {
+        for (_, next) in self.lines.by_ref() {
             joined.push(' ');
             match continued(next) {
                 Some(part) => joined.push_str(part),

@@ -18,8 +18,8 @@
 //! The prefix letters may come in any order, each at most once (`CNOFF`,
 //! `NCOFF`, `STCOFF` ...). Positions are returned exactly as written (with
 //! `4`, divided by w when w is not 1; w = 0 is an error). Vertex colours
-//! are 0-255 integers when every colour value in the file is an integer,
-//! otherwise 0-1 floats; alpha is checked and dropped. Normals and texture
+//! are 0-255 integers when every colour value in the file is an integer
+//! (values that are not finite numbers do not count), otherwise 0-1 floats; alpha is checked and dropped. Normals and texture
 //! coordinates are checked and not kept (the stages compute their own
 //! normals); face colours are not kept. A face with n > 3 vertices is
 //! fan-triangulated around its first vertex: (i0, i1, i2), (i0, i2, i3), ...
@@ -35,8 +35,8 @@
 //! allocating.
 
 use super::bjut::{
-    as_text, check_limit, is_uint_literal, parse_f64, parse_u64, read_file, snippet, to_u8,
-    TextLines,
+    as_text, check_limit, is_finite_number, is_uint_literal, parse_f64, parse_u64, read_file,
+    snippet, to_u8, TextLines,
 };
 use super::{ReadOptions, ReadReport, Warnings};
 use crate::error::{Error, Location, Result};
@@ -306,7 +306,10 @@ pub fn parse_with_report(
                 Some((_, l)) => {
                     let t: Vec<&str> = l.split_whitespace().collect();
                     if let Some((a, k)) = colour_span(t.len()) {
-                        integers &= t[a..a + k].iter().all(|x| is_uint_literal(x));
+                        integers &= t[a..a + k]
+                            .iter()
+                            .filter(|x| is_finite_number(x))
+                            .all(|x| is_uint_literal(x));
                     }
                 }
                 None => break,
