@@ -416,7 +416,13 @@ impl Plan {
     /// Reads and resolves the recipe at `path`.
     pub fn load(path: &Path) -> Result<Plan> {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let text = String::from_utf8(bytes.clone()).map_err(|e| {
+        Plan::from_bytes(&bytes, path)
+    }
+
+    /// Resolves the recipe whose file `path` holds `bytes` (paths in it are
+    /// relative to the folder of `path`, which must exist).
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Plan> {
+        let text = String::from_utf8(bytes.to_vec()).map_err(|e| {
             Error::format(
                 path,
                 Location::Byte(e.utf8_error().valid_up_to() as u64),
@@ -426,7 +432,7 @@ impl Plan {
             )
         })?;
         let raw: RawRecipe = toml::from_str(&text).map_err(|e| toml_error(path, &text, e))?;
-        Plan::resolve(path, raw, blake3::hash(&bytes).to_hex().to_string())
+        Plan::resolve(path, raw, blake3::hash(bytes).to_hex().to_string())
     }
 
     /// The resolved parameters of every stage and the stage versions: what
