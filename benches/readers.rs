@@ -2,7 +2,7 @@
 //!
 //! `cargo bench --bench readers -- [--repeat N]` generates one
 //! 65,000-vertex synthetic scan, writes it in every format the project
-//! writes (BJUT text, OFF, OBJ, binary PLY) and times `io::read_mesh` on
+//! writes (BJUT text, OFF, OBJ, binary PLY, binary STL) and times `io::read_mesh` on
 //! each file (the file read from the page cache included), printing the
 //! median and the range over the repeats of the wall time and of the
 //! thread's time on a processor (`/proc/thread-self/schedstat`, which a
@@ -51,7 +51,7 @@ fn main() {
         face.scan.n_triangles(),
         face.scan.colors.is_some()
     );
-    for name in ["face.txt", "face.off", "face.obj", "face.ply"] {
+    for name in ["face.txt", "face.off", "face.obj", "face.ply", "face.stl"] {
         let path = dir.join(name);
         io::write_mesh(&path, &face.scan).expect("write");
         let mb = std::fs::metadata(&path).map_or(0.0, |m| m.len() as f64 / 1e6);
@@ -61,7 +61,8 @@ fn main() {
             let m = io::read_mesh(&path, None, &Default::default()).expect("read");
             cpu.push((cpu_ns() - c) / 1e6);
             wall.push(t.elapsed().as_secs_f64() * 1e3);
-            assert_eq!(m.n_vertices(), face.scan.n_vertices());
+            // (STL keeps the vertices that are in a triangle.)
+            assert_eq!(m.n_triangles(), face.scan.n_triangles());
         }
         println!(
             "{name:<10} {mb:>5.1} MB  wall {}  cpu {}",

@@ -6,7 +6,10 @@
 //! scan, `build-corpus detect` finds one scan's landmarks, `build-corpus
 //! train` trains the landmark detector and `build-corpus eval` reports its
 //! accuracy; `build-corpus release` freezes a corpus into a versioned release
-//! with a data card, and `build-corpus verify` checks one. See the README.
+//! with a data card, and `build-corpus verify` checks one; `build-corpus
+//! info` says what the readers make of one scan. See the README.
+
+mod info;
 
 use clap::{Args, Parser, Subcommand};
 use facecorpus::pipeline::{self, BuildOptions, BuildSummary};
@@ -185,6 +188,19 @@ enum Command {
         #[arg(long)]
         manifest_blake3: Option<String>,
     },
+    /// Read one scan and say what was read: format and variant, counts,
+    /// colours, texture, normals, bounding box, what was dropped and why;
+    /// non-zero exit when the reader refuses the file.
+    Info {
+        /// The scan (BJUT text .txt, .off, .obj, .ply, .stl).
+        scan: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+        /// The scan's units (mm, cm or m): also give the bounding box in mm.
+        #[arg(long)]
+        units: Option<String>,
+    },
 }
 
 fn print_summary(s: &BuildSummary, quiet: bool) {
@@ -199,6 +215,7 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
         for (id, why) in &s.rejected {
             eprintln!("  rejected {id}: {why}");
         }
+        print_read_warnings(s);
         if !s.stage_ms.is_empty() {
             eprintln!("stage time computed in this build (sum over faces):");
             for st in pipeline::STAGES {
@@ -221,6 +238,27 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
         eprintln!("warning: {w}");
     }
     eprintln!("done in {:.1} s", s.seconds);
+}
+
+/// The reader's warnings of the build's faces: every warning of the first
+/// faces, then a count (all of them are in faces.parquet).
+fn print_read_warnings(s: &BuildSummary) {
+    const SHOWN: usize = 10;
+    if s.read_warnings.is_empty() {
+        return;
+    }
+    eprintln!(
+        "{} scan(s) read with data dropped (faces.parquet, column read_warnings):",
+        s.read_warnings.len()
+    );
+    for (id, warnings) in s.read_warnings.iter().take(SHOWN) {
+        for w in warnings {
+            eprintln!("  warning {id}: {w}");
+        }
+    }
+    if s.read_warnings.len() > SHOWN {
+        eprintln!("  ... and {} more scans", s.read_warnings.len() - SHOWN);
+    }
 }
 
 fn in_pool<T>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T, String>
@@ -262,10 +300,25 @@ fn detect_command(
         expert: Default::default(),
         max_residual_mm: 20.0,
     };
-    let (lm, found) = facecorpus::single::detect_scan(&req).map_err(|e| e.to_string())?;
+    let (lm, found, read) =
+        facecorpus::single::detect_scan_with_report(&req).map_err(|e| e.to_string())?;
+    for w in &read.warnings {
+        eprintln!("  warning: {}: {w}", req.scan.display());
+    }
     facecorpus::io::landmarks::write(&out, units, &lm).map_err(|e| e.to_string())?;
     if let Some(r) = report {
-        let text = serde_json::to_string_pretty(&found).map_err(|e| e.to_string())?;
+        /// The detection report and what the reader read.
+        #[derive(serde::Serialize)]
+        struct DetectReport<'a> {
+            #[serde(flatten)]
+            found: &'a facecorpus::landmarks::detect::FaceLandmarks,
+            read: &'a facecorpus::io::ReadReport,
+        }
+        let text = serde_json::to_string_pretty(&DetectReport {
+            found: &found,
+            read: &read,
+        })
+        .map_err(|e| e.to_string())?;
         facecorpus::io::write_atomic(&r, format!("{text}\n").as_bytes())
             .map_err(|e| e.to_string())?;
     }
@@ -330,6 +383,9 @@ fn register_command(
         },
     };
     let (mesh, rep) = facecorpus::single::register_scan(&req).map_err(|e| e.to_string())?;
+    for w in &rep.read.warnings {
+        eprintln!("  warning: {}: {w}", req.scan.display());
+    }
     facecorpus::io::write_mesh(&out, &mesh).map_err(|e| e.to_string())?;
     if let Some(r) = report {
         facecorpus::single::write_report(&r, &rep).map_err(|e| e.to_string())?;
@@ -608,6 +664,43 @@ fn main() -> ExitCode {
                 ExitCode::from(1)
             }
         },
+        Some(Command::Info { scan, json, units }) => {
+            let units = match units
+                .map(|u| {
+                    serde_json::from_value::<facecorpus::frame::Units>(serde_json::Value::String(
+                        u.clone(),
+                    ))
+                    .map_err(|_| format!("--units must be mm, cm or m, not {u}"))
+                })
+                .transpose()
+            {
+                Ok(u) => u,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            match info::info(&scan, units) {
+                Ok(i) => {
+                    if json {
+                        match serde_json::to_string_pretty(&i) {
+                            Ok(t) => println!("{t}"),
+                            Err(e) => {
+                                eprintln!("error: {e}");
+                                return ExitCode::from(1);
+                            }
+                        }
+                    } else {
+                        print!("{}", info::text(&i));
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
         None => {
             let Some(recipe) = cli.build.recipe else {
                 eprintln!("error: give a recipe (build-corpus recipes/demo.toml) or a subcommand; see --help");

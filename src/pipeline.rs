@@ -58,8 +58,8 @@ use std::time::Instant;
 
 /// Versions of the stages: bump one when its code changes its output.
 pub mod versions {
-    /// ingest
-    pub const INGEST: u32 = 1;
+    /// ingest (2: the prepared scan keeps the reader's warnings)
+    pub const INGEST: u32 = 2;
     /// clean
     pub const CLEAN: u32 = 1;
     /// normalise
@@ -165,6 +165,8 @@ pub struct PreparedScan {
     pub despike: Option<DespikeReport>,
     /// Wall time of each stage so far.
     pub ms: Vec<StageTime>,
+    /// What the reader dropped from the file, and why (see [`io::ReadReport`]).
+    pub read_warnings: Vec<String>,
 }
 
 /// Statistics of one registration step.
@@ -261,6 +263,9 @@ pub struct FaceRecord {
     /// Wall time of every stage of the face (when it was computed, in this
     /// build or an earlier one), in [`STAGES`] order.
     pub ms: Vec<StageTime>,
+    /// What the reader dropped from the scan, and why (empty when it was
+    /// read whole, or not read).
+    pub read_warnings: Vec<String>,
 }
 
 /// What a build did.
@@ -272,6 +277,8 @@ pub struct BuildSummary {
     pub reused: usize,
     /// Rejected faces: id and reason.
     pub rejected: Vec<(String, String)>,
+    /// Faces whose scan was read with warnings (data dropped): id and warnings.
+    pub read_warnings: Vec<(String, Vec<String>)>,
     /// Registered faces in the corpus.
     pub faces_ok: usize,
     /// Total ms computed per stage in this build.
@@ -515,7 +522,8 @@ pub fn prepare(
     n_reference: usize,
 ) -> Result<PreparedScan> {
     let t = Instant::now();
-    let raw = io::parse_mesh(scan_bytes, &face.path, plan.format, &plan.read)?;
+    let (raw, report) =
+        io::parse_mesh_with_report(scan_bytes, &face.path, plan.format, &plan.read)?;
     let landmarks = if lm_bytes_ok {
         read_landmarks(&face.landmarks, &plan.frame)?
     } else if detects(plan) {
@@ -550,6 +558,7 @@ pub fn prepare(
     let mut p = prepare_mesh(mesh, landmarks, &plan.clean, &plan.smooth, &face.path)?;
     p.truth = truth;
     p.ms[0].ms = ms_ingest;
+    p.read_warnings = report.warnings;
     Ok(p)
 }
 
@@ -601,6 +610,7 @@ pub fn prepare_mesh(
             stage_time("normalise", ms_norm),
             stage_time("smooth", ms_smooth),
         ],
+        read_warnings: Vec::new(),
     })
 }
 
@@ -993,6 +1003,7 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
         detected: None,
         file_landmarks: Landmarks::new(),
         ms: Vec::new(),
+        read_warnings: Vec::new(),
     };
     ctx.progress.stage(&face.id, "hashing inputs");
     let outcome = (|| -> std::result::Result<(StageKey, FaceSummary), String> {
@@ -1011,6 +1022,7 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
         .map_err(|e| e.to_string())?;
         rec.ms.extend(fr.scan.ms.iter().cloned());
         rec.file_landmarks = fr.scan.landmarks.clone();
+        rec.read_warnings = fr.scan.read_warnings.clone();
         if let (Some(fk), Some(a)) = (&fr.keys.features, &fr.features) {
             rec.ms.push(stage_time("features", a.ms));
             rec.features_key = Some(fk.clone());
@@ -1505,6 +1517,11 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
 
     let mut summary = BuildSummary::default();
     for r in &records {
+        if !r.read_warnings.is_empty() {
+            summary
+                .read_warnings
+                .push((r.input.id.clone(), r.read_warnings.clone()));
+        }
         match &r.outcome {
             Ok(_) => {
                 summary.faces_ok += 1;

@@ -87,6 +87,8 @@ pub struct RegisterReport {
     pub rays: RayCounts,
     /// Wall time per stage, ms.
     pub ms: std::collections::BTreeMap<String, f64>,
+    /// What the reader read from the scan, kept and dropped.
+    pub read: io::ReadReport,
 }
 
 /// Registers the reference onto one scan; returns the registered face in
@@ -95,7 +97,7 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let frame = FrameTransform::new(req.up, req.front, req.units.mm())
         .map_err(|m| Error::invalid("--up/--front", m))?;
     let t = Instant::now();
-    let mut scan = io::read_mesh(&req.scan, None, &io::ReadOptions::default())?;
+    let (mut scan, read) = io::read_mesh_with_report(&req.scan, None, &io::ReadOptions::default())?;
     for p in &mut scan.positions {
         *p = frame.apply(*p);
     }
@@ -172,6 +174,7 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         steps: s.steps.clone(),
         rays: s.rays,
         ms,
+        read,
     };
     Ok((out, report))
 }
@@ -243,9 +246,17 @@ pub struct DetectRequest {
 /// Detects the landmarks of one scan; returns them in the scan's frame
 /// and units, and what detection found (canonical frame, mm).
 pub fn detect_scan(req: &DetectRequest) -> Result<(Landmarks, FaceLandmarks)> {
+    detect_scan_with_report(req).map(|(l, f, _)| (l, f))
+}
+
+/// [`detect_scan`], also saying what the reader read from the scan, kept
+/// and dropped.
+pub fn detect_scan_with_report(
+    req: &DetectRequest,
+) -> Result<(Landmarks, FaceLandmarks, io::ReadReport)> {
     let frame = FrameTransform::new(req.up, req.front, req.units.mm())
         .map_err(|m| Error::invalid("--up/--front", m))?;
-    let mut scan = io::read_mesh(&req.scan, None, &io::ReadOptions::default())?;
+    let (mut scan, read) = io::read_mesh_with_report(&req.scan, None, &io::ReadOptions::default())?;
     for p in &mut scan.positions {
         *p = frame.apply(*p);
     }
@@ -264,7 +275,7 @@ pub fn detect_scan(req: &DetectRequest) -> Result<(Landmarks, FaceLandmarks)> {
         &req.scan,
     )?;
     let out = found.landmarks.map(|p| frame.invert(p));
-    Ok((out, found))
+    Ok((out, found, read))
 }
 
 /// Writes a report as pretty JSON.

@@ -326,6 +326,15 @@ pub fn write_corpus(
                     .collect(),
             ),
         )
+        .col(
+            "read_warnings",
+            Column::OptStr(
+                records
+                    .iter()
+                    .map(|r| (!r.read_warnings.is_empty()).then(|| r.read_warnings.join("; ")))
+                    .collect(),
+            ),
+        )
         .col("input_vertices", u(&|s| s.input_vertices))
         .col("input_triangles", u(&|s| s.input_triangles))
         .col("clean_vertices", u(&|s| s.clean_vertices))
