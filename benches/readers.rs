@@ -2,7 +2,7 @@
 //!
 //! `cargo bench --bench readers -- [--repeat N]` generates one
 //! 65,000-vertex synthetic scan, writes it in every format the project
-//! writes (BJUT text, OFF, OBJ, binary PLY, binary STL) and times `io::read_mesh` on
+//! reads (BJUT text, OFF, OBJ, binary PLY, binary STL) and times `io::read_mesh` on
 //! each file (the file read from the page cache included), printing the
 //! median and the range over the repeats of the wall time and of the
 //! thread's time on a processor (`/proc/thread-self/schedstat`, which a
@@ -53,7 +53,12 @@ fn main() {
     );
     for name in ["face.txt", "face.off", "face.obj", "face.ply", "face.stl"] {
         let path = dir.join(name);
-        io::write_mesh(&path, &face.scan).expect("write");
+        if name.ends_with(".stl") {
+            // (`write_mesh` refuses STL, which loses the vertex order.)
+            std::fs::write(&path, io::stl::to_bytes(&face.scan)).expect("write");
+        } else {
+            io::write_mesh(&path, &face.scan).expect("write");
+        }
         let mb = std::fs::metadata(&path).map_or(0.0, |m| m.len() as f64 / 1e6);
         let (mut wall, mut cpu) = (Vec::new(), Vec::new());
         for _ in 0..repeat {
