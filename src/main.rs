@@ -89,6 +89,10 @@ enum Command {
         /// Spike-removal rounds applied to the scan after smoothing (thesis: 5; 0 disables).
         #[arg(long, default_value_t = 5)]
         despike_iterations: usize,
+        /// Skip the face check (docs/face-check.md) that rejects a mesh
+        /// that does not look like a face in the given --up/--front.
+        #[arg(long)]
+        no_face_check: bool,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -117,6 +121,10 @@ enum Command {
         /// Units of the scan: mm, cm or m.
         #[arg(long, default_value = "mm")]
         units: String,
+        /// Skip the face check (docs/face-check.md) that rejects a mesh
+        /// that does not look like a face in the given --up/--front.
+        #[arg(long)]
+        no_face_check: bool,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -237,6 +245,7 @@ where
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn detect_command(
     scan: PathBuf,
     model: Option<PathBuf>,
@@ -245,6 +254,7 @@ fn detect_command(
     up: &str,
     front: &str,
     units: &str,
+    face_check: bool,
 ) -> Result<(), String> {
     let units: facecorpus::frame::Units =
         serde_json::from_value(serde_json::Value::String(units.into()))
@@ -261,6 +271,9 @@ fn detect_command(
         features: Default::default(),
         expert: Default::default(),
         max_residual_mm: 20.0,
+        face_check: facecorpus::landmarks::face_check::FaceCheckParams {
+            enabled: face_check,
+        },
     };
     let (lm, found) = facecorpus::single::detect_scan(&req).map_err(|e| e.to_string())?;
     facecorpus::io::landmarks::write(&out, units, &lm).map_err(|e| e.to_string())?;
@@ -300,6 +313,7 @@ fn register_command(
     units: &str,
     smooth_iterations: u32,
     despike_iterations: usize,
+    face_check: bool,
 ) -> Result<(), String> {
     let params = facecorpus::register::RegisterParams::preset(preset)
         .ok_or_else(|| format!("--preset must be thesis or default, not {preset}"))?;
@@ -327,6 +341,9 @@ fn register_command(
         despike: facecorpus::geometry::spikes::DespikeParams {
             iterations: despike_iterations,
             ..Default::default()
+        },
+        face_check: facecorpus::landmarks::face_check::FaceCheckParams {
+            enabled: face_check,
         },
     };
     let (mesh, rep) = facecorpus::single::register_scan(&req).map_err(|e| e.to_string())?;
@@ -362,6 +379,7 @@ fn main() -> ExitCode {
             units,
             smooth_iterations,
             despike_iterations,
+            no_face_check,
             threads,
         }) => {
             let res = in_pool(threads, || {
@@ -379,6 +397,7 @@ fn main() -> ExitCode {
                     &units,
                     smooth_iterations,
                     despike_iterations,
+                    !no_face_check,
                 )
             })
             .and_then(|r| r);
@@ -398,10 +417,20 @@ fn main() -> ExitCode {
             up,
             front,
             units,
+            no_face_check,
             threads,
         }) => {
             let res = in_pool(threads, || {
-                detect_command(scan, model, out, report, &up, &front, &units)
+                detect_command(
+                    scan,
+                    model,
+                    out,
+                    report,
+                    &up,
+                    &front,
+                    &units,
+                    !no_face_check,
+                )
             })
             .and_then(|r| r);
             match res {

@@ -614,6 +614,26 @@ pub fn despike_stage(mut scan: PreparedScan, params: &DespikeParams) -> Prepared
     scan
 }
 
+/// The face check (see [`crate::landmarks::face_check`]) on a prepared
+/// scan: an error naming `path` and every failed test when the mesh does
+/// not look like a face in its declared frame; nothing when it does, or
+/// when `params` turns the check off.
+pub fn face_check_stage(
+    scan: &PreparedScan,
+    params: &crate::landmarks::face_check::FaceCheckParams,
+    path: &Path,
+) -> Result<()> {
+    if !params.enabled {
+        return Ok(());
+    }
+    let c = crate::landmarks::face_check::check_face(&scan.mesh);
+    if c.passed() {
+        Ok(())
+    } else {
+        Err(Error::invalid(path.display().to_string(), c.reason()))
+    }
+}
+
 /// The `features` stage: every per-vertex feature of the spike-free scan,
 /// compacted to the heat-kernel steps in `keep`. Errors name `path`.
 pub fn features_stage(

@@ -18,6 +18,7 @@ use crate::geometry::spikes::DespikeParams;
 use crate::io;
 use crate::landmarks::detect::{self, FaceLandmarks};
 use crate::landmarks::expert::ExpertParams;
+use crate::landmarks::face_check::FaceCheckParams;
 use crate::landmarks::trained::TrainedModel;
 use crate::landmarks::LandmarkName;
 use crate::landmarks::Landmarks;
@@ -65,6 +66,8 @@ pub struct RegisterRequest {
     pub smooth: TaubinParams,
     /// Spike-removal parameters.
     pub despike: DespikeParams,
+    /// The face check before landmarking and registration.
+    pub face_check: FaceCheckParams,
 }
 
 /// The `--report` of a registration.
@@ -118,6 +121,7 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &req.smooth, &req.scan)?;
     prepared.ms[0].ms = ms_ingest;
     let mut prepared = pipeline::despike_stage(prepared, &req.despike);
+    pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
     let detected = match &req.landmarks {
         Some(_) => None,
         None => {
@@ -238,6 +242,8 @@ pub struct DetectRequest {
     pub expert: ExpertParams,
     /// The shape check's largest residual (mm; with a model).
     pub max_residual_mm: f64,
+    /// The face check before landmarking.
+    pub face_check: FaceCheckParams,
 }
 
 /// Detects the landmarks of one scan; returns them in the scan's frame
@@ -252,6 +258,7 @@ pub fn detect_scan(req: &DetectRequest) -> Result<(Landmarks, FaceLandmarks)> {
     let prepared =
         pipeline::prepare_mesh(scan, Landmarks::new(), &req.clean, &req.smooth, &req.scan)?;
     let mut prepared = pipeline::despike_stage(prepared, &req.despike);
+    pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
     let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
     let found = detect_prepared(
         &mut prepared,

@@ -1,0 +1,689 @@
+//! The face check (src/landmarks/face_check.rs): every face the project
+//! has passes, in its declared frame; non-faces, and faces whose declared
+//! frame contradicts them (upside down, back to front, turned 90
+//! degrees), are rejected with a reason. The ignored `measure_every_face`
+//! prints the measured ranges quoted in docs/face-check.md.
+
+mod common;
+
+use facecorpus::frame::FrameTransform;
+use facecorpus::geometry::primitives as pr;
+use facecorpus::landmarks::face_check::{check_face, FaceCheck};
+use facecorpus::mesh::{self, Mesh};
+use facecorpus::synth::{self, scanner, sfm, SynthOptions};
+use std::path::Path;
+
+/// Clean, normalise, smooth and despike as the build does.
+fn prepare(m: Mesh) -> Mesh {
+    let p = facecorpus::pipeline::prepare_mesh(
+        m,
+        Default::default(),
+        &Default::default(),
+        &Default::default(),
+        Path::new("x"),
+    )
+    .unwrap();
+    facecorpus::pipeline::despike_stage(p, &Default::default()).mesh
+}
+
+/// A real sample, read with its frame (+y up, +z toward the viewer) and prepared.
+fn real(rel: &str) -> Mesh {
+    let path = common::samples().join(rel);
+    let mut m = facecorpus::io::read_mesh(&path, None, &Default::default())
+        .unwrap_or_else(|e| panic!("cannot read the sample {}: {e}", path.display()));
+    let f = FrameTransform::new("+y".parse().unwrap(), "+z".parse().unwrap(), 1.0).unwrap();
+    for p in &mut m.positions {
+        *p = f.apply(*p);
+    }
+    prepare(m)
+}
+
+/// `m` rotated by the matrix `r` (rows) about its vertex centroid.
+fn rot(m: &Mesh, r: [[f64; 3]; 3]) -> Mesh {
+    let mut m = m.clone();
+    let n = m.positions.len() as f64;
+    let c = m
+        .positions
+        .iter()
+        .fold([0.0; 3], |a, p| mesh::add(a, mesh::scale(*p, 1.0 / n)));
+    for p in &mut m.positions {
+        let q = mesh::sub(*p, c);
+        *p = mesh::add(c, [0, 1, 2].map(|i| mesh::dot(r[i], q)));
+    }
+    m
+}
+
+/// The rotation by `deg` degrees about the unit `axis`.
+fn axis_angle(axis: [f64; 3], deg: f64) -> [[f64; 3]; 3] {
+    let a = mesh::scale(axis, 1.0 / mesh::norm(axis));
+    let (s, c) = deg.to_radians().sin_cos();
+    let t = 1.0 - c;
+    let [x, y, z] = a;
+    [
+        [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
+        [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
+        [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
+    ]
+}
+
+/// Declared frames that contradict the face: (name, rotation applied).
+const TURNS: [(&str, [[f64; 3]; 3]); 4] = [
+    // About the front axis: chin up.
+    ("upside down", [[-1., 0., 0.], [0., 1., 0.], [0., 0., -1.]]),
+    // About the up axis: the face looks away from the declared front.
+    (
+        "back to front",
+        [[-1., 0., 0.], [0., -1., 0.], [0., 0., 1.]],
+    ),
+    // The face looks up (front and up swapped).
+    ("looking up", [[1., 0., 0.], [0., 0., -1.], [0., 1., 0.]]),
+    // The face lies on its side.
+    ("on its side", [[0., 0., 1.], [0., 1., 0.], [-1., 0., 0.]]),
+];
+
+fn boxmesh(half: [f64; 3]) -> Mesh {
+    let n = 40;
+    let mut pos = Vec::new();
+    let mut tri = Vec::new();
+    for axis in 0..3 {
+        for sign in [-1.0, 1.0] {
+            let base = pos.len() as u32;
+            let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+            for j in 0..=n {
+                for i in 0..=n {
+                    let mut p = [0.0; 3];
+                    p[axis] = sign * half[axis];
+                    p[a] = (i as f64 / n as f64 * 2.0 - 1.0) * half[a];
+                    p[b] = (j as f64 / n as f64 * 2.0 - 1.0) * half[b];
+                    pos.push(p);
+                }
+            }
+            let w = (n + 1) as u32;
+            for j in 0..n {
+                for i in 0..n {
+                    let v = base + (j * (n + 1) + i) as u32;
+                    if sign > 0.0 {
+                        tri.push([v, v + 1, v + w + 1]);
+                        tri.push([v, v + w + 1, v + w]);
+                    } else {
+                        tri.push([v, v + w + 1, v + 1]);
+                        tri.push([v, v + w, v + w + 1]);
+                    }
+                }
+            }
+        }
+    }
+    Mesh::new(pos, tri)
+}
+
+fn torus(big: f64, small: f64) -> Mesh {
+    let (nu, nv) = (120usize, 60usize);
+    let mut pos = Vec::new();
+    let mut tri = Vec::new();
+    for i in 0..nu {
+        for j in 0..nv {
+            let u = i as f64 / nu as f64 * std::f64::consts::TAU;
+            let v = j as f64 / nv as f64 * std::f64::consts::TAU;
+            let r = big + small * v.cos();
+            // Lying in the x-z plane: the hole faces the viewer.
+            pos.push([r * u.cos(), small * v.sin(), r * u.sin()]);
+        }
+    }
+    for i in 0..nu {
+        for j in 0..nv {
+            let a = (i * nv + j) as u32;
+            let b = (((i + 1) % nu) * nv + j) as u32;
+            let c = (((i + 1) % nu) * nv + (j + 1) % nv) as u32;
+            let d = (i * nv + (j + 1) % nv) as u32;
+            tri.push([a, b, c]);
+            tri.push([a, c, d]);
+        }
+    }
+    Mesh::new(pos, tri)
+}
+
+/// A sphere of radius 100 mm with a random smooth radial perturbation.
+fn blob(seed: u64, amp: f64) -> Mesh {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let terms: Vec<([f64; 3], f64)> = (0..12)
+        .map(|_| {
+            let d = [0; 3].map(|_| rng.random::<f64>() - 0.5);
+            (d, rng.random::<f64>() * 6.0 + 1.0)
+        })
+        .collect();
+    let mut m = pr::icosphere(5, 1.0);
+    for p in &mut m.positions {
+        let mut r = 1.0;
+        for (d, f) in &terms {
+            r += amp / 3.0 * (f * mesh::dot(*d, *p)).sin();
+        }
+        *p = p.map(|c| c * 100.0 * r);
+    }
+    m
+}
+
+/// A height field toward +y over 180 x 180 mm: a half-sphere of radius
+/// `r` (0: a plane) with a Gaussian bump of height `a` and width `sigma`
+/// at `off` (x, z).
+fn bump_on(r: f64, off: (f64, f64), a: f64, sigma: f64) -> Mesh {
+    let half = if r > 0.0 { 0.95 * r } else { 90.0 };
+    pr::height_field(161, 161, half, |x, z| {
+        let base = if r > 0.0 {
+            (r * r - x * x - z * z).max(0.0).sqrt()
+        } else {
+            0.0
+        };
+        let (dx, dz) = (x - off.0, z - off.1);
+        base + a * (-(dx * dx + dz * dz) / (2.0 * sigma * sigma)).exp()
+    })
+}
+
+/// Every non-face of the tests, named.
+fn non_faces() -> Vec<(String, Mesh)> {
+    let mut v: Vec<(String, Mesh)> = vec![
+        ("sphere r100".into(), pr::icosphere(5, 100.0)),
+        ("sphere r10".into(), pr::icosphere(4, 10.0)),
+        (
+            "plane 200 mm".into(),
+            pr::height_field(101, 101, 100.0, |_, _| 0.0),
+        ),
+        ("box 160x200x240".into(), boxmesh([80.0, 100.0, 120.0])),
+        ("cube 100".into(), boxmesh([50.0, 50.0, 50.0])),
+        ("torus 80/35".into(), torus(80.0, 35.0)),
+        (
+            "cylinder".into(),
+            rot(
+                &pr::cylinder(96, 60, 80.0, 250.0),
+                axis_angle([1.0, 0.0, 0.0], 0.0),
+            ),
+        ),
+    ];
+    for (r, a, s) in [
+        (0.0, 20.0, 10.0),
+        (100.0, 20.0, 10.0),
+        (100.0, 25.0, 14.0),
+        (100.0, 15.0, 8.0),
+        (150.0, 25.0, 12.0),
+    ] {
+        v.push((
+            format!("bump {a} mm s{s} on r{r}"),
+            bump_on(r, (0.0, 0.0), a, s),
+        ));
+    }
+    v.push((
+        "bump off-centre".into(),
+        bump_on(100.0, (35.0, 20.0), 20.0, 10.0),
+    ));
+    for seed in 0..6 {
+        v.push((format!("blob {seed}"), blob(seed, 0.25)));
+    }
+    v
+}
+
+fn synth_opts(scan_vertices: usize, seed: u64) -> SynthOptions {
+    SynthOptions {
+        scan_vertices,
+        seed,
+        ..Default::default()
+    }
+}
+
+/// A synthetic face of `opts` rescanned by the virtual scanner after a
+/// turn `r`, with the scanner's angle range `theta` and `vertices`.
+fn synth_variant(
+    k: usize,
+    seed: u64,
+    r: [[f64; 3]; 3],
+    theta: (f64, f64),
+    vertices: usize,
+) -> Mesh {
+    let id = synth::identity(seed, k);
+    let (dense, _) = synth::face::sample_grid(&id, 4 * vertices);
+    scan_variant(&dense, k as u64, r, theta, vertices)
+}
+
+fn scan_variant(
+    dense: &Mesh,
+    seed: u64,
+    r: [[f64; 3]; 3],
+    theta: (f64, f64),
+    vertices: usize,
+) -> Mesh {
+    let turned = rot(dense, r);
+    let s = scanner::scan(
+        &turned,
+        &scanner::ScanOptions {
+            target_vertices: vertices,
+            theta_range_deg: theta,
+            seed,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    prepare(s.mesh)
+}
+
+const IDENTITY: [[f64; 3]; 3] = [[1., 0., 0.], [0., 1., 0.], [0., 0., 1.]];
+
+fn describe(c: &FaceCheck) -> String {
+    let m = &c.measures;
+    format!(
+        "extent {:.0}x{:.0}x{:.0} prominence {:.1} symmetry {:.2} roll {:.0} ridge {:.1}/{:.1} eyes {:.1}/{:.1} cover {:.2}{}",
+        m.extent_mm[0],
+        m.extent_mm[1],
+        m.extent_mm[2],
+        m.prominence,
+        m.symmetry,
+        m.roll_deg,
+        m.ridge_above,
+        m.ridge_below,
+        m.eyes_above,
+        m.eyes_below,
+        m.cover,
+        if c.passed() {
+            String::new()
+        } else {
+            format!(" -> {}", c.reason())
+        }
+    )
+}
+
+fn assert_face(name: &str, m: &Mesh) {
+    let c = check_face(m);
+    assert!(
+        c.passed(),
+        "{name} is a face but was rejected: {}",
+        describe(&c)
+    );
+}
+
+fn assert_not_face(name: &str, m: &Mesh) -> String {
+    let c = check_face(m);
+    assert!(
+        !c.passed(),
+        "{name} is not a face but passed: {}",
+        describe(&c)
+    );
+    c.reason()
+}
+
+#[test]
+fn non_faces_are_rejected_with_a_reason() {
+    // The non-faces the check rejects with a margin (docs/face-check.md:
+    // spheres of a face's size, bumps and blobs are not yet rejected).
+    let rejected = [
+        "sphere r10",
+        "plane 200 mm",
+        "box 160x200x240",
+        "cube 100",
+        "torus 80/35",
+        "cylinder",
+    ];
+    for (name, m) in non_faces() {
+        if rejected.contains(&name.as_str()) {
+            let why = assert_not_face(&name, &m);
+            assert!(why.contains("not a face"), "{name}: {why}");
+        }
+    }
+    // Wrong units: a face in metres read as millimetres, and one in
+    // millimetres read as centimetres.
+    let face = synth::generate_face(0, &synth_opts(20_000, 2018))
+        .unwrap()
+        .scan;
+    for (f, what) in [(1e-3, "1000 times too small"), (10.0, "10 times too large")] {
+        let mut m = face.clone();
+        for p in &mut m.positions {
+            *p = mesh::scale(*p, f);
+        }
+        let why = assert_not_face(&format!("a face {what}"), &m);
+        assert!(why.contains("check the units"), "{why}");
+    }
+}
+
+#[test]
+fn a_face_whose_declared_front_is_its_up_is_rejected() {
+    let synth = prepare(
+        synth::generate_face(0, &synth_opts(20_000, 2018))
+            .unwrap()
+            .scan,
+    );
+    let model = sfm::SurreyModel::load(&common::samples().join("sfm")).unwrap();
+    let surrey = prepare(
+        sfm::dataset_face(&model, 0, &Default::default())
+            .unwrap()
+            .scan,
+    );
+    let simpop = real("meshmonk/simulated/SIMPOP_01.obj");
+    for (face, m) in [
+        ("synthetic face 0", &synth),
+        ("Surrey face 0", &surrey),
+        ("SIMPOP 1", &simpop),
+    ] {
+        assert_face(face, m);
+        let why = assert_not_face(&format!("{face} {}", TURNS[2].0), &rot(m, TURNS[2].1));
+        assert!(why.contains("faces the front axis"), "{why}");
+    }
+}
+
+#[test]
+fn every_real_face_is_accepted() {
+    for rel in [
+        "menpo3d/james.obj",
+        "meshmonk/DemoFace_10K.obj",
+        "meshmonk/Template.obj",
+    ] {
+        assert_face(rel, &real(rel));
+    }
+    for k in 1..=45 {
+        let rel = format!("meshmonk/simulated/SIMPOP_{k:02}.obj");
+        assert_face(&rel, &real(&rel));
+    }
+}
+
+#[test]
+fn synthetic_and_surrey_faces_are_accepted_also_turned_frontal_and_sparse() {
+    for k in 0..4 {
+        let f = synth::generate_face(k, &synth_opts(20_000, 2018)).unwrap();
+        assert_face(&format!("synthetic face {k}"), &prepare(f.scan));
+    }
+    let model = sfm::SurreyModel::load(&common::samples().join("sfm")).unwrap();
+    let opts = sfm::SfmDatasetOptions {
+        faces: 150,
+        ..Default::default()
+    };
+    for k in 0..4 {
+        let f = sfm::dataset_face(&model, k, &opts).unwrap();
+        assert_face(&format!("Surrey face {k}"), &prepare(f.scan));
+    }
+    // Scanner variations: frontal pinhole-like angle range, 8,000
+    // vertices, head turned 20 degrees about each axis.
+    let turns = [
+        ("turned 20 about x", axis_angle([1.0, 0.0, 0.0], 20.0)),
+        ("turned -20 about x", axis_angle([1.0, 0.0, 0.0], -20.0)),
+        ("turned 20 about y", axis_angle([0.0, 1.0, 0.0], 20.0)),
+        ("turned 20 about z", axis_angle([0.0, 0.0, 1.0], 20.0)),
+        ("turned 20 about (1,1,1)", axis_angle([1.0, 1.0, 1.0], 20.0)),
+    ];
+    let f = sfm::dataset_face(&model, 5, &opts).unwrap();
+    for (name, r) in turns {
+        assert_face(
+            &format!("synthetic face 1 {name}"),
+            &synth_variant(1, 2018, r, (-125.0, 125.0), 20_000),
+        );
+        assert_face(
+            &format!("Surrey face 5 {name}"),
+            &scan_variant(&f.truth, 5, r, (-125.0, 125.0), 20_000),
+        );
+    }
+    assert_face(
+        "synthetic face 2 frontal",
+        &synth_variant(2, 2018, IDENTITY, (-50.0, 50.0), 30_000),
+    );
+    assert_face(
+        "synthetic face 3 with 8,000 vertices",
+        &synth_variant(3, 2018, IDENTITY, (-125.0, 125.0), 8_000),
+    );
+    assert_face(
+        "Surrey face 5 with 8,000 vertices",
+        &scan_variant(&f.truth, 5, IDENTITY, (-125.0, 125.0), 8_000),
+    );
+}
+
+/// Per-feature [min, max] over a set, printed as a table row.
+struct Range {
+    name: String,
+    n: usize,
+    rejected: Vec<String>,
+    lo: [f64; 8],
+    hi: [f64; 8],
+    ms_max: f64,
+}
+
+impl Range {
+    fn new(name: &str) -> Range {
+        Range {
+            name: name.into(),
+            n: 0,
+            rejected: Vec::new(),
+            lo: [f64::INFINITY; 8],
+            hi: [f64::NEG_INFINITY; 8],
+            ms_max: 0.0,
+        }
+    }
+
+    fn add(&mut self, what: &str, m: &Mesh) {
+        let t = std::time::Instant::now();
+        let c = check_face(m);
+        self.ms_max = self.ms_max.max(t.elapsed().as_secs_f64() * 1e3);
+        let q = &c.measures;
+        let v = [
+            q.extent_mm.iter().cloned().fold(0.0, f64::max),
+            q.prominence,
+            q.symmetry,
+            q.ridge_above,
+            q.ridge_above - q.ridge_below,
+            q.eyes_above,
+            q.eyes_above - q.eyes_below,
+            q.cover,
+        ];
+        for (k, x) in v.iter().enumerate() {
+            self.lo[k] = self.lo[k].min(*x);
+            self.hi[k] = self.hi[k].max(*x);
+        }
+        self.n += 1;
+        eprintln!(
+            "ROW\t{}\t{what}\t{}\t{:.1}\t{:.2}\t{:.1}\t{:.1}\t{:.1}\t{:.1}\t{:.2}",
+            self.name,
+            c.passed() as u8,
+            q.prominence,
+            q.symmetry,
+            q.ridge_above,
+            q.ridge_below,
+            q.eyes_above,
+            q.eyes_below,
+            q.cover
+        );
+        if !c.passed() {
+            self.rejected.push(format!("{what}: {}", describe(&c)));
+        }
+    }
+
+    fn print(&self) {
+        let f = |k: usize, d: usize| format!("{:.*} - {:.*}", d, self.lo[k], d, self.hi[k]);
+        println!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} |",
+            self.name,
+            self.n,
+            self.rejected.len(),
+            f(0, 0),
+            f(1, 1),
+            f(2, 2),
+            f(3, 1),
+            f(4, 1),
+            f(5, 1),
+            f(6, 1),
+            f(7, 2),
+            self.ms_max
+        );
+        for r in &self.rejected {
+            eprintln!("    rejected {r}");
+        }
+    }
+}
+
+/// Prints the table of docs/face-check.md: every face the project has
+/// (FC_QUICK=1: 5 of each generated set) and every non-face.
+#[test]
+#[ignore]
+fn measure_every_face() {
+    let quick = std::env::var_os("FC_QUICK").is_some();
+    let cap = |n: usize| if quick { n.min(5) } else { n };
+    println!("| set | meshes | rejected | largest extent (mm) | prominence (mm) | symmetry | ridge above (mm) | above - below | eyes above (mm) | above - below | cover | slowest (ms) |");
+    println!("|---|---:|---:|---|---|---|---|---|---|---|---|---:|");
+    let mut r = Range::new("synthetic, demo recipe (24, 65k)");
+    for k in 0..cap(24) {
+        r.add(
+            &format!("demo {k}"),
+            &prepare(
+                synth::generate_face(k, &synth_opts(65_000, 1))
+                    .unwrap()
+                    .scan,
+            ),
+        );
+    }
+    r.print();
+    let mut r = Range::new("synthetic, synth150 recipe (150, 65k)");
+    for k in 0..cap(150) {
+        r.add(
+            &format!("synth150 {k}"),
+            &prepare(
+                synth::generate_face(k, &synth_opts(65_000, 2018))
+                    .unwrap()
+                    .scan,
+            ),
+        );
+    }
+    r.print();
+    let model = sfm::SurreyModel::load(&common::samples().join("sfm")).unwrap();
+    let opts = sfm::SfmDatasetOptions {
+        faces: 150,
+        scan_vertices: 30_000,
+        seed: 1,
+        expression_fraction: 0.3,
+        ..Default::default()
+    };
+    let mut r = Range::new("Surrey re-scans, sfm recipe (150, 30k)");
+    for k in 0..cap(150) {
+        r.add(
+            &format!("sfm {k}"),
+            &prepare(sfm::dataset_face(&model, k, &opts).unwrap().scan),
+        );
+    }
+    r.print();
+    let mut r = Range::new("MeshMonk Template + SIMPOP 1-45");
+    r.add("Template", &real("meshmonk/Template.obj"));
+    for k in 1..=45 {
+        r.add(
+            &format!("SIMPOP {k}"),
+            &real(&format!("meshmonk/simulated/SIMPOP_{k:02}.obj")),
+        );
+    }
+    r.print();
+    let mut r = Range::new("james.obj");
+    r.add("james", &real("menpo3d/james.obj"));
+    r.print();
+    let mut r = Range::new("DemoFace_10K.obj");
+    r.add("DemoFace", &real("meshmonk/DemoFace_10K.obj"));
+    r.print();
+    // Scanner variations on 20 synthetic and 20 Surrey faces.
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let nv = cap(20);
+    let mut frontal = Range::new("variation: frontal scanner (-50..50 deg, synthetic)");
+    let mut sparse = Range::new("variation: 8,000 vertices");
+    let mut turned = Range::new("variation: turned 20 deg, random axis");
+    let mut turned10 = Range::new("variation: turned 10 deg, random axis");
+    for k in 0..nv {
+        let id = synth::identity(2018, k);
+        let (dense, _) = synth::face::sample_grid(&id, 120_000);
+        let truth = sfm::dataset_face(&model, k, &opts).unwrap().truth;
+        for (name, d) in [("synthetic", &dense), ("Surrey", &truth)] {
+            frontal.add(
+                &format!("{name} {k}"),
+                &scan_variant(d, k as u64, IDENTITY, (-50.0, 50.0), 30_000),
+            );
+            sparse.add(
+                &format!("{name} {k}"),
+                &scan_variant(d, k as u64, IDENTITY, (-125.0, 125.0), 8_000),
+            );
+            let axis = [0; 3].map(|_| rng.random::<f64>() - 0.5);
+            turned.add(
+                &format!("{name} {k} about {axis:.2?}"),
+                &scan_variant(d, k as u64, axis_angle(axis, 20.0), (-125.0, 125.0), 30_000),
+            );
+            turned10.add(
+                &format!("{name} {k} about {axis:.2?}"),
+                &scan_variant(d, k as u64, axis_angle(axis, 10.0), (-125.0, 125.0), 30_000),
+            );
+        }
+    }
+    frontal.print();
+    sparse.print();
+    turned.print();
+    turned10.print();
+    // Non-faces, and faces in a contradicting frame.
+    let mut r = Range::new("non-faces (spheres, planes, boxes, torus, cylinder, bumps, blobs)");
+    for (name, m) in non_faces() {
+        r.add(&name, &m);
+    }
+    r.print();
+    let faces: Vec<(String, Mesh)> = vec![
+        (
+            "synthetic 0".into(),
+            prepare(
+                synth::generate_face(0, &synth_opts(65_000, 2018))
+                    .unwrap()
+                    .scan,
+            ),
+        ),
+        (
+            "synthetic 1".into(),
+            prepare(
+                synth::generate_face(1, &synth_opts(65_000, 2018))
+                    .unwrap()
+                    .scan,
+            ),
+        ),
+        (
+            "Surrey 0".into(),
+            prepare(sfm::dataset_face(&model, 0, &opts).unwrap().scan),
+        ),
+        (
+            "Surrey 1".into(),
+            prepare(sfm::dataset_face(&model, 1, &opts).unwrap().scan),
+        ),
+        ("SIMPOP 1".into(), real("meshmonk/simulated/SIMPOP_01.obj")),
+        ("james".into(), real("menpo3d/james.obj")),
+        ("DemoFace".into(), real("meshmonk/DemoFace_10K.obj")),
+    ];
+    for (turn, rm) in TURNS {
+        let mut r = Range::new(&format!("faces {turn} (7)"));
+        for (name, m) in &faces {
+            r.add(name, &rot(m, rm));
+        }
+        r.print();
+    }
+}
+
+#[test]
+fn detect_refuses_a_non_face_and_says_why() {
+    let dir = common::tempdir("face-check-detect");
+    let scan = dir.join("torus.off");
+    facecorpus::io::write_mesh(&scan, &torus(80.0, 35.0)).unwrap();
+    let out = dir.join("torus.landmarks.json");
+    let run = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+            .args([
+                "detect",
+                scan.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = run(&[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "detect accepted a torus: {err}");
+    assert!(
+        err.contains("torus.off") && err.contains("face check") && err.contains("nose-like peak"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    // --no-face-check lets it through to the landmark rules.
+    let o = run(&["--no-face-check"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("face check"), "{err}");
+}
