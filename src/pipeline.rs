@@ -957,6 +957,7 @@ fn front(
             p
         }
     };
+    face_check_stage(&scan, &plan.face_check, &face.path)?;
     let features = match &keys.features {
         Some(fk) => Some(match cache.get::<FeatureArtefact>("features", fk) {
             Some(a) => a,

@@ -48,6 +48,9 @@ pub struct RawRecipe {
     /// `[despike]`: spike removal (thesis 5.2.1).
     #[serde(default)]
     pub despike: DespikeParams,
+    /// `[face_check]`: the plausibility test before landmarking.
+    #[serde(default)]
+    pub face_check: crate::landmarks::face_check::FaceCheckParams,
     /// `[features]`: per-vertex features and their export (thesis 3.2.2, 4.2.1).
     #[serde(default)]
     pub features: FeaturesRecipe,
@@ -368,6 +371,8 @@ pub struct Plan {
     pub smooth: TaubinParams,
     /// Spike-removal parameters.
     pub despike: DespikeParams,
+    /// The face check before landmarking.
+    pub face_check: crate::landmarks::face_check::FaceCheckParams,
     /// Feature parameters and export.
     pub features: FeaturesRecipe,
     /// Where landmarks come from.
@@ -473,6 +478,7 @@ impl Plan {
             "clean": to(serde_json::to_value(&plan.clean))?,
             "smooth": to(serde_json::to_value(plan.smooth))?,
             "despike": to(serde_json::to_value(plan.despike))?,
+            "face_check": to(serde_json::to_value(plan.face_check))?,
             "landmarks": {
                 "source": to(serde_json::to_value(plan.landmark_source))?,
                 "trained": plan.trained,
@@ -724,6 +730,7 @@ impl Plan {
             clean: raw.clean,
             smooth: raw.smooth,
             despike: raw.despike,
+            face_check: raw.face_check,
             landmark_source: raw.landmarks.source,
             trained: raw.landmarks.trained.unwrap_or(true),
             model,

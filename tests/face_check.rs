@@ -687,3 +687,59 @@ fn detect_refuses_a_non_face_and_says_why() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!err.contains("face check"), "{err}");
 }
+
+#[test]
+fn a_build_rejects_a_non_face_with_the_reason_and_goes_on() {
+    use facecorpus::pipeline::{self, BuildOptions};
+    let dir = common::tempdir("face-check-build");
+    let scans = dir.join("scans");
+    let opts = SynthOptions {
+        faces: 2,
+        scan_vertices: 6_000,
+        reference_vertices: 2_500,
+        seed: 5,
+        ..Default::default()
+    };
+    synth::write_dataset(&scans, &opts).unwrap();
+    // A torus with face 0's landmark and truth files.
+    let mut f = synth::generate_face(0, &opts).unwrap();
+    f.scan = torus(80.0, 35.0);
+    synth::write_face(&scans, "face_torus", &f).unwrap();
+    let recipe = |extra: &str| {
+        let r = dir.join("recipe.toml");
+        std::fs::write(
+            &r,
+            format!("[corpus]\nname = \"t\"\noutput = \"out\"\n\n[input]\nfolder = \"scans\"\nglob = \"face_*.txt\"\n\n[reference]\nmesh = \"scans/reference.off\"\n\n[landmarks]\nsource = \"file\"\n{extra}"),
+        )
+        .unwrap();
+        let plan = facecorpus::recipe::Plan::load(&r).unwrap();
+        pipeline::build(
+            &plan,
+            &BuildOptions {
+                quiet: true,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    };
+    let s = recipe("");
+    assert_eq!(s.faces_ok, 2, "{:?}", s.rejected);
+    assert_eq!(s.rejected.len(), 1, "{:?}", s.rejected);
+    let (id, why) = &s.rejected[0];
+    assert_eq!(id, "face_torus");
+    assert!(
+        why.contains("face_torus.txt")
+            && why.contains("face check")
+            && why.contains("nose-like peak"),
+        "{why}"
+    );
+    // Turned off, the torus is no longer refused by the check.
+    let s = recipe("\n[face_check]\nenabled = false\n");
+    assert!(
+        s.rejected
+            .iter()
+            .all(|(_, why)| !why.contains("face check")),
+        "{:?}",
+        s.rejected
+    );
+}

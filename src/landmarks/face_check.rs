@@ -49,10 +49,10 @@ pub mod limits {
     pub const MIN_EXTENT: f64 = 100.0;
     /// Largest largest extent of the mesh (mm; the faces measured: 531 and down).
     pub const MAX_EXTENT: f64 = 1000.0;
-    /// Smallest width (x extent, mm; the faces measured: 119 and up).
+    /// Smallest width (x extent, mm; the narrowest face measured: 119).
     pub const MIN_WIDTH: f64 = 70.0;
     /// Smallest relief of the front-most peak above its 15 mm surroundings
-    /// (mm; the faces measured: 3.1 and up).
+    /// (mm; the faces measured: 4.5 and up).
     pub const MIN_PROMINENCE: f64 = 2.5;
 }
 
