@@ -92,6 +92,10 @@ enum Command {
         /// Spike-removal rounds applied to the scan after smoothing (thesis: 5; 0 disables).
         #[arg(long, default_value_t = 5)]
         despike_iterations: usize,
+        /// Skip the face check (docs/face-check.md) that rejects a mesh
+        /// that does not look like a face in the given --up/--front.
+        #[arg(long)]
+        no_face_check: bool,
         /// Worker threads, 1 to 1024 (default: all cores).
         #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
@@ -120,6 +124,10 @@ enum Command {
         /// Units of the scan: mm, cm or m.
         #[arg(long, default_value = "mm")]
         units: String,
+        /// Skip the face check (docs/face-check.md) that rejects a mesh
+        /// that does not look like a face in the given --up/--front.
+        #[arg(long)]
+        no_face_check: bool,
         /// Worker threads, 1 to 1024 (default: all cores).
         #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
@@ -340,6 +348,7 @@ where
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn detect_command(
     scan: PathBuf,
     model: Option<PathBuf>,
@@ -348,6 +357,7 @@ fn detect_command(
     up: &str,
     front: &str,
     units: &str,
+    face_check: bool,
 ) -> Result<(), String> {
     let mut outputs = vec![("--out", out.as_path())];
     outputs.extend(report.as_deref().map(|r| ("--report", r)));
@@ -369,6 +379,9 @@ fn detect_command(
         features: Default::default(),
         expert: Default::default(),
         max_residual_mm: 20.0,
+        face_check: facecorpus::landmarks::face_check::FaceCheckParams {
+            enabled: face_check,
+        },
     };
     let (lm, found, read) =
         facecorpus::single::detect_scan_with_report(&req).map_err(|e| e.to_string())?;
@@ -423,6 +436,7 @@ fn register_command(
     units: &str,
     smooth_iterations: u32,
     despike_iterations: usize,
+    face_check: bool,
 ) -> Result<(), String> {
     let default_ref_lm = reference.with_extension("landmarks.json");
     let mut outputs = vec![("--out", out.as_path())];
@@ -467,6 +481,9 @@ fn register_command(
             iterations: despike_iterations,
             ..Default::default()
         },
+        face_check: facecorpus::landmarks::face_check::FaceCheckParams {
+            enabled: face_check,
+        },
     };
     let (mesh, rep) = facecorpus::single::register_scan(&req).map_err(|e| e.to_string())?;
     for w in &rep.read.warnings {
@@ -504,6 +521,7 @@ fn main() -> ExitCode {
             units,
             smooth_iterations,
             despike_iterations,
+            no_face_check,
             threads,
         }) => {
             let res = in_pool(threads, || {
@@ -521,6 +539,7 @@ fn main() -> ExitCode {
                     &units,
                     smooth_iterations,
                     despike_iterations,
+                    !no_face_check,
                 )
             })
             .and_then(|r| r);
@@ -540,10 +559,20 @@ fn main() -> ExitCode {
             up,
             front,
             units,
+            no_face_check,
             threads,
         }) => {
             let res = in_pool(threads, || {
-                detect_command(scan, model, out, report, &up, &front, &units)
+                detect_command(
+                    scan,
+                    model,
+                    out,
+                    report,
+                    &up,
+                    &front,
+                    &units,
+                    !no_face_check,
+                )
             })
             .and_then(|r| r);
             match res {
