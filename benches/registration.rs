@@ -203,7 +203,7 @@ fn main() {
     let d = samples().join("meshmonk");
     let template = load(&d.join("Template.obj"));
     let lm = pipeline::read_landmarks(&d.join("Template.landmarks.json"), &yup()).unwrap();
-    let reference = Reference::new(template.clone(), lm.clone(), p.refit.samples);
+    let reference = Reference::new(template.clone(), lm.clone(), p.refit.samples).unwrap();
     let mut acc = Acc::new();
     let t = Instant::now();
     for k in 1..=faces.min(45) {
@@ -223,7 +223,7 @@ fn main() {
 
     let model = SurreyModel::load(&samples().join("sfm")).unwrap();
     let rm = model.mean_face();
-    let reference = Reference::new(rm.clone(), model.landmarks(&rm), p.refit.samples);
+    let reference = Reference::new(rm.clone(), model.landmarks(&rm), p.refit.samples).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let mut acc = Acc::new();
     for sample in 0..faces {

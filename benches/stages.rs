@@ -89,7 +89,7 @@ fn main() {
         ("thesis", RegisterParams::thesis()),
         ("default", RegisterParams::default()),
     ] {
-        let reference = Reference::new(ref_mesh.clone(), ref_lm.clone(), p.refit.samples);
+        let reference = Reference::new(ref_mesh.clone(), ref_lm.clone(), p.refit.samples).unwrap();
         let (mut a, mut b, mut c, mut m) = (vec![], vec![], vec![], vec![]);
         let mut err = 0.0;
         for _ in 0..repeat {

@@ -18,6 +18,7 @@ pub mod geometry;
 pub mod io;
 pub mod landmarks;
 pub mod learn;
+pub mod limits;
 pub mod measure;
 pub mod mesh;
 pub mod pipeline;

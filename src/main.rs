@@ -89,6 +89,11 @@ enum Command {
         /// Spike-removal rounds applied to the scan after smoothing (thesis: 5; 0 disables).
         #[arg(long, default_value_t = 5)]
         despike_iterations: usize,
+        /// Write the face even when it fails the quality gates (their
+        /// failures are printed as warnings); by default such a face is an
+        /// error and nothing is written.
+        #[arg(long)]
+        no_gates: bool,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -300,9 +305,23 @@ fn register_command(
     units: &str,
     smooth_iterations: u32,
     despike_iterations: usize,
+    no_gates: bool,
 ) -> Result<(), String> {
     let params = facecorpus::register::RegisterParams::preset(preset)
         .ok_or_else(|| format!("--preset must be thesis or default, not {preset}"))?;
+    use facecorpus::limits;
+    limits::count(
+        "--smooth-iterations",
+        smooth_iterations.into(),
+        0,
+        limits::SMOOTH_ITERATIONS,
+    )?;
+    limits::count(
+        "--despike-iterations",
+        despike_iterations as u64,
+        0,
+        limits::DESPIKE_ITERATIONS,
+    )?;
     let units: facecorpus::frame::Units =
         serde_json::from_value(serde_json::Value::String(units.into()))
             .map_err(|_| format!("--units must be mm, cm or m, not {units}"))?;
@@ -328,18 +347,27 @@ fn register_command(
             iterations: despike_iterations,
             ..Default::default()
         },
+        gates: facecorpus::register::gates::GateParams {
+            enabled: !no_gates,
+            ..Default::default()
+        },
     };
     let (mesh, rep) = facecorpus::single::register_scan(&req).map_err(|e| e.to_string())?;
+    for f in &rep.gates_failed {
+        eprintln!("warning: --no-gates: the face fails a quality gate: {f}");
+    }
     facecorpus::io::write_mesh(&out, &mesh).map_err(|e| e.to_string())?;
     if let Some(r) = report {
         facecorpus::single::write_report(&r, &rep).map_err(|e| e.to_string())?;
     }
     eprintln!(
-        "registered {} vertices onto {}: distance to the scan mean {:.3} mm, p95 {:.3} mm; wrote {}",
+        "registered {} vertices onto {}: distance to the scan: {}; {} of the vertices found the scan; wrote {}",
         mesh.n_vertices(),
         req.scan.display(),
-        rep.distance.mean,
-        rep.distance.p95,
+        rep.distance,
+        rep.gates
+            .shape
+            .map_or("none".to_string(), |g| format!("{:.1} %", 100.0 * g.coverage)),
         out.display()
     );
     Ok(())
@@ -362,6 +390,7 @@ fn main() -> ExitCode {
             units,
             smooth_iterations,
             despike_iterations,
+            no_gates,
             threads,
         }) => {
             let res = in_pool(threads, || {
@@ -379,6 +408,7 @@ fn main() -> ExitCode {
                     &units,
                     smooth_iterations,
                     despike_iterations,
+                    no_gates,
                 )
             })
             .and_then(|r| r);
@@ -495,6 +525,12 @@ fn main() -> ExitCode {
             seed,
             threads,
         }) => {
+            if let Err(e) =
+                facecorpus::limits::generated("synth", faces, vertices, Some(reference_vertices), 0)
+            {
+                eprintln!("error: {e}");
+                return ExitCode::from(1);
+            }
             let opts = facecorpus::synth::SynthOptions {
                 faces,
                 scan_vertices: vertices,

@@ -6,8 +6,10 @@
 //!   triangle touching the scan's boundary is beyond the scanned area (the
 //!   reference usually covers more than a scan does) and is left out, since
 //!   its distance measures the scan's extent, not the fit;
-//! - [`Stats`]: mean, median, 95th percentile and maximum of a sample,
-//!   and [`median`], the interpolated median of a sample;
+//! - [`Stats`]: mean, median, 95th percentile and maximum of a sample
+//!   (an empty sample has `n = 0` and NaN statistics, never zeros: a
+//!   registration that measured no vertex must not read as a perfect
+//!   fit), and [`median`], the interpolated median of a sample;
 //! - [`correspondence_errors`]: where a scan has dense ground truth, the
 //!   distance between registered vertex i and the true position of the
 //!   anatomical point that is reference vertex i, over the vertices whose
@@ -18,8 +20,10 @@ use crate::mesh;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// Summary statistics of a sample (mm).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+/// Summary statistics of a sample (mm). The statistics of an empty sample
+/// are NaN (serialised to JSON as `null`, written to tables as null), so
+/// that "nothing was measured" never reads as a distance of 0.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Stats {
     /// Number of values.
     pub n: u32,
@@ -33,11 +37,53 @@ pub struct Stats {
     pub max: f64,
 }
 
+impl Default for Stats {
+    /// The statistics of an empty sample ([`Stats::EMPTY`]).
+    fn default() -> Self {
+        Stats::EMPTY
+    }
+}
+
+impl std::fmt::Display for Stats {
+    /// `mean 0.096 mm, p95 0.392 mm over 2508 values`, or `nothing
+    /// measured (0 values)` for an empty sample.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.is_empty() {
+            write!(f, "nothing measured (0 values)")
+        } else {
+            write!(
+                f,
+                "mean {:.3} mm, p95 {:.3} mm over {} values",
+                self.mean, self.p95, self.n
+            )
+        }
+    }
+}
+
 impl Stats {
-    /// Statistics of `values` (all zero for an empty sample).
+    /// The statistics of an empty sample: `n = 0`, every statistic NaN.
+    pub const EMPTY: Stats = Stats {
+        n: 0,
+        mean: f64::NAN,
+        median: f64::NAN,
+        p95: f64::NAN,
+        max: f64::NAN,
+    };
+
+    /// True when no value was measured.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// `f(self)` when something was measured, else `None` (a table's null).
+    pub fn get(&self, f: impl Fn(&Stats) -> f64) -> Option<f64> {
+        (!self.is_empty()).then(|| f(self))
+    }
+
+    /// Statistics of `values` ([`Stats::EMPTY`] for an empty sample).
     pub fn of(values: &[f64]) -> Stats {
         if values.is_empty() {
-            return Stats::default();
+            return Stats::EMPTY;
         }
         let mut v = values.to_vec();
         v.sort_by(f64::total_cmp);
@@ -130,6 +176,22 @@ mod tests {
         assert_eq!(s.median, 50.0);
         assert_eq!(s.p95, 95.0);
         assert_eq!(s.max, 100.0);
-        assert_eq!(Stats::of(&[]), Stats::default());
+    }
+
+    #[test]
+    fn stats_of_nothing_are_not_zeros() {
+        let e = Stats::of(&[]);
+        assert_eq!(e.n, 0);
+        assert!(e.is_empty());
+        for v in [e.mean, e.median, e.p95, e.max] {
+            assert!(v.is_nan(), "an empty sample gave {v}, not NaN");
+        }
+        assert_eq!(e.get(|s| s.mean), None);
+        assert_eq!(Stats::of(&[2.0]).get(|s| s.mean), Some(2.0));
+        assert_eq!(e.to_string(), "nothing measured (0 values)");
+        assert!(!Stats::of(&[0.5]).to_string().contains("nothing"));
+        // JSON (the --report) says null, not 0.
+        let j = serde_json::to_value(e).unwrap();
+        assert!(j["mean"].is_null(), "{j}");
     }
 }

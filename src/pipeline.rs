@@ -46,6 +46,7 @@ use crate::measure::{self, Stats};
 use crate::mesh::clean::{self, CleanReport};
 use crate::mesh::Mesh;
 use crate::recipe::{InputMode, LandmarkSource, Plan};
+use crate::register::gates::{self, GateMetrics, GateParams};
 use crate::register::icp::RayCounts;
 use crate::register::{self, Reference};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -72,8 +73,9 @@ pub mod versions {
     pub const FEATURES: u32 = 2;
     /// landmarks (detection)
     pub const LANDMARKS: u32 = 3;
-    /// register and measure
-    pub const REGISTER: u32 = 3;
+    /// register and measure (4: the summary carries the quality gates'
+    /// metrics, and an empty sample's distance statistics are NaN, not 0)
+    pub const REGISTER: u32 = 4;
 }
 
 /// The stages of a face, in order (`features` runs only when used,
@@ -215,6 +217,9 @@ pub struct FaceSummary {
     pub despike: Option<DespikeReport>,
     /// Wall time of tps, refit, icp and measure.
     pub ms: Vec<StageTime>,
+    /// The quality gates' metrics ([`gates`]), judged against the recipe's
+    /// `[gates]` each build.
+    pub gates: GateMetrics,
 }
 
 /// The registered shape of a face (the `register` cache entry).
@@ -261,6 +266,9 @@ pub struct FaceRecord {
     /// Wall time of every stage of the face (when it was computed, in this
     /// build or an earlier one), in [`STAGES`] order.
     pub ms: Vec<StageTime>,
+    /// The quality gates' metrics, when the face got as far as them (also
+    /// for a face they rejected), and the gates it failed.
+    pub gates: Option<(GateMetrics, Vec<String>)>,
 }
 
 /// What a build did.
@@ -382,15 +390,6 @@ pub fn load_reference(plan: &Plan) -> Result<(Reference, StageKey)> {
         *p = plan.reference_frame.apply(*p);
     }
     let lms = read_landmarks(&plan.reference_landmarks, &plan.reference_frame)?;
-    if lms.len() < 3 {
-        return Err(Error::invalid(
-            plan.reference_landmarks.display().to_string(),
-            format!(
-                "the reference has {} landmarks; registration needs at least 3",
-                lms.len()
-            ),
-        ));
-    }
     let key = StageKey::new(
         &[&StageKey(mh), &StageKey(lh)],
         "reference",
@@ -401,7 +400,17 @@ pub fn load_reference(plan: &Plan) -> Result<(Reference, StageKey)> {
             plan.register.refit.samples,
         ),
     );
-    Ok((Reference::new(mesh, lms, plan.register.refit.samples), key))
+    let reference = Reference::new(mesh, lms, plan.register.refit.samples).map_err(|e| {
+        Error::invalid(
+            format!(
+                "{} (landmarks {})",
+                plan.reference_mesh.display(),
+                plan.reference_landmarks.display()
+            ),
+            e.to_string(),
+        )
+    })?;
+    Ok((reference, key))
 }
 
 struct Keys {
@@ -632,17 +641,43 @@ pub fn features_stage(
     })
 }
 
-/// Registers the reference onto a prepared scan and measures every step.
-/// Errors name `path` (the scan).
+/// What [`register_and_measure`] gives.
+#[derive(Debug, Clone)]
+pub enum Measured {
+    /// The registered face, its gates measured (judge them with
+    /// [`gates::check`]).
+    Face(Box<FaceResult>),
+    /// The landmarks failed their gates ([`gates::check`]'s messages):
+    /// nothing was registered.
+    Refused(GateMetrics, Vec<String>),
+}
+
+/// The reason of a face the gates reject (the scan's path, then every
+/// failed gate).
+pub fn gate_reason(path: &Path, failures: &[String]) -> String {
+    format!(
+        "{}: rejected by the quality gates: {}",
+        path.display(),
+        failures.join("; ")
+    )
+}
+
+/// Registers the reference onto a prepared scan and measures every step,
+/// after checking the landmark configuration against `gate_params` (a
+/// configuration that fails is refused before the spline; the gates of
+/// the registered face are measured, for the caller to judge). Errors
+/// name `path` (the scan).
+#[allow(clippy::too_many_arguments)]
 pub fn register_and_measure(
     params: &register::RegisterParams,
+    gate_params: &GateParams,
     reference: &Reference,
     anchors: &[Anchor],
     scan: &PreparedScan,
     detected: Option<&FaceLandmarks>,
     use_only: Option<&[LandmarkName]>,
     path: &Path,
-) -> Result<FaceResult> {
+) -> Result<Measured> {
     let landmarks = detected.map_or(&scan.landmarks, |d| &d.landmarks);
     // Detected landmarks: those the recipe lets the registration use, less
     // the shape check's outliers.
@@ -660,6 +695,26 @@ pub fn register_and_measure(
     };
     let index = SurfaceIndex::new(&scan.mesh)
         .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+    let names = reference.landmarks.shared_names(landmarks);
+    let landmark_gates = {
+        let src: Vec<[f64; 3]> = names
+            .iter()
+            .filter_map(|n| reference.landmarks.get(*n))
+            .collect();
+        let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| landmarks.get(*n)).collect();
+        gates::landmark_gates(&src, &dst, &index)
+    };
+    // Too few shared landmarks is the registration's own (clearer) error.
+    if names.len() >= 3 {
+        let m = GateMetrics {
+            landmarks: landmark_gates,
+            shape: None,
+        };
+        let failures = gates::check(&m, gate_params);
+        if !failures.is_empty() {
+            return Ok(Measured::Refused(m, failures));
+        }
+    }
     let reg = register::register(reference, &index, landmarks, params)
         .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
     let t = Instant::now();
@@ -690,7 +745,16 @@ pub fn register_and_measure(
         });
     }
     let positions = reg.positions().to_vec();
-    let distance = measure::vertex_distances(&positions, &index)
+    let final_distance = measure::vertex_distances(&positions, &index);
+    let shape_gates = gates::shape_gates(&gates::ShapeInput {
+        reference: &reference.mesh.positions,
+        triangles: &reference.mesh.triangles,
+        registered: &positions,
+        distance: &final_distance,
+        ray_hits: reg.rays.iter().map(|r| u64::from(r.ray_hits)).sum(),
+        icp_iterations: reg.rays.len() as u32,
+    });
+    let distance = final_distance
         .into_iter()
         .map(|d| d.map_or(f32::NAN, |d| d as f32))
         .collect();
@@ -703,7 +767,7 @@ pub fn register_and_measure(
         rays.add(r);
     }
     let ms_measure = t.elapsed().as_secs_f64() * 1e3;
-    Ok(FaceResult {
+    Ok(Measured::Face(Box::new(FaceResult {
         summary: FaceSummary {
             steps,
             landmarks_used: reg.landmarks_used,
@@ -725,12 +789,16 @@ pub fn register_and_measure(
                 stage_time("icp", reg.ms[2]),
                 stage_time("measure", ms_measure),
             ],
+            gates: GateMetrics {
+                landmarks: landmark_gates,
+                shape: Some(shape_gates),
+            },
         },
         shape: FaceShape {
             positions,
             distance,
         },
-    })
+    })))
 }
 
 /// Runs `generate` unless `<folder>/<name>.stamp` records this tool
@@ -993,6 +1061,7 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
         detected: None,
         file_landmarks: Landmarks::new(),
         ms: Vec::new(),
+        gates: None,
     };
     ctx.progress.stage(&face.id, "hashing inputs");
     let outcome = (|| -> std::result::Result<(StageKey, FaceSummary), String> {
@@ -1054,15 +1123,28 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
             }
         }
         let keys = &fr.keys;
+        // The gates are judged on every build (their thresholds are not
+        // part of the cache key): a face the recipe's gates reject is
+        // never published, cached or not.
+        let judge = |summary: FaceSummary, seen: &mut Option<(GateMetrics, Vec<String>)>| {
+            let failures = gates::check(&summary.gates, &plan.gates);
+            *seen = Some((summary.gates, failures.clone()));
+            if failures.is_empty() {
+                Ok((keys.register.clone(), summary))
+            } else {
+                Err(gate_reason(&face.path, &failures))
+            }
+        };
         if let Some(r) = cache.get::<FaceSummary>("summary", &keys.register) {
             if cache.contains("register", &keys.register) {
                 rec.ms.extend(r.ms.iter().cloned());
-                return Ok((keys.register.clone(), r));
+                return judge(r, &mut rec.gates);
             }
         }
         ctx.progress.stage(&face.id, "register, measure");
-        let result = register_and_measure(
+        let measured = register_and_measure(
             &plan.register,
+            &plan.gates,
             ctx.reference,
             ctx.anchors,
             &fr.scan,
@@ -1073,13 +1155,20 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
             &face.path,
         )
         .map_err(|e| e.to_string())?;
+        let result = match measured {
+            Measured::Face(r) => r,
+            Measured::Refused(m, failures) => {
+                rec.gates = Some((m, failures.clone()));
+                return Err(gate_reason(&face.path, &failures));
+            }
+        };
         rec.computed.extend(["tps", "refit", "icp", "measure"]);
         cache
             .put("register", &keys.register, &result.shape)
             .and_then(|_| cache.put("summary", &keys.register, &result.summary))
             .map_err(|e| e.to_string())?;
         rec.ms.extend(result.summary.ms.iter().cloned());
-        Ok((keys.register.clone(), result.summary))
+        judge(result.summary, &mut rec.gates)
     })();
     rec.outcome = outcome;
     rec

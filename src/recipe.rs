@@ -23,6 +23,7 @@ use crate::landmarks::expert::ExpertParams;
 use crate::landmarks::trained::TrainParams;
 use crate::landmarks::LandmarkName;
 use crate::mesh::clean::KeepComponents;
+use crate::register::gates::GateParams;
 use crate::register::RegisterParams;
 use crate::synth::sfm::SfmDatasetOptions;
 use serde::{Deserialize, Serialize};
@@ -63,6 +64,9 @@ pub struct RawRecipe {
     /// `[split]`.
     #[serde(default)]
     pub split: SplitParams,
+    /// `[gates]`: the quality gates every registered face passes.
+    #[serde(default)]
+    pub gates: GateParams,
 }
 
 /// `[corpus]`.
@@ -390,6 +394,8 @@ pub struct Plan {
     pub register: RegisterParams,
     /// Split parameters.
     pub split: SplitParams,
+    /// The quality gates' thresholds.
+    pub gates: GateParams,
 }
 
 fn toml_error(path: &Path, text: &str, e: toml::de::Error) -> Error {
@@ -490,6 +496,7 @@ impl Plan {
                 "icp": to(serde_json::to_value(&plan.register.icp))?,
             },
             "split": to(serde_json::to_value(&plan.split))?,
+            "gates": to(serde_json::to_value(&plan.gates))?,
             "stage_versions": {
                 "ingest": crate::pipeline::versions::INGEST,
                 "clean": crate::pipeline::versions::CLEAN,
@@ -549,12 +556,14 @@ impl Plan {
                     ));
                 }
                 let s = &raw.input.synth;
-                if s.faces == 0 || s.scan_vertices < 500 || s.reference_vertices < 500 {
-                    return Err(key_err(
-                        "input.synth",
-                        "faces >= 1, scan_vertices >= 500 and reference_vertices >= 500".into(),
-                    ));
-                }
+                crate::limits::generated(
+                    "input.synth",
+                    s.faces,
+                    s.scan_vertices,
+                    Some(s.reference_vertices),
+                    0,
+                )
+                .map_err(|m| key_err("input.synth", m))?;
                 let folder = output.join("synth");
                 (
                     folder.clone(),
@@ -568,6 +577,31 @@ impl Plan {
                     return Err(key_err(
                         "input.mode",
                         "no input.folder or reference.mesh with mode = \"sfm\" (the generator writes both)".into(),
+                    ));
+                }
+                let s = &raw.input.sfm;
+                crate::limits::generated(
+                    "input.sfm",
+                    s.faces,
+                    s.scan_vertices,
+                    None,
+                    s.spikes_per_eye,
+                )
+                .map_err(|m| key_err("input.sfm", m))?;
+                let (lo, hi) = s.expression_weight;
+                let sane = (0.0..=1.0).contains(&s.expression_fraction)
+                    && lo.is_finite()
+                    && hi.is_finite()
+                    && lo <= hi
+                    && s.noise_mm.is_finite()
+                    && (0.0..=10.0).contains(&s.noise_mm);
+                if !sane {
+                    return Err(key_err(
+                        "input.sfm",
+                        format!(
+                            "expression_fraction in [0, 1] (not {}), expression_weight = [lo, hi] finite with lo <= hi (not [{lo}, {hi}]) and noise_mm in [0, 10] (not {})",
+                            s.expression_fraction, s.noise_mm
+                        ),
                     ));
                 }
                 if raw.input.sfm.model.as_os_str().is_empty() {
@@ -626,8 +660,13 @@ impl Plan {
                 ),
             ));
         }
+        crate::limits::read(raw.input.max_vertices, raw.input.max_triangles)
+            .map_err(|m| key_err("input", m))?;
         raw.smooth.validate().map_err(|m| key_err("smooth", m))?;
+        crate::limits::smooth(&raw.smooth).map_err(|m| key_err("smooth", m))?;
         raw.despike.validate().map_err(|m| key_err("despike", m))?;
+        crate::limits::despike(&raw.despike).map_err(|m| key_err("despike", m))?;
+        crate::limits::expert(&raw.landmarks.expert).map_err(|m| key_err("landmarks.expert", m))?;
         raw.landmarks
             .expert
             .validate()
@@ -647,6 +686,7 @@ impl Plan {
             .params()
             .validate()
             .map_err(|m| key_err("features", m))?;
+        crate::limits::features(&raw.features.params()).map_err(|m| key_err("features", m))?;
         if !(0.0..=1.0).contains(&raw.split.test_fraction) {
             return Err(key_err(
                 "split.test_fraction",
@@ -688,6 +728,8 @@ impl Plan {
                     )
                 })?;
         register.validate().map_err(|m| key_err("register", m))?;
+        crate::limits::register(&register).map_err(|m| key_err("register", m))?;
+        raw.gates.validate().map_err(|m| key_err("gates", m))?;
         let model = raw
             .landmarks
             .model
@@ -739,6 +781,7 @@ impl Plan {
             preset,
             register,
             split: raw.split,
+            gates: raw.gates,
         })
     }
 }
@@ -810,5 +853,77 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("register.preset"), "{e}");
+    }
+
+    /// Every count-like key is bounded: values that had hung a build or
+    /// filled the disk are refused, the message naming the key and the
+    /// allowed range.
+    #[test]
+    fn count_like_keys_are_bounded_with_their_range() {
+        for (table, needle) in [
+            (
+                "[register.icp]\niterations = 1000000",
+                "register.icp.iterations = 1000000 is out of range: allowed 0 to 1000",
+            ),
+            (
+                "[register.icp]\nsmooth_passes = 1000000000",
+                "register.icp.smooth_passes = 1000000000 is out of range",
+            ),
+            (
+                "[register.refit]\nrounds = 100000000",
+                "register.refit.rounds = 100000000 is out of range",
+            ),
+            (
+                "[register.refit]\nsamples = 1000000000",
+                "register.refit.samples = 1000000000 is out of range: allowed 10 to 2000",
+            ),
+            (
+                "[smooth]\niterations = 4000000000",
+                "smooth.iterations = 4000000000 is out of range",
+            ),
+            ("[despike]\niterations = 1000000000", "despike.iterations"),
+            (
+                "[input]\nmax_vertices = 0",
+                "input.max_vertices = 0 is out of range: allowed 1 to",
+            ),
+            (
+                "[input.synth]\nfaces = 1000000000000",
+                "input.synth.faces = 1000000000000 is out of range: allowed 1 to 1000",
+            ),
+            (
+                "[input.synth]\nfaces = 1000\nscan_vertices = 1000000",
+                "scan vertices in all is out of range",
+            ),
+            (
+                "[train]\nrecentre = 1000000000",
+                "recentre = 1000000000 is out of range: allowed 0 to 100",
+            ),
+            (
+                "[train]\ncluster_size = 1000000000",
+                "cluster_size = 1000000000 is out of range",
+            ),
+            (
+                "[train.mlp]\nepochs = 1000000000",
+                "mlp.epochs = 1000000000 is out of range",
+            ),
+            (
+                "[train.adaboost]\nrounds = 1000000000",
+                "adaboost.rounds = 1000000000 is out of range",
+            ),
+            ("[gates]\nmin_coverage = 2.0", "gates.min_coverage"),
+        ] {
+            let text = if table.starts_with("[input]") {
+                MIN.replace("[input]\n", &format!("{table}\n"))
+            } else {
+                format!("{MIN}{table}\n")
+            };
+            let e = load(&text)
+                .err()
+                .unwrap_or_else(|| panic!("accepted: {table}"))
+                .to_string();
+            assert!(e.contains(needle), "{table}: expected `{needle}` in: {e}");
+        }
+        // The defaults and the thesis's settings are within the bounds.
+        load(&format!("{MIN}[register]\npreset = \"thesis\"\n")).unwrap();
     }
 }

@@ -8,7 +8,9 @@
 //! `out[i] - truth[i]` is a correspondence error in the scan's units. The
 //! build writes the same positions, rounded the same way (f32), in the
 //! canonical frame; for a scan already in it (+z up, +y front, mm) the two
-//! OFF files are byte-identical.
+//! OFF files are byte-identical. The build's quality gates
+//! ([`crate::register::gates`]) apply: a registration that fails them is an
+//! error naming every failed gate, and nothing is returned to write.
 
 use crate::error::{Error, Result};
 use crate::frame::{FrameTransform, SignedAxis, Units};
@@ -25,6 +27,7 @@ use crate::measure::Stats;
 use crate::mesh::Mesh;
 use crate::pipeline::{self, StepStats};
 use crate::recipe::CleanParams;
+use crate::register::gates::{self, GateMetrics, GateParams};
 use crate::register::icp::RayCounts;
 use crate::register::{Reference, RegisterParams};
 use serde::Serialize;
@@ -65,6 +68,9 @@ pub struct RegisterRequest {
     pub smooth: TaubinParams,
     /// Spike-removal parameters.
     pub despike: DespikeParams,
+    /// The quality gates (with `enabled = false` they are measured and
+    /// reported, and reject nothing).
+    pub gates: GateParams,
 }
 
 /// The `--report` of a registration.
@@ -87,6 +93,11 @@ pub struct RegisterReport {
     pub rays: RayCounts,
     /// Wall time per stage, ms.
     pub ms: std::collections::BTreeMap<String, f64>,
+    /// The quality gates' metrics.
+    pub gates: GateMetrics,
+    /// The gates the registration failed (empty: it passed; listed but not
+    /// enforced when the gates are off).
+    pub gates_failed: Vec<String>,
 }
 
 /// Registers the reference onto one scan; returns the registered face in
@@ -113,7 +124,17 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         .clone()
         .unwrap_or_else(|| req.reference.with_extension("landmarks.json"));
     let ref_lm = pipeline::read_landmarks(&ref_lm_path, &frame)?;
-    let reference = Reference::new(reference_mesh, ref_lm, req.params.refit.samples);
+    let reference =
+        Reference::new(reference_mesh, ref_lm, req.params.refit.samples).map_err(|e| {
+            Error::invalid(
+                format!(
+                    "{} (landmarks {})",
+                    req.reference.display(),
+                    ref_lm_path.display()
+                ),
+                e.to_string(),
+            )
+        })?;
     let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
     let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &req.smooth, &req.scan)?;
     prepared.ms[0].ms = ms_ingest;
@@ -142,8 +163,9 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
             Some(found)
         }
     };
-    let result = pipeline::register_and_measure(
+    let measured = pipeline::register_and_measure(
         &req.params,
+        &req.gates,
         &reference,
         &anchors,
         &prepared,
@@ -151,6 +173,21 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         Some(&crate::recipe::default_registration_landmarks()),
         &req.scan,
     )?;
+    let result = match measured {
+        pipeline::Measured::Face(r) => r,
+        pipeline::Measured::Refused(_, failures) => return Err(gate_error(&req.scan, &failures)),
+    };
+    let gates_failed = gates::check(&result.summary.gates, &req.gates);
+    if !gates_failed.is_empty() && req.gates.enabled {
+        return Err(gate_error(&req.scan, &gates_failed));
+    }
+    let gates_failed = gates::check(
+        &result.summary.gates,
+        &GateParams {
+            enabled: true,
+            ..req.gates.clone()
+        },
+    );
     let positions = result
         .shape
         .positions
@@ -172,8 +209,21 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         steps: s.steps.clone(),
         rays: s.rays,
         ms,
+        gates: s.gates,
+        gates_failed,
     };
     Ok((out, report))
+}
+
+/// The error of a registration the quality gates reject.
+fn gate_error(scan: &Path, failures: &[String]) -> Error {
+    Error::invalid(
+        scan.display().to_string(),
+        format!(
+            "rejected by the quality gates, so the registered face is not written: {}",
+            failures.join("; ")
+        ),
+    )
 }
 
 /// The `features` and `landmarks` stages on a prepared (despiked) scan, as

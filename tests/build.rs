@@ -4,6 +4,7 @@
 mod common;
 
 use arrow::array::Array;
+use facecorpus::landmarks::{LandmarkName, Landmarks};
 use facecorpus::pipeline::{self, BuildOptions, BuildSummary};
 use facecorpus::recipe::Plan;
 use facecorpus::synth::{self, SynthOptions};
@@ -539,4 +540,137 @@ fn every_shipped_recipe_parses() {
             }
         }
     }
+}
+
+/// A string column of `faces.parquet` (None for null), with the face ids.
+fn read_faces_str(out: &Path, column: &str) -> Vec<(String, Option<String>)> {
+    let file = std::fs::File::open(out.join("faces.parquet")).unwrap();
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap();
+    let mut v = Vec::new();
+    for b in reader {
+        let b = b.unwrap();
+        let s = |name: &str| {
+            arrow::compute::cast(
+                b.column_by_name(name).unwrap(),
+                &arrow::datatypes::DataType::Utf8,
+            )
+            .unwrap()
+        };
+        let (ids, col) = (s("face"), s(column));
+        let ids = ids
+            .as_any()
+            .downcast_ref::<arrow::array::StringArray>()
+            .unwrap();
+        let col = col
+            .as_any()
+            .downcast_ref::<arrow::array::StringArray>()
+            .unwrap();
+        for i in 0..b.num_rows() {
+            v.push((
+                ids.value(i).to_string(),
+                (!col.is_null(i)).then(|| col.value(i).to_string()),
+            ));
+        }
+    }
+    v
+}
+
+/// Registrations that finish but are worthless (landmarks at one point or
+/// on a line, left and right swapped, landmarks a kilometre off, the scan
+/// a metre away) are rejected by the quality gates with the gate in the
+/// reason, in the console and in `faces.parquet`; they had been published
+/// as good faces, also with `--strict`.
+#[test]
+fn broken_registrations_are_rejected_by_the_quality_gates() {
+    let dir = common::tempdir("gates");
+    let scans = dir.join("scans");
+    let o = SynthOptions {
+        faces: 2,
+        ..small()
+    };
+    synth::write_dataset(&scans, &o).unwrap();
+    let base = synth::generate_face(0, &o).unwrap();
+    let bad = |name: &str, edit: &dyn Fn(&mut synth::SynthFace)| {
+        let mut f = base.clone();
+        edit(&mut f);
+        synth::write_face(&scans, name, &f).unwrap();
+    };
+    let nose = base.landmarks.get(LandmarkName::Pronasal).unwrap();
+    bad("face_bad_coincident", &|f| {
+        f.landmarks = f.landmarks.map(|_| nose)
+    });
+    bad("face_bad_collinear", &|f| {
+        f.landmarks = f.landmarks.map(|p| [p[0], nose[1], nose[2] + 0.5 * p[0]])
+    });
+    bad("face_bad_swapped", &|f| {
+        f.landmarks = Landmarks(
+            f.landmarks
+                .0
+                .iter()
+                .map(|(n, p)| (n.mirror(), *p))
+                .collect(),
+        )
+    });
+    bad("face_bad_far", &|f| {
+        f.landmarks = f.landmarks.map(|p| [p[0] + 1e6, p[1], p[2]])
+    });
+    bad("face_bad_shifted", &|f| {
+        for p in &mut f.scan.positions {
+            p[1] += 1000.0;
+        }
+    });
+    let expect = [
+        ("face_bad_coincident", "min_landmark_scale"),
+        ("face_bad_collinear", "min_landmark_flatness"),
+        ("face_bad_swapped", "handedness"),
+        ("face_bad_far", "max_landmark_off_scan_mm"),
+        ("face_bad_shifted", "max_landmark_off_scan_mm"),
+    ];
+    let r = folder_recipe(&dir, "");
+    let exe = env!("CARGO_BIN_EXE_build-corpus");
+    let o = std::process::Command::new(exe)
+        .args([r.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    for (name, gate) in expect {
+        let line = err
+            .lines()
+            .find(|l| l.contains(&format!("rejected {name}:")))
+            .unwrap_or_else(|| panic!("{name} not rejected: {err}"));
+        assert!(
+            line.contains("quality gates") && line.contains(gate),
+            "{name}: expected {gate} in: {line}"
+        );
+    }
+    assert!(!err.contains("0.000 mm"), "{err}");
+    let out = dir.join("out");
+    let failed = read_faces_str(&out, "gates_failed");
+    let status = read_faces_str(&out, "status");
+    for ((id, f), (_, st)) in failed.iter().zip(&status) {
+        let broken = id.starts_with("face_bad");
+        assert_eq!(st.as_deref() == Some("rejected"), broken, "{id}: {st:?}");
+        assert_eq!(f.is_some(), broken, "{id}: gates_failed {f:?}");
+    }
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["faces_ok"], 2);
+    // The good faces' metrics are recorded.
+    let cov = read_faces_f64(&out, "gate_coverage");
+    assert!(cov.iter().filter(|c| **c > 0.5).count() >= 2, "{cov:?}");
+    // --strict makes a rejection fatal.
+    let o = std::process::Command::new(exe)
+        .args([r.to_str().unwrap(), "--quiet", "--strict"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    // With the gates off, the broken faces would be published (what the
+    // build did before the gates): the gates are what rejects them.
+    let off = folder_recipe(&dir, "\n[gates]\nenabled = false\n");
+    let s = build(&off, None);
+    assert_eq!(s.faces_ok, 7, "{:?}", s.rejected);
 }

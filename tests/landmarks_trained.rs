@@ -864,3 +864,117 @@ fn refined_expert_landmarks_move_back_toward_the_truth() {
         assert!(e.contains(key), "{key}: {e}");
     }
 }
+
+/// The first `layers` array under `v` (an MLP's, single or in an ensemble).
+fn first_layers(v: &mut serde_json::Value) -> Option<&mut Vec<serde_json::Value>> {
+    match v {
+        serde_json::Value::Object(o) => {
+            if o.get("layers").is_some_and(|l| l.is_array()) {
+                return o.get_mut("layers").and_then(|l| l.as_array_mut());
+            }
+            o.values_mut().find_map(first_layers)
+        }
+        serde_json::Value::Array(a) => a.iter_mut().find_map(first_layers),
+        _ => None,
+    }
+}
+
+/// A model file edited by hand (or damaged) is refused on load, the error
+/// naming the file and the field: such files had been accepted, and
+/// `detect` had then moved 15 landmarks by 7 to 24 mm.
+#[test]
+fn tampered_model_files_are_refused_naming_the_file_and_the_field() {
+    let (m, _) = model();
+    let dir = common::tempdir("trained-tampered");
+    let good = serde_json::to_value(m).unwrap();
+    type Edit = fn(&mut serde_json::Value);
+    let cases: Vec<(&str, Edit, &str)> = vec![
+        (
+            "empty weights",
+            |v| {
+                first_layers(&mut v["landmarks"][0]["mlp"]).unwrap()[0]["w"] = serde_json::json!([])
+            },
+            "landmarks[0].mlp.mlp.layers[0].w",
+        ),
+        (
+            "two outputs",
+            |v| {
+                let l = first_layers(&mut v["landmarks"][1]["mlp"]).unwrap();
+                let last = l.last_mut().unwrap();
+                last["outputs"] = serde_json::json!(2);
+                let w = last["w"].as_array().unwrap().clone();
+                last["w"] = serde_json::Value::Array([w.clone(), w].concat());
+                last["b"] = serde_json::json!([0.0, 0.0]);
+            },
+            "outputs",
+        ),
+        (
+            "no output",
+            |v| {
+                let l = first_layers(&mut v["landmarks"][1]["mlp"]).unwrap();
+                let last = l.last_mut().unwrap();
+                last["outputs"] = serde_json::json!(0);
+                last["w"] = serde_json::json!([]);
+                last["b"] = serde_json::json!([]);
+            },
+            "landmarks[1]",
+        ),
+        (
+            "mismatched layers",
+            |v| {
+                let l = first_layers(&mut v["landmarks"][2]["mlp"]).unwrap();
+                l.remove(0);
+            },
+            "layers",
+        ),
+        (
+            "a wider input",
+            |v| {
+                let l = first_layers(&mut v["landmarks"][3]["mlp"]).unwrap();
+                let n = l[0]["inputs"].as_u64().unwrap();
+                l[0]["inputs"] = serde_json::json!(n + 1);
+            },
+            "landmarks[3]",
+        ),
+        (
+            "zero deviation",
+            |v| v["landmarks"][0]["standardiser"]["std"][0] = serde_json::json!(0.0),
+            "landmarks[0].standardiser.std[0]",
+        ),
+        (
+            "recentre 1e9",
+            |v| v["params"]["recentre"] = serde_json::json!(1_000_000_000u64),
+            "recentre = 1000000000 is out of range: allowed 0 to 100",
+        ),
+        (
+            "cluster_size 1e9",
+            |v| v["params"]["cluster_size"] = serde_json::json!(1_000_000_000u64),
+            "cluster_size",
+        ),
+        (
+            "descriptor",
+            |v| {
+                v["layout"].as_array_mut().unwrap().pop();
+            },
+            "layout",
+        ),
+    ];
+    for (what, edit, needle) in cases {
+        let mut v = good.clone();
+        edit(&mut v);
+        let path = dir.join(format!("{}.json", what.replace(' ', "_")));
+        std::fs::write(&path, serde_json::to_vec(&v).unwrap()).unwrap();
+        let e = TrainedModel::load(&path)
+            .err()
+            .unwrap_or_else(|| panic!("{what}: accepted"))
+            .to_string();
+        assert!(
+            e.contains(&path.display().to_string()) && e.contains(needle),
+            "{what}: expected the file and `{needle}` in: {e}"
+        );
+    }
+    // The untouched model loads.
+    let path = dir.join("good.json");
+    std::fs::write(&path, serde_json::to_vec(&good).unwrap()).unwrap();
+    TrainedModel::load(&path).unwrap();
+}

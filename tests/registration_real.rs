@@ -90,7 +90,7 @@ fn template_onto_rescanned_simpop_faces() {
         ("thesis", RegisterParams::thesis()),
         ("default", RegisterParams::default()),
     ] {
-        let reference = Reference::new(template.clone(), lm.clone(), p.refit.samples);
+        let reference = Reference::new(template.clone(), lm.clone(), p.refit.samples).unwrap();
         let cases: Vec<Case> = [1, 9, 17, 33]
             .iter()
             .map(|k| {
@@ -146,7 +146,7 @@ fn sfm_mean_onto_rescanned_random_faces() {
     let model = SurreyModel::load(&common::samples().join("sfm")).unwrap();
     let mean = model.mean_face();
     let p = RegisterParams::default();
-    let reference = Reference::new(mean.clone(), model.landmarks(&mean), p.refit.samples);
+    let reference = Reference::new(mean.clone(), model.landmarks(&mean), p.refit.samples).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let cases: Vec<Case> = (0..4)
         .map(|_| {
@@ -173,7 +173,7 @@ fn template_onto_the_real_demo_face() {
     facecorpus::geometry::smooth::taubin(&mut demo, &Default::default());
     let demo_lm = pipeline::read_landmarks(&d.join("DemoFace.landmarks.json"), &yup()).unwrap();
     let p = RegisterParams::default();
-    let reference = Reference::new(template, lm, p.refit.samples);
+    let reference = Reference::new(template, lm, p.refit.samples).unwrap();
     let idx = SurfaceIndex::new(&demo).unwrap();
     let r = register(&reference, &idx, &demo_lm, &p).unwrap();
     let d0 = Stats::of(&measure::surface_distances(&r.snapshots[0], &idx));

@@ -96,7 +96,7 @@ fn entry(root: &Path, rel: &str) -> Result<FileEntry> {
 }
 
 fn opt(s: Option<crate::measure::Stats>, f: impl Fn(&crate::measure::Stats) -> f64) -> Option<f64> {
-    s.as_ref().map(f)
+    s.as_ref().and_then(|s| s.get(f))
 }
 
 /// Per face and landmark, the distance between the detected and the file
@@ -257,12 +257,25 @@ pub fn write_corpus(
     let u = |f: &dyn Fn(&FaceSummary) -> u32| {
         Column::OptU32(sums.iter().map(|s| s.as_ref().map(f)).collect())
     };
+    // Null when nothing was measured (no vertex over the scan), never 0.
     let fsurf = |f: &dyn Fn(&crate::measure::Stats) -> f64| {
         Column::OptF64(
             sums.iter()
-                .map(|s| last(s).map(|st| f(&st.surface)))
+                .map(|s| last(s).and_then(|st| st.surface.get(f)))
                 .collect(),
         )
+    };
+    // The quality gates' metrics, also of the faces they rejected.
+    let gate = |f: &dyn Fn(&crate::register::gates::GateMetrics) -> Option<f64>| {
+        Column::OptF64(
+            records
+                .iter()
+                .map(|r| r.gates.as_ref().and_then(|(m, _)| f(m)))
+                .collect(),
+        )
+    };
+    let shape = |f: &dyn Fn(&crate::register::gates::ShapeGates) -> Option<f64>| {
+        gate(&|m| m.shape.as_ref().and_then(f))
     };
     let ftruth = |f: &dyn Fn(&crate::measure::Stats) -> f64| {
         Column::OptF64(
@@ -466,6 +479,53 @@ pub fn write_corpus(
         .col("ray_refused", u(&|s| s.rays.refused))
         .col("ray_nearest_fallbacks", u(&|s| s.rays.nearest))
         .col("ray_stayed", u(&|s| s.rays.stayed))
+        .col("gate_landmark_scale", gate(&|m| Some(m.landmarks.scale)))
+        .col("gate_landmark_flatness", gate(&|m| m.landmarks.flatness))
+        .col(
+            "gate_landmark_handedness",
+            gate(&|m| m.landmarks.handedness),
+        )
+        .col(
+            "gate_landmark_off_scan_mm",
+            gate(&|m| Some(m.landmarks.off_scan_mm)),
+        )
+        .col(
+            "gate_nonfinite_vertices",
+            Column::OptU32(
+                records
+                    .iter()
+                    .map(|r| {
+                        r.gates
+                            .as_ref()
+                            .and_then(|(m, _)| m.shape.map(|s| s.nonfinite_vertices))
+                    })
+                    .collect(),
+            ),
+        )
+        .col("gate_coverage", shape(&|s| Some(s.coverage)))
+        .col("gate_ray_hit_share", shape(&|s| s.ray_hit_share))
+        .col("gate_scale", shape(&|s| Some(s.scale)))
+        .col("gate_area_ratio", shape(&|s| Some(s.area_ratio)))
+        .col("gate_flipped_share", shape(&|s| Some(s.flipped_share)))
+        .col("gate_handedness", shape(&|s| s.handedness))
+        .col(
+            "gate_distance_mean_mm",
+            shape(&|s| Some(s.distance_mean_mm).filter(|d| !d.is_nan())),
+        )
+        .col(
+            "gates_failed",
+            Column::OptStr(
+                records
+                    .iter()
+                    .map(|r| {
+                        r.gates
+                            .as_ref()
+                            .filter(|(_, f)| !f.is_empty())
+                            .map(|(_, f)| crate::register::gates::failed_names(f))
+                    })
+                    .collect(),
+            ),
+        )
         .batch();
     tables::write_parquet(&out.join("faces.parquet"), [faces])?;
     files.push("faces.parquet".into());
@@ -474,7 +534,7 @@ pub fn write_corpus(
     let (mut lf, mut ln, mut lo, mut lx, mut ly, mut lz, mut le) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut i_face, mut i_step, mut i_phase, mut i_iter) = (vec![], vec![], vec![], vec![]);
-    let mut i_s: [Vec<f64>; 4] = Default::default();
+    let mut i_s: [Vec<Option<f64>>; 4] = Default::default();
     let mut i_n: Vec<u32> = Vec::new();
     let mut i_t: [Vec<Option<f64>>; 4] = Default::default();
     let mut i_r: [Vec<Option<u32>>; 5] = Default::default();
@@ -520,8 +580,8 @@ pub fn write_corpus(
                 st.surface.max,
             ];
             for q in 0..4 {
-                i_s[q].push(sv[q]);
-                i_t[q].push(st.truth.map(|t| [t.mean, t.median, t.p95, t.max][q]));
+                i_s[q].push((!st.surface.is_empty()).then_some(sv[q]));
+                i_t[q].push(opt(st.truth, |t| [t.mean, t.median, t.p95, t.max][q]));
             }
             let rv = st
                 .rays
@@ -551,10 +611,10 @@ pub fn write_corpus(
             .col("step", Column::U32(i_step))
             .col("phase", Column::Str(i_phase))
             .col("icp_iteration", Column::U32(i_iter))
-            .col("distance_mean_mm", Column::F64(s0))
-            .col("distance_median_mm", Column::F64(s1))
-            .col("distance_p95_mm", Column::F64(s2))
-            .col("distance_max_mm", Column::F64(s3))
+            .col("distance_mean_mm", Column::OptF64(s0))
+            .col("distance_median_mm", Column::OptF64(s1))
+            .col("distance_p95_mm", Column::OptF64(s2))
+            .col("distance_max_mm", Column::OptF64(s3))
             .col("distance_vertices", Column::U32(i_n))
             .col("truth_error_mean_mm", Column::OptF64(t0))
             .col("truth_error_median_mm", Column::OptF64(t1))

@@ -414,6 +414,49 @@ impl TrainParams {
         if self.cluster_size == 0 {
             return Err(Error::invalid(ctx, "cluster_size = 0; give at least 1"));
         }
+        {
+            use crate::limits as l;
+            let bound = |k: &str, v: usize, lo: u64, hi: u64| {
+                l::count(k, v as u64, lo, hi).map_err(|m| Error::invalid(ctx, m))
+            };
+            bound("neighbours", self.neighbours, 0, l::TRAIN_NEIGHBOURS)?;
+            bound("cluster_size", self.cluster_size, 1, l::CLUSTER_SIZE)?;
+            bound("recentre", self.recentre, 0, l::RECENTRE)?;
+            bound("cv_folds", self.cv_folds, 0, l::CV_FOLDS)?;
+            bound(
+                "hks_steps (entries)",
+                self.hks_steps.len(),
+                0,
+                l::TRAIN_HKS_STEPS,
+            )?;
+            if let Some(&s) = self.hks_steps.iter().max() {
+                bound("hks_steps", s, 0, l::TRAIN_HKS_STEPS - 1)?;
+            }
+            bound(
+                "relief (rings)",
+                self.relief.len(),
+                0,
+                l::TRAIN_RELIEF_RINGS,
+            )?;
+            if let Some(r) = self.relief.iter().find(|r| **r > l::TRAIN_RELIEF_RADIUS_MM) {
+                return Err(Error::invalid(
+                    ctx,
+                    format!(
+                        "relief lists the radius {r} mm; allowed up to {} mm",
+                        l::TRAIN_RELIEF_RADIUS_MM
+                    ),
+                ));
+            }
+            if let Some(sp) = &self.shape {
+                bound("shape.modes", sp.modes, 1, l::SHAPE_MODES)?;
+                bound(
+                    "shape.max_flagged",
+                    sp.max_flagged,
+                    0,
+                    sp.landmarks.len() as u64,
+                )?;
+            }
+        }
         if self.cv_folds == 1 {
             return Err(Error::invalid(
                 ctx,
@@ -455,9 +498,7 @@ impl TrainParams {
             ));
         }
         self.mlp.validate()?;
-        if self.adaboost.rounds == 0 {
-            return Err(Error::invalid(ctx, "adaboost.rounds = 0; give at least 1"));
-        }
+        self.adaboost.validate()?;
         Ok(())
     }
 
@@ -1311,13 +1352,13 @@ impl TrainedModel {
                 "retrain the model with this version",
             ));
         }
-        m.validate().map_err(|e| {
+        m.check().map_err(|(field, e)| {
             Error::format(
                 path,
-                Location::File,
-                "a consistent model",
-                e.to_string(),
-                "retrain the model",
+                Location::Key(field),
+                "a consistent trained landmark model",
+                e,
+                "retrain the model with `build-corpus train`",
             )
         })?;
         Ok(m)
@@ -1339,52 +1380,153 @@ impl TrainedModel {
         Ok(blake3::hash(&self.to_bytes()?).to_hex().to_string())
     }
 
-    /// Checks that the parts fit together (every trained landmark once, in
-    /// order, classifiers and standardisers of the descriptor's length).
+    /// Checks that the parts fit together; the error names the field.
+    /// See [`check`](Self::check).
     pub fn validate(&self) -> Result<()> {
-        let ctx = "trained landmark model";
-        self.params.validate()?;
+        self.check()
+            .map_err(|(field, m)| Error::invalid("trained landmark model", format!("{field}: {m}")))
+    }
+
+    /// Checks every part of a model against its settings, as a file may
+    /// hold anything: the settings' own ranges, every trained landmark once
+    /// and in order, a descriptor layout that the settings produce, finite
+    /// seeds and statistics of the descriptor's length, the online
+    /// classifier present, every classifier of the kind and shape its
+    /// settings train (an MLP `dim -> hidden... -> 1` with finite weights,
+    /// AdaBoost stumps on existing features), finite reference landmarks
+    /// and offsets, and the shape model. Returns the field (a dotted path
+    /// such as `landmarks[2].mlp.layers[0].w`) and what is wrong.
+    pub fn check(&self) -> std::result::Result<(), (String, String)> {
+        let retrain = "; retrain the model";
+        self.params
+            .validate()
+            .map_err(|e| ("params".to_string(), e.to_string()))?;
         let names: Vec<LandmarkName> = self.landmarks.iter().map(|l| l.name).collect();
         if names != TRAINED {
-            return Err(Error::invalid(
-                ctx,
-                format!("holds landmarks {names:?}; expected {TRAINED:?}; retrain the model"),
+            return Err((
+                "landmarks".into(),
+                format!("holds landmarks {names:?}; expected {TRAINED:?}{retrain}"),
             ));
         }
         let refined: Vec<LandmarkName> = self.refined.iter().map(|l| l.name).collect();
         if refined != self.params.refine {
-            return Err(Error::invalid(
-                ctx,
+            return Err((
+                "refined".into(),
                 format!(
-                    "holds refined landmarks {refined:?}; its settings list {:?}; retrain the model",
+                    "holds refined landmarks {refined:?}; its settings list {:?}{retrain}",
                     self.params.refine
                 ),
             ));
         }
         if self.shape.as_ref().map(|m| &m.params) != self.params.shape.as_ref() {
-            return Err(Error::invalid(
-                ctx,
-                "its shape model does not match its [train.shape] settings; retrain the model",
+            return Err((
+                "shape".into(),
+                format!("its shape model does not match its [train.shape] settings{retrain}"),
             ));
         }
         if let Some(m) = &self.shape {
-            m.validate()?;
+            m.validate()
+                .map_err(|e| ("shape".to_string(), e.to_string()))?;
+        }
+        let colour = self.layout.contains(&Feature::Hue);
+        let expected = layout(&self.params, colour);
+        if self.layout != expected {
+            return Err((
+                "layout".into(),
+                format!(
+                    "the descriptor {:?} is not the one its settings (hks_steps, relief, hole_distance, colour) give, {expected:?}{retrain}",
+                    self.layout
+                ),
+            ));
+        }
+        crate::limits::count(
+            "reference_vertices",
+            self.reference_vertices as u64,
+            1,
+            crate::limits::READ_MAX_VERTICES,
+        )
+        .map_err(|m| ("reference_vertices".to_string(), m))?;
+        if let Some((n, p)) = self
+            .reference_landmarks
+            .0
+            .iter()
+            .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
+        {
+            return Err((
+                format!("reference_landmarks.{n}"),
+                format!("{p:?} is not finite"),
+            ));
+        }
+        for (k, o) in self.expert_offsets.iter().enumerate() {
+            if !o.offset_mm.iter().all(|c| c.is_finite() && c.abs() <= 1e3) {
+                return Err((
+                    format!("expert_offsets[{k}].offset_mm"),
+                    format!("{:?}; offsets must be finite and within 1 m", o.offset_mm),
+                ));
+            }
         }
         let d = self.layout.len();
-        for l in self.landmarks.iter().chain(&self.refined) {
-            let dims_ok = l.standardiser.dim() == d
-                && l.standardiser.std.len() == d
-                && [&l.mlp, &l.adaboost]
+        let specs = [
+            (
+                ClassifierChoice::Mlp,
+                ClassifierSpec::Mlp(self.params.mlp.clone()),
+            ),
+            (
+                ClassifierChoice::Adaboost,
+                ClassifierSpec::Adaboost(self.params.adaboost.clone()),
+            ),
+        ];
+        let all = self
+            .landmarks
+            .iter()
+            .enumerate()
+            .map(|(k, l)| (format!("landmarks[{k}]"), l))
+            .chain(
+                self.refined
                     .iter()
-                    .all(|c| c.as_ref().is_none_or(|c| c.dim() == d));
-            if !dims_ok || !l.seed.iter().all(|v| v.is_finite()) {
-                return Err(Error::invalid(
-                    ctx,
-                    format!(
-                        "{}: its classifiers or statistics do not match the {d}-entry descriptor; retrain the model",
-                        l.name
-                    ),
+                    .enumerate()
+                    .map(|(k, l)| (format!("refined[{k}]"), l)),
+            );
+        for (at, l) in all {
+            let name = l.name;
+            // A part's message is `sub.field: what is wrong`.
+            let part = |prefix: String, e: String| {
+                let (sub, what) = e.split_once(": ").unwrap_or(("", e.as_str()));
+                let field = if sub.is_empty() {
+                    prefix
+                } else {
+                    format!("{prefix}.{sub}")
+                };
+                (field, format!("({name}) {what}{retrain}"))
+            };
+            if !l.seed.iter().all(|v| v.is_finite()) {
+                return Err(part(
+                    format!("{at}.seed"),
+                    format!(": {:?} is not finite", l.seed),
                 ));
+            }
+            l.standardiser
+                .check(d)
+                .map_err(|e| part(format!("{at}.standardiser"), e))?;
+            for ((choice, spec), (field, c)) in specs
+                .iter()
+                .zip([("mlp", &l.mlp), ("adaboost", &l.adaboost)])
+            {
+                match c {
+                    Some(c) => c
+                        .check(d, spec)
+                        .map_err(|e| part(format!("{at}.{field}"), e))?,
+                    None if *choice == self.params.classifier => {
+                        return Err(part(
+                            format!("{at}.{field}"),
+                            format!(
+                                ": missing; the model detects with classifier = {:?}",
+                                self.params.classifier
+                            ),
+                        ))
+                    }
+                    None => {}
+                }
             }
         }
         Ok(())

@@ -25,6 +25,19 @@ impl Default for AdaBoostParams {
     }
 }
 
+impl AdaBoostParams {
+    /// Checks the settings; the message names the field and the range.
+    pub fn validate(&self) -> Result<()> {
+        crate::limits::count(
+            "adaboost.rounds",
+            self.rounds as u64,
+            1,
+            crate::limits::ADABOOST_ROUNDS,
+        )
+        .map_err(|m| Error::invalid("adaboost parameters", m))
+    }
+}
+
 /// One decision stump: votes `polarity` when `x[feature] > threshold`,
 /// `-polarity` otherwise, with weight `alpha`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -68,12 +81,7 @@ impl AdaBoost {
     /// Trains on `data` (both classes required, features finite).
     pub fn fit(data: &Samples, params: &AdaBoostParams) -> Result<AdaBoost> {
         data.validate_two_classes("adaboost training")?;
-        if params.rounds == 0 {
-            return Err(Error::invalid(
-                "adaboost parameters",
-                "rounds = 0; give at least 1 boosting round",
-            ));
-        }
+        params.validate()?;
         let n = data.rows();
         if u32::try_from(n).is_err() {
             return Err(Error::invalid(
@@ -118,6 +126,53 @@ impl AdaBoost {
     /// Number of input features.
     pub fn dim(&self) -> usize {
         self.dim
+    }
+
+    /// Checks a loaded ensemble against `dim` features and at most
+    /// `rounds` stumps: every stump reads a feature below `dim`, has a
+    /// finite threshold, a polarity of +1 or -1 and a finite vote of at
+    /// least 0. The message starts with the field (`stumps[3].feature`).
+    pub fn check(&self, dim: usize, rounds: usize) -> std::result::Result<(), String> {
+        if self.dim != dim {
+            return Err(format!(
+                "dim: {}; the descriptor has {dim} entries",
+                self.dim
+            ));
+        }
+        if self.stumps.len() > rounds {
+            return Err(format!(
+                "stumps: {}; training makes at most rounds = {rounds}",
+                self.stumps.len()
+            ));
+        }
+        for (k, st) in self.stumps.iter().enumerate() {
+            if st.feature >= dim {
+                return Err(format!(
+                    "stumps[{k}].feature: {}; the descriptor's entries are 0 to {}",
+                    st.feature,
+                    dim.saturating_sub(1)
+                ));
+            }
+            if !st.threshold.is_finite() {
+                return Err(format!(
+                    "stumps[{k}].threshold: {}; must be finite",
+                    st.threshold
+                ));
+            }
+            if st.polarity != 1.0 && st.polarity != -1.0 {
+                return Err(format!(
+                    "stumps[{k}].polarity: {}; must be 1 or -1",
+                    st.polarity
+                ));
+            }
+            if !(st.alpha.is_finite() && st.alpha >= 0.0) {
+                return Err(format!(
+                    "stumps[{k}].alpha: {}; must be finite and >= 0",
+                    st.alpha
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The weighted vote `F(x) = sum alpha_t h_t(x)`.

@@ -86,6 +86,15 @@ impl MlpParams {
                 "epochs, batch and ensemble must be at least 1",
             ));
         }
+        let bound = |k: &str, v: usize, hi: u64| {
+            crate::limits::count(&format!("mlp.{k}"), v as u64, 1, hi)
+                .map_err(|m| Error::invalid(ctx, m))
+        };
+        for &h in &self.hidden {
+            bound("hidden", h, crate::limits::MLP_HIDDEN)?;
+        }
+        bound("epochs", self.epochs, crate::limits::MLP_EPOCHS)?;
+        bound("ensemble", self.ensemble, crate::limits::MLP_ENSEMBLE)?;
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
             return Err(Error::invalid(
                 ctx,
@@ -270,6 +279,58 @@ impl Mlp {
     /// Number of input features.
     pub fn dim(&self) -> usize {
         self.layers.first().map_or(0, |l| l.inputs)
+    }
+
+    /// Checks a loaded network against what [`fit`](Self::fit) makes of
+    /// `dim` features and the hidden sizes `hidden`: the layers `dim ->
+    /// hidden... -> 1`, each with `inputs x outputs` finite weights and
+    /// `outputs` finite biases. The message starts with the field
+    /// (`layers[1].w`, ...).
+    pub fn check(&self, dim: usize, hidden: &[usize]) -> std::result::Result<(), String> {
+        let mut sizes = vec![dim];
+        sizes.extend_from_slice(hidden);
+        sizes.push(1);
+        if self.layers.len() != sizes.len() - 1 {
+            return Err(format!(
+                "layers: {} layers; {} hidden layer(s) of {hidden:?} and the output make {}",
+                self.layers.len(),
+                hidden.len(),
+                sizes.len() - 1
+            ));
+        }
+        for (k, (l, io)) in self.layers.iter().zip(sizes.windows(2)).enumerate() {
+            if (l.inputs, l.outputs) != (io[0], io[1]) {
+                return Err(format!(
+                    "layers[{k}]: {} inputs and {} outputs; expected {} and {} (the network is {sizes:?})",
+                    l.inputs, l.outputs, io[0], io[1]
+                ));
+            }
+            if l.w.len() != l.inputs * l.outputs {
+                return Err(format!(
+                    "layers[{k}].w: {} weights; inputs x outputs = {} x {} = {}",
+                    l.w.len(),
+                    l.inputs,
+                    l.outputs,
+                    l.inputs * l.outputs
+                ));
+            }
+            if l.b.len() != l.outputs {
+                return Err(format!(
+                    "layers[{k}].b: {} biases for {} outputs",
+                    l.b.len(),
+                    l.outputs
+                ));
+            }
+            for (name, v) in [("w", &l.w), ("b", &l.b)] {
+                if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                    return Err(format!(
+                        "layers[{k}].{name}[{i}]: {} is not finite; weights must be finite",
+                        v[i]
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The output logit for `row` (which must hold [`dim`](Self::dim) values).

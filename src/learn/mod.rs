@@ -183,6 +183,29 @@ impl Standardiser {
         self.mean.len()
     }
 
+    /// Checks loaded statistics for `dim` features: finite means, finite
+    /// positive deviations. The message starts with the field.
+    pub fn check(&self, dim: usize) -> std::result::Result<(), String> {
+        for (name, v) in [("mean", &self.mean), ("std", &self.std)] {
+            if v.len() != dim {
+                return Err(format!(
+                    "{name}: {} values; the descriptor has {dim} entries",
+                    v.len()
+                ));
+            }
+        }
+        if let Some(i) = self.mean.iter().position(|m| !m.is_finite()) {
+            return Err(format!("mean[{i}]: {} is not finite", self.mean[i]));
+        }
+        if let Some(i) = self.std.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(format!(
+                "std[{i}]: {}; deviations must be finite and > 0",
+                self.std[i]
+            ));
+        }
+        Ok(())
+    }
+
     /// Standardises one row in place (extra values beyond `dim` untouched).
     pub fn apply_in_place(&self, row: &mut [f64]) {
         for ((v, m), s) in row.iter_mut().zip(&self.mean).zip(&self.std) {
@@ -287,6 +310,47 @@ impl Classifier {
     /// The predicted class: `predict_proba(row) >= 0.5`.
     pub fn predict(&self, row: &[f64]) -> bool {
         self.predict_proba(row) >= 0.5
+    }
+
+    /// Checks a loaded classifier against what [`fit`](Self::fit) makes of
+    /// `spec` on `dim` features (its kind, an ensemble's size, every
+    /// member's shape and weights). The message starts with the field.
+    pub fn check(&self, dim: usize, spec: &ClassifierSpec) -> std::result::Result<(), String> {
+        match (self, spec) {
+            (Classifier::Mlp(m), ClassifierSpec::Mlp(p)) if p.ensemble == 1 => {
+                m.check(dim, &p.hidden).map_err(|e| format!("mlp.{e}"))
+            }
+            (Classifier::MlpEnsemble(ms), ClassifierSpec::Mlp(p)) if p.ensemble > 1 => {
+                if ms.len() != p.ensemble {
+                    return Err(format!(
+                        "mlp_ensemble: {} networks; the settings say ensemble = {}",
+                        ms.len(),
+                        p.ensemble
+                    ));
+                }
+                for (k, m) in ms.iter().enumerate() {
+                    m.check(dim, &p.hidden)
+                        .map_err(|e| format!("mlp_ensemble[{k}].{e}"))?;
+                }
+                Ok(())
+            }
+            (Classifier::Adaboost(a), ClassifierSpec::Adaboost(p)) => {
+                a.check(dim, p.rounds).map_err(|e| format!("adaboost.{e}"))
+            }
+            (c, s) => Err(format!(
+                ": a {} classifier where the settings train {}",
+                match c {
+                    Classifier::Mlp(_) => "single MLP",
+                    Classifier::MlpEnsemble(_) => "MLP ensemble",
+                    Classifier::Adaboost(_) => "AdaBoost",
+                },
+                match s {
+                    ClassifierSpec::Mlp(p) if p.ensemble > 1 => "an MLP ensemble",
+                    ClassifierSpec::Mlp(_) => "a single MLP",
+                    ClassifierSpec::Adaboost(_) => "AdaBoost",
+                }
+            )),
+        }
     }
 
     /// Number of features it expects.

@@ -8,14 +8,19 @@
 //! with every vertex moved onto the scan. Two presets are named:
 //! [`RegisterParams::thesis`] (the thesis's settings) and
 //! [`RegisterParams::default`] (chosen by measurement; see the README).
+//! [`Reference::new`] refuses a reference that cannot define a corpus (no
+//! or too few triangles, coincident or non-finite vertices, landmarks off
+//! its surface or on a line); [`gates`] measures every registration and
+//! says whether it may be published.
 
+pub mod gates;
 pub mod icp;
 pub mod tps;
 
 use crate::error::{Error, Result};
 use crate::geometry::spatial::SurfaceIndex;
 use crate::landmarks::Landmarks;
-use crate::mesh::Mesh;
+use crate::mesh::{self, Mesh};
 use icp::{Fallback, IcpParams, RayCounts, RefitParams};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -169,17 +174,150 @@ pub struct Reference {
     pub samples: Vec<u32>,
 }
 
+/// Fewest vertices a reference may have (its vertices are the corpus's).
+pub const MIN_REFERENCE_VERTICES: usize = 100;
+
+/// Fewest triangles a reference may have.
+pub const MIN_REFERENCE_TRIANGLES: usize = 100;
+
+/// Largest coordinate magnitude of a reference (mm; 1 km): beyond it the
+/// spline's squared distances lose all precision (a reference scaled by
+/// 1e300 registers to NaN).
+pub const MAX_REFERENCE_COORDINATE_MM: f64 = 1e6;
+
+/// Smallest extent (bounding-box diagonal, mm) of a reference: a face in
+/// metres read as millimetres is a fifth of a millimetre across.
+pub const MIN_REFERENCE_EXTENT_MM: f64 = 1.0;
+
+/// Largest distance of a reference landmark from the reference surface, as
+/// a share of the reference's bounding-box diagonal (about 15 mm on a
+/// face; the landmarks of the shipped and sample references lie on it).
+pub const MAX_REFERENCE_LANDMARK_OFFSET: f64 = 0.05;
+
+/// Why `mesh` and `landmarks` cannot be a reference (the message says
+/// what is wrong and what to do), or `Ok`.
+pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> std::result::Result<(), String> {
+    mesh.validate("the reference mesh")
+        .map_err(|e| e.to_string())?;
+    let (nv, nt) = (mesh.n_vertices(), mesh.n_triangles());
+    if nt == 0 {
+        return Err(format!(
+            "the reference mesh has {nv} vertices and no triangles; the reference must be a triangle mesh (a point cloud cannot be registered)"
+        ));
+    }
+    if nv < MIN_REFERENCE_VERTICES || nt < MIN_REFERENCE_TRIANGLES {
+        return Err(format!(
+            "the reference mesh has {nv} vertices and {nt} triangles; a reference needs at least {MIN_REFERENCE_VERTICES} vertices and {MIN_REFERENCE_TRIANGLES} triangles (its topology is the corpus's)"
+        ));
+    }
+    if let Some((i, p)) = mesh
+        .positions
+        .iter()
+        .enumerate()
+        .find(|(_, p)| p.iter().any(|c| c.abs() > MAX_REFERENCE_COORDINATE_MM))
+    {
+        return Err(format!(
+            "vertex {i} of the reference mesh lies at {p:?} mm, beyond {MAX_REFERENCE_COORDINATE_MM} mm (1 km) from the origin; check the reference's units (reference.units)"
+        ));
+    }
+    let Some((lo, hi)) = mesh.bounds() else {
+        return Err("the reference mesh has no vertices".into());
+    };
+    let extent = mesh::dist(lo, hi);
+    if extent == 0.0 {
+        return Err(format!(
+            "all {nv} vertices of the reference mesh are at one point {lo:?}; give a face mesh"
+        ));
+    }
+    if extent < MIN_REFERENCE_EXTENT_MM {
+        return Err(format!(
+            "the reference mesh spans only {extent:.4} mm; check its units (reference.units = \"m\" or \"cm\"?)"
+        ));
+    }
+    let area: f64 = mesh
+        .triangles
+        .iter()
+        .map(|t| 0.5 * mesh::norm(mesh::tri_cross(&mesh.positions, t)))
+        .sum();
+    if !(area > 1e-9 * extent * extent) {
+        return Err(
+            "every triangle of the reference mesh is degenerate (no area: its vertices lie on a line or coincide); give a face mesh".into(),
+        );
+    }
+    if landmarks.len() < 3 {
+        return Err(format!(
+            "the reference has {} landmarks; registration needs at least 3 (schemas/landmarks.md)",
+            landmarks.len()
+        ));
+    }
+    if let Some((n, p)) = landmarks
+        .0
+        .iter()
+        .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
+    {
+        return Err(format!(
+            "the reference landmark {} is not finite ({p:?})",
+            n.as_str()
+        ));
+    }
+    let pts: Vec<[f64; 3]> = landmarks.0.values().copied().collect();
+    let spread = {
+        let c = pts.iter().fold([0.0; 3], |a, p| {
+            mesh::add(a, mesh::scale(*p, 1.0 / pts.len() as f64))
+        });
+        let mut m = nalgebra::Matrix3::<f64>::zeros();
+        for p in &pts {
+            let d = mesh::sub(*p, c);
+            for r in 0..3 {
+                for k in 0..3 {
+                    m[(r, k)] += d[r] * d[k];
+                }
+            }
+        }
+        nalgebra::SymmetricEigen::try_new(m, f64::EPSILON, 1000).map(|e| {
+            let mut v: Vec<f64> = e.eigenvalues.iter().map(|x| x.max(0.0).sqrt()).collect();
+            v.sort_by(|a, b| b.total_cmp(a));
+            (v[0], v[1])
+        })
+    };
+    match spread {
+        Some((s1, s2)) if s1 > 0.0 && s2 > 1e-3 * s1 => {}
+        _ => {
+            return Err(format!(
+                "the reference's {} landmarks coincide or lie on a line; the spline needs them spread over the face",
+                pts.len()
+            ))
+        }
+    }
+    let index = SurfaceIndex::new(mesh).map_err(|e| format!("the reference mesh: {e}"))?;
+    let limit = MAX_REFERENCE_LANDMARK_OFFSET * extent;
+    for (n, p) in &landmarks.0 {
+        let d = index.closest(*p).t;
+        if !(d <= limit) {
+            return Err(format!(
+                "the reference landmark {} lies {d:.1} mm from the reference surface (at most {limit:.1} mm, {} % of the mesh's {extent:.0} mm extent); the landmark file does not belong to this mesh, or is in other units or another frame",
+                n.as_str(),
+                100.0 * MAX_REFERENCE_LANDMARK_OFFSET
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl Reference {
-    /// Prepares `mesh` and `landmarks` for registration with `samples` refit samples.
-    pub fn new(mesh: Mesh, landmarks: Landmarks, samples: usize) -> Self {
+    /// Prepares `mesh` and `landmarks` for registration with `samples`
+    /// refit samples, after [`check_reference`] (whose message the error
+    /// carries; the caller names the file).
+    pub fn new(mesh: Mesh, landmarks: Landmarks, samples: usize) -> Result<Self> {
+        check_reference(&mesh, &landmarks).map_err(|m| Error::invalid("reference", m))?;
         let adjacency = mesh.adjacency();
         let samples = icp::farthest_point_samples(&mesh.positions, samples);
-        Reference {
+        Ok(Reference {
             mesh,
             landmarks,
             adjacency,
             samples,
-        }
+        })
     }
 }
 
@@ -327,7 +465,7 @@ mod tests {
         let m = patch(30, bump);
         let l = lms(&m, 30);
         for p in [RegisterParams::thesis(), RegisterParams::default()] {
-            let reference = Reference::new(m.clone(), l.clone(), 100);
+            let reference = Reference::new(m.clone(), l.clone(), 100).unwrap();
             let idx = SurfaceIndex::new(&m).unwrap();
             let r = register(&reference, &idx, &l, &p).unwrap();
             let worst = r
@@ -348,7 +486,7 @@ mod tests {
         // Landmarks on the scan at the same (x, y).
         let l_scan = l_ref.map(|p| [p[0], p[1], bump(p[0], p[1])]);
         let idx = SurfaceIndex::new(&scan).unwrap();
-        let reference = Reference::new(reference_mesh, l_ref, 100);
+        let reference = Reference::new(reference_mesh, l_ref, 100).unwrap();
         let r = register(&reference, &idx, &l_scan, &RegisterParams::default()).unwrap();
         let d: f64 = r.positions().iter().map(|p| idx.closest(*p).t).sum::<f64>()
             / r.positions().len() as f64;
@@ -360,9 +498,65 @@ mod tests {
         let m = patch(10, bump);
         let mut l = Landmarks::new();
         l.insert(LandmarkName::Pronasal, m.positions[0]);
-        let reference = Reference::new(m.clone(), lms(&m, 10), 20);
+        let reference = Reference::new(m.clone(), lms(&m, 10), 20).unwrap();
         let idx = SurfaceIndex::new(&m).unwrap();
         let e = register(&reference, &idx, &l, &RegisterParams::default()).unwrap_err();
         assert!(e.to_string().contains("share 1 landmark"), "{e}");
+    }
+
+    #[test]
+    fn references_that_cannot_define_a_corpus_are_refused() {
+        let m = patch(20, bump);
+        let l = lms(&m, 20);
+        assert!(Reference::new(m.clone(), l.clone(), 50).is_ok());
+        let refused = |mesh: Mesh, lm: &Landmarks, needle: &str| {
+            let e = Reference::new(mesh, lm.clone(), 50)
+                .err()
+                .unwrap_or_else(|| panic!("accepted; expected `{needle}`"))
+                .to_string();
+            assert!(e.contains(needle), "expected `{needle}` in: {e}");
+        };
+        // A point cloud: no triangles.
+        refused(
+            Mesh::new(m.positions.clone(), Vec::new()),
+            &l,
+            "no triangles",
+        );
+        // A single triangle.
+        refused(
+            Mesh::new(m.positions[..3].to_vec(), vec![[0, 1, 2]]),
+            &l,
+            "at least 100 vertices",
+        );
+        // Every vertex at one point.
+        let one = Mesh::new(vec![[1.0, 2.0, 3.0]; m.n_vertices()], m.triangles.clone());
+        refused(one, &l.map(|_| [1.0, 2.0, 3.0]), "at one point");
+        // Every vertex on a line: all triangles degenerate.
+        let line = Mesh::new(
+            m.positions.iter().map(|p| [p[0], p[0], p[0]]).collect(),
+            m.triangles.clone(),
+        );
+        refused(line, &l, "degenerate");
+        // A face in metres read as millimetres.
+        let tiny = Mesh::new(
+            m.positions.iter().map(|p| mesh::scale(*p, 1e-3)).collect(),
+            m.triangles.clone(),
+        );
+        refused(tiny, &l.map(|p| mesh::scale(p, 1e-3)), "spans only");
+        // Scaled by 1e300 (the spline had given NaN vertices).
+        let huge = Mesh::new(
+            m.positions.iter().map(|p| mesh::scale(*p, 1e300)).collect(),
+            m.triangles.clone(),
+        );
+        refused(huge, &l.map(|p| mesh::scale(p, 1e300)), "units");
+        // Landmarks of another mesh, or on a line.
+        refused(
+            m.clone(),
+            &l.map(|p| mesh::add(p, [0.0, 0.0, 500.0])),
+            "from the reference surface",
+        );
+        let on_line = l.map(|p| [p[0], p[0], 0.0]);
+        refused(m.clone(), &on_line, "on a line");
+        refused(m.clone(), &l.map(|_| m.positions[0]), "coincide");
     }
 }

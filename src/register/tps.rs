@@ -219,6 +219,14 @@ pub fn umeyama(
             format!("{n} points; at least 3 are needed"),
         ));
     }
+    // The SVD below iterates without a bound: never give it NaN.
+    let finite = |p: &[[f64; 3]]| p.iter().flatten().all(|c| c.is_finite());
+    if !(finite(src) && finite(dst) && wsum.is_finite()) {
+        return Err(Error::invalid(
+            "similarity fit",
+            "a point has a non-finite coordinate",
+        ));
+    }
     let mut ms = [0.0; 3];
     let mut md = [0.0; 3];
     for i in 0..n {
@@ -243,7 +251,17 @@ pub fn umeyama(
             "all source points coincide",
         ));
     }
-    let svd = SVD::new(cov, true, true);
+    // Finite points can still overflow (coordinates near 1e300); the
+    // iteration is bounded besides.
+    if !(cov.iter().all(|v| v.is_finite()) && var.is_finite()) {
+        return Err(Error::invalid(
+            "similarity fit",
+            "the points' coordinates overflow (check their units)",
+        ));
+    }
+    let Some(svd) = SVD::try_new(cov, true, true, f64::EPSILON, 10_000) else {
+        return Err(Error::invalid("similarity fit", "the SVD did not converge"));
+    };
     let (u, vt) = match (svd.u, svd.v_t) {
         (Some(u), Some(vt)) => (u, vt),
         _ => return Err(Error::invalid("similarity fit", "SVD failed")),
