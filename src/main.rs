@@ -97,8 +97,9 @@ enum Command {
         /// error and nothing is written.
         #[arg(long)]
         no_gates: bool,
-        /// Skip the face check (docs/face-check.md) that rejects a mesh
-        /// that does not look like a face in the given --up/--front.
+        /// Skip the face check and the frame check (docs/face-check.md)
+        /// that reject a mesh that does not look like a face, or looks
+        /// upside down or on its side, in the given --up/--front.
         #[arg(long)]
         no_face_check: bool,
         /// Worker threads, 1 to 1024 (default: all cores).
@@ -129,8 +130,9 @@ enum Command {
         /// Units of the scan: mm, cm or m.
         #[arg(long, default_value = "mm")]
         units: String,
-        /// Skip the face check (docs/face-check.md) that rejects a mesh
-        /// that does not look like a face in the given --up/--front.
+        /// Skip the face check and the frame check (docs/face-check.md)
+        /// that reject a mesh that does not look like a face, or looks
+        /// upside down or on its side, in the given --up/--front.
         #[arg(long)]
         no_face_check: bool,
         /// Worker threads, 1 to 1024 (default: all cores).
@@ -382,7 +384,10 @@ fn detect_command(
         smooth: Default::default(),
         despike: Default::default(),
         features: Default::default(),
-        expert: Default::default(),
+        expert: facecorpus::landmarks::expert::ExpertParams {
+            frame_check: face_check,
+            ..Default::default()
+        },
         max_residual_mm: 20.0,
         face_check: facecorpus::landmarks::face_check::FaceCheckParams {
             enabled: face_check,
@@ -483,7 +488,10 @@ fn register_command(
         landmarks,
         model,
         features: Default::default(),
-        expert: Default::default(),
+        expert: facecorpus::landmarks::expert::ExpertParams {
+            frame_check: face_check,
+            ..Default::default()
+        },
         max_residual_mm: 20.0,
         reference,
         reference_landmarks,

@@ -331,6 +331,9 @@ pub fn detect_scan_with_report(
             .map(|m| (&m.reference_landmarks, req.max_residual_mm)),
         &req.scan,
     )?;
+    if let Some(f) = &found.frame {
+        return Err(Error::invalid(req.scan.display().to_string(), f.clone()));
+    }
     let out = found.landmarks.map(|p| frame.invert(p));
     Ok((out, found, read))
 }

@@ -45,6 +45,10 @@ pub struct FaceLandmarks {
     pub reshaped: Vec<Flagged>,
     /// Problems the sanity check found (empty: the landmarks are plausible).
     pub problems: Vec<String>,
+    /// The frame check's finding ([`super::frame_check`]): the face looks
+    /// turned in its declared frame (also the first of `problems`).
+    #[serde(default)]
+    pub frame: Option<String>,
     /// ms of the expert rules.
     pub ms_expert: f64,
     /// ms of the trained detector.
@@ -199,6 +203,10 @@ pub fn detect_face(
 ) -> Result<FaceLandmarks> {
     let t = Instant::now();
     let e = expert::expert_landmarks(mesh, features, mm_per_unit, expert_params)?;
+    let frame = expert_params
+        .frame_check
+        .then(|| super::frame_check::check(mesh, features, mm_per_unit, expert_params, &e))
+        .flatten();
     let ms_expert = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
     let mut landmarks = e.landmarks.clone();
@@ -255,7 +263,8 @@ pub fn detect_face(
         }
     }
     let ms_trained = t.elapsed().as_secs_f64() * 1e3;
-    let mut problems = expert::sanity(&landmarks);
+    let mut problems: Vec<String> = frame.iter().cloned().collect();
+    problems.extend(expert::sanity(&landmarks));
     // A trained detector that cannot run leaves its 6 landmarks out (the
     // face is registered on the expert landmarks); it is not implausible.
     let mut missing = e.missing;
@@ -291,6 +300,7 @@ pub fn detect_face(
         outliers,
         reshaped,
         problems,
+        frame,
         ms_expert,
         ms_trained,
     })

@@ -330,6 +330,12 @@ pub struct ExpertParams {
     pub neck_below_chin: f64,
     /// See `neck_below_chin`.
     pub neck_min_vertices: usize,
+    /// Run the frame check ([`super::frame_check`]): unless the rules'
+    /// landmarks already fit an average face closely, run them again on
+    /// the face turned about the front axis and refuse the declared frame
+    /// if a turned copy fits clearly better (not in the thesis; default
+    /// true).
+    pub frame_check: bool,
 }
 
 impl Default for ExpertParams {
@@ -377,6 +383,7 @@ impl Default for ExpertParams {
             neck_vertices: 20,
             neck_below_chin: 0.1,
             neck_min_vertices: 20,
+            frame_check: true,
         }
     }
 }

@@ -10,6 +10,7 @@ pub mod detect;
 pub mod eval;
 pub mod expert;
 pub mod face_check;
+pub mod frame_check;
 pub mod shape;
 pub mod trained;
 
