@@ -777,8 +777,15 @@ pub fn ensure_sfm(plan: &Plan) -> Result<bool> {
     })
 }
 
-/// Generates the input of a `synth` or `sfm` recipe when needed; returns
-/// what it did, for the log.
+/// Generates the faces of a `mode = "stress"` recipe unless they are already there.
+pub fn ensure_stress(plan: &Plan) -> Result<bool> {
+    generate_once(plan, "stress", &plan.stress, || {
+        crate::synth::stress::write_dataset(&plan.folder, &plan.stress).map(|_| ())
+    })
+}
+
+/// Generates the input of a `synth`, `sfm` or `stress` recipe when needed;
+/// returns what it did, for the log.
 pub fn ensure_input(plan: &Plan) -> Result<Option<String>> {
     Ok(match plan.mode {
         InputMode::Synth if ensure_synth(plan)? => Some(format!(
@@ -789,6 +796,12 @@ pub fn ensure_input(plan: &Plan) -> Result<Option<String>> {
         InputMode::Sfm if ensure_sfm(plan)? => Some(format!(
             "re-scanned {} Surrey Face Model faces into {}",
             plan.sfm.faces,
+            plan.folder.display()
+        )),
+        InputMode::Stress if ensure_stress(plan)? => Some(format!(
+            "generated {} stress faces ({} variations) in {}",
+            plan.stress.faces * plan.stress.variations().len(),
+            plan.stress.variations().len(),
             plan.folder.display()
         )),
         _ => None,
@@ -1234,6 +1247,13 @@ fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 /// that have landmark files, and writes it to `plan.model` with its
 /// report (`<model>.report.md`, `.report.json`).
 pub fn train(plan: &Plan, opts: &BuildOptions) -> Result<TrainOutcome> {
+    if plan.mode == InputMode::Stress {
+        return Err(Error::invalid(
+            plan.recipe_path.display().to_string(),
+            "a stress benchmark's faces are test faces and are never trained on: train the model \
+             with its own recipe (e.g. recipes/sfm.toml) and name it in [landmarks] model",
+        ));
+    }
     let pool = thread_pool(opts.threads)?;
     pool.install(|| {
         if let Some(m) = ensure_input(plan)? {
@@ -1435,6 +1455,15 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
     let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
     let cache = Cache::new(&plan.output);
     let model = if detects(plan) && plan.trained {
+        if !plan.model.is_file() && plan.mode == InputMode::Stress {
+            // Its faces are test faces: a benchmark never trains on them.
+            return Err(Error::invalid(
+                plan.model.display().to_string(),
+                "the stress benchmark evaluates a trained model and never trains one: train it \
+                 first (for recipes/stress.toml: `build-corpus train recipes/sfm.toml`), or set \
+                 [landmarks] model to an existing model, or trained = false for the expert rules alone",
+            ));
+        }
         if !plan.model.is_file() {
             say(format!(
                 "no landmark model at {}: training one from the train split",

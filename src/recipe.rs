@@ -25,6 +25,7 @@ use crate::landmarks::LandmarkName;
 use crate::mesh::clean::KeepComponents;
 use crate::register::RegisterParams;
 use crate::synth::sfm::SfmDatasetOptions;
+use crate::synth::stress::StressOptions;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -95,13 +96,16 @@ pub enum InputMode {
     Synth,
     /// Surrey Face Model faces re-scanned by the virtual scanner into `<output>/sfm`.
     Sfm,
+    /// The stress benchmark's held-out test faces, one controlled variation
+    /// each ([`crate::synth::stress`]), generated into `<output>/stress`.
+    Stress,
 }
 
 /// `[input]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawInput {
-    /// "folder" (default) or "synth".
+    /// "folder" (default), "synth", "sfm" or "stress".
     #[serde(default)]
     pub mode: InputMode,
     /// The scan folder (mode = "folder").
@@ -140,6 +144,9 @@ pub struct RawInput {
     /// `[input.sfm]` (mode = "sfm").
     #[serde(default)]
     pub sfm: SfmDatasetOptions,
+    /// `[input.stress]` (mode = "stress").
+    #[serde(default)]
+    pub stress: StressOptions,
 }
 
 fn default_glob() -> String {
@@ -356,6 +363,8 @@ pub struct Plan {
     pub synth: SynthInput,
     /// Surrey-model input (the model path made absolute).
     pub sfm: SfmDatasetOptions,
+    /// Stress benchmark input (the model path made absolute).
+    pub stress: StressOptions,
     /// The reference mesh and landmark files.
     pub reference_mesh: PathBuf,
     /// The reference's landmark file.
@@ -461,6 +470,11 @@ impl Plan {
             let mut sfm = to(serde_json::to_value(&plan.sfm))?;
             sfm["model"] = file_name(&plan.sfm.model).into();
             input["sfm"] = sfm;
+        }
+        if plan.mode == crate::recipe::InputMode::Stress {
+            let mut stress = to(serde_json::to_value(&plan.stress))?;
+            stress["model"] = file_name(&plan.stress.model).into();
+            input["stress"] = stress;
         }
         Ok(serde_json::json!({
             "input": input,
@@ -584,6 +598,25 @@ impl Plan {
                     FrameTransform::identity(),
                 )
             }
+            InputMode::Stress => {
+                if raw.input.folder.is_some() || raw.reference.mesh.is_some() {
+                    return Err(key_err(
+                        "input.mode",
+                        "no input.folder or reference.mesh with mode = \"stress\" (the generator writes both)".into(),
+                    ));
+                }
+                raw.input
+                    .stress
+                    .validate()
+                    .map_err(|m| key_err("input.stress", m))?;
+                let folder = output.join("stress");
+                (
+                    folder.clone(),
+                    folder.join("reference.off"),
+                    folder.join("reference.landmarks.json"),
+                    FrameTransform::identity(),
+                )
+            }
             InputMode::Folder => {
                 let folder = raw.input.folder.as_ref().ok_or_else(|| {
                     key_err(
@@ -614,6 +647,10 @@ impl Plan {
         let mut sfm = raw.input.sfm.clone();
         if !sfm.model.as_os_str().is_empty() {
             sfm.model = abs(&sfm.model);
+        }
+        let mut stress = raw.input.stress.clone();
+        if !stress.model.as_os_str().is_empty() {
+            stress.model = abs(&stress.model);
         }
         globset::Glob::new(&raw.input.glob)
             .map_err(|e| key_err("input.glob", format!("a glob pattern ({e})")))?;
@@ -718,6 +755,7 @@ impl Plan {
             truth: raw.input.truth,
             synth: raw.input.synth,
             sfm,
+            stress,
             reference_mesh,
             reference_landmarks,
             reference_frame,

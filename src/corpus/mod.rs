@@ -101,22 +101,30 @@ fn opt(s: Option<crate::measure::Stats>, f: impl Fn(&crate::measure::Stats) -> f
 
 /// Per face and landmark, the distance between the detected and the file
 /// landmark, for every face that has both.
-pub fn landmark_errors(records: &[FaceRecord]) -> Vec<crate::landmarks::eval::LandmarkError> {
+pub fn landmark_errors(
+    plan: &Plan,
+    records: &[FaceRecord],
+) -> Vec<crate::landmarks::eval::LandmarkError> {
     let mut out = Vec::new();
     for r in records {
         let Some(d) = &r.detected else { continue };
-        for (name, p) in &d.landmarks.0 {
-            if let Some(q) = r.file_landmarks.get(*name) {
-                out.push(crate::landmarks::eval::LandmarkError {
-                    face: r.input.id.clone(),
-                    split: r.split.to_string(),
-                    landmark: *name,
-                    error_mm: mesh::dist(*p, q),
-                });
-            }
-        }
+        out.extend(crate::landmarks::eval::face_errors(
+            &r.input.id,
+            r.split,
+            variation(plan, &r.input.id),
+            &d.landmarks,
+            &r.file_landmarks,
+        ));
     }
     out
+}
+
+/// The stress variation of face `id` ("" outside a stress benchmark).
+fn variation(plan: &Plan, id: &str) -> &'static str {
+    if plan.mode != crate::recipe::InputMode::Stress {
+        return "";
+    }
+    crate::synth::stress::variation_of(id).map_or("", |v| v.as_str())
 }
 
 /// Writes the corpus of `records` (in id order) to the plan's output folder.
@@ -601,7 +609,7 @@ pub fn write_corpus(
 
     // Landmark accuracy: detected against file landmarks, every face that
     // had both (also those the sanity check rejected).
-    let errors = landmark_errors(records);
+    let errors = landmark_errors(plan, records);
     if !errors.is_empty() {
         let rows = crate::landmarks::eval::accuracy(&errors);
         tables::write_parquet(
@@ -609,17 +617,48 @@ pub fn write_corpus(
             [crate::landmarks::eval::accuracy_table(&rows).batch()],
         )?;
         files.push("landmark_accuracy.parquet".into());
-        let md = format!(
-            "# Landmark accuracy of {} {}\n\nDetected landmarks against the scans' landmark files, {} faces (thesis tables 3.1 and 4.2; the last column is the thesis's mean).\n\n{}",
-            plan.name,
-            plan.version,
-            errors
+        let n_faces = errors
+            .iter()
+            .map(|e| e.face.as_str())
+            .collect::<std::collections::BTreeSet<_>>()
+            .len();
+        let md = if plan.mode == crate::recipe::InputMode::Stress {
+            // Per variation: the faces, their registration and the
+            // correspondence error against the truth.
+            let outcomes: Vec<crate::landmarks::eval::FaceOutcome> = records
                 .iter()
-                .map(|e| e.face.as_str())
-                .collect::<std::collections::BTreeSet<_>>()
-                .len(),
-            crate::landmarks::eval::accuracy_markdown(&rows)
-        );
+                .zip(&sums)
+                .map(|(r, s)| crate::landmarks::eval::FaceOutcome {
+                    face: r.input.id.clone(),
+                    variation: variation(plan, &r.input.id).into(),
+                    registered: s.is_some(),
+                    correspondence_mm: last(s).and_then(|st| opt(st.truth, |t| t.mean)),
+                })
+                .collect();
+            let summary = crate::landmarks::eval::variation_summary(&errors, &outcomes);
+            tables::write_parquet(
+                &out.join("variation_summary.parquet"),
+                [crate::landmarks::eval::variation_table(&summary).batch()],
+            )?;
+            files.push("variation_summary.parquet".into());
+            format!(
+                "# Stress benchmark {} {}\n\nDetected landmarks against the true ones on {} held-out faces, {} per variation; each variation changes one thing against the training conditions (baseline). A side is swapped when a sided landmark lies nearer the other side's truth than its own. The correspondence error is each registered face's mean distance to its dense truth, averaged over the faces (`variation_summary.parquet`).\n\n{}\nEvery row (`landmark_accuracy.parquet`):\n\n{}",
+                plan.name,
+                plan.version,
+                n_faces,
+                plan.stress.faces,
+                crate::landmarks::eval::stress_markdown(&summary, &rows),
+                crate::landmarks::eval::accuracy_markdown(&rows)
+            )
+        } else {
+            format!(
+                "# Landmark accuracy of {} {}\n\nDetected landmarks against the scans' landmark files, {} faces (thesis tables 3.1 and 4.2; the last column is the thesis's mean).\n\n{}",
+                plan.name,
+                plan.version,
+                n_faces,
+                crate::landmarks::eval::accuracy_markdown(&rows)
+            )
+        };
         io::write_atomic(&out.join("landmark_accuracy.md"), md.as_bytes())?;
         files.push("landmark_accuracy.md".into());
     }

@@ -20,6 +20,11 @@
 //!   reference vertex `i` is. The reference is the mean identity sampled
 //!   on a coarser `(s, t)` grid, so its topology differs from the scans'.
 //!
+//! [`stress`] makes the stress benchmark's test faces from either source:
+//! held-out identities that differ from the training faces in one
+//! controlled way each (scanner, pose, density, noise, holes, spikes,
+//! expression).
+//!
 //! [`write_dataset`] writes a data set to a folder; faces are made in
 //! parallel, and the files are byte-identical whatever the thread count,
 //! since every face's randomness is seeded from `(seed, k)` alone.
@@ -27,6 +32,7 @@
 pub mod face;
 pub mod scanner;
 pub mod sfm;
+pub mod stress;
 
 use crate::error::{Error, Result};
 use crate::frame::Units;
@@ -134,9 +140,15 @@ pub(crate) fn face_seed(seed: u64, k: usize, stream: u64) -> u64 {
     splitmix(splitmix(splitmix(seed) ^ k as u64) ^ stream)
 }
 
+/// The seed that draws the identity of face `k` of a data set seeded
+/// `seed` (stream 1).
+pub fn identity_seed(seed: u64, k: usize) -> u64 {
+    face_seed(seed, k, 1)
+}
+
 /// The identity of face `k` of a data set seeded `seed`.
 pub fn identity(seed: u64, k: usize) -> Identity {
-    Identity::random(face_seed(seed, k, 1))
+    Identity::random(identity_seed(seed, k))
 }
 
 fn check(opts: &SynthOptions) -> Result<()> {
@@ -194,15 +206,27 @@ pub fn scan_identity(id: &Identity, k: usize, opts: &SynthOptions) -> Result<Syn
     check(opts)?;
     let (dense, dense_st) = face::sample_grid(id, dense_vertices(opts.scan_vertices));
     let eyes = face::eye_centres_st().map(|(s, t)| face::position(id, s, t));
-    let scan_opts = ScanOptions {
+    let scan_opts = scan_options(opts, face_seed(opts.seed, k, 2), eyes.to_vec());
+    scan_dense(&dense, &dense_st, &scan_opts)
+}
+
+/// The scanner settings of a synthetic data set's face: `opts`'s count,
+/// noise and spikes per centre, seeded `seed`.
+fn scan_options(opts: &SynthOptions, seed: u64, spike_centres: Vec<[f64; 3]>) -> ScanOptions {
+    ScanOptions {
         target_vertices: opts.scan_vertices,
-        seed: face_seed(opts.seed, k, 2),
+        seed,
         noise_sigma: opts.noise_mm,
-        spike_centres: eyes.to_vec(),
+        spike_centres,
         spikes_per_centre: opts.spikes_per_eye,
         ..ScanOptions::default()
-    };
-    let scan = scanner::scan(&dense, &scan_opts)?;
+    }
+}
+
+/// Scans a dense identity mesh whose vertices have canonical coordinates
+/// `dense_st`, and carries them to the scan vertices.
+fn scan_dense(dense: &Mesh, dense_st: &[(f64, f64)], scan_opts: &ScanOptions) -> Result<SynthScan> {
+    let scan = scanner::scan(dense, scan_opts)?;
     let st = scan
         .source
         .iter()

@@ -1,10 +1,15 @@
-//! A virtual cylindrical laser scanner for canonical-frame meshes.
+//! A virtual scanner for canonical-frame meshes: cylindrical, frontal
+//! pinhole or orthographic.
 //!
 //! [`scan`] re-samples any mesh in the canonical frame (+z up, +y toward the
 //! viewer) the way a cylindrical laser head scanner does (the thesis, 2.3,
 //! describes such scans sampled at equally spaced angles and heights): a
 //! grid of horizontal rays, one per (angle, height) cell, each starting outside the mesh's bounding cylinder and pointing at
-//! the vertical axis through the mesh's centroid. A ray's first hit on a
+//! the vertical axis through the mesh's centroid. With
+//! [`Projection::Pinhole`] the rays instead leave one point in front of
+//! the face (a frontal camera) through a regular image grid whose frame
+//! cuts off the sides of the face; with [`Projection::Orthographic`] they
+//! are parallel, along -y, on a regular (x, z) grid. A ray's first hit on a
 //! surface that faces it (through [`SurfaceIndex::cast`]) becomes a scan
 //! vertex; cells without a hit leave a hole. Neighbouring cells are
 //! triangulated, two triangles per grid quad or one when a corner is
@@ -19,8 +24,10 @@
 //! the ray, and *spikes*, a few vertices near given centres (the eyes, as
 //! in the thesis's scans) thrown toward the viewer (+y) by several mm.
 //! The `source` of a noisy or spiked vertex is still the true surface
-//! point. Rays are cast in parallel; the output does not depend on the
-//! thread count.
+//! point. *Holes* (given centres and radii) drop every hit whose true
+//! surface point lies inside one, as a scanner loses the eyes or the inside
+//! of the nostrils. Rays are cast in parallel; the output does not depend
+//! on the thread count.
 
 use crate::error::{Error, Result};
 use crate::geometry::spatial::{SurfaceHit, SurfaceIndex};
@@ -61,6 +68,39 @@ pub struct ScanOptions {
     /// Ignore hits on triangles that face away from the ray (the inside of
     /// an open shell), as a scanner cannot see them.
     pub cull_back_faces: bool,
+    /// How the rays are laid out (default cylindrical; `theta_range_deg`
+    /// and `axis` apply to the cylindrical scanner only).
+    pub projection: Projection,
+    /// Holes: (centre, radius in mm); a hit whose true surface point lies
+    /// within a radius of its centre is dropped.
+    pub holes: Vec<([f64; 3], f64)>,
+}
+
+/// The layout of a scanner's rays.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Projection {
+    /// Horizontal rays toward a vertical axis, at equally spaced angles
+    /// and heights (a cylindrical laser head scanner).
+    #[default]
+    Cylindrical,
+    /// A pinhole camera on the +y side, `distance_mm` in front of the
+    /// mesh's foremost point, level with the centre of its bounding box,
+    /// looking along -y. The rays pass through a regular image grid; the
+    /// frame spans, at the depth of the mesh's deepest point, the central
+    /// `width_fraction` of its width (so at most that share at any depth:
+    /// the sides of a face are cut off) and its height.
+    Pinhole {
+        /// From the camera to the mesh's foremost point (mm).
+        distance_mm: f64,
+        /// Share of the mesh's width inside the frame (0 to 1].
+        width_fraction: f64,
+    },
+    /// Parallel rays along -y on a regular (x, z) grid over the mesh's
+    /// height and the central `width_fraction` of its width.
+    Orthographic {
+        /// Share of the mesh's width inside the grid (0 to 1].
+        width_fraction: f64,
+    },
 }
 
 impl Default for ScanOptions {
@@ -77,22 +117,29 @@ impl Default for ScanOptions {
             spike_height: (3.0, 8.0),
             max_edge_factor: 4.0,
             cull_back_faces: true,
+            projection: Projection::Cylindrical,
+            holes: Vec::new(),
         }
     }
 }
 
-/// The geometry of a scan's ray grid.
+/// The geometry of a scan's ray grid. For the cylindrical scanner the
+/// columns are angles and the rows heights; for the planar ones (pinhole,
+/// orthographic) the columns run toward +x and the rows toward +z over the
+/// image, whose coordinates are in mm (orthographic) or the tangents of the
+/// ray angles, x and z over depth (pinhole).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScanGrid {
     /// Number of ray heights (grid rows, bottom to top).
     pub rows: usize,
-    /// Number of ray angles (grid columns, in increasing angle).
+    /// Number of ray angles (grid columns, in increasing angle or x).
     pub cols: usize,
-    /// The scanner axis (x, y).
+    /// The scanner axis (x, y); for the planar scanners the camera's (x, y)
+    /// (orthographic: the x of the grid's centre and the y where rays start).
     pub axis: [f64; 2],
-    /// Lowest and highest ray height (mm).
+    /// Lowest and highest ray height (mm; pinhole: image z coordinate).
     pub z_range: (f64, f64),
-    /// First and last ray angle (radians).
+    /// First and last ray angle (radians; planar: image x coordinate).
     pub theta_range: (f64, f64),
     /// Per scan vertex, its grid cell `row * cols + col`.
     pub cells: Vec<u32>,
@@ -149,6 +196,7 @@ impl Scan {
 const MAX_RAYS: usize = 60_000_000;
 
 /// The rig: where rays start and how they are laid out.
+#[derive(Clone, Copy)]
 struct Rig {
     axis: [f64; 2],
     radius: f64,
@@ -190,23 +238,154 @@ fn hit_faces_ray(mesh: &Mesh, hit: &SurfaceHit, dir: [f64; 3]) -> bool {
     mesh::dot(c, dir) < 0.0
 }
 
+/// A planar rig: a pinhole camera (`centre`) or parallel rays along -y
+/// starting on the plane `y = y0` (orthographic), through a regular image
+/// grid over `u` (toward +x) and `v` (toward +z). Image coordinates are mm
+/// (orthographic) or x and z over the depth below the camera (pinhole).
+#[derive(Clone, Copy)]
+struct Planar {
+    centre: Option<[f64; 3]>,
+    x0: f64,
+    y0: f64,
+    u: (f64, f64),
+    v: (f64, f64),
+    max_t: f64,
+}
+
+impl Planar {
+    fn du(&self, cols: usize) -> f64 {
+        (self.u.1 - self.u.0) / cols as f64
+    }
+
+    fn dv(&self, rows: usize) -> f64 {
+        (self.v.1 - self.v.0) / rows as f64
+    }
+
+    /// Image coordinates (v, u) of cell (i, j), at the cell centre.
+    fn cell(&self, rows: usize, cols: usize, i: usize, j: usize) -> (f64, f64) {
+        (
+            self.v.0 + (i as f64 + 0.5) * self.dv(rows),
+            self.u.0 + (j as f64 + 0.5) * self.du(cols),
+        )
+    }
+
+    fn ray(&self, v: f64, u: f64) -> ([f64; 3], [f64; 3]) {
+        match self.centre {
+            Some(c) => {
+                let d = [u, -1.0, v];
+                (c, mesh::scale(d, 1.0 / mesh::norm(d)))
+            }
+            None => ([u, self.y0, v], [0.0, -1.0, 0.0]),
+        }
+    }
+
+    /// The spacing of neighbouring rays at `p` (mm).
+    fn spacing(&self, rows: usize, cols: usize, p: [f64; 3]) -> f64 {
+        let d = self.du(cols).max(self.dv(rows));
+        match self.centre {
+            Some(c) => d * (c[1] - p[1]).max(0.0),
+            None => d,
+        }
+    }
+}
+
+/// How a scan's rays are laid out.
+enum Layout {
+    Cylinder(Rig),
+    Planar(Planar),
+}
+
+impl Layout {
+    /// The ray of cell (i, j): origin and unit direction.
+    fn ray_at(&self, rows: usize, cols: usize, i: usize, j: usize) -> ([f64; 3], [f64; 3]) {
+        match self {
+            Layout::Cylinder(rig) => {
+                let (z, th) = rig.cell(rows, cols, i, j);
+                rig.ray(z, th)
+            }
+            Layout::Planar(p) => {
+                let (v, u) = p.cell(rows, cols, i, j);
+                p.ray(v, u)
+            }
+        }
+    }
+
+    fn max_t(&self) -> f64 {
+        match self {
+            Layout::Cylinder(rig) => 2.0 * rig.radius,
+            Layout::Planar(p) => p.max_t,
+        }
+    }
+
+    /// The grid coordinates of cell (i, j): (height, angle) or (v, u).
+    fn cell(&self, rows: usize, cols: usize, i: usize, j: usize) -> (f64, f64) {
+        match self {
+            Layout::Cylinder(rig) => rig.cell(rows, cols, i, j),
+            Layout::Planar(p) => p.cell(rows, cols, i, j),
+        }
+    }
+
+    fn axis(&self) -> [f64; 2] {
+        match self {
+            Layout::Cylinder(rig) => rig.axis,
+            Layout::Planar(p) => [p.x0, p.centre.map_or(p.y0, |c| c[1])],
+        }
+    }
+
+    fn wraps(&self) -> bool {
+        match self {
+            Layout::Cylinder(rig) => rig.wraps,
+            Layout::Planar(_) => false,
+        }
+    }
+
+    /// The longest edge a triangle over the hits `present` may have:
+    /// `factor` ray spacings at the farthest of them.
+    fn edge_limit(
+        &self,
+        rows: usize,
+        cols: usize,
+        present: &[u32],
+        p: &[[f64; 3]],
+        factor: f64,
+    ) -> f64 {
+        match self {
+            Layout::Cylinder(rig) => {
+                let dz = rig.dz(rows);
+                let dth = rig.dtheta(cols).abs();
+                let reach = present
+                    .iter()
+                    .map(|&v| horizontal_distance(p[v as usize], rig.axis))
+                    .fold(0.0, f64::max);
+                factor * dz.max(dth * reach)
+            }
+            Layout::Planar(pl) => {
+                factor
+                    * present
+                        .iter()
+                        .map(|&v| pl.spacing(rows, cols, p[v as usize]))
+                        .fold(0.0, f64::max)
+            }
+        }
+    }
+}
+
 /// Casts the whole grid, row-major; in parallel over rows, deterministic.
 fn cast_grid(
     mesh: &Mesh,
     index: &SurfaceIndex,
-    rig: &Rig,
+    rig: &Layout,
     rows: usize,
     cols: usize,
     cull: bool,
 ) -> Vec<Option<SurfaceHit>> {
-    let max_t = 2.0 * rig.radius;
+    let max_t = rig.max_t();
     let per_row: Vec<Vec<Option<SurfaceHit>>> = (0..rows)
         .into_par_iter()
         .map(|i| {
             (0..cols)
                 .map(|j| {
-                    let (z, th) = rig.cell(rows, cols, i, j);
-                    let (o, d) = rig.ray(z, th);
+                    let (o, d) = rig.ray_at(rows, cols, i, j);
                     index
                         .cast(o, d, max_t)
                         .filter(|h| !cull || hit_faces_ray(mesh, h, d))
@@ -230,6 +409,16 @@ fn resolution(rig: &Rig, target: usize, fraction: f64, mean_radius: f64) -> (usi
     let dtheta = (height * span * fraction / (mean_radius * target as f64)).sqrt();
     let cols = ((span / dtheta).round() as usize).max(2);
     let rows = ((height / (mean_radius * dtheta)).round() as usize).max(2);
+    (rows, cols)
+}
+
+/// Planar grid rows and columns for `target` hits, given a pilot scan's
+/// hit fraction (cells square in image coordinates).
+fn planar_resolution(p: &Planar, target: usize, fraction: f64) -> (usize, usize) {
+    let (w, h) = (p.u.1 - p.u.0, p.v.1 - p.v.0);
+    let d = (w * h * fraction / target as f64).sqrt();
+    let cols = ((w / d).round() as usize).max(2);
+    let rows = ((h / d).round() as usize).max(2);
     (rows, cols)
 }
 
@@ -292,6 +481,31 @@ fn check_options(opts: &ScanOptions) -> Result<()> {
     if opts.spike_centres.iter().flatten().any(|c| !c.is_finite()) {
         return bad("spike centres must be finite".into());
     }
+    if opts
+        .holes
+        .iter()
+        .any(|(c, r)| c.iter().any(|x| !x.is_finite()) || !(r.is_finite() && *r > 0.0))
+    {
+        return bad("holes need finite centres and radii > 0 mm".into());
+    }
+    let fraction = match opts.projection {
+        Projection::Cylindrical => 1.0,
+        Projection::Pinhole {
+            distance_mm,
+            width_fraction,
+        } => {
+            if !(distance_mm.is_finite() && distance_mm > 0.0) {
+                return bad(format!(
+                    "the pinhole camera's distance must be > 0 mm, not {distance_mm}"
+                ));
+            }
+            width_fraction
+        }
+        Projection::Orthographic { width_fraction } => width_fraction,
+    };
+    if !(fraction > 0.0 && fraction <= 1.0) {
+        return bad(format!("width_fraction must be in (0, 1], not {fraction}"));
+    }
     Ok(())
 }
 
@@ -311,6 +525,52 @@ pub fn scan(mesh: &Mesh, opts: &ScanOptions) -> Result<Scan> {
         ));
     }
     let index = SurfaceIndex::new(mesh)?;
+    let (rig, rows, cols, hits) = match opts.projection {
+        Projection::Cylindrical => cylinder_grid(mesh, &index, lo, hi, opts)?,
+        Projection::Pinhole { .. } | Projection::Orthographic { .. } => {
+            planar_grid(mesh, &index, lo, hi, opts)?
+        }
+    };
+    Ok(assemble(mesh, &rig, rows, cols, &hits, opts))
+}
+
+/// The grid of hits and its size, from a pilot scan and the target count.
+type Grid = (Layout, usize, usize, Vec<Option<SurfaceHit>>);
+
+/// Casts the full grid once for the `first` size and, if its count is off
+/// the target by more than 5 %, once more at a size corrected for it.
+fn cast_to_target(
+    mesh: &Mesh,
+    index: &SurfaceIndex,
+    rig: Layout,
+    first: (usize, usize),
+    opts: &ScanOptions,
+) -> Result<Grid> {
+    let (mut rows, mut cols) = first;
+    check_rays(rows, cols)?;
+    let mut hits = cast_grid(mesh, index, &rig, rows, cols, opts.cull_back_faces);
+    let count = hits.iter().flatten().count();
+    let ratio = count as f64 / opts.target_vertices as f64;
+    if count > 0 && (ratio - 1.0).abs() > 0.05 {
+        let f = ratio.sqrt();
+        rows = ((rows as f64 / f).round() as usize).max(2);
+        cols = ((cols as f64 / f).round() as usize).max(2);
+        check_rays(rows, cols)?;
+        hits = cast_grid(mesh, index, &rig, rows, cols, opts.cull_back_faces);
+    }
+    Ok((rig, rows, cols, hits))
+}
+
+const NO_HIT: &str =
+    "no scanner ray hits the mesh: is it in the canonical frame (+z up, +y front)?";
+
+fn cylinder_grid(
+    mesh: &Mesh,
+    index: &SurfaceIndex,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    opts: &ScanOptions,
+) -> Result<Grid> {
     let axis = opts.axis.unwrap_or_else(|| {
         let n = mesh.positions.len() as f64;
         let (sx, sy) = mesh
@@ -337,37 +597,103 @@ pub fn scan(mesh: &Mesh, opts: &ScanOptions) -> Result<Scan> {
     // surface from the axis; the full grid follows, refined once if its
     // count is off.
     let pilot = 64;
-    let hits = cast_grid(mesh, &index, &rig, pilot, pilot, opts.cull_back_faces);
+    let hits = cast_grid(
+        mesh,
+        index,
+        &Layout::Cylinder(rig),
+        pilot,
+        pilot,
+        opts.cull_back_faces,
+    );
     let (n, sum_r) = hits.iter().flatten().fold((0usize, 0.0), |(n, r), h| {
         (n + 1, r + horizontal_distance(h.point, axis))
     });
     if n == 0 {
-        return Err(Error::invalid(
-            "scanned mesh",
-            "no scanner ray hits the mesh: is it in the canonical frame (+z up, +y front)?",
-        ));
+        return Err(Error::invalid("scanned mesh", NO_HIT));
     }
     let fraction = n as f64 / (pilot * pilot) as f64;
     let mean_radius = (sum_r / n as f64).max(1e-6);
-    let (mut rows, mut cols) = resolution(&rig, opts.target_vertices, fraction, mean_radius);
-    check_rays(rows, cols)?;
-    let mut hits = cast_grid(mesh, &index, &rig, rows, cols, opts.cull_back_faces);
-    let count = hits.iter().flatten().count();
-    let ratio = count as f64 / opts.target_vertices as f64;
-    if count > 0 && (ratio - 1.0).abs() > 0.05 {
-        let f = ratio.sqrt();
-        rows = ((rows as f64 / f).round() as usize).max(2);
-        cols = ((cols as f64 / f).round() as usize).max(2);
-        check_rays(rows, cols)?;
-        hits = cast_grid(mesh, &index, &rig, rows, cols, opts.cull_back_faces);
+    let first = resolution(&rig, opts.target_vertices, fraction, mean_radius);
+    cast_to_target(mesh, index, Layout::Cylinder(rig), first, opts)
+}
+
+fn planar_grid(
+    mesh: &Mesh,
+    index: &SurfaceIndex,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    opts: &ScanOptions,
+) -> Result<Grid> {
+    let cx = 0.5 * (lo[0] + hi[0]);
+    let cz = 0.5 * (lo[2] + hi[2]);
+    let depth = hi[1] - lo[1];
+    // Pinhole: image coordinates per mm across at the deepest point's depth
+    // (the frame's width, so that it holds at most that share at any
+    // depth) and at the foremost point's (its height, so that the whole
+    // height is in the frame at every depth).
+    let (centre, scale, fraction) = match opts.projection {
+        Projection::Pinhole {
+            distance_mm,
+            width_fraction,
+        } => (
+            Some([cx, hi[1] + distance_mm, cz]),
+            (1.0 / (distance_mm + depth), 1.0 / distance_mm),
+            width_fraction,
+        ),
+        Projection::Orthographic { width_fraction } => (None, (1.0, 1.0), width_fraction),
+        Projection::Cylindrical => unreachable!("planar_grid is called for planar projections"),
+    };
+    let half_w = 0.5 * fraction * (hi[0] - lo[0]);
+    let (u, v) = match centre {
+        Some(_) => (
+            (-half_w * scale.0, half_w * scale.0),
+            ((lo[2] - cz) * scale.1, (hi[2] - cz) * scale.1),
+        ),
+        None => ((cx - half_w, cx + half_w), (lo[2], hi[2])),
+    };
+    let reach = match centre {
+        // Far enough to pass the deepest point from any ray of the frame.
+        Some(c) => {
+            let far = c[1] - lo[1];
+            let spread = u.0.abs().max(u.1.abs()).hypot(v.0.abs().max(v.1.abs()));
+            far * (1.0 + spread * spread).sqrt() + 1.0
+        }
+        None => depth + 2.0,
+    };
+    let y0 = hi[1] + 1.0;
+    let planar = Planar {
+        centre,
+        x0: cx,
+        y0,
+        u,
+        v,
+        max_t: reach,
+    };
+    let pilot = 64;
+    let hits = cast_grid(
+        mesh,
+        index,
+        &Layout::Planar(planar),
+        pilot,
+        pilot,
+        opts.cull_back_faces,
+    );
+    let n = hits.iter().flatten().count();
+    if n == 0 {
+        return Err(Error::invalid("scanned mesh", NO_HIT));
     }
-    Ok(assemble(mesh, &rig, rows, cols, &hits, opts))
+    let first = planar_resolution(
+        &planar,
+        opts.target_vertices,
+        n as f64 / (pilot * pilot) as f64,
+    );
+    cast_to_target(mesh, index, Layout::Planar(planar), first, opts)
 }
 
 /// Builds the scan from the hit grid: noise, triangulation, spikes, colours.
 fn assemble(
     mesh: &Mesh,
-    rig: &Rig,
+    rig: &Layout,
     rows: usize,
     cols: usize,
     hits: &[Option<SurfaceHit>],
@@ -381,13 +707,19 @@ fn assemble(
     for (c, h) in hits.iter().enumerate() {
         let Some(h) = h else { continue };
         let (i, j) = (c / cols, c % cols);
-        let (z, th) = rig.cell(rows, cols, i, j);
-        let (o, d) = rig.ray(z, th);
+        let (o, d) = rig.ray_at(rows, cols, i, j);
         let noise: f64 = if opts.noise_sigma > 0.0 {
             opts.noise_sigma * rng.sample::<f64, _>(StandardNormal)
         } else {
             0.0
         };
+        if opts
+            .holes
+            .iter()
+            .any(|(centre, r)| mesh::dist(h.point, *centre) <= *r)
+        {
+            continue;
+        }
         vertex_of[c] = positions.len() as u32;
         positions.push(mesh::add(o, mesh::scale(d, h.t + noise)));
         source.push((h.triangle, h.bary));
@@ -452,7 +784,7 @@ fn assemble(
         grid: ScanGrid {
             rows,
             cols,
-            axis: rig.axis,
+            axis: rig.axis(),
             z_range: (
                 rig.cell(rows, cols, 0, 0).0,
                 rig.cell(rows, cols, rows - 1, 0).0,
@@ -468,18 +800,17 @@ fn assemble(
 
 /// Triangulates neighbouring hit cells. Each quad's corners are taken in
 /// the order (i, j), (i+1, j), (i+1, j+1), (i, j+1): up, then toward larger
-/// angle, which is counter-clockwise seen from outside the cylinder.
+/// angle (or x), which is counter-clockwise seen from outside the cylinder
+/// (or from the camera).
 fn triangulate(
-    rig: &Rig,
+    rig: &Layout,
     rows: usize,
     cols: usize,
     vertex_of: &[u32],
     p: &[[f64; 3]],
     factor: f64,
 ) -> Vec<[u32; 3]> {
-    let dz = rig.dz(rows);
-    let dth = rig.dtheta(cols).abs();
-    let quad_cols = if rig.wraps { cols } else { cols - 1 };
+    let quad_cols = if rig.wraps() { cols } else { cols - 1 };
     let mut tris = Vec::new();
     for i in 0..rows - 1 {
         for j in 0..quad_cols {
@@ -494,11 +825,7 @@ fn triangulate(
             if present.len() < 3 {
                 continue;
             }
-            let reach = present
-                .iter()
-                .map(|&v| horizontal_distance(p[v as usize], rig.axis))
-                .fold(0.0, f64::max);
-            let limit = factor * dz.max(dth * reach);
+            let limit = rig.edge_limit(rows, cols, &present, p, factor);
             let ok = |t: [u32; 3]| {
                 (0..3).all(|k| mesh::dist(p[t[k] as usize], p[t[(k + 1) % 3] as usize]) <= limit)
             };

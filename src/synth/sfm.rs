@@ -207,23 +207,32 @@ pub struct SfmFace {
     pub expression: Option<(usize, f64)>,
 }
 
-/// Face `k` of the data set `opts` (deterministic in `opts.seed` and `k`).
-pub fn dataset_face(model: &SurreyModel, k: usize, opts: &SfmDatasetOptions) -> Result<SfmFace> {
-    use rand::SeedableRng;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(super::face_seed(opts.seed, k, 11));
+/// Draws a face's shape coefficients (every one from N(0, 1)) and, with
+/// probability `fraction`, an expression (a random blendshape at a weight
+/// uniform in `weight`), in that order from `rng`.
+pub(crate) fn draw_identity(
+    model: &SurreyModel,
+    rng: &mut impl Rng,
+    fraction: f64,
+    weight: (f64, f64),
+) -> (Vec<f64>, Option<(usize, f64)>) {
     let c: Vec<f64> = (0..model.components())
         .map(|_| rng.sample(StandardNormal))
         .collect();
-    let expression = if model.expressions() > 0 && rng.random::<f64>() < opts.expression_fraction {
+    let expression = if model.expressions() > 0 && rng.random::<f64>() < fraction {
         let e = rng.random_range(0..model.expressions());
-        let (lo, hi) = opts.expression_weight;
+        let (lo, hi) = weight;
         Some((e, lo + (hi - lo) * rng.random::<f64>()))
     } else {
         None
     };
-    let truth = model.face(&c, expression.as_slice());
-    let landmarks = model.landmarks(&truth);
-    let eyes: Vec<[f64; 3]> = [
+    (c, expression)
+}
+
+/// The centres of the two eyes (the midpoints of each eye's corners), where
+/// the scanner throws its spikes.
+pub(crate) fn eye_centres(landmarks: &Landmarks) -> Vec<[f64; 3]> {
+    [
         (
             LandmarkName::ExocanthionRight,
             LandmarkName::EndocanthionRight,
@@ -240,18 +249,62 @@ pub fn dataset_face(model: &SurreyModel, k: usize, opts: &SfmDatasetOptions) -> 
             0.5,
         ))
     })
-    .collect();
+    .collect()
+}
+
+/// The scanner settings of a Surrey data set's face: `opts`'s count and
+/// noise, spikes within 5 mm of the given centres, seeded `seed`.
+pub(crate) fn scan_options(
+    opts: &SfmDatasetOptions,
+    seed: u64,
+    spike_centres: Vec<[f64; 3]>,
+) -> super::scanner::ScanOptions {
+    super::scanner::ScanOptions {
+        target_vertices: opts.scan_vertices,
+        seed,
+        noise_sigma: opts.noise_mm,
+        spike_centres,
+        spikes_per_centre: opts.spikes_per_eye,
+        spike_radius: 5.0,
+        ..Default::default()
+    }
+}
+
+/// The seed stream of a Surrey data set's identities (see
+/// [`identity_seed`]).
+pub const IDENTITY_STREAM: u64 = 11;
+
+/// The seed that draws identity `k` of a Surrey data set with seed `seed`.
+pub fn identity_seed(seed: u64, k: usize) -> u64 {
+    super::face_seed(seed, k, IDENTITY_STREAM)
+}
+
+/// The shape coefficients and expression of face `k` of the data set
+/// `opts`, as [`dataset_face`] draws them (without scanning).
+pub fn dataset_identity(
+    model: &SurreyModel,
+    k: usize,
+    opts: &SfmDatasetOptions,
+) -> (Vec<f64>, Option<(usize, f64)>) {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(identity_seed(opts.seed, k));
+    draw_identity(
+        model,
+        &mut rng,
+        opts.expression_fraction,
+        opts.expression_weight,
+    )
+}
+
+/// Face `k` of the data set `opts` (deterministic in `opts.seed` and `k`).
+pub fn dataset_face(model: &SurreyModel, k: usize, opts: &SfmDatasetOptions) -> Result<SfmFace> {
+    let (c, expression) = dataset_identity(model, k, opts);
+    let truth = model.face(&c, expression.as_slice());
+    let landmarks = model.landmarks(&truth);
+    let eyes = eye_centres(&landmarks);
     let scan = super::scanner::scan(
         &truth,
-        &super::scanner::ScanOptions {
-            target_vertices: opts.scan_vertices,
-            seed: super::face_seed(opts.seed, k, 12),
-            noise_sigma: opts.noise_mm,
-            spike_centres: eyes,
-            spikes_per_centre: opts.spikes_per_eye,
-            spike_radius: 5.0,
-            ..Default::default()
-        },
+        &scan_options(opts, super::face_seed(opts.seed, k, 12), eyes),
     )?
     .mesh;
     Ok(SfmFace {
