@@ -6,12 +6,15 @@
 //! scan, `build-corpus detect` finds one scan's landmarks, `build-corpus
 //! train` trains the landmark detector and `build-corpus eval` reports its
 //! accuracy; `build-corpus release` freezes a corpus into a versioned release
-//! with a data card, and `build-corpus verify` checks one. See the README.
+//! with a data card, and `build-corpus verify` checks one; `build-corpus
+//! info` says what the readers make of one scan. See the README.
+
+mod info;
 
 use clap::{Args, Parser, Subcommand};
 use facecorpus::pipeline::{self, BuildOptions, BuildSummary};
 use facecorpus::recipe::Plan;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -32,8 +35,8 @@ struct Cli {
 struct BuildArgs {
     /// The recipe (TOML) describing the corpus.
     recipe: Option<PathBuf>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
+    /// Worker threads, 1 to 1024 (default: all cores).
+    #[arg(long, value_parser = threads_arg)]
     threads: Option<usize>,
     /// Exit non-zero when any scan is rejected.
     #[arg(long)]
@@ -89,8 +92,12 @@ enum Command {
         /// Spike-removal rounds applied to the scan after smoothing (thesis: 5; 0 disables).
         #[arg(long, default_value_t = 5)]
         despike_iterations: usize,
-        /// Worker threads (default: all cores).
+        /// Skip the face check (docs/face-check.md) that rejects a mesh
+        /// that does not look like a face in the given --up/--front.
         #[arg(long)]
+        no_face_check: bool,
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
     },
     /// Find the 16 landmarks of one scan (expert rules, and the trained
@@ -117,8 +124,12 @@ enum Command {
         /// Units of the scan: mm, cm or m.
         #[arg(long, default_value = "mm")]
         units: String,
-        /// Worker threads (default: all cores).
+        /// Skip the face check (docs/face-check.md) that rejects a mesh
+        /// that does not look like a face in the given --up/--front.
         #[arg(long)]
+        no_face_check: bool,
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
     },
     /// Train the landmark detector (eye corners, nostrils) on the recipe's
@@ -126,8 +137,8 @@ enum Command {
     Train {
         /// The recipe.
         recipe: PathBuf,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
         /// No progress output.
         #[arg(long)]
@@ -138,8 +149,8 @@ enum Command {
     Eval {
         /// The recipe.
         recipe: PathBuf,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
         /// No progress output.
         #[arg(long)]
@@ -162,8 +173,8 @@ enum Command {
         /// Seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
     },
     /// Freeze the built corpus into `<releases>/X.Y.Z/` with a data card,
@@ -185,6 +196,19 @@ enum Command {
         #[arg(long)]
         manifest_blake3: Option<String>,
     },
+    /// Read one scan and say what was read: format and variant, counts,
+    /// colours, texture, normals, bounding box, what was dropped and why;
+    /// non-zero exit when the reader refuses the file.
+    Info {
+        /// The scan (BJUT text .txt, .off, .obj, .ply, .stl).
+        scan: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+        /// The scan's units (mm, cm or m): also give the bounding box in mm.
+        #[arg(long)]
+        units: Option<String>,
+    },
 }
 
 fn print_summary(s: &BuildSummary, quiet: bool) {
@@ -199,6 +223,7 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
         for (id, why) in &s.rejected {
             eprintln!("  rejected {id}: {why}");
         }
+        print_read_warnings(s);
         if !s.stage_ms.is_empty() {
             eprintln!("stage time computed in this build (sum over faces):");
             for st in pipeline::STAGES {
@@ -223,6 +248,92 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
     eprintln!("done in {:.1} s", s.seconds);
 }
 
+/// Parses `--threads`: a whole number from 1 to
+/// [`pipeline::MAX_THREADS`] (more threads than that only exhaust the
+/// system's thread limit, after minutes of trying).
+fn threads_arg(s: &str) -> Result<usize, String> {
+    let max = pipeline::MAX_THREADS;
+    match s.parse::<usize>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "`{s}` is not a thread count: give a whole number from 1 to {max} (by default, one per core)"
+        )),
+    }
+}
+
+/// `p` with its folder resolved (symbolic links, `.` and `..`) when that
+/// folder exists: two spellings of one path compare equal.
+fn resolved(p: &Path) -> PathBuf {
+    let name = p.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    let dir = p
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    match std::fs::canonicalize(dir) {
+        Ok(d) => d.join(name),
+        Err(_) => p.to_path_buf(),
+    }
+}
+
+/// True when `a` and `b` are one file: the same path, or (both existing)
+/// the same file under two names (a hard or symbolic link).
+fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+            return x.dev() == y.dev() && x.ino() == y.ino();
+        }
+    }
+    resolved(a) == resolved(b)
+}
+
+/// Refuses files to write that are one of the command's inputs, or one
+/// another (`outputs` and `inputs`: the option and the path).
+fn check_outputs(outputs: &[(&str, &Path)], inputs: &[(&str, &Path)]) -> Result<(), String> {
+    for (k, (oname, out)) in outputs.iter().enumerate() {
+        for (iname, input) in inputs {
+            if same_file(out, input) {
+                return Err(format!(
+                    "{oname} {} is also an input ({iname} {}): writing it would replace that file; choose another file for {oname}",
+                    out.display(),
+                    input.display()
+                ));
+            }
+        }
+        for (other, o2) in &outputs[k + 1..] {
+            if same_file(out, o2) {
+                return Err(format!(
+                    "{oname} and {other} name the same file {}: give each its own file",
+                    out.display()
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The reader's warnings of the build's faces: every warning of the first
+/// faces, then a count (all of them are in faces.parquet).
+fn print_read_warnings(s: &BuildSummary) {
+    const SHOWN: usize = 10;
+    if s.read_warnings.is_empty() {
+        return;
+    }
+    eprintln!(
+        "{} scan(s) read with data dropped (faces.parquet, column read_warnings):",
+        s.read_warnings.len()
+    );
+    for (id, warnings) in s.read_warnings.iter().take(SHOWN) {
+        for w in warnings {
+            eprintln!("  warning {id}: {w}");
+        }
+    }
+    if s.read_warnings.len() > SHOWN {
+        eprintln!("  ... and {} more scans", s.read_warnings.len() - SHOWN);
+    }
+}
+
 fn in_pool<T>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T, String>
 where
     T: Send,
@@ -237,6 +348,7 @@ where
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn detect_command(
     scan: PathBuf,
     model: Option<PathBuf>,
@@ -245,7 +357,13 @@ fn detect_command(
     up: &str,
     front: &str,
     units: &str,
+    face_check: bool,
 ) -> Result<(), String> {
+    let mut outputs = vec![("--out", out.as_path())];
+    outputs.extend(report.as_deref().map(|r| ("--report", r)));
+    let mut inputs = vec![("the scan", scan.as_path())];
+    inputs.extend(model.as_deref().map(|m| ("--model", m)));
+    check_outputs(&outputs, &inputs)?;
     let units: facecorpus::frame::Units =
         serde_json::from_value(serde_json::Value::String(units.into()))
             .map_err(|_| format!("--units must be mm, cm or m, not {units}"))?;
@@ -261,11 +379,29 @@ fn detect_command(
         features: Default::default(),
         expert: Default::default(),
         max_residual_mm: 20.0,
+        face_check: facecorpus::landmarks::face_check::FaceCheckParams {
+            enabled: face_check,
+        },
     };
-    let (lm, found) = facecorpus::single::detect_scan(&req).map_err(|e| e.to_string())?;
+    let (lm, found, read) =
+        facecorpus::single::detect_scan_with_report(&req).map_err(|e| e.to_string())?;
+    for w in &read.warnings {
+        eprintln!("  warning: {}: {w}", req.scan.display());
+    }
     facecorpus::io::landmarks::write(&out, units, &lm).map_err(|e| e.to_string())?;
     if let Some(r) = report {
-        let text = serde_json::to_string_pretty(&found).map_err(|e| e.to_string())?;
+        /// The detection report and what the reader read.
+        #[derive(serde::Serialize)]
+        struct DetectReport<'a> {
+            #[serde(flatten)]
+            found: &'a facecorpus::landmarks::detect::FaceLandmarks,
+            read: &'a facecorpus::io::ReadReport,
+        }
+        let text = serde_json::to_string_pretty(&DetectReport {
+            found: &found,
+            read: &read,
+        })
+        .map_err(|e| e.to_string())?;
         facecorpus::io::write_atomic(&r, format!("{text}\n").as_bytes())
             .map_err(|e| e.to_string())?;
     }
@@ -300,7 +436,24 @@ fn register_command(
     units: &str,
     smooth_iterations: u32,
     despike_iterations: usize,
+    face_check: bool,
 ) -> Result<(), String> {
+    let default_ref_lm = reference.with_extension("landmarks.json");
+    let mut outputs = vec![("--out", out.as_path())];
+    outputs.extend(report.as_deref().map(|r| ("--report", r)));
+    let mut inputs = vec![
+        ("the scan", scan.as_path()),
+        ("--reference", reference.as_path()),
+        (
+            "--reference-landmarks",
+            reference_landmarks
+                .as_deref()
+                .unwrap_or(default_ref_lm.as_path()),
+        ),
+    ];
+    inputs.extend(landmarks.as_deref().map(|l| ("--landmarks", l)));
+    inputs.extend(model.as_deref().map(|m| ("--model", m)));
+    check_outputs(&outputs, &inputs)?;
     let params = facecorpus::register::RegisterParams::preset(preset)
         .ok_or_else(|| format!("--preset must be thesis or default, not {preset}"))?;
     let units: facecorpus::frame::Units =
@@ -328,8 +481,14 @@ fn register_command(
             iterations: despike_iterations,
             ..Default::default()
         },
+        face_check: facecorpus::landmarks::face_check::FaceCheckParams {
+            enabled: face_check,
+        },
     };
     let (mesh, rep) = facecorpus::single::register_scan(&req).map_err(|e| e.to_string())?;
+    for w in &rep.read.warnings {
+        eprintln!("  warning: {}: {w}", req.scan.display());
+    }
     facecorpus::io::write_mesh(&out, &mesh).map_err(|e| e.to_string())?;
     if let Some(r) = report {
         facecorpus::single::write_report(&r, &rep).map_err(|e| e.to_string())?;
@@ -362,6 +521,7 @@ fn main() -> ExitCode {
             units,
             smooth_iterations,
             despike_iterations,
+            no_face_check,
             threads,
         }) => {
             let res = in_pool(threads, || {
@@ -379,6 +539,7 @@ fn main() -> ExitCode {
                     &units,
                     smooth_iterations,
                     despike_iterations,
+                    !no_face_check,
                 )
             })
             .and_then(|r| r);
@@ -398,10 +559,20 @@ fn main() -> ExitCode {
             up,
             front,
             units,
+            no_face_check,
             threads,
         }) => {
             let res = in_pool(threads, || {
-                detect_command(scan, model, out, report, &up, &front, &units)
+                detect_command(
+                    scan,
+                    model,
+                    out,
+                    report,
+                    &up,
+                    &front,
+                    &units,
+                    !no_face_check,
+                )
             })
             .and_then(|r| r);
             match res {
@@ -608,6 +779,43 @@ fn main() -> ExitCode {
                 ExitCode::from(1)
             }
         },
+        Some(Command::Info { scan, json, units }) => {
+            let units = match units
+                .map(|u| {
+                    serde_json::from_value::<facecorpus::frame::Units>(serde_json::Value::String(
+                        u.clone(),
+                    ))
+                    .map_err(|_| format!("--units must be mm, cm or m, not {u}"))
+                })
+                .transpose()
+            {
+                Ok(u) => u,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            match info::info(&scan, units) {
+                Ok(i) => {
+                    if json {
+                        match serde_json::to_string_pretty(&i) {
+                            Ok(t) => println!("{t}"),
+                            Err(e) => {
+                                eprintln!("error: {e}");
+                                return ExitCode::from(1);
+                            }
+                        }
+                    } else {
+                        print!("{}", info::text(&i));
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
         None => {
             let Some(recipe) = cli.build.recipe else {
                 eprintln!("error: give a recipe (build-corpus recipes/demo.toml) or a subcommand; see --help");

@@ -18,6 +18,7 @@ use crate::geometry::spikes::DespikeParams;
 use crate::io;
 use crate::landmarks::detect::{self, FaceLandmarks};
 use crate::landmarks::expert::ExpertParams;
+use crate::landmarks::face_check::FaceCheckParams;
 use crate::landmarks::trained::TrainedModel;
 use crate::landmarks::LandmarkName;
 use crate::landmarks::Landmarks;
@@ -65,6 +66,8 @@ pub struct RegisterRequest {
     pub smooth: TaubinParams,
     /// Spike-removal parameters.
     pub despike: DespikeParams,
+    /// The face check before landmarking and registration.
+    pub face_check: FaceCheckParams,
 }
 
 /// The `--report` of a registration.
@@ -87,6 +90,8 @@ pub struct RegisterReport {
     pub rays: RayCounts,
     /// Wall time per stage, ms.
     pub ms: std::collections::BTreeMap<String, f64>,
+    /// What the reader read from the scan, kept and dropped.
+    pub read: io::ReadReport,
 }
 
 /// Registers the reference onto one scan; returns the registered face in
@@ -95,7 +100,7 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let frame = FrameTransform::new(req.up, req.front, req.units.mm())
         .map_err(|m| Error::invalid("--up/--front", m))?;
     let t = Instant::now();
-    let mut scan = io::read_mesh(&req.scan, None, &io::ReadOptions::default())?;
+    let (mut scan, read) = io::read_mesh_with_report(&req.scan, None, &io::ReadOptions::default())?;
     for p in &mut scan.positions {
         *p = frame.apply(*p);
     }
@@ -118,6 +123,7 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &req.smooth, &req.scan)?;
     prepared.ms[0].ms = ms_ingest;
     let mut prepared = pipeline::despike_stage(prepared, &req.despike);
+    pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
     let detected = match &req.landmarks {
         Some(_) => None,
         None => {
@@ -172,6 +178,7 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         steps: s.steps.clone(),
         rays: s.rays,
         ms,
+        read,
     };
     Ok((out, report))
 }
@@ -238,20 +245,31 @@ pub struct DetectRequest {
     pub expert: ExpertParams,
     /// The shape check's largest residual (mm; with a model).
     pub max_residual_mm: f64,
+    /// The face check before landmarking.
+    pub face_check: FaceCheckParams,
 }
 
 /// Detects the landmarks of one scan; returns them in the scan's frame
 /// and units, and what detection found (canonical frame, mm).
 pub fn detect_scan(req: &DetectRequest) -> Result<(Landmarks, FaceLandmarks)> {
+    detect_scan_with_report(req).map(|(l, f, _)| (l, f))
+}
+
+/// [`detect_scan`], also saying what the reader read from the scan, kept
+/// and dropped.
+pub fn detect_scan_with_report(
+    req: &DetectRequest,
+) -> Result<(Landmarks, FaceLandmarks, io::ReadReport)> {
     let frame = FrameTransform::new(req.up, req.front, req.units.mm())
         .map_err(|m| Error::invalid("--up/--front", m))?;
-    let mut scan = io::read_mesh(&req.scan, None, &io::ReadOptions::default())?;
+    let (mut scan, read) = io::read_mesh_with_report(&req.scan, None, &io::ReadOptions::default())?;
     for p in &mut scan.positions {
         *p = frame.apply(*p);
     }
     let prepared =
         pipeline::prepare_mesh(scan, Landmarks::new(), &req.clean, &req.smooth, &req.scan)?;
     let mut prepared = pipeline::despike_stage(prepared, &req.despike);
+    pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
     let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
     let found = detect_prepared(
         &mut prepared,
@@ -264,7 +282,7 @@ pub fn detect_scan(req: &DetectRequest) -> Result<(Landmarks, FaceLandmarks)> {
         &req.scan,
     )?;
     let out = found.landmarks.map(|p| frame.invert(p));
-    Ok((out, found))
+    Ok((out, found, read))
 }
 
 /// Writes a report as pretty JSON.

@@ -544,6 +544,8 @@ pub fn score_real_scan(
         features: Default::default(),
         expert: *expert,
         max_residual_mm: 20.0,
+        // As `detect` runs it: a scan that is no face is refused.
+        face_check: Default::default(),
     };
     let raw = crate::io::read_mesh(&mesh, None, &Default::default())?;
     let (found, report) = crate::single::detect_scan(&req)?;
