@@ -9,7 +9,7 @@ mod common;
 
 use facecorpus::landmarks::eval::{score_real_scan, RealScore, REAL_SCANS};
 use facecorpus::landmarks::expert::ExpertParams;
-use facecorpus::landmarks::{LandmarkName, LandmarkName::*, Landmarks};
+use facecorpus::landmarks::{LandmarkName, LandmarkName::*};
 use facecorpus::mesh::{dist, Mesh};
 use facecorpus::recipe::Plan;
 use facecorpus::synth::sfm::{self, SfmDatasetOptions, SurreyModel};
@@ -525,7 +525,42 @@ fn real_scans_with_the_surrey_model() {
     let expert = recipe("sfm.toml").expert;
     let james = score_real_scan(&samples, &REAL_SCANS[0], Some(&model), &expert).unwrap();
     let demo = score_real_scan(&samples, &REAL_SCANS[1], Some(&model), &expert).unwrap();
-    check_bounds("james", &james, &[]);
-    check_bounds("DemoFace_10K", &demo, &[]);
-    let _: &Landmarks = &james.found.landmarks;
+    assert_eq!(james.offsets.len(), 12);
+    assert_eq!(demo.offsets.len(), 5);
+    // Measured (mm, docs/landmarks-stress.md): nasion 2.81, pronasal 1.20,
+    // subnasal 4.11, mouth corners 0.83 / 6.71, chin 24.98, outer eye
+    // corners 30.56 / 7.63, inner 14.18 / 20.34, nostrils 2.98 / 7.62. Every
+    // landmark of the file is detected (check_bounds fails on a missing one).
+    check_bounds(
+        "james",
+        &james,
+        &[
+            (Nasion, 3.4),
+            (Pronasal, 1.7),
+            (Subnasal, 4.9),
+            (CheilionRight, 1.3),
+            (CheilionLeft, 7.7),
+            (Pogonion, 27.8),
+            (ExocanthionRight, 34.0),
+            (EndocanthionRight, 16.0),
+            (EndocanthionLeft, 22.7),
+            (ExocanthionLeft, 8.7),
+            (AlareRight, 3.6),
+            (AlareLeft, 8.7),
+        ],
+    );
+    // Measured: pronasal 0.31, mouth corners 10.15 / 9.22, inner eye
+    // corners 21.86 / 20.77 (the expert rules alone, with the thesis's
+    // thresholds, put the mouth corners within 1.9 mm: see above).
+    check_bounds(
+        "DemoFace_10K",
+        &demo,
+        &[
+            (Pronasal, 0.7),
+            (CheilionRight, 11.5),
+            (CheilionLeft, 10.5),
+            (EndocanthionRight, 24.4),
+            (EndocanthionLeft, 23.2),
+        ],
+    );
 }
