@@ -80,6 +80,23 @@ fn turn(p: [f64; 3], quarters: u8) -> [f64; 3] {
 /// front axis through the vertex centroid (positions, normals and
 /// principal directions; the scalar features are unchanged).
 pub fn turned(mesh: &Mesh, features: &VertexFeatures, quarters: u8) -> (Mesh, VertexFeatures) {
+    let mut m = mesh.clone();
+    let mut f = features.clone();
+    turn_into(mesh, features, quarters, &mut m, &mut f);
+    (m, f)
+}
+
+/// Writes `mesh` and `features` turned by `quarters` into `m` and `f`,
+/// copies of them made once: only the positions, normals and principal
+/// directions are rewritten, so the turns share one copy of the rest (the
+/// heat-kernel signatures are the largest part).
+fn turn_into(
+    mesh: &Mesh,
+    features: &VertexFeatures,
+    quarters: u8,
+    m: &mut Mesh,
+    f: &mut VertexFeatures,
+) {
     let n = mesh.positions.len().max(1) as f64;
     let mut c = [0.0; 3];
     for p in &mesh.positions {
@@ -87,21 +104,19 @@ pub fn turned(mesh: &Mesh, features: &VertexFeatures, quarters: u8) -> (Mesh, Ve
             c[k] += p[k] / n;
         }
     }
-    let mut m = mesh.clone();
-    for p in &mut m.positions {
+    for (out, p) in m.positions.iter_mut().zip(&mesh.positions) {
         let q = turn([p[0] - c[0], p[1] - c[1], p[2] - c[2]], quarters);
-        *p = [q[0] + c[0], q[1] + c[1], q[2] + c[2]];
+        *out = [q[0] + c[0], q[1] + c[1], q[2] + c[2]];
     }
-    let mut f = features.clone();
-    for v in f
-        .normals
-        .iter_mut()
-        .chain(f.dir1.iter_mut())
-        .chain(f.dir2.iter_mut())
-    {
-        *v = turn(*v, quarters);
+    for (out, v) in [
+        (&mut f.normals, &features.normals),
+        (&mut f.dir1, &features.dir1),
+        (&mut f.dir2, &features.dir2),
+    ] {
+        for (o, v) in out.iter_mut().zip(v) {
+            *o = turn(*v, quarters);
+        }
     }
-    (m, f)
 }
 
 /// The landmarks of the average face the rules' landmarks are compared
@@ -156,8 +171,9 @@ pub fn counts(
 ) -> Result<[(usize, Option<f64>); 4]> {
     let t = template();
     let mut out = [(0, None); 4];
+    let (mut m, mut f) = (mesh.clone(), features.clone());
     for (q, o) in out.iter_mut().enumerate() {
-        let (m, f) = turned(mesh, features, q as u8);
+        turn_into(mesh, features, q as u8, &mut m, &mut f);
         let l = expert::expert_landmarks(&m, &f, mm_per_unit, params)?.landmarks;
         *o = (face_count(&l), misfit(&l, &t));
     }
@@ -183,8 +199,9 @@ pub fn check(
         return None;
     }
     let mut better: Option<(f64, u8)> = None;
+    let (mut m, mut f) = (mesh.clone(), features.clone());
     for q in 1..4u8 {
-        let (m, f) = turned(mesh, features, q);
+        turn_into(mesh, features, q, &mut m, &mut f);
         let Ok(r) = expert::expert_landmarks(&m, &f, mm_per_unit, params) else {
             continue;
         };
