@@ -14,7 +14,8 @@
 //! declared frame is refused when a turned copy yields landmarks that fit
 //! an average face ([`template`], by the best similarity, [`misfit`],
 //! over the 7 face landmarks: the neck's vary with how much neck a scan
-//! has) [`MAX_MISFIT_RATIO`] times better. A face whose rules find all 7
+//! has) [`MAX_MISFIT_RATIO`] times better, and as closely as an upright
+//! face does ([`TURNED_MAX_MISFIT`]). A face whose rules find all 7
 //! fitting the average face within [`UPRIGHT_MISFIT`] is not turned.
 //!
 //! A first version also refused a frame when a turned copy found 2 more
@@ -24,8 +25,9 @@
 //! What it cannot see: a face back to front (the face check's peak test
 //! and the registration's gates catch those measured), a turn that is not
 //! a quarter turn, and a face upside down whose rules find a face-like set
-//! of landmarks (Surrey masks and MeshMonk faces without a neck, and
-//! james, often pass upside down). Measured on every face and turned face:
+//! of landmarks, and a turned face whose rules read it too poorly upright
+//! to fit the average face within [`TURNED_MAX_MISFIT`]: on the Surrey,
+//! MeshMonk and real scans here most turned faces pass. Measured on every face and turned face:
 //! `docs/face-check.md`. It costs three more runs of the rules per face.
 
 use super::expert::{self, ExpertParams, ExpertResult};
@@ -57,6 +59,15 @@ pub fn face_count(l: &Landmarks) -> usize {
 /// on their side 0.44 to 0.50, so a ratio of 3 or more; 1.5 leaves room
 /// for scans unlike them; see docs/face-check.md for the held-out faces).
 pub const MAX_MISFIT_RATIO: f64 = 1.5;
+
+/// The largest misfit of a turned copy that can refuse the declared frame:
+/// the turned copy must fit the average face as an upright face does
+/// (chosen on the demo's synthetic faces, between their upright misfits,
+/// 0.02 to 0.08, and their turned ones, 0.19 and more). Without it a real
+/// scan whose rules misplace landmarks upright was refused (DemoFace_10K
+/// with the Surrey recipe's expert thresholds: 0.50 upright, 0.25 upside
+/// down).
+pub const TURNED_MAX_MISFIT: f64 = 0.13;
 
 /// A declared frame whose rules find all 7 face landmarks fitting the
 /// [`template`] this closely stands without turning the face (the demo's
@@ -183,7 +194,7 @@ pub fn counts(
 /// The check: `declared` is what the rules found in the declared frame.
 /// Returns the problem when the face turned by a quarter or half turn
 /// yields landmarks that fit the [`template`] [`MAX_MISFIT_RATIO`] times
-/// better; None when the declared frame stands, or cannot be judged
+/// better, and within [`TURNED_MAX_MISFIT`]; None when the declared frame stands, or cannot be judged
 /// (fewer than 5 face landmarks found: [`misfit`] needs 5).
 pub fn check(
     mesh: &Mesh,
@@ -206,7 +217,10 @@ pub fn check(
             continue;
         };
         if let Some(fq) = misfit(&r.landmarks, &t) {
-            if fit > MAX_MISFIT_RATIO * fq && better.is_none_or(|b| fq < b.0) {
+            if fq <= TURNED_MAX_MISFIT
+                && fit > MAX_MISFIT_RATIO * fq
+                && better.is_none_or(|b| fq < b.0)
+            {
                 better = Some((fq, q));
             }
         }
