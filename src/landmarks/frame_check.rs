@@ -55,15 +55,16 @@ pub fn face_count(l: &Landmarks) -> usize {
 
 /// How many times better a turned face's landmarks must fit the
 /// [`template`] than the declared frame's for the declared frame to be
-/// refused (chosen on the demo's synthetic faces: upright 0.10 to 0.14,
-/// on their side 0.44 to 0.50, so a ratio of 3 or more; 1.5 leaves room
-/// for scans unlike them; see docs/face-check.md for the held-out faces).
+/// refused (chosen on the demo's synthetic faces: upright 0.02 to 0.08,
+/// upside down 0.18 to 0.30, on their side 0.44 to 0.50, so a ratio of 2
+/// or more; 1.5 leaves room for scans unlike them; see docs/face-check.md
+/// for the held-out faces).
 pub const MAX_MISFIT_RATIO: f64 = 1.5;
 
 /// The largest misfit of a turned copy that can refuse the declared frame:
 /// the turned copy must fit the average face as an upright face does
 /// (chosen on the demo's synthetic faces, between their upright misfits,
-/// 0.02 to 0.08, and their turned ones, 0.19 and more). Without it a real
+/// 0.02 to 0.08, and their turned ones, 0.18 and more). Without it a real
 /// scan whose rules misplace landmarks upright was refused (DemoFace_10K
 /// with the Surrey recipe's expert thresholds: 0.50 upright, 0.25 upside
 /// down).
@@ -71,7 +72,7 @@ pub const TURNED_MAX_MISFIT: f64 = 0.13;
 
 /// A declared frame whose rules find all 7 face landmarks fitting the
 /// [`template`] this closely stands without turning the face (the demo's
-/// upright faces: 0.02 to 0.08; turned: 0.19 and more). This only saves
+/// upright faces: 0.02 to 0.08; turned: 0.18 and more). This only saves
 /// the three turned runs on scans the rules read well.
 pub const UPRIGHT_MISFIT: f64 = 0.1;
 
@@ -171,9 +172,8 @@ pub fn misfit(found: &Landmarks, template: &Landmarks) -> Option<f64> {
 
 /// How many face landmarks ([`face_count`]) the rules find on the face
 /// turned by 0, 1, 2 and 3 quarter turns about the front axis, and their
-/// [`misfit`] to the
-/// [`template`] (for measurements; the check itself runs only what it
-/// needs).
+/// [`misfit`] to the [`template`] (for measurements; the check itself
+/// runs only what it needs).
 pub fn counts(
     mesh: &Mesh,
     features: &VertexFeatures,
@@ -194,8 +194,9 @@ pub fn counts(
 /// The check: `declared` is what the rules found in the declared frame.
 /// Returns the problem when the face turned by a quarter or half turn
 /// yields landmarks that fit the [`template`] [`MAX_MISFIT_RATIO`] times
-/// better, and within [`TURNED_MAX_MISFIT`]; None when the declared frame stands, or cannot be judged
-/// (fewer than 5 face landmarks found: [`misfit`] needs 5).
+/// better, and within [`TURNED_MAX_MISFIT`]; None when the declared frame
+/// stands, or cannot be judged (fewer than 5 face landmarks found:
+/// [`misfit`] needs 5).
 pub fn check(
     mesh: &Mesh,
     features: &VertexFeatures,
@@ -253,8 +254,8 @@ mod tests {
         assert_eq!(q, p);
         assert_eq!(turn(turn(p, 1), 1), turn(p, 2));
         assert_eq!(turn(p, 2), [-1.0, 2.0, -3.0]);
-        // A quarter turn takes up (+z) to the viewer's left (-x) and keeps
-        // the front axis.
+        // A quarter turn takes up (+z) to -x (the subject's left) and
+        // keeps the front axis.
         assert_eq!(turn([0.0, 0.0, 1.0], 1), [-1.0, 0.0, 0.0]);
         assert_eq!(turn([0.0, 1.0, 0.0], 1), [0.0, 1.0, 0.0]);
     }
