@@ -6,7 +6,6 @@
 
 mod common;
 
-use facecorpus::frame::FrameTransform;
 use facecorpus::geometry::primitives as pr;
 use facecorpus::landmarks::face_check::{check_face, FaceCheck};
 use facecorpus::mesh::{self, Mesh};
@@ -28,14 +27,7 @@ fn prepare(m: Mesh) -> Mesh {
 
 /// A real sample, read with its frame (+y up, +z toward the viewer) and prepared.
 fn real(rel: &str) -> Mesh {
-    let path = common::samples().join(rel);
-    let mut m = facecorpus::io::read_mesh(&path, None, &Default::default())
-        .unwrap_or_else(|e| panic!("cannot read the sample {}: {e}", path.display()));
-    let f = FrameTransform::new("+y".parse().unwrap(), "+z".parse().unwrap(), 1.0).unwrap();
-    for p in &mut m.positions {
-        *p = f.apply(*p);
-    }
-    prepare(m)
+    prepare(common::real_in_canonical_frame(rel))
 }
 
 /// `m` rotated by the matrix `r` (rows) about its vertex centroid.

@@ -7,7 +7,6 @@
 
 mod common;
 
-use facecorpus::frame::FrameTransform;
 use facecorpus::geometry::features::{compute_features, VertexFeatures};
 use facecorpus::landmarks::expert::{expert_landmarks, ExpertParams};
 use facecorpus::landmarks::frame_check;
@@ -42,14 +41,7 @@ fn prepare(m: Mesh) -> Prepared {
 
 /// A real sample in its frame (+y up, +z toward the viewer).
 fn real(rel: &str) -> Mesh {
-    let path = common::samples().join(rel);
-    let mut m = facecorpus::io::read_mesh(&path, None, &Default::default())
-        .unwrap_or_else(|e| panic!("cannot read the sample {}: {e}", path.display()));
-    let f = FrameTransform::new("+y".parse().unwrap(), "+z".parse().unwrap(), 1.0).unwrap();
-    for p in &mut m.positions {
-        *p = f.apply(*p);
-    }
-    m
+    common::real_in_canonical_frame(rel)
 }
 
 /// A demo-recipe synthetic face (65,000 vertices, seed 1).

@@ -50,3 +50,19 @@ pub fn tempdir(name: &str) -> TempDir {
     std::fs::create_dir_all(&d).unwrap();
     TempDir(d)
 }
+
+/// A real sample (`rel` under [`samples`]) read and put in the canonical
+/// frame from its own (+y up, +z toward the viewer, mm: the MeshMonk and
+/// menpo3d samples). Panics with the path when it cannot be read.
+pub fn real_in_canonical_frame(rel: &str) -> facecorpus::mesh::Mesh {
+    let path = samples().join(rel);
+    let mut m = facecorpus::io::read_mesh(&path, None, &Default::default())
+        .unwrap_or_else(|e| panic!("cannot read the sample {}: {e}", path.display()));
+    let f =
+        facecorpus::frame::FrameTransform::new("+y".parse().unwrap(), "+z".parse().unwrap(), 1.0)
+            .unwrap();
+    for p in &mut m.positions {
+        *p = f.apply(*p);
+    }
+    m
+}
