@@ -21,7 +21,7 @@
 
 use crate::error::{Error, Result};
 use crate::mesh;
-use nalgebra::{DMatrix, Matrix3, SVD};
+use nalgebra::{Matrix3, SVD};
 use serde::{Deserialize, Serialize};
 
 /// The polynomial part of the spline.
@@ -93,7 +93,11 @@ impl Tps {
             PolyPart::Similarity => 1,
         };
         let m = n + np;
-        let mut a = DMatrix::<f64>::zeros(m, m);
+        // The system is solved with faer's blocked LU (partial pivoting,
+        // one thread, so the same bytes on any machine load): about five
+        // times faster than nalgebra's unblocked one at the refit's 400
+        // samples, where it is solved 50 times per face (issue 18).
+        let mut a = faer::Mat::<f64>::zeros(m, m);
         for i in 0..n {
             for j in 0..n {
                 a[(i, j)] = mesh::dist(xs[i], xs[j]);
@@ -115,7 +119,7 @@ impl Tps {
             }
         }
         // The similarity variant fits the residual after `pre` (apply adds x back).
-        let mut b = DMatrix::<f64>::zeros(m, 3);
+        let mut b = faer::Mat::<f64>::zeros(m, 3);
         for i in 0..n {
             let y = match poly {
                 PolyPart::Affine => dst[i],
@@ -125,15 +129,27 @@ impl Tps {
                 b[(i, k)] = y[k];
             }
         }
-        let x = a.clone().lu().solve(&b).ok_or_else(|| {
+        let x = solve_dense(&a, &b).ok_or_else(|| {
             Error::invalid(
                 "thin-plate spline",
                 "the landmarks are degenerate (coincident, or all on one plane for an affine fit); check the landmark files",
             )
         })?;
         // Reject a numerically singular solve.
-        let resid = (&a * &x - &b).abs().max();
-        let scale = b.abs().max().max(1.0);
+        let mut resid = 0.0f64;
+        let ax = &a * &x;
+        for k in 0..3 {
+            for i in 0..m {
+                let r = (ax[(i, k)] - b[(i, k)]).abs();
+                resid = if r.is_nan() { f64::NAN } else { resid.max(r) };
+                if resid.is_nan() {
+                    break;
+                }
+            }
+        }
+        let scale = (0..3)
+            .flat_map(|k| (0..m).map(move |i| (i, k)))
+            .fold(1.0f64, |s, (i, k)| s.max(b[(i, k)].abs()));
         if !resid.is_finite() || resid > 1e-6 * scale {
             return Err(Error::invalid(
                 "thin-plate spline",
@@ -291,6 +307,55 @@ pub fn umeyama(
         mesh::dot(rows[2], ms),
     ];
     Ok((rows, mesh::sub(md, rms)))
+}
+
+/// `a⁻¹ b` by LU with partial pivoting on one thread, or `None` when a
+/// pivot is exactly zero or the solution is not finite (a singular `a`).
+fn solve_dense(a: &faer::Mat<f64>, b: &faer::Mat<f64>) -> Option<faer::Mat<f64>> {
+    use faer::Par;
+    let m = a.nrows();
+    let mut lu = a.clone();
+    let mut row_perm = vec![0usize; m];
+    let mut row_perm_inv = vec![0usize; m];
+    let mut mem = faer::dyn_stack::MemBuffer::new(
+        faer::linalg::lu::partial_pivoting::factor::lu_in_place_scratch::<usize, f64>(
+            m,
+            m,
+            Par::Seq,
+            Default::default(),
+        ),
+    );
+    let (_, perm) = faer::linalg::lu::partial_pivoting::factor::lu_in_place(
+        lu.as_mut(),
+        &mut row_perm,
+        &mut row_perm_inv,
+        Par::Seq,
+        faer::dyn_stack::MemStack::new(&mut mem),
+        Default::default(),
+    );
+    if (0..m).any(|i| lu[(i, i)] == 0.0) {
+        return None;
+    }
+    let mut x = b.clone();
+    let mut mem = faer::dyn_stack::MemBuffer::new(
+        faer::linalg::lu::partial_pivoting::solve::solve_in_place_scratch::<usize, f64>(
+            m,
+            b.ncols(),
+            Par::Seq,
+        ),
+    );
+    faer::linalg::lu::partial_pivoting::solve::solve_in_place_with_conj(
+        lu.as_ref(),
+        lu.as_ref(),
+        perm,
+        faer::Conj::No,
+        x.as_mut(),
+        Par::Seq,
+        faer::dyn_stack::MemStack::new(&mut mem),
+    );
+    (0..x.ncols())
+        .all(|k| (0..m).all(|i| x[(i, k)].is_finite()))
+        .then_some(x)
 }
 
 #[cfg(test)]
