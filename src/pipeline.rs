@@ -814,6 +814,9 @@ pub fn register_and_measure(
         .map(|t| measure::covered(t, &index, 2.0));
     let mut steps = Vec::new();
     let has_refit = !reg.refit_matches.is_empty();
+    // The last snapshot is the registered face: its distances are the
+    // final ones too, computed once.
+    let mut final_distance = Vec::new();
     for (k, snap) in reg.snapshots.iter().enumerate() {
         let (phase, iteration, rays) = match (k, has_refit) {
             (0, _) => ("tps", 0, None),
@@ -821,7 +824,11 @@ pub fn register_and_measure(
             (k, true) => ("icp", (k - 1) as u32, Some(reg.rays[k - 2])),
             (k, false) => ("icp", k as u32, Some(reg.rays[k - 1])),
         };
-        let surface = Stats::of(&measure::surface_distances(snap, &index));
+        let d = measure::vertex_distances(snap, &index);
+        let surface = Stats::of(&d.iter().flatten().copied().collect::<Vec<f64>>());
+        if k + 1 == reg.snapshots.len() {
+            final_distance = d;
+        }
         let truth = match (&scan.truth, &covered) {
             (Some(t), Some(c)) => Some(Stats::of(&measure::correspondence_errors(snap, t, c))),
             _ => None,
@@ -835,7 +842,6 @@ pub fn register_and_measure(
         });
     }
     let positions = reg.positions().to_vec();
-    let final_distance = measure::vertex_distances(&positions, &index);
     let shape_gates = gates::shape_gates(&gates::ShapeInput {
         reference: &reference.mesh.positions,
         triangles: &reference.mesh.triangles,
