@@ -94,9 +94,10 @@ impl Tps {
         };
         let m = n + np;
         // The system is solved with faer's blocked LU (partial pivoting,
-        // one thread, so the same bytes on any machine load): about five
-        // times faster than nalgebra's unblocked one at the refit's 400
-        // samples, where it is solved 50 times per face (issue 18).
+        // one thread, so the same bytes whatever the thread count): the
+        // refit solves it 50 times per face with about 410 unknowns, which
+        // took 432 ms per face with nalgebra's unblocked LU and takes
+        // 261 ms with this one (docs/benchmarks.md).
         let mut a = faer::Mat::<f64>::zeros(m, m);
         for i in 0..n {
             for j in 0..n {
@@ -136,21 +137,25 @@ impl Tps {
             )
         })?;
         // Reject a numerically singular solve.
-        let mut resid = 0.0f64;
-        let ax = &a * &x;
+        let mut ax = faer::Mat::<f64>::zeros(m, 3);
+        faer::linalg::matmul::matmul(
+            ax.as_mut(),
+            faer::Accum::Replace,
+            a.as_ref(),
+            x.as_ref(),
+            1.0,
+            faer::Par::Seq,
+        );
+        let (mut resid, mut finite, mut scale) = (0.0f64, true, 1.0f64);
         for k in 0..3 {
             for i in 0..m {
                 let r = (ax[(i, k)] - b[(i, k)]).abs();
-                resid = if r.is_nan() { f64::NAN } else { resid.max(r) };
-                if resid.is_nan() {
-                    break;
-                }
+                finite &= r.is_finite();
+                resid = resid.max(r);
+                scale = scale.max(b[(i, k)].abs());
             }
         }
-        let scale = (0..3)
-            .flat_map(|k| (0..m).map(move |i| (i, k)))
-            .fold(1.0f64, |s, (i, k)| s.max(b[(i, k)].abs()));
-        if !resid.is_finite() || resid > 1e-6 * scale {
+        if !finite || resid > 1e-6 * scale {
             return Err(Error::invalid(
                 "thin-plate spline",
                 "the landmark system is singular (coincident or coplanar landmarks); check the landmark files",
