@@ -282,6 +282,24 @@ fn the_rules_read_only_the_hks_steps_they_declare() {
             full, kept,
             "parameters {k}: the rules read an undeclared HKS step"
         );
+        // The same with the declared steps alone held, as features read
+        // back from their compact form are.
+        let mut g = c.features.clone();
+        let all = g.hks.take().unwrap();
+        let values = (0..c.mesh.n_vertices())
+            .flat_map(|v| used.iter().map(move |&s| (v, s)))
+            .map(|(v, s)| all.value(v, s))
+            .collect();
+        g.hks = Some(facecorpus::geometry::hks::Hks {
+            times: all.times.clone(),
+            steps: used.clone(),
+            values,
+        });
+        let held = expert_landmarks(&c.mesh, &g, c.mm, p).unwrap();
+        assert_eq!(
+            full, held,
+            "parameters {k}: the rules read differently from held steps"
+        );
     }
 }
 

@@ -198,9 +198,10 @@ pub fn feature_table(f: &VertexFeatures) -> Table {
         .col("value", hsv(2))
         .col("boundary", Column::Bool(f.boundary.clone()));
     if let Some(h) = &f.hks {
-        let steps = h.times.len();
-        for s in 0..steps {
-            let col = (0..n).map(|v| h.values[v * steps + s] as f32).collect();
+        for s in 0..h.times.len() {
+            // NaN where the step is not held (features read back from
+            // their compact form hold only the steps later stages read).
+            let col = (0..n).map(|v| h.value(v, s) as f32).collect();
             t = t.col(&format!("hks_{s:03}"), Column::F32(col));
         }
     }
@@ -244,14 +245,17 @@ impl CompactFeatures {
         let f3 = |p: &[f64; 3]| [p[0] as f32, p[1] as f32, p[2] as f32];
         let (times, steps, hks) = match &f.hks {
             Some(h) => {
-                let s = h.times.len();
-                let mut keep: Vec<usize> = keep.iter().copied().filter(|&k| k < s).collect();
+                let mut keep: Vec<usize> = keep
+                    .iter()
+                    .copied()
+                    .filter(|&k| h.slot(k).is_some())
+                    .collect();
                 keep.sort_unstable();
                 keep.dedup();
                 let mut vals = Vec::with_capacity(n * keep.len());
                 for v in 0..n {
                     for &k in &keep {
-                        vals.push(h.values[v * s + k] as f32);
+                        vals.push(h.value(v, k) as f32);
                     }
                 }
                 (
@@ -313,26 +317,22 @@ impl CompactFeatures {
     }
 
     /// Back to [`VertexFeatures`] (values rounded to f32): the
-    /// heat-kernel values of steps that were not kept are NaN (no stage
-    /// reads them: the pipeline keeps every step a later stage uses).
+    /// heat-kernel signature holds the kept steps only, and the others
+    /// read as NaN through [`Hks::value`] (no stage reads them: the
+    /// pipeline keeps every step a later stage uses).
     pub fn expand(&self) -> VertexFeatures {
-        let n = self.curvature.len();
         let d3 = |p: &[f32; 3]| [p[0] as f64, p[1] as f64, p[2] as f64];
         let col = |k: usize| self.curvature.iter().map(|c| c[k] as f64).collect();
         let hks = if self.hks_times.is_empty() {
             None
         } else {
-            let s = self.hks_times.len();
-            let kept = self.hks_steps.len();
-            let mut values = vec![f64::NAN; n * s];
-            for v in 0..n {
-                for (j, &k) in self.hks_steps.iter().enumerate() {
-                    values[v * s + k as usize] = self.hks[v * kept + j] as f64;
-                }
-            }
+            // Only the kept steps are held: the others read as NaN
+            // through `Hks::value`, and take no memory (training holds
+            // the expanded features of every training face at once).
             Some(Hks {
                 times: self.hks_times.clone(),
-                values,
+                steps: self.hks_steps.iter().map(|&k| k as usize).collect(),
+                values: self.hks.iter().map(|&x| x as f64).collect(),
             })
         };
         VertexFeatures {
@@ -384,7 +384,7 @@ mod compact_tests {
         let (h, he) = (f.hks.as_ref().unwrap(), e.hks.as_ref().unwrap());
         for v in 0..mesh.n_vertices() {
             for s in 0..5 {
-                let (a, b) = (h.vertex(v)[s], he.vertex(v)[s]);
+                let (a, b) = (h.value(v, s), he.value(v, s));
                 if s == 0 || s == 3 {
                     assert!(((a - b) / a).abs() < 1e-6, "{a} {b}");
                 } else {
@@ -395,7 +395,14 @@ mod compact_tests {
             assert!(crate::mesh::dist(f.dir1[v], e.dir1[v]) < 1e-6);
             assert!(crate::mesh::dist(f.dir2[v], e.dir2[v]) < 1e-6);
         }
-        // Compacting the expanded form again gives the same storage.
+        // The expanded form holds the kept steps only.
+        assert_eq!(he.steps, vec![0, 3]);
+        assert_eq!(he.values.len(), 2 * mesh.n_vertices());
+        assert_eq!(he.slot(3), Some(1));
+        assert_eq!(he.slot(1), None);
+        // Compacting the expanded form again gives the same storage; a
+        // step it does not hold is left out.
         assert_eq!(CompactFeatures::new(&e, &[0, 3]), c);
+        assert_eq!(CompactFeatures::new(&e, &[0, 1, 3]), c);
     }
 }

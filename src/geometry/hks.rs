@@ -97,15 +97,37 @@ impl HksParams {
 pub struct Hks {
     /// The sample times, increasing.
     pub times: Vec<f64>,
-    /// `values[v * times.len() + s]` is vertex `v` at time `s`.
+    /// The steps (indices into `times`) whose values are held, increasing:
+    /// every step in a signature from [`heat_kernel_signature`]; the kept
+    /// ones in features read back from their compact form
+    /// (`geometry::features::CompactFeatures::expand`), which so take
+    /// memory for the steps the later stages read only.
+    pub steps: Vec<usize>,
+    /// `values[v * steps.len() + j]` is vertex `v` at step `steps[j]`.
     pub values: Vec<f64>,
 }
 
 impl Hks {
-    /// The signature of vertex `v` (one value per time).
+    /// The held values of vertex `v`, one per entry of `steps` (one per
+    /// time in a signature from [`heat_kernel_signature`]).
     pub fn vertex(&self, v: usize) -> &[f64] {
-        let s = self.times.len();
-        &self.values[v * s..(v + 1) * s]
+        let k = self.steps.len();
+        &self.values[v * k..(v + 1) * k]
+    }
+
+    /// Where step `s` sits among the held steps, or `None` when it is not held.
+    pub fn slot(&self, s: usize) -> Option<usize> {
+        if self.steps.len() == self.times.len() {
+            (s < self.steps.len()).then_some(s)
+        } else {
+            self.steps.binary_search(&s).ok()
+        }
+    }
+
+    /// Vertex `v` at step `s`; NaN when step `s` is not held.
+    pub fn value(&self, v: usize, s: usize) -> f64 {
+        self.slot(s)
+            .map_or(f64::NAN, |j| self.values[v * self.steps.len() + j])
     }
 }
 
@@ -207,6 +229,7 @@ pub fn heat_kernel_signature(
     }
     Hks {
         times: times.to_vec(),
+        steps: (0..times.len()).collect(),
         values,
     }
 }

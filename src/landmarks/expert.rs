@@ -555,7 +555,7 @@ impl Ctx<'_> {
 
     /// First-step HKS, when computed.
     fn hks0(&self, v: usize) -> Option<f64> {
-        self.f.hks.as_ref().map(|h| h.vertex(v)[0])
+        self.f.hks.as_ref().map(|h| h.value(v, 0))
     }
 
     /// Unit-height version of a mm point.
@@ -686,7 +686,7 @@ pub fn expert_landmarks(
     let hks_ok = f
         .hks
         .as_ref()
-        .is_none_or(|h| !h.times.is_empty() && h.values.len() == n * h.times.len());
+        .is_none_or(|h| !h.times.is_empty() && h.values.len() == n * h.steps.len());
     let hsv_ok = f.hsv.as_ref().is_none_or(|c| c.len() == n);
     if lens.iter().any(|&l| l != n) || !hks_ok || !hsv_ok {
         return Err(Error::invalid(
@@ -1079,8 +1079,8 @@ fn nose_tip(c: &Ctx) -> std::result::Result<[f64; 3], String> {
             let s = rotation_step_index(p, steps);
             let inner: Vec<usize> = all.iter().copied().filter(|&i| c.interior[i]).collect();
             let k = (p.rotation_coolest * c.q.len() as f64).ceil() as usize;
-            let cool = rank_desc(&inner, k, |i| -h.vertex(i)[s]);
-            let best = rank_desc(&cool, 1, |i| h.vertex(i)[0]);
+            let cool = rank_desc(&inner, k, |i| -h.value(i, s));
+            let best = rank_desc(&cool, 1, |i| h.value(i, 0));
             best.first()
                 .map(|&v| c.mesh.positions[v])
                 .ok_or_else(|| "no interior vertex with a finite HKS".into())

@@ -764,14 +764,18 @@ fn check_features(layout: &[Feature], f: &VertexFeatures, n: usize, ctx: &str) -
                 ))
             }
             Some(h) => {
-                if max >= h.times.len() || h.values.len() != n * h.times.len() {
+                let missing = steps.iter().copied().find(|&s| h.slot(s).is_none());
+                if max >= h.times.len() || missing.is_some() || h.values.len() != n * h.steps.len()
+                {
                     return Err(Error::invalid(
                         ctx,
                         format!(
-                            "the descriptor uses HKS step {max} but the features have {} steps for {} vertices; \
+                            "the descriptor uses HKS step {} but the features hold {} of {} steps for {} vertices; \
                              compute more steps or lower hks_steps",
+                            missing.unwrap_or(max),
+                            h.steps.len(),
                             h.times.len(),
-                            h.values.len() / h.times.len().max(1)
+                            h.values.len() / h.steps.len().max(1)
                         ),
                     ));
                 }
@@ -832,7 +836,7 @@ impl<'a> Source<'a> {
                 Feature::K2 => f.k2[v],
                 Feature::Gaussian => f.gaussian[v],
                 Feature::ShapeIndex => f.shape_index[v],
-                Feature::Hks(s) => f.hks.as_ref().map_or(0.0, |h| h.vertex(v)[*s]),
+                Feature::Hks(s) => f.hks.as_ref().map_or(0.0, |h| h.value(v, *s)),
                 Feature::Relief(i) => {
                     let r = self
                         .radii
