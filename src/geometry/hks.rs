@@ -97,11 +97,11 @@ impl HksParams {
 pub struct Hks {
     /// The sample times, increasing.
     pub times: Vec<f64>,
-    /// The steps (indices into `times`) whose values are held, increasing:
-    /// every step in a signature from [`heat_kernel_signature`]; the kept
-    /// ones in features read back from their compact form
-    /// (`geometry::features::CompactFeatures::expand`), which so take
-    /// memory for the steps the later stages read only.
+    /// The steps (indices into `times`) whose values are held, increasing
+    /// and without repeats: every step in a signature from
+    /// [`heat_kernel_signature`]; in features read back from their compact
+    /// form (`geometry::features::CompactFeatures::expand`) only the kept
+    /// ones, so that they take memory only for the steps later stages read.
     pub steps: Vec<usize>,
     /// `values[v * steps.len() + j]` is vertex `v` at step `steps[j]`.
     pub values: Vec<f64>,
