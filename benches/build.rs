@@ -23,25 +23,13 @@
 //! `--dir` names one (it must not exist yet); it is removed at the end
 //! unless `--dir` was given.
 
+mod common;
+
 use facecorpus::pipeline::{self, BuildOptions, STAGES};
 use facecorpus::recipe::Plan;
 use facecorpus::synth::{self, SynthOptions};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-/// A `/proc/self/status` figure in MiB (NaN where there is none).
-fn status_mib(key: &str) -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines().find(|l| l.starts_with(key)).and_then(|l| {
-                l.split_whitespace()
-                    .nth(1)
-                    .and_then(|k| k.parse::<f64>().ok())
-            })
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
 
 /// Resets the peak resident memory to the current one (Linux).
 fn reset_peak() {
@@ -86,12 +74,7 @@ seed = 1
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let get = |k: &str| common::arg(&args, k);
     let faces: usize = get("--faces").map_or(24, |v| v.parse().expect("--faces N"));
     let vertices: usize = get("--vertices").map_or(65_000, |v| v.parse().expect("--vertices V"));
     let threads: usize = get("--threads").map_or_else(
@@ -123,7 +106,7 @@ fn main() {
         ..SynthOptions::default()
     };
     synth::write_dataset(&dir.join("scans"), &synth_opts).expect("generate the scans");
-    let generate = (t.elapsed().as_secs_f64(), status_mib("VmHWM:"));
+    let generate = (t.elapsed().as_secs_f64(), common::status_mib("VmHWM:"));
 
     let write = |name: &str, output: &str| -> PathBuf {
         let p = dir.join(name);
@@ -137,18 +120,18 @@ fn main() {
     reset_peak();
     let t = Instant::now();
     let trained = pipeline::train(&load(&train_recipe), &opts).unwrap_or_else(|e| panic!("{e}"));
-    let train = (t.elapsed().as_secs_f64(), status_mib("VmHWM:"));
+    let train = (t.elapsed().as_secs_f64(), common::status_mib("VmHWM:"));
 
     reset_peak();
     let plan = load(&build_recipe);
     let t = Instant::now();
     let s = pipeline::build(&plan, &opts).unwrap_or_else(|e| panic!("{e}"));
-    let build = (t.elapsed().as_secs_f64(), status_mib("VmHWM:"));
+    let build = (t.elapsed().as_secs_f64(), common::status_mib("VmHWM:"));
 
     reset_peak();
     let t = Instant::now();
     let again = pipeline::build(&plan, &opts).unwrap_or_else(|e| panic!("{e}"));
-    let rebuild = (t.elapsed().as_secs_f64(), status_mib("VmHWM:"));
+    let rebuild = (t.elapsed().as_secs_f64(), common::status_mib("VmHWM:"));
 
     println!(
         "{faces} synthetic faces of {vertices} vertices, {threads} threads; {} registered, \

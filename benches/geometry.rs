@@ -15,6 +15,8 @@
 //! as `.npy`/JSON files for `scripts/scipy_eigsh_peer.py`, which solves the
 //! same problem with SciPy's ARPACK shift-invert and compares.
 
+mod common;
+
 use facecorpus::geometry::curvature::principal_curvatures;
 use facecorpus::geometry::features::{compute_features, FeatureParams};
 use facecorpus::geometry::hks::{heat_kernel_signature, heat_times, HksScaling, ZeroModes};
@@ -34,19 +36,6 @@ use std::time::Instant;
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
-}
-
-fn status_mib(key: &str) -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines().find(|l| l.starts_with(key)).and_then(|l| {
-                l.split_whitespace()
-                    .nth(1)
-                    .and_then(|k| k.parse::<f64>().ok())
-            })
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
 /// Times `f` `repeat` times; returns the median in ms and the last result.
@@ -82,12 +71,7 @@ fn write_npy<T: Copy>(path: &Path, descr: &str, data: &[T], to_le: impl Fn(T) ->
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let get = |k: &str| common::arg(&args, k);
     let repeat: usize = get("--repeat").map_or(3, |v| v.parse().unwrap());
     rayon::ThreadPoolBuilder::new()
         .num_threads(1)
@@ -110,7 +94,7 @@ fn main() {
     );
     // Peak memory from here on (Linux: writing 5 resets VmHWM).
     let _ = std::fs::write("/proc/self/clear_refs", "5");
-    let rss0 = status_mib("VmRSS:");
+    let rss0 = common::status_mib("VmRSS:");
 
     let np = NormalParams::default();
     let (ms_curv, curv) = time(repeat.max(5), || {
@@ -155,7 +139,7 @@ fn main() {
     let (ms_all, _) = time(repeat, || {
         compute_features(&mesh, &FeatureParams::default()).unwrap()
     });
-    let peak = status_mib("VmHWM:");
+    let peak = common::status_mib("VmHWM:");
 
     let r = residual_norms(&lap, &eig);
     let worst = r.iter().copied().fold(0.0, f64::max);

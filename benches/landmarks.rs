@@ -15,6 +15,8 @@
 //! `--set chin_below=0.15`. Numbers are printed, never asserted; the
 //! computation is deterministic.
 
+mod common;
+
 use facecorpus::frame::FrameTransform;
 use facecorpus::geometry::features::{compute_features, FeatureParams, VertexFeatures};
 use facecorpus::geometry::normalise::unit_height_scale;
@@ -161,12 +163,7 @@ fn apply(r: &[[f64; 3]; 3], p: [f64; 3]) -> [f64; 3] {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let get = |k: &str| common::arg(&args, k);
     let faces: usize = get("--faces").map_or(10, |v| v.parse().expect("--faces N"));
     let vertices: usize = get("--vertices").map_or(65_000, |v| v.parse().expect("--vertices V"));
     let eig: usize = get("--eigenpairs").map_or(100, |v| v.parse().expect("--eigenpairs E"));

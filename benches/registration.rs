@@ -9,6 +9,8 @@
 //! never asserted. `--dump DIR` also writes every case for the MeshMonk
 //! peer, `scripts/peer_meshmonk.py DIR`.
 
+mod common;
+
 use facecorpus::frame::FrameTransform;
 use facecorpus::geometry::spatial::SurfaceIndex;
 use facecorpus::landmarks::Landmarks;
@@ -163,12 +165,7 @@ fn case(
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let get = |k: &str| common::arg(&args, k);
     let faces: usize = get("--faces").map_or(10, |v| v.parse().unwrap());
     let threads: usize = get("--threads").map_or(1, |v| v.parse().unwrap());
     let preset = get("--preset").unwrap_or_else(|| "default".into());

@@ -7,6 +7,8 @@
 //! ICP and the measurement, for both presets. It prints the median over
 //! the repeats and the process's peak resident memory. Nothing is asserted.
 
+mod common;
+
 use facecorpus::geometry::{smooth, spatial::SurfaceIndex};
 use facecorpus::io;
 use facecorpus::measure::{self, Stats};
@@ -20,27 +22,9 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-fn peak_rss_mib() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
-                l.split_whitespace()
-                    .nth(1)
-                    .and_then(|k| k.parse::<f64>().ok())
-            })
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
-
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let get = |k: &str| common::arg(&args, k);
     let repeat: usize = get("--repeat").map_or(5, |v| v.parse().unwrap());
     let threads: usize = get("--threads").map_or(1, |v| v.parse().unwrap());
     rayon::ThreadPoolBuilder::new()
@@ -117,6 +101,9 @@ fn main() {
             a + b + c
         );
     }
-    println!("peak resident memory {:.0} MiB", peak_rss_mib());
+    println!(
+        "peak resident memory {:.0} MiB",
+        common::status_mib("VmHWM:")
+    );
     std::fs::remove_dir_all(dir).ok();
 }

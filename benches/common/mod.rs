@@ -1,0 +1,30 @@
+//! Helpers every benchmark binary shares: reading `--key value` arguments
+//! and the process's memory figures. Each bench includes this module with
+//! `mod common;` (Cargo does not take `benches/common/` for a bench of its
+//! own).
+
+#![allow(dead_code)]
+
+/// The value after `key` in `args` (`--faces 10` gives `Some("10")`), or
+/// `None` when `key` is absent or last.
+pub fn arg(args: &[String], key: &str) -> Option<String> {
+    args.iter()
+        .position(|a| a == key)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
+}
+
+/// A `/proc/self/status` figure (`VmRSS:`, `VmHWM:`, ...) in MiB; NaN
+/// where there is none (not Linux).
+pub fn status_mib(key: &str) -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with(key)).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|k| k.parse::<f64>().ok())
+            })
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
