@@ -7,6 +7,7 @@
 //! - [`depthmap`]: the front-most height over the `xz` grid (the trained
 //!   detector's relief features).
 //! - [`spatial`]: closest-point and ray queries over a bounding-volume hierarchy.
+//! - [`kdtree`]: nearest-vertex queries over a static k-d tree (the pose search).
 //! - [`features`]: every per-vertex feature of a face in one call, and its
 //!   Parquet table (the `features` stage).
 //! - [`topology`]: unique edges, edge-triangle incidence and vertex rings.
@@ -26,6 +27,7 @@ pub mod curvature;
 pub mod depthmap;
 pub mod features;
 pub mod hks;
+pub mod kdtree;
 pub mod laplacian;
 pub mod normalise;
 pub mod normals;
