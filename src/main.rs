@@ -97,9 +97,10 @@ enum Command {
         /// error and nothing is written.
         #[arg(long)]
         no_gates: bool,
-        /// Skip the face check and the frame check (docs/face-check.md)
-        /// that reject a mesh that does not look like a face, or looks
-        /// upside down or on its side, in the given --up/--front.
+        /// Skip the face check and the frame checks (docs/face-check.md,
+        /// docs/pose.md) that reject a mesh that does not look like a
+        /// face, or looks upside down or on its side, in the given
+        /// --up/--front (a tilted face is still turned upright).
         #[arg(long)]
         no_face_check: bool,
         /// Worker threads, 1 to 1024 (default: all cores).
@@ -130,9 +131,10 @@ enum Command {
         /// Units of the scan: mm, cm or m.
         #[arg(long, default_value = "mm")]
         units: String,
-        /// Skip the face check and the frame check (docs/face-check.md)
-        /// that reject a mesh that does not look like a face, or looks
-        /// upside down or on its side, in the given --up/--front.
+        /// Skip the face check and the frame checks (docs/face-check.md,
+        /// docs/pose.md) that reject a mesh that does not look like a
+        /// face, or looks upside down or on its side, in the given
+        /// --up/--front (a tilted face is still turned upright).
         #[arg(long)]
         no_face_check: bool,
         /// Worker threads, 1 to 1024 (default: all cores).

@@ -71,8 +71,8 @@ pub mod versions {
     pub const DESPIKE: u32 = 1;
     /// features
     pub const FEATURES: u32 = 2;
-    /// landmarks (detection; 4: the frame check)
-    pub const LANDMARKS: u32 = 4;
+    /// landmarks (detection; 4: the frame check; 5: the pose search)
+    pub const LANDMARKS: u32 = 5;
     /// register and measure (4: the summary carries the quality gates'
     /// metrics, and an empty sample's distance statistics are NaN, not 0)
     pub const REGISTER: u32 = 4;

@@ -14,7 +14,7 @@
 use super::expert::{self, ExpertParams, MouthRule};
 use super::shape::Flagged;
 use super::trained::{self, DetectedLandmark, TrainedModel};
-use super::{LandmarkName, Landmarks};
+use super::{pose, LandmarkName, Landmarks};
 use crate::error::Result;
 use crate::geometry::features::VertexFeatures;
 use crate::mesh::{self, Mesh};
@@ -49,10 +49,34 @@ pub struct FaceLandmarks {
     /// turned in its declared frame (also the first of `problems`).
     #[serde(default)]
     pub frame: Option<String>,
-    /// ms of the expert rules.
+    /// The pose search's finding ([`super::pose`]), when it ran.
+    #[serde(default)]
+    pub pose: Option<PoseReport>,
+    /// ms of the expert rules (and the pose search).
     pub ms_expert: f64,
     /// ms of the trained detector.
     pub ms_trained: f64,
+}
+
+/// What the pose search found on one face, and what detection did with it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseReport {
+    /// The rotation's angle (degrees) from the average face's upright
+    /// frame to the scan as declared.
+    pub angle_deg: f64,
+    /// Angle (degrees) between the face's up and the declared up.
+    pub up_deg: f64,
+    /// Trimmed RMS distance (mm) of the average face's fit.
+    pub rms_mm: f64,
+    /// The best fit near the declared frame (mm), when there is one.
+    pub declared_rms_mm: Option<f64>,
+    /// Whether the face was turned upright for the rules and the detector
+    /// (its landmarks turned back into the scan's frame).
+    pub corrected: bool,
+    /// Whether the declared frame was refused.
+    pub wrong_frame: bool,
+    /// ms of the search.
+    pub ms: f64,
 }
 
 /// The heat-kernel steps (of `steps`) that detection reads: the expert
@@ -193,7 +217,86 @@ fn reshape(
 /// free) from its `features`. `mm_per_unit` is the face's height;
 /// `reference_landmarks` are the landmarks of the reference the model was
 /// trained against (the model checks them).
+///
+/// With `expert_params.pose` the pose search runs first
+/// ([`super::pose`]): with `pose_correct`, a face tilted by more than
+/// `pose_min_deg` is turned upright about its centroid (positions, normals and principal
+/// directions; mm per unit measured again), detected, and its landmarks
+/// turned back; a face whose up lies more than `pose_max_deg` from the
+/// declared up is detected as declared and, with `frame_check`, its
+/// landmarks fail with the reason first in `problems` (and in `frame`).
 pub fn detect_face(
+    mesh: &Mesh,
+    features: &VertexFeatures,
+    mm_per_unit: f64,
+    expert_params: &ExpertParams,
+    model: Option<(&TrainedModel, &Landmarks)>,
+    shape: Option<(&Landmarks, f64)>,
+) -> Result<FaceLandmarks> {
+    if !expert_params.pose {
+        return detect_in_frame(mesh, features, mm_per_unit, expert_params, model, shape);
+    }
+    let t = Instant::now();
+    let params = expert_params.pose_params();
+    let found = pose::estimate(
+        mesh,
+        &features.normals,
+        &pose::front_tips(mesh),
+        params.max_deg,
+    );
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    let Some(found) = found else {
+        return detect_in_frame(mesh, features, mm_per_unit, expert_params, model, shape);
+    };
+    // A wrong frame is refused only with the frame check on; without it
+    // such a face is detected as declared (never turned by more than
+    // `pose_max_deg`).
+    let wrong = expert_params.frame_check && found.wrong_frame(&params);
+    let correction = if expert_params.pose_correct {
+        found.correction(&params)
+    } else {
+        None
+    };
+    let report = PoseReport {
+        angle_deg: found.angle_deg,
+        up_deg: found.up_deg,
+        rms_mm: found.rms_mm,
+        declared_rms_mm: found.declared_rms_mm,
+        corrected: correction.is_some(),
+        wrong_frame: wrong,
+        ms,
+    };
+    let mut out = match correction {
+        Some(r) => {
+            let centre = pose::centroid(&mesh.positions);
+            let (m, f) = pose::turned(mesh, features, &r, centre);
+            let mm = crate::geometry::normalise::unit_height_scale(&m).unwrap_or(mm_per_unit);
+            let mut out = detect_in_frame(&m, &f, mm, expert_params, model, shape)?;
+            let back = pose::transpose(r);
+            let undo = |p: [f64; 3]| pose::turn_about(&back, centre, p);
+            out.landmarks = out.landmarks.map(undo);
+            for d in &mut out.trained {
+                d.position = undo(d.position);
+            }
+            for f in &mut out.reshaped {
+                f.predicted = undo(f.predicted);
+            }
+            out
+        }
+        None => detect_in_frame(mesh, features, mm_per_unit, expert_params, model, shape)?,
+    };
+    if wrong {
+        let why = found.describe();
+        out.problems.insert(0, why.clone());
+        out.frame = Some(why);
+    }
+    out.ms_expert += ms;
+    out.pose = Some(report);
+    Ok(out)
+}
+
+/// [`detect_face`] in the frame as given (no pose search).
+fn detect_in_frame(
     mesh: &Mesh,
     features: &VertexFeatures,
     mm_per_unit: f64,
@@ -301,6 +404,7 @@ pub fn detect_face(
         reshaped,
         problems,
         frame,
+        pose: None,
         ms_expert,
         ms_trained,
     })

@@ -330,12 +330,44 @@ pub struct ExpertParams {
     pub neck_below_chin: f64,
     /// See `neck_below_chin`.
     pub neck_min_vertices: usize,
-    /// Run the frame check ([`super::frame_check`]): unless the rules'
-    /// landmarks already fit an average face closely, run them again on
-    /// the face turned about the front axis and refuse the declared frame
-    /// if a turned copy fits clearly better (not in the thesis; default
-    /// true).
+    /// Run the frame checks: unless the rules' landmarks already fit an
+    /// average face closely, run them again on the face turned about the
+    /// front axis and refuse the declared frame if a turned copy fits
+    /// clearly better ([`super::frame_check`]); and refuse the declared
+    /// frame when the pose search (`pose`) finds the face's up more than
+    /// `pose_max_deg` from it (not in the thesis; default true).
     pub frame_check: bool,
+    /// Estimate the face's pose before the rules ([`super::pose`]): with
+    /// `frame_check`, a face whose up lies more than `pose_max_deg` from
+    /// the declared up is refused; with `pose_correct`, a face tilted by
+    /// more than `pose_min_deg` is turned upright for the rules and the
+    /// detector (not in the thesis; default true).
+    pub pose: bool,
+    /// Turn a tilted face upright before the rules (default false: on the
+    /// demo's synthetic faces it holds the rules' error at a 20-degree
+    /// tilt to that of an upright face, but on held-out scans it broke
+    /// one expression face of 20 and the real scan james's nasion;
+    /// docs/pose.md).
+    pub pose_correct: bool,
+    /// Tilts (degrees) up to which the face is left as declared (default 5).
+    pub pose_min_deg: f64,
+    /// Largest tilt (degrees) corrected; a face turned further from the
+    /// declared frame is refused (default 45).
+    pub pose_max_deg: f64,
+    /// A wrong frame is refused only when its fit beats every fit near the
+    /// declared frame this many times (trimmed RMS; default 1.5).
+    pub pose_margin: f64,
+}
+
+impl ExpertParams {
+    /// The pose search's settings.
+    pub fn pose_params(&self) -> super::pose::PoseParams {
+        super::pose::PoseParams {
+            min_deg: self.pose_min_deg,
+            max_deg: self.pose_max_deg,
+            margin: self.pose_margin,
+        }
+    }
 }
 
 impl Default for ExpertParams {
@@ -384,6 +416,11 @@ impl Default for ExpertParams {
             neck_below_chin: 0.1,
             neck_min_vertices: 20,
             frame_check: true,
+            pose: true,
+            pose_correct: false,
+            pose_min_deg: 5.0,
+            pose_max_deg: 45.0,
+            pose_margin: 1.5,
         }
     }
 }
@@ -458,6 +495,21 @@ impl ExpertParams {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
                 return Err(format!("{} must be in [0, 1], not {v}", key(k)));
             }
+        }
+        let (lo, hi) = (self.pose_min_deg, self.pose_max_deg);
+        if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo < hi && hi <= 90.0) {
+            return Err(format!(
+                "{} and {} must be degrees with 0 <= min < max <= 90, not {lo} and {hi}",
+                key("pose_min_deg"),
+                key("pose_max_deg")
+            ));
+        }
+        if !(self.pose_margin.is_finite() && (1.0..=10.0).contains(&self.pose_margin)) {
+            return Err(format!(
+                "{} must be in [1, 10], not {}",
+                key("pose_margin"),
+                self.pose_margin
+            ));
         }
         let [a, b] = self.mouth_below;
         if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b && b <= 1.0) {

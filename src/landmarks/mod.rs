@@ -11,6 +11,7 @@ pub mod eval;
 pub mod expert;
 pub mod face_check;
 pub mod frame_check;
+pub mod pose;
 pub mod shape;
 pub mod trained;
 

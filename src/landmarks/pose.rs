@@ -1,0 +1,578 @@
+//! The face's pose in its declared frame, before the expert rules.
+//!
+//! The rules (thesis 3.2.3) search each landmark along the canonical axes
+//! (the nasion above the nose tip, the mouth below, the chin's normal
+//! pointing down), so a face tilted by 20 degrees loses landmarks and a
+//! face given with the wrong `up` gets landmarks 100 mm off. The thesis
+//! assumes upright scans. Here the pose is estimated by fitting an
+//! average face to the scan: the synthetic generator's mean identity
+//! ([`crate::synth::face::Identity::mean`]), its face region (chin to
+//! above the brows, front-facing, about a thousand points: the neck, ears
+//! and sides vary most between scans and are left out), placed with its
+//! nose tip on the scan's (the face check's relief peak toward the
+//! front) and turned about the front axis by each eighth of a turn, then
+//! pulled onto the scan by a trimmed rigid point-to-plane ICP (the 70 %
+//! closest pairs count, so a scan that covers less than the template, or
+//! carries hair and shoulders, still fits). The best fit (trimmed RMS
+//! distance) gives the rotation from the average face's upright frame to
+//! the scan's.
+//!
+//! What the caller does with it ([`super::detect::detect_face`]): a face
+//! whose best fit puts its up more than [`PoseParams::max_deg`] from the
+//! declared up, and fits clearly better than any pose near the declared
+//! one, is refused as a wrong frame (`landmarks.expert.frame_check`); and,
+//! when asked (`landmarks.expert.pose_correct`, off by default), a face
+//! tilted by more than [`PoseParams::min_deg`] (and less than `max_deg`)
+//! is turned upright before the rules and the detector run, and its
+//! landmarks are turned back. Smaller tilts are left alone: the upright
+//! demo faces estimate at 3.7 degrees or less.
+//!
+//! Not in the thesis; the choices and their measurements (on the demo's
+//! synthetic faces, then on held-out scans) are in `docs/pose.md`.
+
+use crate::geometry::features::VertexFeatures;
+use crate::geometry::kdtree::PointTree;
+use crate::landmarks::LandmarkName;
+use crate::mesh::{self, Mesh};
+use serde::{Deserialize, Serialize};
+use std::sync::OnceLock;
+
+/// Fraction of the template's points whose pairs count in the fit and
+/// its score (trimmed ICP).
+const KEEP: f64 = 0.7;
+
+/// Template points of the coarse fit of every start, and of the fine fit
+/// of the best (about).
+const COARSE_POINTS: usize = 250;
+const FINE_POINTS: usize = 700;
+
+/// Scan vertices the fit pairs with (at most; a regular subsample): a
+/// query off the surface costs in proportion to the points near it.
+const SCAN_POINTS: usize = 10_000;
+
+/// The pose search's settings (`[landmarks.expert]` keys `pose`,
+/// `pose_min_deg`, `pose_max_deg`, `pose_margin`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseParams {
+    /// Tilts (degrees) up to which the face is left as declared.
+    pub min_deg: f64,
+    /// Largest angle (degrees) between the face's up and the declared up
+    /// that is corrected; beyond it the declared frame is refused.
+    pub max_deg: f64,
+    /// A wrong frame is refused only when its fit is this many times
+    /// better (trimmed RMS) than the best fit near the declared frame.
+    pub margin: f64,
+}
+
+/// A rotation (rows) and translation: `p -> R p + t`.
+pub type Rigid = ([[f64; 3]; 3], [f64; 3]);
+
+/// The estimated pose of a scan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Maps the average face (canonical upright frame, mm) onto the scan.
+    pub rigid: Rigid,
+    /// Trimmed RMS distance (mm) of the fit: the [`KEEP`] closest of the
+    /// template's points, a point with no scan vertex within reach
+    /// counting at that reach.
+    pub rms_mm: f64,
+    /// Angle (degrees) between the face's up (`R ẑ`) and the declared up.
+    pub up_deg: f64,
+    /// Angle (degrees) between the face's front (`R ŷ`) and the declared front.
+    pub front_deg: f64,
+    /// The rotation's whole angle (degrees).
+    pub angle_deg: f64,
+    /// The best fit among the starts whose result lies within `max_deg`
+    /// of the declared up (trimmed RMS, mm); None when none does.
+    pub declared_rms_mm: Option<f64>,
+    /// The declared-frame fit's rotation (degrees), when there is one.
+    pub declared_angle_deg: Option<f64>,
+}
+
+impl Pose {
+    /// Whether the face's up lies more than `max_deg` from the declared
+    /// up and the fit beats every pose near the declared frame by
+    /// `margin`: the declared frame is wrong.
+    pub fn wrong_frame(&self, p: &PoseParams) -> bool {
+        (self.up_deg > p.max_deg || self.front_deg > p.max_deg)
+            && self
+                .declared_rms_mm
+                .is_none_or(|d| d > p.margin * self.rms_mm)
+    }
+
+    /// The rotation that turns the scan upright (about `centre`), when the
+    /// declared frame stands and the face is tilted by more than
+    /// `min_deg`: the declared-frame fit's inverse rotation.
+    pub fn correction(&self, p: &PoseParams) -> Option<[[f64; 3]; 3]> {
+        if self.wrong_frame(p) {
+            return None;
+        }
+        let near = self.up_deg <= p.max_deg && self.front_deg <= p.max_deg;
+        (near && self.angle_deg > p.min_deg).then(|| transpose(self.rigid.0))
+    }
+
+    /// The wrong-frame finding as a sentence (for the face's reasons).
+    pub fn describe(&self) -> String {
+        let up = [self.rigid.0[0][2], self.rigid.0[1][2], self.rigid.0[2][2]];
+        format!(
+            "the face's up points along ({:+.2}, {:+.2}, {:+.2}) in the declared frame (+x right, +y front, +z up), {:.0} degrees from the declared up: an average face fits the scan with {:.1} mm trimmed RMS turned that way, against {} near the declared frame; check input.up and input.front (--up, --front)",
+            up[0],
+            up[1],
+            up[2],
+            self.up_deg,
+            self.rms_mm,
+            self.declared_rms_mm
+                .map_or("no fit".to_string(), |d| format!("{d:.1} mm"))
+        )
+    }
+}
+
+/// The average face's points and nose tip.
+struct Template {
+    coarse: Points,
+    fine: Points,
+    tip: [f64; 3],
+}
+
+/// Template points with their unit normals.
+struct Points {
+    p: Vec<[f64; 3]>,
+    n: Vec<[f64; 3]>,
+}
+
+/// Pairs whose normals (the template's turned by the pose, the scan
+/// vertex's) make more than about 53 degrees do not count: an upside-down
+/// fit meets the nose's underside with its top, the brow with the chin.
+const MIN_NORMAL_COS: f64 = 0.6;
+
+fn template() -> &'static Template {
+    static T: OnceLock<Template> = OnceLock::new();
+    T.get_or_init(|| {
+        use crate::synth::face;
+        let id = face::Identity::mean();
+        let lm = face::landmarks(&id);
+        let tip = lm.get(LandmarkName::Pronasal).unwrap_or([0.0; 3]);
+        let chin = lm.get(LandmarkName::Pogonion).unwrap_or([0.0; 3]);
+        let nasion = lm.get(LandmarkName::Nasion).unwrap_or([0.0; 3]);
+        let (m, _) = face::sample_grid(&id, 20_000);
+        let normals = m.vertex_normals();
+        let region: Vec<([f64; 3], [f64; 3])> = m
+            .positions
+            .iter()
+            .zip(&normals)
+            .filter(|(p, n)| {
+                p[2] >= chin[2] - 8.0
+                    && p[2] <= nasion[2] + 35.0
+                    && p[0].abs() <= 65.0
+                    && n[1] > 0.3
+            })
+            .map(|(p, n)| (*p, *n))
+            .collect();
+        let every = |k: usize| {
+            let stride = (region.len() / k).max(1);
+            Points {
+                p: region.iter().map(|x| x.0).step_by(stride).collect(),
+                n: region.iter().map(|x| x.1).step_by(stride).collect(),
+            }
+        };
+        Template {
+            coarse: every(COARSE_POINTS),
+            fine: every(FINE_POINTS),
+            tip,
+        }
+    })
+}
+
+/// The transpose (for a rotation, its inverse).
+pub fn transpose(r: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    [
+        [r[0][0], r[1][0], r[2][0]],
+        [r[0][1], r[1][1], r[2][1]],
+        [r[0][2], r[1][2], r[2][2]],
+    ]
+}
+
+fn mul(a: [[f64; 3]; 3], b: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut c = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            c[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    c
+}
+
+/// `r p`.
+pub fn rotate(r: &[[f64; 3]; 3], p: [f64; 3]) -> [f64; 3] {
+    [mesh::dot(r[0], p), mesh::dot(r[1], p), mesh::dot(r[2], p)]
+}
+
+/// The rotation by `w` (axis times angle, radians; Rodrigues).
+fn rodrigues(w: [f64; 3]) -> [[f64; 3]; 3] {
+    let th = mesh::norm(w);
+    if th < 1e-15 {
+        return [[1.0, -w[2], w[1]], [w[2], 1.0, -w[0]], [-w[1], w[0], 1.0]];
+    }
+    let k = mesh::scale(w, 1.0 / th);
+    let (s, c) = th.sin_cos();
+    let v = 1.0 - c;
+    [
+        [
+            c + k[0] * k[0] * v,
+            k[0] * k[1] * v - k[2] * s,
+            k[0] * k[2] * v + k[1] * s,
+        ],
+        [
+            k[1] * k[0] * v + k[2] * s,
+            c + k[1] * k[1] * v,
+            k[1] * k[2] * v - k[0] * s,
+        ],
+        [
+            k[2] * k[0] * v - k[1] * s,
+            k[2] * k[1] * v + k[0] * s,
+            c + k[2] * k[2] * v,
+        ],
+    ]
+}
+
+/// The rotation by `deg` degrees about the front axis (+y), +x toward +z.
+fn about_front(deg: f64) -> [[f64; 3]; 3] {
+    let (s, c) = deg.to_radians().sin_cos();
+    [[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]]
+}
+
+fn angle_between(a: [f64; 3], b: [f64; 3]) -> f64 {
+    mesh::dot(a, b).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+/// The scan side of the fit.
+struct Target<'a> {
+    tree: PointTree,
+    positions: &'a [[f64; 3]],
+    normals: &'a [[f64; 3]],
+}
+
+/// The scan vertex paired with template point `p` (normal `n`) under
+/// `pose`: the nearest within `reach` whose normal agrees
+/// ([`MIN_NORMAL_COS`]), with the turned point and the squared distance.
+fn pair(
+    target: &Target,
+    pose: &Rigid,
+    p: [f64; 3],
+    n: [f64; 3],
+    reach: f64,
+) -> Option<([f64; 3], usize, f64)> {
+    let q = mesh::add(rotate(&pose.0, p), pose.1);
+    let (j, d2) = target.tree.nearest(q, reach)?;
+    (mesh::dot(rotate(&pose.0, n), target.normals[j]) >= MIN_NORMAL_COS).then_some((q, j, d2))
+}
+
+/// The trimmed score (RMS, mm) of `pose` over the template `points`,
+/// each point's pair limited to `reach` (a point without a pair counts
+/// at `reach`).
+fn score(target: &Target, points: &Points, pose: &Rigid, reach: f64) -> f64 {
+    let mut d2: Vec<f64> = points
+        .p
+        .iter()
+        .zip(&points.n)
+        .map(|(p, n)| pair(target, pose, *p, *n, reach).map_or(reach * reach, |x| x.2))
+        .collect();
+    let keep = ((KEEP * d2.len() as f64) as usize).max(1);
+    d2.sort_by(f64::total_cmp);
+    (d2[..keep].iter().sum::<f64>() / keep as f64).sqrt()
+}
+
+/// `iters` steps of trimmed point-to-plane ICP from `pose`.
+fn icp(target: &Target, points: &Points, mut pose: Rigid, iters: usize, reach: f64) -> Rigid {
+    let keep = ((KEEP * points.p.len() as f64) as usize).max(1);
+    let mut pairs: Vec<(f64, [f64; 3], usize)> = Vec::with_capacity(points.p.len());
+    for _ in 0..iters {
+        pairs.clear();
+        for (p, n) in points.p.iter().zip(&points.n) {
+            if let Some((q, j, d2)) = pair(target, &pose, *p, *n, reach) {
+                pairs.push((d2, q, j));
+            }
+        }
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
+        pairs.truncate(keep);
+        if pairs.len() < 12 {
+            break;
+        }
+        let n = pairs.len() as f64;
+        let mut c = [0.0; 3];
+        for (_, q, _) in &pairs {
+            c = mesh::add(c, mesh::scale(*q, 1.0 / n));
+        }
+        // Normal equations of Σ (n·(q - s) + ((q - c) × n)·w + n·τ)².
+        let mut h = nalgebra::Matrix6::<f64>::zeros();
+        let mut g = nalgebra::Vector6::<f64>::zeros();
+        for (_, q, j) in &pairs {
+            let s = target.positions[*j];
+            let nn = target.normals[*j];
+            let e = mesh::dot(nn, mesh::sub(*q, s));
+            let a = mesh::cross(mesh::sub(*q, c), nn);
+            let row = nalgebra::Vector6::new(a[0], a[1], a[2], nn[0], nn[1], nn[2]);
+            h += row * row.transpose();
+            g += row * e;
+        }
+        // A little damping keeps the sliding directions of a smooth patch
+        // from running away.
+        let damp = 1e-3 * h.trace() / 6.0 + 1e-9;
+        for k in 0..6 {
+            h[(k, k)] += damp;
+        }
+        let Some(x) = h.cholesky().map(|ch| ch.solve(&(-g))) else {
+            break;
+        };
+        if x.iter().any(|v| !v.is_finite()) {
+            break;
+        }
+        let dr = rodrigues([x[0], x[1], x[2]]);
+        let tau = [x[3], x[4], x[5]];
+        // q' = dR (q - c) + c + τ.
+        let r = mul(dr, pose.0);
+        let t = mesh::add(mesh::add(rotate(&dr, mesh::sub(pose.1, c)), c), tau);
+        pose = (r, t);
+        if x.iter().map(|v| v * v).sum::<f64>() < 1e-12 {
+            break;
+        }
+    }
+    pose
+}
+
+/// Nose tip candidates: the thesis's nose tip (3.2.3, "closest": the
+/// mean of the 20 vertices nearest the viewer) along the front axis and
+/// along eight directions 30 degrees from it (up, down, left, right and
+/// between): on a face tilted by 20 degrees the nearest point may be the
+/// chin or the brow, and one of the nine is the nose. Candidates within
+/// 8 mm of an earlier one are dropped.
+pub fn front_tips(mesh: &Mesh) -> Vec<[f64; 3]> {
+    let (s, c) = 30f64.to_radians().sin_cos();
+    let mut dirs = vec![[0.0, 1.0, 0.0]];
+    for k in 0..8 {
+        let (sa, ca) = (45.0 * k as f64).to_radians().sin_cos();
+        dirs.push([s * ca, c, s * sa]);
+    }
+    let idx: Vec<usize> = (0..mesh.positions.len())
+        .filter(|&i| mesh.positions[i].iter().all(|c| c.is_finite()))
+        .collect();
+    let k = idx.len().min(20);
+    let mut tips: Vec<[f64; 3]> = Vec::new();
+    if k == 0 {
+        return tips;
+    }
+    for d in dirs {
+        let mut idx = idx.clone();
+        let h = |i: usize| mesh::dot(d, mesh.positions[i]);
+        idx.select_nth_unstable_by(k - 1, |&a, &b| h(b).total_cmp(&h(a)).then(a.cmp(&b)));
+        let mut c = [0.0; 3];
+        for &i in &idx[..k] {
+            c = mesh::add(c, mesh::scale(mesh.positions[i], 1.0 / k as f64));
+        }
+        if tips.iter().all(|t| mesh::dist(*t, c) > 8.0) {
+            tips.push(c);
+        }
+    }
+    tips
+}
+
+/// Estimates the pose of `mesh` (canonical frame as declared, mm) with
+/// its unit vertex `normals`, starting from each nose tip candidate of
+/// `tips` (the face check's relief peak, [`front_tips`]). `max_deg` is the
+/// limit of a pose near the declared frame ([`PoseParams::max_deg`]).
+/// None for a mesh with too few vertices to fit, or no tip.
+pub fn estimate(
+    mesh: &Mesh,
+    normals: &[[f64; 3]],
+    tips: &[[f64; 3]],
+    max_deg: f64,
+) -> Option<Pose> {
+    if mesh.positions.len() < 100 || normals.len() != mesh.positions.len() || tips.is_empty() {
+        return None;
+    }
+    let tpl = template();
+    let stride = mesh.positions.len().div_ceil(SCAN_POINTS);
+    let positions: Vec<[f64; 3]> = mesh.positions.iter().copied().step_by(stride).collect();
+    let sub_normals: Vec<[f64; 3]> = normals.iter().copied().step_by(stride).collect();
+    let target = Target {
+        tree: PointTree::new(&positions),
+        positions: &positions,
+        normals: &sub_normals,
+    };
+    // Eight starts about the front axis for each tip, the template's tip
+    // on the candidate; the first start of the first tip is the declared
+    // frame.
+    let mut starts: Vec<Rigid> = Vec::new();
+    for tip in tips {
+        for k in 0..8 {
+            let r = about_front(45.0 * k as f64);
+            starts.push((r, mesh::sub(*tip, rotate(&r, tpl.tip))));
+        }
+    }
+    // Every start scored as it stands, the best twelve (and the declared
+    // start) fitted coarsely, then the best three of those (and the
+    // declared start) refined.
+    let mut first: Vec<(f64, usize)> = starts
+        .iter()
+        .enumerate()
+        .map(|(k, s)| (score(&target, &tpl.coarse, s, 20.0), k))
+        .collect();
+    first.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut chosen: Vec<usize> = first.iter().take(12).map(|x| x.1).collect();
+    if !chosen.contains(&0) {
+        chosen.push(0);
+    }
+    let coarse: Vec<(f64, Rigid)> = chosen
+        .iter()
+        .map(|&k| {
+            let p = icp(&target, &tpl.coarse, starts[k], 6, 30.0);
+            (score(&target, &tpl.coarse, &p, 30.0), p)
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..coarse.len()).collect();
+    order.sort_by(|&a, &b| coarse[a].0.total_cmp(&coarse[b].0).then(a.cmp(&b)));
+    let declared_start = chosen.iter().position(|&k| k == 0).unwrap_or(0);
+    let mut refine: Vec<usize> = order.iter().copied().take(3).collect();
+    if !refine.contains(&declared_start) {
+        refine.push(declared_start);
+    }
+    let reach = 15.0;
+    let fits: Vec<(f64, Rigid)> = refine
+        .iter()
+        .map(|&k| {
+            let p = icp(&target, &tpl.fine, coarse[k].1, 8, 20.0);
+            let p = icp(&target, &tpl.fine, p, 8, reach);
+            (score(&target, &tpl.fine, &p, reach), p)
+        })
+        .collect();
+    let up_of = |r: &[[f64; 3]; 3]| angle_between([r[0][2], r[1][2], r[2][2]], [0.0, 0.0, 1.0]);
+    let front_of = |r: &[[f64; 3]; 3]| angle_between([r[0][1], r[1][1], r[2][1]], [0.0, 1.0, 0.0]);
+    let angle_of = |r: &[[f64; 3]; 3]| {
+        (0.5 * (r[0][0] + r[1][1] + r[2][2] - 1.0))
+            .clamp(-1.0, 1.0)
+            .acos()
+            .to_degrees()
+    };
+    let best = fits.iter().min_by(|a, b| a.0.total_cmp(&b.0)).cloned()?;
+    let declared = fits
+        .iter()
+        .filter(|(_, p)| up_of(&p.0) <= max_deg && front_of(&p.0) <= max_deg)
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    Some(Pose {
+        rigid: best.1,
+        rms_mm: best.0,
+        up_deg: up_of(&best.1 .0),
+        front_deg: front_of(&best.1 .0),
+        angle_deg: angle_of(&best.1 .0),
+        declared_rms_mm: declared.map(|d| d.0),
+        declared_angle_deg: declared.map(|d| angle_of(&d.1 .0)),
+    })
+}
+
+/// The mean of `points` (the origin for none).
+pub fn centroid(points: &[[f64; 3]]) -> [f64; 3] {
+    let n = points.len().max(1) as f64;
+    let mut c = [0.0; 3];
+    for p in points {
+        c = mesh::add(c, mesh::scale(*p, 1.0 / n));
+    }
+    c
+}
+
+/// `mesh` and its `features` turned by `r` about `centre`: positions,
+/// normals and principal directions (the scalar features do not change
+/// with a rotation).
+pub fn turned(
+    mesh: &Mesh,
+    features: &VertexFeatures,
+    r: &[[f64; 3]; 3],
+    centre: [f64; 3],
+) -> (Mesh, VertexFeatures) {
+    let mut m = mesh.clone();
+    for p in &mut m.positions {
+        *p = turn_about(r, centre, *p);
+    }
+    let mut f = features.clone();
+    for v in [&mut f.normals, &mut f.dir1, &mut f.dir2] {
+        for x in v.iter_mut() {
+            *x = rotate(r, *x);
+        }
+    }
+    (m, f)
+}
+
+/// `p` turned by `r` about `centre`.
+pub fn turn_about(r: &[[f64; 3]; 3], centre: [f64; 3], p: [f64; 3]) -> [f64; 3] {
+    mesh::add(rotate(r, mesh::sub(p, centre)), centre)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mean_face() -> (Mesh, Vec<[f64; 3]>, [f64; 3]) {
+        let id = crate::synth::face::Identity::mean();
+        let (m, _) = crate::synth::face::sample_grid(&id, 30_000);
+        let n = m.vertex_normals();
+        let tip = crate::synth::face::landmarks(&id)
+            .get(LandmarkName::Pronasal)
+            .unwrap();
+        (m, n, tip)
+    }
+
+    fn turned(m: &Mesh, n: &[[f64; 3]], r: &[[f64; 3]; 3], c: [f64; 3]) -> (Mesh, Vec<[f64; 3]>) {
+        let mut t = m.clone();
+        for p in &mut t.positions {
+            *p = turn_about(r, c, *p);
+        }
+        (t, n.iter().map(|v| rotate(r, *v)).collect())
+    }
+
+    #[test]
+    fn the_average_face_itself_is_upright() {
+        let (m, n, tip) = mean_face();
+        let p = estimate(&m, &n, &[tip], 45.0).unwrap();
+        assert!(p.angle_deg < 1.0, "{p:?}");
+        // Nearest-vertex distances to a subsample of about 3 mm spacing.
+        assert!(p.rms_mm < 2.0, "{p:?}");
+        let params = PoseParams {
+            min_deg: 5.0,
+            max_deg: 45.0,
+            margin: 1.5,
+        };
+        assert!(!p.wrong_frame(&params));
+        assert_eq!(p.correction(&params), None);
+    }
+
+    #[test]
+    fn a_known_tilt_is_recovered_and_a_half_turn_is_a_wrong_frame() {
+        let (m, n, tip) = mean_face();
+        let params = PoseParams {
+            min_deg: 5.0,
+            max_deg: 45.0,
+            margin: 1.5,
+        };
+        // 20 degrees about a skew axis.
+        let axis = [0.6, 0.3, 0.742_0];
+        let l = mesh::norm(axis);
+        let r = rodrigues(mesh::scale(axis, 20f64.to_radians() / l));
+        let (t, tn) = turned(&m, &n, &r, tip);
+        let p = estimate(&t, &tn, &[tip], 45.0).unwrap();
+        assert!((p.angle_deg - 20.0).abs() < 1.0, "{p:?}");
+        let back = p
+            .correction(&params)
+            .expect("a 20 degree tilt is corrected");
+        // The correction undoes the tilt.
+        let e = mul(back, r);
+        let ang = (0.5 * (e[0][0] + e[1][1] + e[2][2] - 1.0))
+            .clamp(-1.0, 1.0)
+            .acos();
+        assert!(ang.to_degrees() < 1.0, "{e:?}");
+        // Upside down: the face's up is the declared down.
+        let (t, tn) = turned(&m, &n, &about_front(180.0), tip);
+        let p = estimate(&t, &tn, &[tip], 45.0).unwrap();
+        assert!(p.up_deg > 170.0, "{p:?}");
+        assert!(p.wrong_frame(&params), "{p:?}");
+        assert!(p.describe().contains("180 degrees"), "{}", p.describe());
+    }
+}

@@ -1,0 +1,515 @@
+//! The pose search (src/landmarks/pose.rs) on prepared scans: a face
+//! turned by a known rotation is found turned by it, a face upside down
+//! or on its side in its declared frame is a wrong frame, an upright face
+//! is not. The ignored `measure_pose` prints the table of docs/pose.md
+//! over every face the project has.
+
+mod common;
+
+use facecorpus::landmarks::pose::{self, Pose, PoseParams};
+use facecorpus::mesh::{self, Mesh};
+use facecorpus::synth::{self, sfm, SynthOptions};
+use std::path::Path;
+use std::time::Instant;
+
+/// A scan cleaned, smoothed and despiked as the build does it.
+fn prepare(m: Mesh) -> Mesh {
+    let p = facecorpus::pipeline::prepare_mesh(
+        m,
+        Default::default(),
+        &Default::default(),
+        &Default::default(),
+        Path::new("x"),
+    )
+    .unwrap();
+    facecorpus::pipeline::despike_stage(p, &Default::default()).mesh
+}
+
+fn demo_face(k: usize) -> Mesh {
+    let opts = SynthOptions {
+        scan_vertices: 65_000,
+        seed: 1,
+        ..Default::default()
+    };
+    synth::generate_face(k, &opts).unwrap().scan
+}
+
+/// The rotation by `deg` about the unit `axis`.
+fn rotation(axis: [f64; 3], deg: f64) -> [[f64; 3]; 3] {
+    let l = mesh::norm(axis);
+    let k = mesh::scale(axis, 1.0 / l);
+    let (s, c) = deg.to_radians().sin_cos();
+    let v = 1.0 - c;
+    [
+        [
+            c + k[0] * k[0] * v,
+            k[0] * k[1] * v - k[2] * s,
+            k[0] * k[2] * v + k[1] * s,
+        ],
+        [
+            k[1] * k[0] * v + k[2] * s,
+            c + k[1] * k[1] * v,
+            k[1] * k[2] * v - k[0] * s,
+        ],
+        [
+            k[2] * k[0] * v - k[1] * s,
+            k[2] * k[1] * v + k[0] * s,
+            c + k[2] * k[2] * v,
+        ],
+    ]
+}
+
+fn mul(a: [[f64; 3]; 3], b: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut c = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            c[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    c
+}
+
+fn transpose(r: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut t = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            t[i][j] = r[j][i];
+        }
+    }
+    t
+}
+
+fn angle(r: [[f64; 3]; 3]) -> f64 {
+    (0.5 * (r[0][0] + r[1][1] + r[2][2] - 1.0))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
+}
+
+/// `m` turned by `r` about its bounding-box centre.
+fn turned(m: &Mesh, r: &[[f64; 3]; 3]) -> Mesh {
+    let (lo, hi) = m.bounds().unwrap();
+    let c = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+    let mut t = m.clone();
+    for p in &mut t.positions {
+        *p = pose::turn_about(r, c, *p);
+    }
+    t
+}
+
+/// The pose of `m` as the build estimates it.
+fn estimate(m: &Mesh) -> Option<Pose> {
+    let tips = pose::front_tips(m);
+    let n = m.vertex_normals();
+    pose::estimate(m, &n, &tips, PARAMS.max_deg)
+}
+
+const PARAMS: PoseParams = PoseParams {
+    min_deg: 5.0,
+    max_deg: 45.0,
+    margin: 1.5,
+};
+
+#[test]
+fn a_demo_face_turned_by_a_known_rotation_is_found_turned_by_it() {
+    let m = prepare(demo_face(3));
+    let upright = estimate(&m).unwrap();
+    assert!(!upright.wrong_frame(&PARAMS), "{upright:?}");
+    assert!(upright.angle_deg < 5.0, "{upright:?}");
+    for (axis, deg) in [([1.0, 0.0, 0.0], 20.0), ([0.3, -0.5, 0.8], 18.0)] {
+        let r = rotation(axis, deg);
+        let p = estimate(&turned(&m, &r)).unwrap();
+        // The turned face's pose is the rotation after the upright pose.
+        let err = angle(mul(p.rigid.0, transpose(mul(r, upright.rigid.0))));
+        // The tuning set's 20-degree tilts: 2.8 degrees mean error (docs/pose.md).
+        assert!(
+            err < 5.0,
+            "{deg} deg about {axis:?}: error {err:.2} deg, {p:?}"
+        );
+        assert!(!p.wrong_frame(&PARAMS));
+        assert!(p.correction(&PARAMS).is_some());
+    }
+    for q in [90.0, 180.0, 270.0] {
+        let p = estimate(&turned(&m, &rotation([0.0, 1.0, 0.0], q))).unwrap();
+        assert!(p.wrong_frame(&PARAMS), "turned {q} deg: {p:?}");
+    }
+}
+
+/// One face's line: the upright estimate, then each turn's verdict.
+struct Row {
+    upright_deg: f64,
+    upright_rms: f64,
+    upright_refused: bool,
+    turns_refused: usize,
+    tilt_err: Vec<f64>,
+    ms: f64,
+}
+
+fn measure(name: &str, m: &Mesh, seed: u64) -> Row {
+    let t = Instant::now();
+    let up = estimate(m).unwrap();
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    let mut turns_refused = 0;
+    for q in [90.0, 180.0, 270.0] {
+        let p = estimate(&turned(m, &rotation([0.0, 1.0, 0.0], q)));
+        if p.as_ref().is_some_and(|p| p.wrong_frame(&PARAMS)) {
+            turns_refused += 1;
+        } else {
+            println!("    {name}: turned {q} accepted: {p:?}");
+        }
+    }
+    // Two tilts of 20 degrees about random axes in the face's plane mix.
+    let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    let mut r = || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s % 20_001) as f64 / 10_000.0 - 1.0
+    };
+    let mut tilt_err = Vec::new();
+    for _ in 0..2 {
+        let axis = [r(), 0.5 * r(), r()];
+        let rt = rotation(axis, 20.0);
+        match estimate(&turned(m, &rt)) {
+            Some(p) => tilt_err.push(angle(mul(p.rigid.0, transpose(mul(rt, up.rigid.0))))),
+            None => tilt_err.push(f64::NAN),
+        }
+    }
+    println!(
+        "  {name}: upright {:.1} deg (up {:.1}, rms {:.2} mm, {ms:.0} ms), tilt errors {:?}",
+        up.angle_deg,
+        up.up_deg,
+        up.rms_mm,
+        tilt_err
+            .iter()
+            .map(|e| format!("{e:.1}"))
+            .collect::<Vec<_>>()
+    );
+    Row {
+        upright_deg: up.angle_deg,
+        upright_rms: up.rms_mm,
+        upright_refused: up.wrong_frame(&PARAMS),
+        turns_refused,
+        tilt_err,
+        ms,
+    }
+}
+
+fn summary(set: &str, rows: &[Row]) {
+    let max = |v: &mut dyn Iterator<Item = f64>| v.fold(0.0, f64::max);
+    let n = rows.len();
+    let mut ms: Vec<f64> = rows.iter().map(|r| r.ms).collect();
+    ms.sort_by(f64::total_cmp);
+    let tilts: Vec<f64> = rows.iter().flat_map(|r| r.tilt_err.clone()).collect();
+    let mean_tilt = tilts.iter().sum::<f64>() / tilts.len() as f64;
+    println!(
+        "| {set} | {n} | {:.1} | {:.2} | {} | {} of {} | {mean_tilt:.1} / {:.1} | {:.0} |",
+        max(&mut rows.iter().map(|r| r.upright_deg)),
+        max(&mut rows.iter().map(|r| r.upright_rms)),
+        rows.iter().filter(|r| r.upright_refused).count(),
+        rows.iter().map(|r| r.turns_refused).sum::<usize>(),
+        3 * n,
+        max(&mut tilts.iter().copied()),
+        ms[n / 2]
+    );
+}
+
+#[test]
+#[ignore]
+fn measure_pose() {
+    let n = |k: usize| {
+        if std::env::var_os("FC_QUICK").is_some() {
+            k.min(4)
+        } else {
+            k
+        }
+    };
+    let mut table = Vec::new();
+    let rows: Vec<Row> = (0..n(24))
+        .map(|k| measure(&format!("demo {k}"), &prepare(demo_face(k)), k as u64))
+        .collect();
+    table.push(("synthetic, demo recipe (tuning set)", rows));
+    // FC_TUNING: only the tuning set (the others stay out of every choice).
+    if std::env::var_os("FC_TUNING").is_some() {
+        summary(table[0].0, &table[0].1);
+        return;
+    }
+    let model = sfm::SurreyModel::load(&common::samples().join("sfm")).unwrap();
+    let opts = sfm::SfmDatasetOptions {
+        faces: 150,
+        ..Default::default()
+    };
+    let rows: Vec<Row> = (0..n(30))
+        .map(|k| {
+            let m = prepare(sfm::dataset_face(&model, k, &opts).unwrap().scan);
+            measure(&format!("Surrey {k}"), &m, 100 + k as u64)
+        })
+        .collect();
+    table.push(("Surrey re-scans (first 30)", rows));
+    let mut rows = vec![measure(
+        "Template",
+        &prepare(common::real_in_canonical_frame("meshmonk/Template.obj")),
+        200,
+    )];
+    for k in 1..=n(45) {
+        let rel = format!("meshmonk/simulated/SIMPOP_{k:02}.obj");
+        rows.push(measure(
+            &format!("SIMPOP {k}"),
+            &prepare(common::real_in_canonical_frame(&rel)),
+            200 + k as u64,
+        ));
+    }
+    table.push(("MeshMonk Template + SIMPOP", rows));
+    let rows = vec![
+        measure(
+            "james",
+            &prepare(common::real_in_canonical_frame("menpo3d/james.obj")),
+            300,
+        ),
+        measure(
+            "DemoFace_10K",
+            &prepare(common::real_in_canonical_frame("meshmonk/DemoFace_10K.obj")),
+            301,
+        ),
+    ];
+    table.push(("real scans: james, DemoFace_10K", rows));
+    println!("| set | faces | largest upright angle (deg) | largest upright rms (mm) | upright refused | turned refused | 20 deg tilt error mean / max (deg) | median ms |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    for (set, rows) in &table {
+        summary(set, rows);
+    }
+}
+
+/// The expert rules' error (mean over the landmarks found, mm), the
+/// count found, and whether the face was turned upright, on the scan `m`
+/// turned by `r`, with the pose search and its correction on (from
+/// `pose_on` degrees) or off.
+fn rules_error(
+    m: &Mesh,
+    feats: &facecorpus::geometry::features::VertexFeatures,
+    truth: &facecorpus::landmarks::Landmarks,
+    r: &[[f64; 3]; 3],
+    pose_on: Option<f64>,
+) -> (f64, usize, bool) {
+    use facecorpus::landmarks::expert::ExpertParams;
+    let (lo, hi) = m.bounds().unwrap();
+    let c = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+    let (tm, tf) = pose::turned(m, feats, r, c);
+    let truth = truth.map(|p| pose::turn_about(r, c, p));
+    let params = ExpertParams {
+        pose: pose_on.is_some(),
+        pose_correct: true,
+        pose_min_deg: pose_on.unwrap_or(10.0),
+        frame_check: false,
+        ..Default::default()
+    };
+    let mm = facecorpus::geometry::normalise::unit_height_scale(&tm).unwrap();
+    let d = facecorpus::landmarks::detect::detect_face(&tm, &tf, mm, &params, None, None).unwrap();
+    let mut sum = 0.0;
+    let mut n = 0;
+    for (name, p) in &d.landmarks.0 {
+        if let Some(t) = truth.get(*name) {
+            sum += mesh::dist(*p, t);
+            n += 1;
+        }
+    }
+    (
+        sum / n.max(1) as f64,
+        n,
+        d.pose.is_some_and(|p| p.corrected),
+    )
+}
+
+#[test]
+#[ignore]
+fn measure_tilt() {
+    let faces = std::env::var("FC_FACES").map_or(12, |v| v.parse().unwrap());
+    let opts = SynthOptions {
+        scan_vertices: 65_000,
+        seed: 1,
+        ..Default::default()
+    };
+    let tilts = [0.0, 5.0, 10.0, 15.0, 20.0, 25.0];
+    let mut off = vec![(0.0, 0usize); tilts.len()];
+    let mut on = vec![(0.0, 0usize); tilts.len()];
+    for k in 0..faces {
+        let f = synth::generate_face(k, &opts).unwrap();
+        let m = prepare(f.scan.clone());
+        let feats =
+            facecorpus::geometry::features::compute_features(&m, &Default::default()).unwrap();
+        let mut s = (k as u64 + 7).wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+        let mut r = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s % 20_001) as f64 / 10_000.0 - 1.0
+        };
+        let axis = [r(), 0.5 * r(), r()];
+        for (i, deg) in tilts.iter().enumerate() {
+            let rt = rotation(axis, *deg);
+            let a = rules_error(&m, &feats, &f.landmarks, &rt, None);
+            let b = rules_error(&m, &feats, &f.landmarks, &rt, Some(0.0));
+            println!(
+                "demo {k} tilt {deg}: as declared {:.2} mm ({} found), turned upright {:.2} mm ({} found)",
+                a.0, a.1, b.0, b.1
+            );
+            off[i].0 += a.0 / faces as f64;
+            off[i].1 += a.1;
+            on[i].0 += b.0 / faces as f64;
+            on[i].1 += b.1;
+        }
+    }
+    println!("| tilt (deg) | as declared: mean error (mm) | found | turned upright: mean error (mm) | found |");
+    println!("|---:|---:|---:|---:|---:|");
+    for (i, deg) in tilts.iter().enumerate() {
+        println!(
+            "| {deg} | {:.2} | {} | {:.2} | {} |",
+            off[i].0, off[i].1, on[i].0, on[i].1
+        );
+    }
+}
+
+/// The expert rules (`recipes/sfm.toml`'s thresholds, no model) on the
+/// stress benchmark's baseline and pose faces (held out: measured after
+/// every choice was made on the demo faces), with the pose search off and
+/// on: mean error per landmark found, and the count found.
+#[test]
+#[ignore]
+fn measure_stress_pose() {
+    use facecorpus::synth::stress::{self, StressOptions, Variation};
+    let plan = facecorpus::recipe::Plan::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes/sfm.toml"),
+    )
+    .unwrap();
+    let opts = StressOptions {
+        model: common::samples().join("sfm"),
+        faces: 5,
+        seed: 15,
+        ..Default::default()
+    };
+    println!(
+        "| variation | pose search | mean error (mm) | found | worst face mean (mm) | corrected |"
+    );
+    println!("|---|---|---:|---:|---:|---:|");
+    for v in [
+        Variation::Baseline,
+        Variation::Pose,
+        Variation::Pinhole,
+        Variation::Expression,
+    ] {
+        let mut rows = [(0.0, 0usize, 0.0f64, 0usize); 2];
+        for k in 0..opts.faces {
+            let f = stress::stress_face(&opts, v, k).unwrap();
+            let m = prepare(f.scan.clone());
+            let feats =
+                facecorpus::geometry::features::compute_features(&m, &Default::default()).unwrap();
+            let mm = facecorpus::geometry::normalise::unit_height_scale(&m).unwrap();
+            for (i, on) in [false, true].into_iter().enumerate() {
+                let params = facecorpus::landmarks::expert::ExpertParams {
+                    pose: on,
+                    pose_correct: on,
+                    ..plan.expert
+                };
+                let d =
+                    facecorpus::landmarks::detect::detect_face(&m, &feats, mm, &params, None, None)
+                        .unwrap();
+                let (mut sum, mut n) = (0.0, 0);
+                for (name, p) in &d.landmarks.0 {
+                    if let Some(t) = f.landmarks.get(*name) {
+                        sum += mesh::dist(*p, t);
+                        n += 1;
+                    }
+                }
+                let face_mean = sum / n.max(1) as f64;
+                println!(
+                    "  {} {k} pose {on}: {face_mean:.2} mm over {n}, pose {:?}",
+                    v.as_str(),
+                    d.pose.as_ref().map(|p| (p.angle_deg.round(), p.corrected))
+                );
+                rows[i].0 += sum;
+                rows[i].1 += n;
+                rows[i].2 = rows[i].2.max(face_mean);
+                rows[i].3 += d.pose.as_ref().is_some_and(|p| p.corrected) as usize;
+            }
+        }
+        for (i, on) in ["off", "on"].iter().enumerate() {
+            println!(
+                "| {} | {on} | {:.2} | {} | {:.2} | {} |",
+                v.as_str(),
+                rows[i].0 / rows[i].1.max(1) as f64,
+                rows[i].1,
+                rows[i].2,
+                rows[i].3
+            );
+        }
+    }
+}
+
+#[test]
+fn a_tilted_demo_face_is_landmarked_like_an_upright_one_when_turned_upright() {
+    // Tuning set: 12 demo faces tilted by 20 degrees, the rules' mean
+    // error 18.0 mm as declared and 6.6 mm turned upright (6.4 mm upright;
+    // docs/pose.md).
+    let opts = SynthOptions {
+        scan_vertices: 65_000,
+        seed: 1,
+        ..Default::default()
+    };
+    let f = synth::generate_face(5, &opts).unwrap();
+    let m = prepare(f.scan.clone());
+    let feats = facecorpus::geometry::features::compute_features(&m, &Default::default()).unwrap();
+    let none = rotation([1.0, 0.0, 0.0], 0.0);
+    let upright = rules_error(&m, &feats, &f.landmarks, &none, None);
+    let r = rotation([0.8, 0.2, 0.5], 20.0);
+    let declared = rules_error(&m, &feats, &f.landmarks, &r, None);
+    let corrected = rules_error(&m, &feats, &f.landmarks, &r, Some(5.0));
+    assert!(corrected.2, "the 20-degree tilt was not corrected");
+    assert!(
+        corrected.0 < declared.0 && corrected.0 < upright.0 + 1.0,
+        "upright {upright:?}, tilted as declared {declared:?}, turned upright {corrected:?}"
+    );
+}
+
+#[test]
+fn real_scans_on_their_side_are_refused_and_upright_are_not() {
+    // Held out (measured after the choices): james and DemoFace_10K
+    // upright are not refused, and on their side (90 and 270 degrees about
+    // the front axis) are.
+    for rel in ["menpo3d/james.obj", "meshmonk/DemoFace_10K.obj"] {
+        let m = prepare(common::real_in_canonical_frame(rel));
+        let p = estimate(&m).unwrap();
+        assert!(!p.wrong_frame(&PARAMS), "{rel} upright: {p:?}");
+        for q in [90.0, 270.0] {
+            let p = estimate(&turned(&m, &rotation([0.0, 1.0, 0.0], q))).unwrap();
+            assert!(p.wrong_frame(&PARAMS), "{rel} turned {q}: {p:?}");
+            assert!(p.up_deg > 60.0, "{rel} turned {q}: {p:?}");
+        }
+    }
+}
+
+#[test]
+fn detect_refuses_a_real_scan_on_its_side_with_the_pose_reason() {
+    // james is stored +y up; declared +x up it lies on its side.
+    let samples = common::samples();
+    let d = common::tempdir("pose-detect");
+    let out = d.join("james.landmarks.json");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+        .args(["detect", "--up", "+x", "--front", "+z", "--out"])
+        .arg(&out)
+        .arg(samples.join("menpo3d/james.obj"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("the face's up points along"), "{err}");
+    assert!(!out.exists());
+    // Declared as stored, it is landmarked.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+        .args(["detect", "--up", "+y", "--front", "+z", "--out"])
+        .arg(&out)
+        .arg(samples.join("menpo3d/james.obj"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.exists());
+}
