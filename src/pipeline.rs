@@ -1323,6 +1323,32 @@ impl TrainOutcome {
     }
 }
 
+/// A model trained on the expert rules' landmarks must be used with the
+/// thresholds it was trained with.
+fn check_model_expert(
+    model: Option<&TrainedModel>,
+    expert: &crate::landmarks::expert::ExpertParams,
+    path: &Path,
+) -> Result<()> {
+    let Some(trained) = model.and_then(|m| m.expert.as_ref()) else {
+        return Ok(());
+    };
+    let diff = expert.differences(trained);
+    if diff.is_empty() {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        path.display().to_string(),
+        format!(
+            "the landmark model was trained on the expert rules' landmarks with other [landmarks.expert] thresholds than the recipe's ({}): set the recipe's to the model's, or retrain it with `build-corpus train` (or delete it)",
+            diff.iter()
+                .map(|(k, ours, theirs)| format!("{k}: recipe {ours}, model {theirs}"))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ),
+    ))
+}
+
 /// The model must be relative to this reference's landmarks.
 fn check_model_reference(
     model: Option<&TrainedModel>,
@@ -1608,12 +1634,16 @@ fn train_in_pool(
             );
         }
     }
-    let (m, report) = crate::landmarks::trained::train(
+    let (mut m, report) = crate::landmarks::trained::train(
         &reference.mesh,
         &reference.landmarks,
         &training,
         &params,
     )?;
+    // A model whose control came from the rules carries their thresholds.
+    if params.control_source == ControlSource::Detected {
+        m.expert = Some(plan.expert);
+    }
     let seconds = t.elapsed().as_secs_f64();
     if let Some(dir) = plan.model.parent() {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -1704,6 +1734,7 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         }
         let m = ModelInfo::load(plan, &plan.model)?;
         check_model_reference(m.model.as_ref(), &reference.landmarks, &plan.model)?;
+        check_model_expert(m.model.as_ref(), &plan.expert, &plan.model)?;
         if let Some(tm) = &m.model {
             // The cross-validation folds may have been capped at the faces.
             let mut trained_with = tm.params.clone();

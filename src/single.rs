@@ -149,10 +149,11 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         Some(_) => None,
         None => {
             let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
+            let expert = model_expert(&req.expert, model.as_ref());
             let found = detect_prepared(
                 &mut prepared,
                 &req.features,
-                &req.expert,
+                &expert,
                 model.as_ref().map(|m| (m, &reference.landmarks)),
                 Some((&reference.landmarks, req.max_residual_mm)),
                 &req.scan,
@@ -270,6 +271,24 @@ pub fn detect_prepared(
     Ok(found)
 }
 
+/// The expert thresholds to detect with: the model's own when it carries
+/// them (a model trained on the rules' landmarks, [`TrainedModel::expert`]),
+/// with the request's frame-check and pose settings; else the request's.
+pub fn model_expert(requested: &ExpertParams, model: Option<&TrainedModel>) -> ExpertParams {
+    match model.and_then(|m| m.expert) {
+        Some(e) => ExpertParams {
+            frame_check: requested.frame_check,
+            pose: requested.pose,
+            pose_correct: requested.pose_correct,
+            pose_min_deg: requested.pose_min_deg,
+            pose_max_deg: requested.pose_max_deg,
+            pose_margin: requested.pose_margin,
+            ..e
+        },
+        None => *requested,
+    }
+}
+
 /// What to detect on one scan (`build-corpus detect`).
 #[derive(Debug, Clone)]
 pub struct DetectRequest {
@@ -321,10 +340,11 @@ pub fn detect_scan_with_report(
     let mut prepared = pipeline::despike_stage(prepared, &req.despike);
     pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
     let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
+    let expert = model_expert(&req.expert, model.as_ref());
     let found = detect_prepared(
         &mut prepared,
         &req.features,
-        &req.expert,
+        &expert,
         model.as_ref().map(|m| (m, &m.reference_landmarks)),
         model
             .as_ref()

@@ -150,6 +150,10 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
         detected_model.params.control_source,
         ControlSource::Detected
     );
+    // The rules shaped this model, so it carries their thresholds; the
+    // model trained on true landmarks carries none.
+    assert_eq!(detected_model.expert, Some(Plan::load(&r).unwrap().expert));
+    assert_eq!(truth_model.expert, None);
     // Every expert landmark gets an offset, listed in the report: the rules
     // run on the training faces with the HKS steps they read, as online
     // (without them the neck sides went missing).
@@ -235,6 +239,56 @@ fn detection_trains_on_first_use_caches_and_reports_accuracy() {
     );
     let s = build(&r);
     assert_eq!(s.faces_ok, 10, "{:?}", s.rejected);
+    // A recipe whose expert thresholds contradict the model's is refused,
+    // naming what differs; the frame-check and pose keys may differ.
+    let text = std::fs::read_to_string(&r).unwrap();
+    std::fs::write(
+        &r,
+        format!("{text}\n[landmarks.expert]\ntip_vertices = 15\npose = false\n"),
+    )
+    .unwrap();
+    let e = pipeline::build(
+        &Plan::load(&r).unwrap(),
+        &BuildOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("other [landmarks.expert] thresholds")
+            && e.contains("tip_vertices: recipe 15, model 20")
+            && !e.contains("pose"),
+        "{e}"
+    );
+    std::fs::write(&r, format!("{text}\n[landmarks.expert]\npose = false\n")).unwrap();
+    let s = build(&r);
+    assert_eq!(s.faces_ok, 10, "{:?}", s.rejected);
+    // Retrained with those thresholds, the model carries them, and the
+    // one-scan detection takes them from it, not from its own defaults.
+    std::fs::write(
+        &r,
+        format!("{text}\n[landmarks.expert]\ntip_vertices = 15\n"),
+    )
+    .unwrap();
+    std::fs::remove_file(&model).unwrap();
+    pipeline::train(
+        &Plan::load(&r).unwrap(),
+        &BuildOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let m = TrainedModel::load(&model).unwrap();
+    assert_eq!(m.expert.map(|e| e.tip_vertices), Some(15));
+    let used = facecorpus::single::model_expert(&Default::default(), Some(&m));
+    assert_eq!(used.tip_vertices, 15);
+    assert_eq!(
+        facecorpus::single::model_expert(&Default::default(), Some(&truth_model)).tip_vertices,
+        20
+    );
 }
 
 #[test]

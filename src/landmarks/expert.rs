@@ -360,6 +360,35 @@ pub struct ExpertParams {
 }
 
 impl ExpertParams {
+    /// The keys that only detection reads (the frame checks and the pose
+    /// search): a model trained with other values still applies.
+    pub const DETECTION_ONLY: [&'static str; 6] = [
+        "frame_check",
+        "pose",
+        "pose_correct",
+        "pose_min_deg",
+        "pose_max_deg",
+        "pose_margin",
+    ];
+
+    /// The keys (other than [`Self::DETECTION_ONLY`]) whose values differ
+    /// between `self` and `other`, each as `key: ours, theirs` (values as
+    /// JSON), in declaration order.
+    pub fn differences(&self, other: &ExpertParams) -> Vec<(String, String, String)> {
+        let (Ok(serde_json::Value::Object(a)), Ok(serde_json::Value::Object(b))) =
+            (serde_json::to_value(self), serde_json::to_value(other))
+        else {
+            return Vec::new();
+        };
+        a.iter()
+            .filter(|(k, _)| !Self::DETECTION_ONLY.contains(&k.as_str()))
+            .filter_map(|(k, va)| {
+                let vb = b.get(k)?;
+                (va != vb).then(|| (k.clone(), va.to_string(), vb.to_string()))
+            })
+            .collect()
+    }
+
     /// The pose search's settings.
     pub fn pose_params(&self) -> super::pose::PoseParams {
         super::pose::PoseParams {

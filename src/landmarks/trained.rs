@@ -587,6 +587,14 @@ pub struct TrainedModel {
     /// The shape model (`[train.shape]`; absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shape: Option<ShapeModel>,
+    /// The expert rules' thresholds the model was trained on, when the
+    /// rules shaped it (`control_source = "detected"`: its seeds, offsets
+    /// and refinements are relative to the rules' landmarks); detection
+    /// with the model uses them (`detect --model`), and a build whose
+    /// recipe sets other thresholds is refused (absent for a model trained
+    /// on true landmarks, and in older model files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expert: Option<super::expert::ExpertParams>,
 }
 
 /// The learnt offset of one expert landmark (`[train] expert_offsets`).
@@ -1191,6 +1199,7 @@ pub fn train(
         expert_offsets: offsets.clone(),
         refined,
         shape: shape.clone(),
+        expert: None,
     };
     if params.refined_seeds {
         // The seeds again, from splines on each face's refined control.
@@ -1387,8 +1396,14 @@ impl TrainedModel {
     /// Checks that the parts fit together; the error names the field.
     /// See [`check`](Self::check).
     pub fn validate(&self) -> Result<()> {
-        self.check()
-            .map_err(|(field, m)| Error::invalid("trained landmark model", format!("{field}: {m}")))
+        self.check().map_err(|(field, m)| {
+            Error::invalid("trained landmark model", format!("{field}: {m}"))
+        })?;
+        if let Some(e) = &self.expert {
+            e.validate()
+                .map_err(|m| Error::invalid("trained landmark model", format!("expert: {m}")))?;
+        }
+        Ok(())
     }
 
     /// Checks every part of a model against its settings, as a file may
