@@ -48,7 +48,7 @@ const FINE_POINTS: usize = 700;
 
 /// Scan vertices the fit pairs with (at most; a regular subsample): a
 /// query off the surface costs in proportion to the points near it.
-const SCAN_POINTS: usize = 10_000;
+const SCAN_POINTS: usize = 6_000;
 
 /// The pose search's settings (`[landmarks.expert]` keys `pose`,
 /// `pose_min_deg`, `pose_max_deg`, `pose_margin`).
@@ -267,15 +267,21 @@ fn pair(
     (mesh::dot(rotate(&pose.0, n), target.normals[j]) >= MIN_NORMAL_COS).then_some((q, j, d2))
 }
 
-/// The trimmed score (RMS, mm) of `pose` over the template `points`,
-/// each point's pair limited to `reach` (a point without a pair counts
-/// at `reach`).
+/// The trimmed score (RMS, mm) of `pose` over the template `points`: each
+/// point's distance to the tangent plane of its paired scan vertex, the
+/// pair limited to `reach` (a point without a pair counts at `reach`).
 fn score(target: &Target, points: &Points, pose: &Rigid, reach: f64) -> f64 {
     let mut d2: Vec<f64> = points
         .p
         .iter()
         .zip(&points.n)
-        .map(|(p, n)| pair(target, pose, *p, *n, reach).map_or(reach * reach, |x| x.2))
+        .map(|(p, n)| {
+            pair(target, pose, *p, *n, reach).map_or(reach * reach, |(q, j, _)| {
+                // The distance to the vertex's tangent plane: free of the
+                // scan's sampling density, unlike the distance to the vertex.
+                mesh::dot(target.normals[j], mesh::sub(q, target.positions[j])).powi(2)
+            })
+        })
         .collect();
     let keep = ((KEEP * d2.len() as f64) as usize).max(1);
     d2.sort_by(f64::total_cmp);
@@ -415,7 +421,7 @@ pub fn estimate(
     let mut first: Vec<(f64, usize)> = starts
         .iter()
         .enumerate()
-        .map(|(k, s)| (score(&target, &tpl.coarse, s, 20.0), k))
+        .map(|(k, s)| (score(&target, &tpl.coarse, s, 10.0), k))
         .collect();
     first.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     let mut chosen: Vec<usize> = first.iter().take(12).map(|x| x.1).collect();
@@ -440,8 +446,8 @@ pub fn estimate(
     let fits: Vec<(f64, Rigid)> = refine
         .iter()
         .map(|&k| {
-            let p = icp(&target, &tpl.fine, coarse[k].1, 8, 20.0);
-            let p = icp(&target, &tpl.fine, p, 8, reach);
+            let p = icp(&target, &tpl.fine, coarse[k].1, 6, 20.0);
+            let p = icp(&target, &tpl.fine, p, 6, reach);
             (score(&target, &tpl.fine, &p, reach), p)
         })
         .collect();
