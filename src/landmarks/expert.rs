@@ -361,7 +361,9 @@ pub struct ExpertParams {
 
 impl ExpertParams {
     /// The keys that only detection reads (the frame checks and the pose
-    /// search): a model trained with other values still applies.
+    /// search): a model trained with other values still applies. Keep in
+    /// step with [`crate::single::model_expert`], which takes these from
+    /// the request and the rest from the model.
     pub const DETECTION_ONLY: [&'static str; 6] = [
         "frame_check",
         "pose",

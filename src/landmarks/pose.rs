@@ -72,9 +72,10 @@ pub type Rigid = ([[f64; 3]; 3], [f64; 3]);
 pub struct Pose {
     /// Maps the average face (canonical upright frame, mm) onto the scan.
     pub rigid: Rigid,
-    /// Trimmed RMS distance (mm) of the fit: the [`KEEP`] closest of the
-    /// template's points, a point with no scan vertex within reach
-    /// counting at that reach.
+    /// Trimmed RMS (mm) of the fit: over the [`KEEP`] closest of the
+    /// template's points, each one's distance to the tangent plane of its
+    /// scan vertex, a point with no scan vertex within reach (or none whose
+    /// normal agrees) counting at that reach.
     pub rms_mm: f64,
     /// Angle (degrees) between the face's up (`R ẑ`) and the declared up.
     pub up_deg: f64,
@@ -100,9 +101,10 @@ impl Pose {
                 .is_none_or(|d| d > p.margin * self.rms_mm)
     }
 
-    /// The rotation that turns the scan upright (about `centre`), when the
-    /// declared frame stands and the face is tilted by more than
-    /// `min_deg`: the declared-frame fit's inverse rotation.
+    /// The rotation that turns the scan upright (the caller turns it about
+    /// the scan's centroid), when the declared frame stands, the best fit
+    /// lies within `max_deg` of it and the face is tilted by more than
+    /// `min_deg`: the best fit's inverse rotation.
     pub fn correction(&self, p: &PoseParams) -> Option<[[f64; 3]; 3]> {
         if self.wrong_frame(p) {
             return None;
