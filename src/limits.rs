@@ -41,8 +41,8 @@ pub const DESPIKE_ITERATIONS: u64 = 1000;
 /// Spike-removal's candidate threshold: at most the readers' vertex limit.
 pub const DESPIKE_MIN_CANDIDATES: u64 = 100_000_000;
 
-/// Refit rounds: default 50 (the README's measurement saw no gain after
-/// 40); each round is one spline solve of `samples` points.
+/// Refit rounds: default 50 (docs/registration.md: the refit alone still
+/// gained from 20 to 40 rounds); each round is one spline solve of `samples` points.
 pub const REFIT_ROUNDS: u64 = 1000;
 
 /// Refit samples: default 400; a round's dense solve grows as the cube of

@@ -53,7 +53,7 @@ enum Command {
     /// OUT has exactly the reference's vertex count and order, in the
     /// scan's frame and units; its extension picks the format.
     Register {
-        /// The scan (BJUT text .txt, .off, .obj, .ply).
+        /// The scan (BJUT text .txt, .off, .obj, .ply, .stl).
         scan: PathBuf,
         /// The reference mesh.
         #[arg(long)]
@@ -110,7 +110,7 @@ enum Command {
     /// Find the 16 landmarks of one scan (expert rules, and the trained
     /// detector with --model) and write them as a landmark file.
     Detect {
-        /// The scan (BJUT text .txt, .off, .obj, .ply).
+        /// The scan (BJUT text .txt, .off, .obj, .ply, .stl).
         scan: PathBuf,
         /// The trained landmark model (`build-corpus train`); without it,
         /// the expert rules' 10 landmarks only.

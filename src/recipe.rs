@@ -294,7 +294,7 @@ pub struct RawLandmarks {
 /// The detected landmarks the registration uses by default: all but the
 /// neck sides, whose expert rule (first-step HKS beside the neck) lands
 /// about 25 mm from the ground truth on the synthetic faces; with them
-/// the demo corpus's correspondence error triples (see the README).
+/// the demo corpus's correspondence error triples (see docs/landmarks.md).
 pub fn default_registration_landmarks() -> Vec<LandmarkName> {
     LandmarkName::ALL
         .into_iter()

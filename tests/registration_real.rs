@@ -6,7 +6,7 @@
 //! topology and sampling. Registering the reference onto the re-scan and
 //! comparing vertex i with the face's own vertex i measures the
 //! correspondence error in mm, over the vertices the scan covers. The
-//! bounds were measured (see the README's "Measured" section) with margin.
+//! bounds were measured (docs/registration.md) with margin.
 
 mod common;
 

@@ -7,7 +7,7 @@
 //! 5.2). The result has the reference's vertex count, order and triangles,
 //! with every vertex moved onto the scan. Two presets are named:
 //! [`RegisterParams::thesis`] (the thesis's settings) and
-//! [`RegisterParams::default`] (chosen by measurement; see the README).
+//! [`RegisterParams::default`] (chosen by measurement; see docs/registration.md).
 //! [`Reference::new`] refuses a reference that cannot define a corpus (no
 //! or too few triangles, coincident or non-finite vertices, landmarks off
 //! its surface or on a line); [`gates`] measures every registration and
