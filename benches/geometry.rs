@@ -33,11 +33,6 @@ use facecorpus::synth::{self, SynthOptions};
 use std::path::Path;
 use std::time::Instant;
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// Times `f` `repeat` times; returns the median in ms and the last result.
 fn time<T>(repeat: usize, mut f: impl FnMut() -> T) -> (f64, T) {
     let mut ms = Vec::new();
@@ -47,7 +42,7 @@ fn time<T>(repeat: usize, mut f: impl FnMut() -> T) -> (f64, T) {
         out = Some(f());
         ms.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    (median(ms), out.unwrap())
+    (common::median(ms), out.unwrap())
 }
 
 /// Writes a 1-D little-endian NumPy array (format 1.0).

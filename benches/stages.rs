@@ -17,11 +17,6 @@ use facecorpus::register::{register, Reference, RegisterParams};
 use facecorpus::synth::{self, SynthOptions};
 use std::time::Instant;
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let get = |k: &str| common::arg(&args, k);
@@ -66,7 +61,12 @@ fn main() {
         t_ix.push(t.elapsed().as_secs_f64() * 1e3);
         prepared = Some((s, idx));
     }
-    let (ti, tc, ts, tx) = (median(t_in), median(t_cl), median(t_sm), median(t_ix));
+    let (ti, tc, ts, tx) = (
+        common::median(t_in),
+        common::median(t_cl),
+        common::median(t_sm),
+        common::median(t_ix),
+    );
     println!("ingest {ti:.1} ms, clean {tc:.1} ms, smooth {ts:.1} ms (sum {:.1} ms); surface index {tx:.1} ms", ti + tc + ts);
     let (_, idx) = prepared.unwrap();
     for (name, p) in [
@@ -94,7 +94,12 @@ fn main() {
             .mean;
             m.push(t.elapsed().as_secs_f64() * 1e3);
         }
-        let (a, b, c, m) = (median(a), median(b), median(c), median(m));
+        let (a, b, c, m) = (
+            common::median(a),
+            common::median(b),
+            common::median(c),
+            common::median(m),
+        );
         println!(
             "{name:<8} tps {a:.1} ms, refit {b:.1} ms, icp {c:.1} ms ({} iterations); tps+refit+icp {:.1} ms; measure {m:.1} ms; correspondence error {err:.2} mm",
             p.icp.iterations,

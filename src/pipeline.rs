@@ -637,7 +637,7 @@ pub fn prepare(
 pub fn prepare_mesh(
     mesh: Mesh,
     landmarks: Landmarks,
-    clean_params: &crate::recipe::CleanParams,
+    clean_params: &crate::mesh::clean::CleanParams,
     smooth_params: &smooth::TaubinParams,
     path: &Path,
 ) -> Result<PreparedScan> {

@@ -22,7 +22,6 @@ use crate::io::{Format, IndexBase, ReadOptions};
 use crate::landmarks::expert::ExpertParams;
 use crate::landmarks::trained::TrainParams;
 use crate::landmarks::LandmarkName;
-use crate::mesh::clean::KeepComponents;
 use crate::register::gates::GateParams;
 use crate::register::RegisterParams;
 use crate::synth::sfm::SfmDatasetOptions;
@@ -219,13 +218,8 @@ pub struct RawReference {
     pub front: Option<SignedAxis>,
 }
 
-/// `[clean]`.
-#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
-#[serde(deny_unknown_fields, default)]
-pub struct CleanParams {
-    /// "largest" (default) keeps the largest connected component; "all" keeps all.
-    pub components: KeepComponents,
-}
+/// `[clean]` (defined with the cleaning it sets).
+pub use crate::mesh::clean::CleanParams;
 
 /// `[features]`: the parameters of [`FeatureParams`] plus the export switch.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Default)]
@@ -291,16 +285,9 @@ pub struct RawLandmarks {
     pub expert: ExpertParams,
 }
 
-/// The detected landmarks the registration uses by default: all but the
-/// neck sides, whose expert rule (first-step HKS beside the neck) lands
-/// about 25 mm from the ground truth on the synthetic faces; with them
-/// the demo corpus's correspondence error triples (see docs/landmarks.md).
-pub fn default_registration_landmarks() -> Vec<LandmarkName> {
-    LandmarkName::ALL
-        .into_iter()
-        .filter(|n| !matches!(n, LandmarkName::CervicalRight | LandmarkName::CervicalLeft))
-        .collect()
-}
+/// The detected landmarks the registration uses by default (defined
+/// with the landmarks).
+pub use crate::landmarks::default_registration_landmarks;
 
 /// `[register]`: a preset plus overrides.
 #[derive(Debug, Clone, Deserialize, Default)]

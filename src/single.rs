@@ -25,9 +25,9 @@ use crate::landmarks::trained::TrainedModel;
 use crate::landmarks::LandmarkName;
 use crate::landmarks::Landmarks;
 use crate::measure::Stats;
+use crate::mesh::clean::CleanParams;
 use crate::mesh::Mesh;
 use crate::pipeline::{self, StepStats};
-use crate::recipe::CleanParams;
 use crate::register::gates::{self, GateMetrics, GateParams};
 use crate::register::icp::RayCounts;
 use crate::register::{Reference, RegisterParams};
@@ -177,7 +177,7 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         &anchors,
         &prepared,
         detected.as_ref(),
-        Some(&crate::recipe::default_registration_landmarks()),
+        Some(&crate::landmarks::default_registration_landmarks()),
         &req.scan,
     )?;
     let result = match measured {

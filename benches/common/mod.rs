@@ -1,5 +1,5 @@
-//! Helpers every benchmark binary shares: reading `--key value` arguments
-//! and the process's memory figures. Each bench includes this module with
+//! Helpers every benchmark binary shares: reading `--key value` arguments,
+//! the median of repeated timings, and the process's memory figures. Each bench includes this module with
 //! `mod common;` (Cargo does not take `benches/common/` for a bench of its
 //! own).
 
@@ -27,4 +27,14 @@ pub fn status_mib(key: &str) -> f64 {
             })
         })
         .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// The median of repeated timings: the upper middle element for an even
+/// count (the benches print it as the run's time). NaN for none.
+pub fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }

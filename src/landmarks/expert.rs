@@ -374,8 +374,8 @@ impl ExpertParams {
     ];
 
     /// The keys (other than [`Self::DETECTION_ONLY`]) whose values differ
-    /// between `self` and `other`, each as `key: ours, theirs` (values as
-    /// JSON), in declaration order.
+    /// between `self` and `other`, each as `(key, ours, theirs)` (values as
+    /// JSON), sorted by key.
     pub fn differences(&self, other: &ExpertParams) -> Vec<(String, String, String)> {
         let (Ok(serde_json::Value::Object(a)), Ok(serde_json::Value::Object(b))) =
             (serde_json::to_value(self), serde_json::to_value(other))
@@ -1644,4 +1644,27 @@ pub fn sanity(l: &Landmarks) -> Vec<String> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn differences_name_the_changed_keys_but_not_the_detection_only_ones() {
+        let a = ExpertParams::default();
+        assert!(a.differences(&a).is_empty());
+        let b = ExpertParams {
+            tip_vertices: 15,
+            mouth_below: [0.03, 0.25],
+            frame_check: false,
+            pose: false,
+            pose_margin: 2.0,
+            ..a
+        };
+        let d = a.differences(&b);
+        let keys: Vec<&str> = d.iter().map(|x| x.0.as_str()).collect();
+        assert_eq!(keys, vec!["mouth_below", "tip_vertices"], "{d:?}");
+        assert_eq!(d[1], ("tip_vertices".into(), "20".into(), "15".into()));
+    }
 }

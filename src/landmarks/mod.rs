@@ -21,6 +21,17 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::str::FromStr;
 
+/// The detected landmarks the registration uses by default: all but the
+/// neck sides, whose expert rule (first-step HKS beside the neck) lands
+/// about 25 mm from the ground truth on the synthetic faces; with them
+/// the demo corpus's correspondence error triples (see docs/landmarks.md).
+pub fn default_registration_landmarks() -> Vec<LandmarkName> {
+    LandmarkName::ALL
+        .into_iter()
+        .filter(|n| !matches!(n, LandmarkName::CervicalRight | LandmarkName::CervicalLeft))
+        .collect()
+}
+
 /// One of the 16 landmark names.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

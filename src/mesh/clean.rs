@@ -13,6 +13,14 @@ use super::Mesh;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
+/// The cleaning settings (`[clean]` in a recipe).
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct CleanParams {
+    /// "largest" (default) keeps the largest connected component; "all" keeps all.
+    pub components: KeepComponents,
+}
+
 /// Which connected components survive cleaning.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
