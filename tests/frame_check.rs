@@ -157,6 +157,29 @@ fn the_build_rejects_a_face_upside_down_in_its_frame() {
         "{err}"
     );
     assert!(!err.contains("rejected face_upright"), "{err}");
+    // faces.parquet gives each face's pose, the rejected one's too.
+    use arrow::array::{Array, Float64Array, StringArray};
+    let file = std::fs::File::open(dir.join("out/faces.parquet")).unwrap();
+    let batch = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap();
+    let col = |n: &str| batch.column(batch.schema().index_of(n).unwrap()).clone();
+    let faces = col("face");
+    let faces = faces.as_any().downcast_ref::<StringArray>().unwrap();
+    let up = col("pose_up_deg");
+    let up = up.as_any().downcast_ref::<Float64Array>().unwrap();
+    for i in 0..faces.len() {
+        assert!(!up.is_null(i), "{}: no pose", faces.value(i));
+        match faces.value(i) {
+            "face_upright" => assert!(up.value(i) < 10.0, "{}", up.value(i)),
+            "face_upside_down" => assert!(up.value(i) > 135.0, "{}", up.value(i)),
+            f => panic!("unexpected face {f}"),
+        }
+    }
 }
 
 /// Counts per turn, printed as a table row; returns the false rejections

@@ -452,6 +452,34 @@ pub fn write_corpus(
             ),
         )
         .col(
+            "pose_up_deg",
+            Column::OptF64(
+                records
+                    .iter()
+                    .map(|r| {
+                        r.detected
+                            .as_ref()
+                            .and_then(|d| d.pose.as_ref())
+                            .map(|p| p.up_deg)
+                    })
+                    .collect(),
+            ),
+        )
+        .col(
+            "pose_rms_mm",
+            Column::OptF64(
+                records
+                    .iter()
+                    .map(|r| {
+                        r.detected
+                            .as_ref()
+                            .and_then(|d| d.pose.as_ref())
+                            .map(|p| p.rms_mm)
+                    })
+                    .collect(),
+            ),
+        )
+        .col(
             "landmarks_missing",
             listed(&|d| {
                 d.missing
