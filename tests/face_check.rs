@@ -10,20 +10,8 @@ use facecorpus::geometry::primitives as pr;
 use facecorpus::landmarks::face_check::{check_face, FaceCheck};
 use facecorpus::mesh::{self, Mesh};
 use facecorpus::synth::{self, scanner, sfm, SynthOptions};
-use std::path::Path;
 
-/// Clean, normalise, smooth and despike as the build does.
-fn prepare(m: Mesh) -> Mesh {
-    let p = facecorpus::pipeline::prepare_mesh(
-        m,
-        Default::default(),
-        &Default::default(),
-        &Default::default(),
-        Path::new("x"),
-    )
-    .unwrap();
-    facecorpus::pipeline::despike_stage(p, &Default::default()).mesh
-}
+use common::prepared_mesh as prepare;
 
 /// A real sample, read with its frame (+y up, +z toward the viewer) and prepared.
 fn real(rel: &str) -> Mesh {

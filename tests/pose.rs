@@ -6,24 +6,15 @@
 
 mod common;
 
-use facecorpus::landmarks::pose::{self, Pose, PoseParams};
+use facecorpus::landmarks::pose::{
+    self, compose, rotation, rotation_angle, transpose, Pose, PoseParams,
+};
 use facecorpus::mesh::{self, Mesh};
 use facecorpus::synth::{self, sfm, SynthOptions};
 use std::path::Path;
 use std::time::Instant;
 
-/// A scan cleaned, smoothed and despiked as the build does it.
-fn prepare(m: Mesh) -> Mesh {
-    let p = facecorpus::pipeline::prepare_mesh(
-        m,
-        Default::default(),
-        &Default::default(),
-        &Default::default(),
-        Path::new("x"),
-    )
-    .unwrap();
-    facecorpus::pipeline::despike_stage(p, &Default::default()).mesh
-}
+use common::prepared_mesh as prepare;
 
 fn demo_face(k: usize) -> Mesh {
     let opts = SynthOptions {
@@ -32,58 +23,6 @@ fn demo_face(k: usize) -> Mesh {
         ..Default::default()
     };
     synth::generate_face(k, &opts).unwrap().scan
-}
-
-/// The rotation by `deg` about the unit `axis`.
-fn rotation(axis: [f64; 3], deg: f64) -> [[f64; 3]; 3] {
-    let l = mesh::norm(axis);
-    let k = mesh::scale(axis, 1.0 / l);
-    let (s, c) = deg.to_radians().sin_cos();
-    let v = 1.0 - c;
-    [
-        [
-            c + k[0] * k[0] * v,
-            k[0] * k[1] * v - k[2] * s,
-            k[0] * k[2] * v + k[1] * s,
-        ],
-        [
-            k[1] * k[0] * v + k[2] * s,
-            c + k[1] * k[1] * v,
-            k[1] * k[2] * v - k[0] * s,
-        ],
-        [
-            k[2] * k[0] * v - k[1] * s,
-            k[2] * k[1] * v + k[0] * s,
-            c + k[2] * k[2] * v,
-        ],
-    ]
-}
-
-fn mul(a: [[f64; 3]; 3], b: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let mut c = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            c[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
-        }
-    }
-    c
-}
-
-fn transpose(r: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let mut t = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            t[i][j] = r[j][i];
-        }
-    }
-    t
-}
-
-fn angle(r: [[f64; 3]; 3]) -> f64 {
-    (0.5 * (r[0][0] + r[1][1] + r[2][2] - 1.0))
-        .clamp(-1.0, 1.0)
-        .acos()
-        .to_degrees()
 }
 
 /// `m` turned by `r` about its bounding-box centre.
@@ -120,7 +59,7 @@ fn a_demo_face_turned_by_a_known_rotation_is_found_turned_by_it() {
         let r = rotation(axis, deg);
         let p = estimate(&turned(&m, &r)).unwrap();
         // The turned face's pose is the rotation after the upright pose.
-        let err = angle(mul(p.rigid.0, transpose(mul(r, upright.rigid.0))));
+        let err = rotation_angle(&compose(p.rigid.0, transpose(compose(r, upright.rigid.0))));
         // The tuning set's 20-degree tilts: 2.8 degrees mean error (docs/pose.md).
         assert!(
             err < 5.0,
@@ -171,7 +110,10 @@ fn measure(name: &str, m: &Mesh, seed: u64) -> Row {
         let axis = [r(), 0.5 * r(), r()];
         let rt = rotation(axis, 20.0);
         match estimate(&turned(m, &rt)) {
-            Some(p) => tilt_err.push(angle(mul(p.rigid.0, transpose(mul(rt, up.rigid.0))))),
+            Some(p) => tilt_err.push(rotation_angle(&compose(
+                p.rigid.0,
+                transpose(compose(rt, up.rigid.0)),
+            ))),
             None => tilt_err.push(f64::NAN),
         }
     }

@@ -296,6 +296,15 @@ pub fn write_corpus(
     };
     // A per-face list of the detection's, joined by "; " (null: no
     // detection, or an empty list).
+    // A figure of the pose search, null where it did not run.
+    let pose = |f: &dyn Fn(&crate::landmarks::detect::PoseReport) -> f64| {
+        Column::OptF64(
+            records
+                .iter()
+                .map(|r| r.detected.as_ref().and_then(|d| d.pose.as_ref()).map(f))
+                .collect(),
+        )
+    };
     let listed = |f: &dyn Fn(&crate::landmarks::detect::FaceLandmarks) -> Vec<String>| {
         Column::OptStr(
             records
@@ -451,34 +460,8 @@ pub fn write_corpus(
                     .collect(),
             ),
         )
-        .col(
-            "pose_up_deg",
-            Column::OptF64(
-                records
-                    .iter()
-                    .map(|r| {
-                        r.detected
-                            .as_ref()
-                            .and_then(|d| d.pose.as_ref())
-                            .map(|p| p.up_deg)
-                    })
-                    .collect(),
-            ),
-        )
-        .col(
-            "pose_rms_mm",
-            Column::OptF64(
-                records
-                    .iter()
-                    .map(|r| {
-                        r.detected
-                            .as_ref()
-                            .and_then(|d| d.pose.as_ref())
-                            .map(|p| p.rms_mm)
-                    })
-                    .collect(),
-            ),
-        )
+        .col("pose_up_deg", pose(&|p| p.up_deg))
+        .col("pose_rms_mm", pose(&|p| p.rms_mm))
         .col(
             "landmarks_missing",
             listed(&|d| {

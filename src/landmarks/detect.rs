@@ -268,7 +268,7 @@ pub fn detect_face(
     };
     let mut out = match correction {
         Some(r) => {
-            let centre = pose::centroid(&mesh.positions);
+            let centre = mesh::centroid(&mesh.positions);
             let (m, f) = pose::turned(mesh, features, &r, centre);
             let mm = crate::geometry::normalise::unit_height_scale(&m).unwrap_or(mm_per_unit);
             let mut out = detect_in_frame(&m, &f, mm, expert_params, model, shape)?;

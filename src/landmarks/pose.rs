@@ -194,7 +194,8 @@ pub fn transpose(r: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
     ]
 }
 
-fn mul(a: [[f64; 3]; 3], b: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+/// The product `a b`: the rotation `b` then `a`.
+pub fn compose(a: [[f64; 3]; 3], b: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
     let mut c = [[0.0; 3]; 3];
     for i in 0..3 {
         for j in 0..3 {
@@ -235,6 +236,19 @@ fn rodrigues(w: [f64; 3]) -> [[f64; 3]; 3] {
             c + k[2] * k[2] * v,
         ],
     ]
+}
+
+/// The rotation by `deg` degrees about `axis` (any length but zero).
+pub fn rotation(axis: [f64; 3], deg: f64) -> [[f64; 3]; 3] {
+    rodrigues(mesh::scale(axis, deg.to_radians() / mesh::norm(axis)))
+}
+
+/// The whole angle (degrees) of the rotation `r`.
+pub fn rotation_angle(r: &[[f64; 3]; 3]) -> f64 {
+    (0.5 * (r[0][0] + r[1][1] + r[2][2] - 1.0))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
 }
 
 /// The rotation by `deg` degrees about the front axis (+y), +x toward +z.
@@ -338,7 +352,7 @@ fn icp(target: &Target, points: &Points, mut pose: Rigid, iters: usize, reach: f
         let dr = rodrigues([x[0], x[1], x[2]]);
         let tau = [x[3], x[4], x[5]];
         // q' = dR (q - c) + c + τ.
-        let r = mul(dr, pose.0);
+        let r = compose(dr, pose.0);
         let t = mesh::add(mesh::add(rotate(&dr, mesh::sub(pose.1, c)), c), tau);
         pose = (r, t);
         if x.iter().map(|v| v * v).sum::<f64>() < 1e-12 {
@@ -455,12 +469,6 @@ pub fn estimate(
         .collect();
     let up_of = |r: &[[f64; 3]; 3]| angle_between([r[0][2], r[1][2], r[2][2]], [0.0, 0.0, 1.0]);
     let front_of = |r: &[[f64; 3]; 3]| angle_between([r[0][1], r[1][1], r[2][1]], [0.0, 1.0, 0.0]);
-    let angle_of = |r: &[[f64; 3]; 3]| {
-        (0.5 * (r[0][0] + r[1][1] + r[2][2] - 1.0))
-            .clamp(-1.0, 1.0)
-            .acos()
-            .to_degrees()
-    };
     let best = fits.iter().min_by(|a, b| a.0.total_cmp(&b.0)).cloned()?;
     let declared = fits
         .iter()
@@ -471,20 +479,10 @@ pub fn estimate(
         rms_mm: best.0,
         up_deg: up_of(&best.1 .0),
         front_deg: front_of(&best.1 .0),
-        angle_deg: angle_of(&best.1 .0),
+        angle_deg: rotation_angle(&best.1 .0),
         declared_rms_mm: declared.map(|d| d.0),
-        declared_angle_deg: declared.map(|d| angle_of(&d.1 .0)),
+        declared_angle_deg: declared.map(|d| rotation_angle(&d.1 .0)),
     })
-}
-
-/// The mean of `points` (the origin for none).
-pub fn centroid(points: &[[f64; 3]]) -> [f64; 3] {
-    let n = points.len().max(1) as f64;
-    let mut c = [0.0; 3];
-    for p in points {
-        c = mesh::add(c, mesh::scale(*p, 1.0 / n));
-    }
-    c
 }
 
 /// `mesh` and its `features` turned by `r` about `centre`: positions,
@@ -561,9 +559,7 @@ mod tests {
             margin: 1.5,
         };
         // 20 degrees about a skew axis.
-        let axis = [0.6, 0.3, 0.742_0];
-        let l = mesh::norm(axis);
-        let r = rodrigues(mesh::scale(axis, 20f64.to_radians() / l));
+        let r = rotation([0.6, 0.3, 0.742_0], 20.0);
         let (t, tn) = turned(&m, &n, &r, tip);
         let p = estimate(&t, &tn, &[tip], 45.0).unwrap();
         assert!((p.angle_deg - 20.0).abs() < 1.0, "{p:?}");
@@ -571,11 +567,8 @@ mod tests {
             .correction(&params)
             .expect("a 20 degree tilt is corrected");
         // The correction undoes the tilt.
-        let e = mul(back, r);
-        let ang = (0.5 * (e[0][0] + e[1][1] + e[2][2] - 1.0))
-            .clamp(-1.0, 1.0)
-            .acos();
-        assert!(ang.to_degrees() < 1.0, "{e:?}");
+        let e = compose(back, r);
+        assert!(rotation_angle(&e) < 1.0, "{e:?}");
         // Upside down: the face's up is the declared down.
         let (t, tn) = turned(&m, &n, &about_front(180.0), tip);
         let p = estimate(&t, &tn, &[tip], 45.0).unwrap();

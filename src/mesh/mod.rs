@@ -281,6 +281,15 @@ pub fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
 }
 
+/// The mean of `points` (the origin for none).
+pub fn centroid(points: &[[f64; 3]]) -> [f64; 3] {
+    let mut c = [0.0; 3];
+    for q in points {
+        c = add(c, *q);
+    }
+    scale(c, 1.0 / points.len().max(1) as f64)
+}
+
 /// Euclidean distance.
 #[inline]
 pub fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {

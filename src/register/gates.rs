@@ -233,16 +233,8 @@ fn singular_values(m: &Matrix3<f64>) -> Option<[f64; 3]> {
     Some(v)
 }
 
-fn centroid(p: &[[f64; 3]]) -> [f64; 3] {
-    let mut c = [0.0; 3];
-    for q in p {
-        c = mesh::add(c, *q);
-    }
-    mesh::scale(c, 1.0 / p.len().max(1) as f64)
-}
-
 fn rms_spread(p: &[[f64; 3]]) -> f64 {
-    let c = centroid(p);
+    let c = mesh::centroid(p);
     (p.iter()
         .map(|q| {
             let d = mesh::sub(*q, c);
@@ -260,7 +252,7 @@ fn affine_linear(src: &[[f64; 3]], dst: &[[f64; 3]]) -> Option<Matrix3<f64>> {
     if src.len() < 4 || src.len() != dst.len() {
         return None;
     }
-    let (cs, cd) = (centroid(src), centroid(dst));
+    let (cs, cd) = (mesh::centroid(src), mesh::centroid(dst));
     let mut sxx = Matrix3::<f64>::zeros();
     let mut syx = Matrix3::<f64>::zeros();
     for (a, b) in src.iter().zip(dst) {

@@ -1,5 +1,5 @@
-//! Helpers shared by the integration tests: locating the real sample data
-//! and temporary folders.
+//! Helpers shared by the integration tests: locating the real sample data,
+//! temporary folders, and a scan prepared as the build prepares it.
 
 #![allow(dead_code)]
 
@@ -65,4 +65,18 @@ pub fn real_in_canonical_frame(rel: &str) -> facecorpus::mesh::Mesh {
         *p = f.apply(*p);
     }
     m
+}
+
+/// `m` cleaned, normalised, smoothed and despiked as the build does it
+/// (default settings).
+pub fn prepared_mesh(m: facecorpus::mesh::Mesh) -> facecorpus::mesh::Mesh {
+    let p = facecorpus::pipeline::prepare_mesh(
+        m,
+        Default::default(),
+        &Default::default(),
+        &Default::default(),
+        Path::new("x"),
+    )
+    .unwrap();
+    facecorpus::pipeline::despike_stage(p, &Default::default()).mesh
 }
