@@ -71,8 +71,9 @@ pub mod versions {
     pub const DESPIKE: u32 = 1;
     /// features
     pub const FEATURES: u32 = 2;
-    /// landmarks (detection; 4: the frame check; 5: the pose search)
-    pub const LANDMARKS: u32 = 5;
+    /// landmarks (detection; 4: the frame check; 5: the pose search; 6:
+    /// its scale fit and share rule)
+    pub const LANDMARKS: u32 = 6;
     /// register and measure (4: the summary carries the quality gates'
     /// metrics, and an empty sample's distance statistics are NaN, not 0)
     pub const REGISTER: u32 = 4;
@@ -705,7 +706,7 @@ pub fn face_check_stage(
     if !params.enabled {
         return Ok(());
     }
-    let c = crate::landmarks::face_check::check_face(&scan.mesh);
+    let c = crate::landmarks::face_check::check_face_with(&scan.mesh, params.parts);
     if c.passed() {
         Ok(())
     } else {

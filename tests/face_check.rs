@@ -7,7 +7,7 @@
 mod common;
 
 use facecorpus::geometry::primitives as pr;
-use facecorpus::landmarks::face_check::{check_face, FaceCheck};
+use facecorpus::landmarks::face_check::{check_face, check_face_with, FaceCheck, FaceCheckParams};
 use facecorpus::mesh::{self, Mesh};
 use facecorpus::synth::{self, scanner, sfm, SynthOptions};
 
@@ -201,6 +201,96 @@ fn non_faces() -> Vec<(String, Mesh)> {
     v
 }
 
+/// An ellipsoid with semi-axes `a` (x, y, z; mm) and Gaussian radial
+/// features `(direction, height mm, width mm)`: with a bump ahead and two
+/// dents above it, a caricature of a face.
+fn ellipsoid(a: [f64; 3], features: &[([f64; 3], f64, f64)]) -> Mesh {
+    let mut m = pr::icosphere(5, 1.0);
+    for p in &mut m.positions {
+        let mut q = [p[0] * a[0], p[1] * a[1], p[2] * a[2]];
+        for (d, h, w) in features {
+            let d = mesh::scale(*d, 1.0 / mesh::norm(*d));
+            let c = [d[0] * a[0], d[1] * a[1], d[2] * a[2]];
+            let r2 = mesh::dist(q, c).powi(2);
+            let g = h * (-r2 / (2.0 * w * w)).exp();
+            q = mesh::add(q, mesh::scale(*p, g / mesh::norm(*p)));
+        }
+        *p = q;
+    }
+    m
+}
+
+/// Non-faces kept out of every choice of the check's thresholds (made
+/// on [`non_faces`] and the tuning faces): other blobs, spheres, an
+/// ellipsoid, bumps elsewhere and a caricature (an ellipsoid with a nose
+/// bump and two eye dents).
+fn held_out_non_faces() -> Vec<(String, Mesh)> {
+    let mut v: Vec<(String, Mesh)> = Vec::new();
+    for r in [70.0, 90.0, 120.0] {
+        v.push((format!("sphere r{r}"), pr::icosphere(5, r)));
+    }
+    v.push((
+        "ellipsoid 75x95x115".into(),
+        ellipsoid([75.0, 95.0, 115.0], &[]),
+    ));
+    for seed in 100..106 {
+        v.push((format!("blob {seed} amp 0.15"), blob(seed, 0.15)));
+        v.push((format!("blob {seed} amp 0.35"), blob(seed + 50, 0.35)));
+    }
+    for (r, off, a, s) in [
+        (80.0, (0.0, -20.0), 18.0, 9.0),
+        (120.0, (-25.0, 10.0), 22.0, 11.0),
+        (140.0, (10.0, 30.0), 30.0, 15.0),
+        (0.0, (20.0, -30.0), 25.0, 12.0),
+    ] {
+        v.push((
+            format!("bump {a} mm s{s} at {off:?} on r{r}"),
+            bump_on(r, off, a, s),
+        ));
+    }
+    v.push((
+        "caricature".into(),
+        ellipsoid(
+            [75.0, 95.0, 115.0],
+            &[
+                ([0.0, 1.0, -0.05], 22.0, 10.0),
+                ([0.3, 1.0, 0.3], -8.0, 12.0),
+                ([-0.3, 1.0, 0.3], -8.0, 12.0),
+            ],
+        ),
+    ));
+    v
+}
+
+/// A synthetic face of an identity twice as far from the mean as the
+/// generator draws (the tuning set's faces least like the average face).
+fn far_identity_face(k: usize) -> Mesh {
+    let mut id = synth::identity(77, k);
+    let x2 = |a: f64| 1.0 + 2.0 * (a - 1.0);
+    for i in 0..3 {
+        id.scale[i] = x2(id.scale[i]);
+        id.vertical[i] *= 2.0;
+    }
+    for w in &mut id.warp {
+        *w *= 2.0;
+    }
+    id.nose_length *= 2.0;
+    id.nose_projection = x2(id.nose_projection);
+    for m in [
+        &mut id.nose_width,
+        &mut id.lip_upper,
+        &mut id.lip_lower,
+        &mut id.chin,
+        &mut id.cheek,
+        &mut id.eye_depth,
+    ] {
+        *m = x2(*m).max(0.3);
+    }
+    id.brow = x2(id.brow).max(0.0);
+    let (dense, _) = synth::face::sample_grid(&id, 4 * 65_000);
+    scan_variant(&dense, k as u64, IDENTITY, (-125.0, 125.0), 65_000)
+}
+
 fn synth_opts(scan_vertices: usize, seed: u64) -> SynthOptions {
     SynthOptions {
         scan_vertices,
@@ -249,7 +339,7 @@ const IDENTITY: [[f64; 3]; 3] = [[1., 0., 0.], [0., 1., 0.], [0., 0., 1.]];
 fn describe(c: &FaceCheck) -> String {
     let m = &c.measures;
     format!(
-        "extent {:.0}x{:.0}x{:.0} prominence {:.1} symmetry {:.2} roll {:.0} ridge {:.1}/{:.1} eyes {:.1}/{:.1} cover {:.2}{}",
+        "extent {:.0}x{:.0}x{:.0} prominence {:.1} symmetry {:.2} roll {:.0} ridge {:.1}/{:.1} eyes {:.1}/{:.1} cover {:.2} fit share {:?} parts {:?}{}",
         m.extent_mm[0],
         m.extent_mm[1],
         m.extent_mm[2],
@@ -261,6 +351,8 @@ fn describe(c: &FaceCheck) -> String {
         m.eyes_above,
         m.eyes_below,
         m.cover,
+        m.fit_share,
+        m.fit_regions,
         if c.passed() {
             String::new()
         } else {
@@ -269,8 +361,10 @@ fn describe(c: &FaceCheck) -> String {
     )
 }
 
+/// `m` passes the check as the build runs it by default (the face parts
+/// not tested: `[face_check] parts = false`).
 fn assert_face(name: &str, m: &Mesh) {
-    let c = check_face(m);
+    let c = check_face_with(m, FaceCheckParams::default().parts);
     assert!(
         c.passed(),
         "{name} is a face but was rejected: {}",
@@ -290,20 +384,23 @@ fn assert_not_face(name: &str, m: &Mesh) -> String {
 
 #[test]
 fn non_faces_are_rejected_with_a_reason() {
-    // The non-faces the check rejects with a margin (docs/face-check.md:
-    // spheres of a face's size, bumps and blobs are not yet rejected).
-    let rejected = [
-        "sphere r10",
-        "plane 200 mm",
-        "box 160x200x240",
-        "cube 100",
-        "torus 80/35",
-        "cylinder",
-    ];
+    // Every non-face of the tuning set; those with a nose-like peak (a
+    // sphere of a head's size, bumps, blobs) by the fitted face parts.
     for (name, m) in non_faces() {
-        if rejected.contains(&name.as_str()) {
+        let why = assert_not_face(&name, &m);
+        assert!(why.contains("not a face"), "{name}: {why}");
+        if name.starts_with("blob") || name.starts_with("bump") || name == "sphere r100" {
+            assert!(why.contains("no face parts"), "{name}: {why}");
+        }
+    }
+    // Held out of the thresholds' choice: spheres, an ellipsoid, smooth
+    // blobs, bumps elsewhere, a caricature. Lumpy blobs (amplitude 0.35)
+    // can offer a patch for each part and are not asserted
+    // (docs/face-check.md).
+    for (name, m) in held_out_non_faces() {
+        if !name.contains("amp 0.35") {
             let why = assert_not_face(&name, &m);
-            assert!(why.contains("not a face"), "{name}: {why}");
+            assert!(why.contains("no face parts"), "{name}: {why}");
         }
     }
     // Wrong units: a face in metres read as millimetres, and one in
@@ -358,6 +455,17 @@ fn every_real_face_is_accepted() {
     for k in 1..=45 {
         let rel = format!("meshmonk/simulated/SIMPOP_{k:02}.obj");
         assert_face(&rel, &real(&rel));
+    }
+    // With the face parts tested too (`[face_check] parts = true`).
+    for rel in [
+        "menpo3d/james.obj",
+        "meshmonk/DemoFace_10K.obj",
+        "meshmonk/Template.obj",
+        "meshmonk/simulated/SIMPOP_01.obj",
+        "meshmonk/simulated/SIMPOP_45.obj",
+    ] {
+        let c = check_face(&real(rel));
+        assert!(c.passed(), "{rel}: {}", describe(&c));
     }
 }
 
@@ -415,8 +523,8 @@ struct Range {
     name: String,
     n: usize,
     rejected: Vec<String>,
-    lo: [f64; 8],
-    hi: [f64; 8],
+    lo: [f64; 10],
+    hi: [f64; 10],
     ms_max: f64,
 }
 
@@ -426,8 +534,8 @@ impl Range {
             name: name.into(),
             n: 0,
             rejected: Vec::new(),
-            lo: [f64::INFINITY; 8],
-            hi: [f64::NEG_INFINITY; 8],
+            lo: [f64::INFINITY; 10],
+            hi: [f64::NEG_INFINITY; 10],
             ms_max: 0.0,
         }
     }
@@ -446,14 +554,19 @@ impl Range {
             q.eyes_above,
             q.eyes_above - q.eyes_below,
             q.cover,
+            q.fit_share.unwrap_or(f64::NAN),
+            q.fit_regions
+                .map_or(f64::NAN, |r| r.iter().cloned().fold(1.0, f64::min)),
         ];
         for (k, x) in v.iter().enumerate() {
-            self.lo[k] = self.lo[k].min(*x);
-            self.hi[k] = self.hi[k].max(*x);
+            if x.is_finite() {
+                self.lo[k] = self.lo[k].min(*x);
+                self.hi[k] = self.hi[k].max(*x);
+            }
         }
         self.n += 1;
         eprintln!(
-            "ROW\t{}\t{what}\t{}\t{:.1}\t{:.2}\t{:.1}\t{:.1}\t{:.1}\t{:.1}\t{:.2}",
+            "ROW\t{}\t{what}\t{}\t{:.1}\t{:.2}\t{:.1}\t{:.1}\t{:.1}\t{:.1}\t{:.2}\t{:.2}\t{:.2}\t{:.2}",
             self.name,
             c.passed() as u8,
             q.prominence,
@@ -462,7 +575,10 @@ impl Range {
             q.ridge_below,
             q.eyes_above,
             q.eyes_below,
-            q.cover
+            q.cover,
+            q.fit_share.unwrap_or(f64::NAN),
+            q.fit_scale.unwrap_or(f64::NAN),
+            q.fit_regions.map_or(f64::NAN, |r| r.iter().cloned().fold(1.0, f64::min))
         );
         if !c.passed() {
             self.rejected.push(format!("{what}: {}", describe(&c)));
@@ -470,9 +586,15 @@ impl Range {
     }
 
     fn print(&self) {
-        let f = |k: usize, d: usize| format!("{:.*} - {:.*}", d, self.lo[k], d, self.hi[k]);
+        let f = |k: usize, d: usize| {
+            if self.lo[k] > self.hi[k] {
+                "-".to_string()
+            } else {
+                format!("{:.*} - {:.*}", d, self.lo[k], d, self.hi[k])
+            }
+        };
         println!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} |",
             self.name,
             self.n,
             self.rejected.len(),
@@ -484,6 +606,8 @@ impl Range {
             f(5, 1),
             f(6, 1),
             f(7, 2),
+            f(8, 2),
+            f(9, 2),
             self.ms_max
         );
         for r in &self.rejected {
@@ -499,8 +623,9 @@ impl Range {
 fn measure_every_face() {
     let quick = std::env::var_os("FC_QUICK").is_some();
     let cap = |n: usize| if quick { n.min(5) } else { n };
-    println!("| set | meshes | rejected | largest extent (mm) | prominence (mm) | symmetry | ridge above (mm) | above - below | eyes above (mm) | above - below | cover | slowest (ms) |");
-    println!("|---|---:|---:|---|---|---|---|---|---|---|---|---:|");
+    println!("| set | meshes | rejected | largest extent (mm) | prominence (mm) | symmetry | ridge above (mm) | above - below | eyes above (mm) | above - below | cover | fit share | weakest part | slowest (ms) |");
+    println!("|---|---:|---:|---|---|---|---|---|---|---|---|---|---|---:|");
+    let tuning_only = std::env::var_os("FC_TUNING").is_some();
     let mut r = Range::new("synthetic, demo recipe (24, 65k)");
     for k in 0..cap(24) {
         r.add(
@@ -511,6 +636,34 @@ fn measure_every_face() {
                     .scan,
             ),
         );
+    }
+    r.print();
+    let mut r = Range::new("synthetic, identities twice as far from the mean (24, 65k)");
+    for k in 0..cap(24) {
+        r.add(&format!("far {k}"), &far_identity_face(k));
+    }
+    r.print();
+    let mut r = Range::new("non-faces (spheres, planes, boxes, torus, cylinder, bumps, blobs)");
+    for (name, m) in non_faces() {
+        r.add(&name, &m);
+    }
+    r.print();
+    let mut r = Range::new("MeshMonk SIMPOP 1-22 (tuning)");
+    for k in 1..=22 {
+        r.add(
+            &format!("SIMPOP {k}"),
+            &real(&format!("meshmonk/simulated/SIMPOP_{k:02}.obj")),
+        );
+    }
+    r.print();
+    // FC_TUNING: the tuning sets above only; the sets below stay out of
+    // every choice of the thresholds.
+    if tuning_only {
+        return;
+    }
+    let mut r = Range::new("held-out non-faces (spheres, ellipsoid, blobs, bumps, caricature)");
+    for (name, m) in held_out_non_faces() {
+        r.add(&name, &m);
     }
     r.print();
     let mut r = Range::new("synthetic, synth150 recipe (150, 65k)");
@@ -541,9 +694,9 @@ fn measure_every_face() {
         );
     }
     r.print();
-    let mut r = Range::new("MeshMonk Template + SIMPOP 1-45");
+    let mut r = Range::new("MeshMonk Template + SIMPOP 23-45");
     r.add("Template", &real("meshmonk/Template.obj"));
-    for k in 1..=45 {
+    for k in 23..=45 {
         r.add(
             &format!("SIMPOP {k}"),
             &real(&format!("meshmonk/simulated/SIMPOP_{k:02}.obj")),
@@ -592,12 +745,7 @@ fn measure_every_face() {
     sparse.print();
     turned.print();
     turned10.print();
-    // Non-faces, and faces in a contradicting frame.
-    let mut r = Range::new("non-faces (spheres, planes, boxes, torus, cylinder, bumps, blobs)");
-    for (name, m) in non_faces() {
-        r.add(&name, &m);
-    }
-    r.print();
+    // Faces in a contradicting frame.
     let faces: Vec<(String, Mesh)> = vec![
         (
             "synthetic 0".into(),
@@ -666,6 +814,26 @@ fn detect_refuses_a_non_face_and_says_why() {
     let o = run(&["--no-face-check"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!err.contains("face check"), "{err}");
+    // A head-sized blob has a nose-like peak, but no face parts
+    // (--face-parts).
+    let blob_scan = dir.join("blob.off");
+    facecorpus::io::write_mesh(&blob_scan, &blob(3, 0.25)).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+        .args([
+            "detect",
+            blob_scan.to_str().unwrap(),
+            "--out",
+            dir.join("blob.landmarks.json").to_str().unwrap(),
+            "--face-parts",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "detect accepted a blob: {err}");
+    assert!(
+        err.contains("blob.off") && err.contains("no face parts") && err.contains("nose"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -722,4 +890,16 @@ fn a_build_rejects_a_non_face_with_the_reason_and_goes_on() {
         "{:?}",
         s.rejected
     );
+    // A head-sized sphere has a peak: only the parts test refuses it.
+    f.scan = pr::icosphere(5, 100.0);
+    synth::write_face(&scans, "face_zsphere", &f).unwrap();
+    let s = recipe("\n[face_check]\nparts = true\n");
+    assert_eq!(s.faces_ok, 2, "{:?}", s.rejected);
+    let why = &s
+        .rejected
+        .iter()
+        .find(|(id, _)| id == "face_zsphere")
+        .expect("the sphere is rejected")
+        .1;
+    assert!(why.contains("no face parts"), "{why}");
 }

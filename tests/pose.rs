@@ -79,7 +79,9 @@ struct Row {
     upright_deg: f64,
     upright_rms: f64,
     upright_refused: bool,
-    turns_refused: usize,
+    upright_share: f64,
+    side_refused: usize,
+    upside_down_refused: usize,
     tilt_err: Vec<f64>,
     ms: f64,
 }
@@ -88,11 +90,15 @@ fn measure(name: &str, m: &Mesh, seed: u64) -> Row {
     let t = Instant::now();
     let up = estimate(m).unwrap();
     let ms = t.elapsed().as_secs_f64() * 1e3;
-    let mut turns_refused = 0;
+    let (mut side_refused, mut upside_down_refused) = (0, 0);
     for q in [90.0, 180.0, 270.0] {
         let p = estimate(&turned(m, &rotation([0.0, 1.0, 0.0], q)));
         if p.as_ref().is_some_and(|p| p.wrong_frame(&PARAMS)) {
-            turns_refused += 1;
+            if q == 180.0 {
+                upside_down_refused += 1;
+            } else {
+                side_refused += 1;
+            }
         } else {
             println!("    {name}: turned {q} accepted: {p:?}");
         }
@@ -118,10 +124,12 @@ fn measure(name: &str, m: &Mesh, seed: u64) -> Row {
         }
     }
     println!(
-        "  {name}: upright {:.1} deg (up {:.1}, rms {:.2} mm, {ms:.0} ms), tilt errors {:?}",
+        "  {name}: upright {:.1} deg (up {:.1}, rms {:.2} mm, share {:.2}, scale {:.2}, {ms:.0} ms), tilt errors {:?}",
         up.angle_deg,
         up.up_deg,
         up.rms_mm,
+        up.share,
+        up.rigid.2,
         tilt_err
             .iter()
             .map(|e| format!("{e:.1}"))
@@ -131,7 +139,9 @@ fn measure(name: &str, m: &Mesh, seed: u64) -> Row {
         upright_deg: up.angle_deg,
         upright_rms: up.rms_mm,
         upright_refused: up.wrong_frame(&PARAMS),
-        turns_refused,
+        upright_share: up.share,
+        side_refused,
+        upside_down_refused,
         tilt_err,
         ms,
     }
@@ -145,12 +155,15 @@ fn summary(set: &str, rows: &[Row]) {
     let tilts: Vec<f64> = rows.iter().flat_map(|r| r.tilt_err.clone()).collect();
     let mean_tilt = tilts.iter().sum::<f64>() / tilts.len() as f64;
     println!(
-        "| {set} | {n} | {:.1} | {:.2} | {} | {} of {} | {mean_tilt:.1} / {:.1} | {:.0} |",
+        "| {set} | {n} | {:.1} | {:.2} | {:.2} | {} | {} of {} | {} of {} | {mean_tilt:.1} / {:.1} | {:.0} |",
         max(&mut rows.iter().map(|r| r.upright_deg)),
         max(&mut rows.iter().map(|r| r.upright_rms)),
+        rows.iter().map(|r| r.upright_share).fold(1.0, f64::min),
         rows.iter().filter(|r| r.upright_refused).count(),
-        rows.iter().map(|r| r.turns_refused).sum::<usize>(),
-        3 * n,
+        rows.iter().map(|r| r.side_refused).sum::<usize>(),
+        2 * n,
+        rows.iter().map(|r| r.upside_down_refused).sum::<usize>(),
+        n,
         max(&mut tilts.iter().copied()),
         ms[n / 2]
     );
@@ -215,8 +228,8 @@ fn measure_pose() {
         ),
     ];
     table.push(("real scans: james, DemoFace_10K", rows));
-    println!("| set | faces | largest upright angle (deg) | largest upright rms (mm) | upright refused | turned refused | 20 deg tilt error mean / max (deg) | median ms |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| set | faces | largest upright angle (deg) | largest upright rms (mm) | smallest upright share | upright refused | on its side refused | upside down refused | 20 deg tilt error mean / max (deg) | median ms |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for (set, rows) in &table {
         summary(set, rows);
     }

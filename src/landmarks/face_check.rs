@@ -34,11 +34,17 @@ const MAX_ROLL_DEG: f64 = 25.0;
 pub struct FaceCheckParams {
     /// Run the check (default true); false lets every mesh through.
     pub enabled: bool,
+    /// Also test the face parts ([`check_face_with`]; default false: on
+    /// the held-out faces measured it refuses about 1 %, docs/face-check.md).
+    pub parts: bool,
 }
 
 impl Default for FaceCheckParams {
     fn default() -> Self {
-        FaceCheckParams { enabled: true }
+        FaceCheckParams {
+            enabled: true,
+            parts: false,
+        }
     }
 }
 
@@ -54,6 +60,10 @@ pub mod limits {
     /// Smallest relief of the front-most peak above its 15 mm surroundings
     /// (mm; the faces measured: 4.5 and up).
     pub const MIN_PROMINENCE: f64 = 2.5;
+    /// Smallest share of each of an average face's nose, eyes and mouth
+    /// that a local fit puts on the surface
+    /// ([`crate::landmarks::pose::MIN_REGION_SHARE`]).
+    pub const MIN_REGION_SHARE: f64 = crate::landmarks::pose::MIN_REGION_SHARE;
 }
 
 /// What the check measured on the best nose tip candidate.
@@ -79,6 +89,20 @@ pub struct FaceMeasures {
     pub eyes_below: f64,
     /// Share of the landmark box around the tip with surface (or small holes).
     pub cover: f64,
+    /// The average face's best fit ([`crate::landmarks::pose`]): the share
+    /// of its points on the surface; None when the tests before it failed
+    /// (it is not run) or no fit could be made.
+    pub fit_share: Option<f64>,
+    /// The share of its nose, right eye, left eye and mouth, each
+    /// refitted on its own ([`crate::landmarks::pose::Pose::regions`]).
+    pub fit_regions: Option<[f64; 4]>,
+    /// That fit's scale, trimmed RMS (mm) and angle from the declared
+    /// up (degrees).
+    pub fit_scale: Option<f64>,
+    /// See `fit_scale`.
+    pub fit_rms_mm: Option<f64>,
+    /// See `fit_scale`.
+    pub fit_up_deg: Option<f64>,
 }
 
 /// The check's verdict.
@@ -444,6 +468,7 @@ fn measure(v: &View, extent_mm: [f64; 3]) -> FaceMeasures {
         eyes_above: prominence(v, phi, &eyes, 30.0, 40.0).unwrap_or(0.0),
         eyes_below: prominence(v, phi, &eyes_below, 30.0, 40.0).unwrap_or(0.0),
         cover: cn as f64 / ct as f64,
+        ..Default::default()
     }
 }
 
@@ -462,10 +487,52 @@ fn problems(m: &FaceMeasures) -> Vec<String> {
     p
 }
 
+/// The last test: the average face fitted in any pose
+/// ([`crate::landmarks::pose::estimate`]), its nose, eyes and mouth then
+/// refitted one by one, must put [`limits::MIN_REGION_SHARE`] of each
+/// part on the surface: a sphere, a blob or a bump on a dome has a
+/// nose-like peak but not the rest of a face.
+fn fit_average_face(mesh: &Mesh, c: &mut FaceCheck) {
+    use crate::landmarks::pose;
+    let normals = mesh.vertex_normals();
+    let fit = pose::estimate(mesh, &normals, &pose::front_tips(mesh), 45.0);
+    let Some(fit) = fit else {
+        c.problems
+            .push("an average face could not be fitted to it (too few vertices)".into());
+        return;
+    };
+    let m = &mut c.measures;
+    m.fit_share = Some(fit.share);
+    m.fit_scale = Some(fit.rigid.2);
+    m.fit_rms_mm = Some(fit.rms_mm);
+    m.fit_up_deg = Some(fit.up_deg);
+    m.fit_regions = Some(fit.regions);
+    let missing: Vec<String> = pose::REGIONS
+        .iter()
+        .zip(fit.regions)
+        .filter(|(_, s)| *s < limits::MIN_REGION_SHARE)
+        .map(|(name, s)| format!("{name} {:.0} %", 100.0 * s))
+        .collect();
+    if !missing.is_empty() {
+        c.problems.push(format!(
+            "an average face fitted to it finds no face parts where a face has them: fitted one by one, its parts lie within {} mm of the surface by only {} (a face's: {:.0} % or more each)",
+            pose::FIT_TOL_MM,
+            missing.join(", "),
+            100.0 * limits::MIN_REGION_SHARE
+        ));
+    }
+}
+
 /// Checks that `mesh` (canonical frame: +x the subject's right, +y toward
 /// the viewer, +z up; mm) looks like a face in that frame. Deterministic;
-/// a few milliseconds on a 65,000-vertex scan.
+/// about 100 to 250 ms on a 65,000-vertex scan (most of it the fit).
 pub fn check_face(mesh: &Mesh) -> FaceCheck {
+    check_face_with(mesh, true)
+}
+
+/// [`check_face`], the face parts tested only when `parts`
+/// (`[face_check] parts`).
+pub fn check_face_with(mesh: &Mesh, parts: bool) -> FaceCheck {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for p in &mesh.positions {
@@ -529,10 +596,14 @@ pub fn check_face(mesh: &Mesh) -> FaceCheck {
     let best = peaks.first().map(|(k, _)| {
         let v = View::new(&pts, all.point(*k), HALF);
         let m = measure(&v, extent_mm);
-        FaceCheck {
+        let mut c = FaceCheck {
             problems: problems(&m),
             measures: m,
+        };
+        if parts && c.problems.is_empty() {
+            fit_average_face(mesh, &mut c);
         }
+        c
     });
     best.unwrap_or_else(|| {
         measures.tip = None;
@@ -544,4 +615,36 @@ pub fn check_face(mesh: &Mesh) -> FaceCheck {
             ],
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_head_sized_sphere_has_a_peak_but_no_face_parts() {
+        let s = crate::geometry::primitives::icosphere(5, 100.0);
+        let c = check_face(&s);
+        assert!(!c.passed());
+        assert!(c.reason().contains("no face parts"), "{}", c.reason());
+        let parts = c.measures.fit_regions.expect("the parts were fitted");
+        assert!(parts[0] < limits::MIN_REGION_SHARE, "{parts:?}");
+        // Without the parts test only the size and the peak are tested,
+        // and a sphere's front passes those.
+        let c = check_face_with(&s, false);
+        assert!(c.passed(), "{}", c.reason());
+        assert_eq!(c.measures.fit_regions, None);
+    }
+
+    #[test]
+    fn the_parts_key_reads_from_a_recipe_and_defaults_off() {
+        let p: FaceCheckParams = toml::from_str("parts = true").unwrap();
+        assert!(p.enabled && p.parts);
+        assert!(!FaceCheckParams::default().parts);
+        assert_eq!(
+            toml::from_str::<FaceCheckParams>("").unwrap(),
+            FaceCheckParams::default()
+        );
+        assert!(toml::from_str::<FaceCheckParams>("part = false").is_err());
+    }
 }

@@ -46,6 +46,28 @@ const KEEP: f64 = 0.7;
 const COARSE_POINTS: usize = 250;
 const FINE_POINTS: usize = 700;
 
+/// Distance (mm) within which an average face's point counts as lying on
+/// the scan ([`Pose::share`]).
+pub const FIT_TOL_MM: f64 = 3.0;
+
+/// The declared frame is refused when its fit's [`Pose::share`] is less
+/// and a turned fit's more (chosen on the demo's synthetic faces, 24
+/// synthetic faces twice as far from the mean and the face check's tuning
+/// non-faces, docs/pose.md; real faces share less: SIMPOP 0.42 and up).
+pub const MIN_FACE_SHARE: f64 = 0.55;
+
+/// The smallest [`Pose::regions`] share of a face: the face check
+/// refuses a mesh whose best fit has a region that shares less (the
+/// tuning set's faces 0.67 and up, the non-faces its other tests pass
+/// 0.14 and down; 0.4 at first, lowered after a held-out Surrey face
+/// turned 20 degrees fitted its eyes at 0.33: docs/face-check.md).
+pub const MIN_REGION_SHARE: f64 = 0.3;
+
+/// The range of the average face's scale in the fine fit: the generator's
+/// faces span 0.92 to 1.08 in each axis; people more.
+const MIN_SCALE: f64 = 0.8;
+const MAX_SCALE: f64 = 1.25;
+
 /// Scan vertices the fit pairs with (at most; a regular subsample): a
 /// query off the surface costs in proportion to the points near it.
 const SCAN_POINTS: usize = 6_000;
@@ -64,14 +86,15 @@ pub struct PoseParams {
     pub margin: f64,
 }
 
-/// A rotation (rows) and translation: `p -> R p + t`.
-pub type Rigid = ([[f64; 3]; 3], [f64; 3]);
+/// A rotation (rows), translation and uniform scale: `p -> s R p + t`.
+pub type Similarity = ([[f64; 3]; 3], [f64; 3], f64);
 
 /// The estimated pose of a scan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
-    /// Maps the average face (canonical upright frame, mm) onto the scan.
-    pub rigid: Rigid,
+    /// Maps the average face (canonical upright frame, mm) onto the scan
+    /// (its scale, the third member, is fitted in the last steps only).
+    pub rigid: Similarity,
     /// Trimmed RMS (mm) of the fit: over the [`KEEP`] closest of the
     /// template's points, each one's distance to the tangent plane of its
     /// scan vertex, a point with no scan vertex within reach (or none whose
@@ -88,17 +111,39 @@ pub struct Pose {
     pub declared_rms_mm: Option<f64>,
     /// The declared-frame fit's rotation (degrees), when there is one.
     pub declared_angle_deg: Option<f64>,
+    /// Share of the average face's points (the fine fit's 700) within
+    /// [`FIT_TOL_MM`] of the scan's surface under the best fit: how much
+    /// of the scan looks like this average face ([`MIN_FACE_SHARE`]; real
+    /// faces share less than synthetic ones, docs/face-check.md).
+    pub share: f64,
+    /// The same under the best fit near the declared frame.
+    pub declared_share: Option<f64>,
+    /// The nose (22 mm about the tip), the right eye, the left eye (18 mm
+    /// about the middle of each eye's corners) and the mouth (22 mm about
+    /// the middle of its corners) of the average face, each refitted on
+    /// its own from the best fit, and each one's share of points within
+    /// [`FIT_TOL_MM`] of the surface: whether the scan has each part
+    /// where a face has it, whatever its identity ([`MIN_REGION_SHARE`]).
+    pub regions: [f64; 4],
 }
+
+/// The parts of [`Pose::regions`], in order.
+pub const REGIONS: [&str; 4] = ["nose", "right eye", "left eye", "mouth"];
 
 impl Pose {
     /// Whether the face's up lies more than `max_deg` from the declared
-    /// up and the fit beats every pose near the declared frame by
-    /// `margin`: the declared frame is wrong.
+    /// up and either the fit beats every pose near the declared frame by
+    /// `margin` or it passes as a face ([`MIN_FACE_SHARE`]) and the best
+    /// fit near the declared frame does not: the declared frame is wrong.
     pub fn wrong_frame(&self, p: &PoseParams) -> bool {
+        let not_as_declared = self
+            .declared_share
+            .is_some_and(|d| d < MIN_FACE_SHARE && self.share >= MIN_FACE_SHARE);
         (self.up_deg > p.max_deg || self.front_deg > p.max_deg)
-            && self
-                .declared_rms_mm
-                .is_none_or(|d| d > p.margin * self.rms_mm)
+            && (not_as_declared
+                || self
+                    .declared_rms_mm
+                    .is_none_or(|d| d > p.margin * self.rms_mm))
     }
 
     /// The rotation that turns the scan upright (the caller turns it about
@@ -134,6 +179,8 @@ struct Template {
     coarse: Points,
     fine: Points,
     tip: [f64; 3],
+    /// Fine point indices of the nose, the right eye, the left eye, the mouth.
+    regions: [Vec<usize>; 4],
 }
 
 /// Template points with their unit normals.
@@ -177,10 +224,40 @@ fn template() -> &'static Template {
                 n: region.iter().map(|x| x.1).step_by(stride).collect(),
             }
         };
+        let fine = every(FINE_POINTS);
+        let get = |n: LandmarkName| lm.get(n).unwrap_or([0.0; 3]);
+        let mid = |a: LandmarkName, b: LandmarkName| mesh::scale(mesh::add(get(a), get(b)), 0.5);
+        let centres = [
+            (tip, 22.0),
+            (
+                mid(
+                    LandmarkName::EndocanthionRight,
+                    LandmarkName::ExocanthionRight,
+                ),
+                18.0,
+            ),
+            (
+                mid(
+                    LandmarkName::EndocanthionLeft,
+                    LandmarkName::ExocanthionLeft,
+                ),
+                18.0,
+            ),
+            (
+                mid(LandmarkName::CheilionRight, LandmarkName::CheilionLeft),
+                22.0,
+            ),
+        ];
+        let regions = centres.map(|(c, r)| {
+            (0..fine.p.len())
+                .filter(|&i| mesh::dist(fine.p[i], c) < r)
+                .collect()
+        });
         Template {
             coarse: every(COARSE_POINTS),
-            fine: every(FINE_POINTS),
+            fine,
             tip,
+            regions,
         }
     })
 }
@@ -273,12 +350,12 @@ struct Target<'a> {
 /// ([`MIN_NORMAL_COS`]), with the turned point and the squared distance.
 fn pair(
     target: &Target,
-    pose: &Rigid,
+    pose: &Similarity,
     p: [f64; 3],
     n: [f64; 3],
     reach: f64,
 ) -> Option<([f64; 3], usize, f64)> {
-    let q = mesh::add(rotate(&pose.0, p), pose.1);
+    let q = mesh::add(mesh::scale(rotate(&pose.0, p), pose.2), pose.1);
     let (j, d2) = target.tree.nearest(q, reach)?;
     (mesh::dot(rotate(&pose.0, n), target.normals[j]) >= MIN_NORMAL_COS).then_some((q, j, d2))
 }
@@ -286,7 +363,7 @@ fn pair(
 /// The trimmed score (RMS, mm) of `pose` over the template `points`: each
 /// point's distance to the tangent plane of its paired scan vertex, the
 /// pair limited to `reach` (a point without a pair counts at `reach`).
-fn score(target: &Target, points: &Points, pose: &Rigid, reach: f64) -> f64 {
+fn score(target: &Target, points: &Points, pose: &Similarity, reach: f64) -> f64 {
     let mut d2: Vec<f64> = points
         .p
         .iter()
@@ -304,8 +381,32 @@ fn score(target: &Target, points: &Points, pose: &Rigid, reach: f64) -> f64 {
     (d2[..keep].iter().sum::<f64>() / keep as f64).sqrt()
 }
 
-/// `iters` steps of trimmed point-to-plane ICP from `pose`.
-fn icp(target: &Target, points: &Points, mut pose: Rigid, iters: usize, reach: f64) -> Rigid {
+/// The share of `points` whose pair under `pose` (within 10 mm, normals
+/// agreeing) lies within [`FIT_TOL_MM`] of its scan vertex's tangent plane.
+fn share(target: &Target, points: &Points, pose: &Similarity) -> f64 {
+    let hits = points
+        .p
+        .iter()
+        .zip(&points.n)
+        .filter(|(p, n)| {
+            pair(target, pose, **p, **n, 10.0).is_some_and(|(q, j, _)| {
+                mesh::dot(target.normals[j], mesh::sub(q, target.positions[j])).abs() < FIT_TOL_MM
+            })
+        })
+        .count();
+    hits as f64 / points.p.len().max(1) as f64
+}
+
+/// `iters` steps of trimmed point-to-plane ICP from `pose` (a similarity
+/// when `scaled`: the scale within [`MIN_SCALE`]..[`MAX_SCALE`]).
+fn icp(
+    target: &Target,
+    points: &Points,
+    mut pose: Similarity,
+    iters: usize,
+    reach: f64,
+    scaled: bool,
+) -> Similarity {
     let keep = ((KEEP * points.p.len() as f64) as usize).max(1);
     let mut pairs: Vec<(f64, [f64; 3], usize)> = Vec::with_capacity(points.p.len());
     for _ in 0..iters {
@@ -325,22 +426,27 @@ fn icp(target: &Target, points: &Points, mut pose: Rigid, iters: usize, reach: f
         for (_, q, _) in &pairs {
             c = mesh::add(c, mesh::scale(*q, 1.0 / n));
         }
-        // Normal equations of Σ (n·(q - s) + ((q - c) × n)·w + n·τ)².
-        let mut h = nalgebra::Matrix6::<f64>::zeros();
-        let mut g = nalgebra::Vector6::<f64>::zeros();
+        // Normal equations of Σ (n·(q - s) + ((q - c) × n)·w + n·τ
+        // + σ n·(q - c))², σ (the scale's step) held at 0 unless `scaled`.
+        let mut h = nalgebra::SMatrix::<f64, 7, 7>::zeros();
+        let mut g = nalgebra::SVector::<f64, 7>::zeros();
         for (_, q, j) in &pairs {
             let s = target.positions[*j];
             let nn = target.normals[*j];
             let e = mesh::dot(nn, mesh::sub(*q, s));
-            let a = mesh::cross(mesh::sub(*q, c), nn);
-            let row = nalgebra::Vector6::new(a[0], a[1], a[2], nn[0], nn[1], nn[2]);
+            let d = mesh::sub(*q, c);
+            let a = mesh::cross(d, nn);
+            let sigma = if scaled { mesh::dot(nn, d) } else { 0.0 };
+            let row = nalgebra::SVector::<f64, 7>::from_column_slice(&[
+                a[0], a[1], a[2], nn[0], nn[1], nn[2], sigma,
+            ]);
             h += row * row.transpose();
             g += row * e;
         }
         // A little damping keeps the sliding directions of a smooth patch
         // from running away.
-        let damp = 1e-3 * h.trace() / 6.0 + 1e-9;
-        for k in 0..6 {
+        let damp = 1e-3 * h.trace() / 7.0 + 1e-9;
+        for k in 0..7 {
             h[(k, k)] += damp;
         }
         let Some(x) = h.cholesky().map(|ch| ch.solve(&(-g))) else {
@@ -351,10 +457,15 @@ fn icp(target: &Target, points: &Points, mut pose: Rigid, iters: usize, reach: f
         }
         let dr = rodrigues([x[0], x[1], x[2]]);
         let tau = [x[3], x[4], x[5]];
-        // q' = dR (q - c) + c + τ.
+        // The scale stays within MIN_SCALE..MAX_SCALE.
+        let k = (pose.2 * (1.0 + x[6])).clamp(MIN_SCALE, MAX_SCALE) / pose.2;
+        // q' = k dR (q - c) + c + τ.
         let r = compose(dr, pose.0);
-        let t = mesh::add(mesh::add(rotate(&dr, mesh::sub(pose.1, c)), c), tau);
-        pose = (r, t);
+        let t = mesh::add(
+            mesh::add(mesh::scale(rotate(&dr, mesh::sub(pose.1, c)), k), c),
+            tau,
+        );
+        pose = (r, t, pose.2 * k);
         if x.iter().map(|v| v * v).sum::<f64>() < 1e-12 {
             break;
         }
@@ -424,11 +535,11 @@ pub fn estimate(
     // Eight starts about the front axis for each tip, the template's tip
     // on the candidate; the first start of the first tip is the declared
     // frame.
-    let mut starts: Vec<Rigid> = Vec::new();
+    let mut starts: Vec<Similarity> = Vec::new();
     for tip in tips {
         for k in 0..8 {
             let r = about_front(45.0 * k as f64);
-            starts.push((r, mesh::sub(*tip, rotate(&r, tpl.tip))));
+            starts.push((r, mesh::sub(*tip, rotate(&r, tpl.tip)), 1.0));
         }
     }
     // Every start scored as it stands, the best twelve (and the declared
@@ -444,10 +555,10 @@ pub fn estimate(
     if !chosen.contains(&0) {
         chosen.push(0);
     }
-    let coarse: Vec<(f64, Rigid)> = chosen
+    let coarse: Vec<(f64, Similarity)> = chosen
         .iter()
         .map(|&k| {
-            let p = icp(&target, &tpl.coarse, starts[k], 6, 30.0);
+            let p = icp(&target, &tpl.coarse, starts[k], 6, 30.0, false);
             (score(&target, &tpl.coarse, &p, 30.0), p)
         })
         .collect();
@@ -459,11 +570,11 @@ pub fn estimate(
         refine.push(declared_start);
     }
     let reach = 15.0;
-    let fits: Vec<(f64, Rigid)> = refine
+    let fits: Vec<(f64, Similarity)> = refine
         .iter()
         .map(|&k| {
-            let p = icp(&target, &tpl.fine, coarse[k].1, 6, 20.0);
-            let p = icp(&target, &tpl.fine, p, 6, reach);
+            let p = icp(&target, &tpl.fine, coarse[k].1, 6, 20.0, false);
+            let p = icp(&target, &tpl.fine, p, 12, reach, true);
             (score(&target, &tpl.fine, &p, reach), p)
         })
         .collect();
@@ -482,6 +593,26 @@ pub fn estimate(
         angle_deg: rotation_angle(&best.1 .0),
         declared_rms_mm: declared.map(|d| d.0),
         declared_angle_deg: declared.map(|d| rotation_angle(&d.1 .0)),
+        share: share(&target, &tpl.fine, &best.1),
+        regions: region_shares(&target, &best.1),
+        declared_share: declared.map(|d| share(&target, &tpl.fine, &d.1)),
+    })
+}
+
+/// [`Pose::regions`] of the fit `pose`: each region of the average face
+/// refitted on its own from `pose` (8 rigid steps, pairs within 10 mm),
+/// then its [`share`] (or its share under `pose`, when that is more).
+fn region_shares(target: &Target, pose: &Similarity) -> [f64; 4] {
+    let tpl = template();
+    tpl.regions.clone().map(|idx| {
+        let pts = Points {
+            p: idx.iter().map(|&i| tpl.fine.p[i]).collect(),
+            n: idx.iter().map(|&i| tpl.fine.n[i]).collect(),
+        };
+        let refit = icp(target, &pts, *pose, 8, 10.0, false);
+        // The refit only helps: a few dozen points can slide off a part
+        // the whole face's fit had found.
+        share(target, &pts, &refit).max(share(target, &pts, pose))
     })
 }
 
@@ -541,6 +672,8 @@ mod tests {
         assert!(p.angle_deg < 1.0, "{p:?}");
         // Nearest-vertex distances to a subsample of about 3 mm spacing.
         assert!(p.rms_mm < 2.0, "{p:?}");
+        assert!((p.rigid.2 - 1.0).abs() < 0.01, "{p:?}");
+        assert!(p.share > 0.99, "{p:?}");
         let params = PoseParams {
             min_deg: 5.0,
             max_deg: 45.0,
@@ -548,6 +681,32 @@ mod tests {
         };
         assert!(!p.wrong_frame(&params));
         assert_eq!(p.correction(&params), None);
+    }
+
+    #[test]
+    fn a_larger_face_is_fitted_with_its_scale_and_a_dome_is_not_a_face() {
+        let (m, n, tip) = mean_face();
+        let mut big = m.clone();
+        for p in &mut big.positions {
+            *p = mesh::scale(*p, 1.15);
+        }
+        let p = estimate(&big, &n, &[mesh::scale(tip, 1.15)], 45.0).unwrap();
+        // On a surface seen from the front a scale about the centre is
+        // almost a slide, so the fit approaches the scale slowly; the
+        // share is what it is for.
+        assert!(p.rigid.2 > 1.1 && p.rigid.2 < 1.16, "{p:?}");
+        assert!(p.share > 0.95, "{p:?}");
+        // The scale stays within its range.
+        for p in &mut big.positions {
+            *p = mesh::scale(*p, 2.0);
+        }
+        let p = estimate(&big, &n, &[mesh::scale(tip, 2.3)], 45.0).unwrap();
+        assert!(p.rigid.2 <= MAX_SCALE, "{p:?}");
+        // A sphere of a head's size fits a face nowhere.
+        let s = crate::geometry::primitives::icosphere(5, 100.0);
+        let sn = s.vertex_normals();
+        let p = estimate(&s, &sn, &front_tips(&s), 45.0).unwrap();
+        assert!(p.share < MIN_FACE_SHARE, "{p:?}");
     }
 
     #[test]
