@@ -359,7 +359,7 @@ impl Walk<'_> {
 /// [`LandmarkName::ALL`] order, coordinates in shortest round-trip form,
 /// two-space indentation, a final newline. Non-finite coordinates (which
 /// JSON cannot hold) are written as `null`, which [`parse`] refuses; use
-/// [`write`] to have them rejected up front.
+/// [`write()`] to have them rejected up front.
 pub fn to_json(units: Units, lm: &Landmarks) -> String {
     let units = serde_json::to_string(&units).unwrap_or_else(|_| "\"mm\"".into());
     let mut s = String::new();

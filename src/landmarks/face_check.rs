@@ -14,6 +14,13 @@
 //! landmark places; these are reported, not tested: measured on every
 //! face and non-face (docs/face-check.md), they do not yet separate the
 //! two with a margin.
+//!
+//! With `[face_check] parts = true` (off by default), a last test fits
+//! an average face in any pose ([`crate::landmarks::pose`]) and asks
+//! that its nose, eyes and mouth, refitted one by one, each lie on the
+//! surface: a sphere, a bump or a blob of a head's size has a peak but
+//! not the rest of a face. It also refuses about 1 % of the held-out
+//! faces measured, hence off by default.
 
 use crate::mesh::{self, Mesh};
 use serde::{Deserialize, Serialize};
@@ -525,7 +532,9 @@ fn fit_average_face(mesh: &Mesh, c: &mut FaceCheck) {
 
 /// Checks that `mesh` (canonical frame: +x the subject's right, +y toward
 /// the viewer, +z up; mm) looks like a face in that frame. Deterministic;
-/// about 100 to 250 ms on a 65,000-vertex scan (most of it the fit).
+/// with the face parts (this function tests them), 100 to 380 ms on a
+/// 65,000-vertex scan on this machine, most of it the fit; without them
+/// ([`check_face_with`]), tens of milliseconds.
 pub fn check_face(mesh: &Mesh) -> FaceCheck {
     check_face_with(mesh, true)
 }

@@ -95,7 +95,7 @@ pub struct Pose {
     /// Maps the average face (canonical upright frame, mm) onto the scan
     /// (its scale, the third member, is fitted in the last steps only).
     pub rigid: Similarity,
-    /// Trimmed RMS (mm) of the fit: over the [`KEEP`] closest of the
+    /// Trimmed RMS (mm) of the fit: over the 70 % closest of the
     /// template's points, each one's distance to the tangent plane of its
     /// scan vertex, a point with no scan vertex within reach (or none whose
     /// normal agrees) counting at that reach.
