@@ -220,10 +220,11 @@ fn ellipsoid(a: [f64; 3], features: &[([f64; 3], f64, f64)]) -> Mesh {
     m
 }
 
-/// Non-faces kept out of every choice of the check's thresholds (made
-/// on [`non_faces`] and the tuning faces): other blobs, spheres, an
-/// ellipsoid, bumps elsewhere and a caricature (an ellipsoid with a nose
-/// bump and two eye dents).
+/// Non-faces made after the parts test's threshold was first chosen (on
+/// [`non_faces`] and the tuning faces) and measured only then: other
+/// blobs, spheres, an ellipsoid, bumps elsewhere and a caricature (an
+/// ellipsoid with a nose bump and two eye dents). What changed after they
+/// were seen is in docs/face-check.md.
 fn held_out_non_faces() -> Vec<(String, Mesh)> {
     let mut v: Vec<(String, Mesh)> = Vec::new();
     for r in [70.0, 90.0, 120.0] {
