@@ -12,7 +12,6 @@ use facecorpus::landmarks::expert::{expert_landmarks, ExpertParams};
 use facecorpus::landmarks::frame_check;
 use facecorpus::mesh::Mesh;
 use facecorpus::synth::{self, sfm, SynthOptions};
-use std::path::Path;
 
 /// A face prepared as the build prepares it, with its features.
 struct Prepared {
@@ -22,15 +21,7 @@ struct Prepared {
 }
 
 fn prepare(m: Mesh) -> Prepared {
-    let p = facecorpus::pipeline::prepare_mesh(
-        m,
-        Default::default(),
-        &Default::default(),
-        &Default::default(),
-        Path::new("x"),
-    )
-    .unwrap();
-    let p = facecorpus::pipeline::despike_stage(p, &Default::default());
+    let p = common::prepared_scan(m);
     let features = compute_features(&p.mesh, &Default::default()).unwrap();
     Prepared {
         mesh: p.mesh,

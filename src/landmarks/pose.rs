@@ -360,6 +360,21 @@ fn pair(
     (mesh::dot(rotate(&pose.0, n), target.normals[j]) >= MIN_NORMAL_COS).then_some((q, j, d2))
 }
 
+/// The signed distance (mm) of template point `p` (normal `n`) under
+/// `pose` to the tangent plane of its paired scan vertex ([`pair`]):
+/// free of the scan's sampling density, unlike the distance to the
+/// vertex. None without a pair.
+fn plane_distance(
+    target: &Target,
+    pose: &Similarity,
+    p: [f64; 3],
+    n: [f64; 3],
+    reach: f64,
+) -> Option<f64> {
+    pair(target, pose, p, n, reach)
+        .map(|(q, j, _)| mesh::dot(target.normals[j], mesh::sub(q, target.positions[j])))
+}
+
 /// The trimmed score (RMS, mm) of `pose` over the template `points`: each
 /// point's distance to the tangent plane of its paired scan vertex, the
 /// pair limited to `reach` (a point without a pair counts at `reach`).
@@ -368,13 +383,7 @@ fn score(target: &Target, points: &Points, pose: &Similarity, reach: f64) -> f64
         .p
         .iter()
         .zip(&points.n)
-        .map(|(p, n)| {
-            pair(target, pose, *p, *n, reach).map_or(reach * reach, |(q, j, _)| {
-                // The distance to the vertex's tangent plane: free of the
-                // scan's sampling density, unlike the distance to the vertex.
-                mesh::dot(target.normals[j], mesh::sub(q, target.positions[j])).powi(2)
-            })
-        })
+        .map(|(p, n)| plane_distance(target, pose, *p, *n, reach).map_or(reach * reach, |d| d * d))
         .collect();
     let keep = ((KEEP * d2.len() as f64) as usize).max(1);
     d2.sort_by(f64::total_cmp);
@@ -389,9 +398,7 @@ fn share(target: &Target, points: &Points, pose: &Similarity) -> f64 {
         .iter()
         .zip(&points.n)
         .filter(|(p, n)| {
-            pair(target, pose, **p, **n, 10.0).is_some_and(|(q, j, _)| {
-                mesh::dot(target.normals[j], mesh::sub(q, target.positions[j])).abs() < FIT_TOL_MM
-            })
+            plane_distance(target, pose, **p, **n, 10.0).is_some_and(|d| d.abs() < FIT_TOL_MM)
         })
         .count();
     hits as f64 / points.p.len().max(1) as f64
@@ -604,7 +611,7 @@ pub fn estimate(
 /// then its [`share`] (or its share under `pose`, when that is more).
 fn region_shares(target: &Target, pose: &Similarity) -> [f64; 4] {
     let tpl = template();
-    tpl.regions.clone().map(|idx| {
+    tpl.regions.each_ref().map(|idx| {
         let pts = Points {
             p: idx.iter().map(|&i| tpl.fine.p[i]).collect(),
             n: idx.iter().map(|&i| tpl.fine.n[i]).collect(),

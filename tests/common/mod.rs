@@ -68,8 +68,8 @@ pub fn real_in_canonical_frame(rel: &str) -> facecorpus::mesh::Mesh {
 }
 
 /// `m` cleaned, normalised, smoothed and despiked as the build does it
-/// (default settings).
-pub fn prepared_mesh(m: facecorpus::mesh::Mesh) -> facecorpus::mesh::Mesh {
+/// (default settings), with its scale.
+pub fn prepared_scan(m: facecorpus::mesh::Mesh) -> facecorpus::pipeline::PreparedScan {
     let p = facecorpus::pipeline::prepare_mesh(
         m,
         Default::default(),
@@ -78,5 +78,10 @@ pub fn prepared_mesh(m: facecorpus::mesh::Mesh) -> facecorpus::mesh::Mesh {
         Path::new("x"),
     )
     .unwrap();
-    facecorpus::pipeline::despike_stage(p, &Default::default()).mesh
+    facecorpus::pipeline::despike_stage(p, &Default::default())
+}
+
+/// The mesh of [`prepared_scan`].
+pub fn prepared_mesh(m: facecorpus::mesh::Mesh) -> facecorpus::mesh::Mesh {
+    prepared_scan(m).mesh
 }
