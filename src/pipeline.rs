@@ -72,8 +72,8 @@ pub mod versions {
     /// features
     pub const FEATURES: u32 = 2;
     /// landmarks (detection; 4: the frame check; 5: the pose search; 6:
-    /// its scale fit and share rule)
-    pub const LANDMARKS: u32 = 6;
+    /// its scale fit and share rule; 7: the parts' verdict on the frame)
+    pub const LANDMARKS: u32 = 7;
     /// register and measure (4: the summary carries the quality gates'
     /// metrics, and an empty sample's distance statistics are NaN, not 0)
     pub const REGISTER: u32 = 4;

@@ -46,7 +46,7 @@ fn estimate(m: &Mesh) -> Option<Pose> {
 const PARAMS: PoseParams = PoseParams {
     min_deg: 5.0,
     max_deg: 45.0,
-    margin: 1.5,
+    margin: 1.2,
 };
 
 #[test]
@@ -82,6 +82,8 @@ struct Row {
     upright_share: f64,
     side_refused: usize,
     upside_down_refused: usize,
+    /// Turns refused by the parts alone ([`Pose::parts_turned`]).
+    by_parts: usize,
     tilt_err: Vec<f64>,
     ms: f64,
 }
@@ -90,10 +92,22 @@ fn measure(name: &str, m: &Mesh, seed: u64) -> Row {
     let t = Instant::now();
     let up = estimate(m).unwrap();
     let ms = t.elapsed().as_secs_f64() * 1e3;
-    let (mut side_refused, mut upside_down_refused) = (0, 0);
+    let (mut side_refused, mut upside_down_refused, mut by_parts) = (0, 0, 0);
     for q in [90.0, 180.0, 270.0] {
         let p = estimate(&turned(m, &rotation([0.0, 1.0, 0.0], q)));
+        if let Some(p) = &p {
+            println!(
+                "    TURN\t{name}\t{q}\t{:.0}\t{:.2}\t{:.2}\t{}",
+                p.up_deg,
+                p.declared_rms_mm.map_or(f64::NAN, |d| d / p.rms_mm),
+                p.declared_regions.map_or(f64::NAN, |d| pose::weakest(&d)),
+                p.parts_turned() as u8
+            );
+        }
         if p.as_ref().is_some_and(|p| p.wrong_frame(&PARAMS)) {
+            // Refused by the parts alone: the fit's other rules let it pass.
+            let parts_only = p.as_ref().is_some_and(|p| !p.turned_by_fit(&PARAMS));
+            by_parts += parts_only as usize;
             if q == 180.0 {
                 upside_down_refused += 1;
             } else {
@@ -142,6 +156,7 @@ fn measure(name: &str, m: &Mesh, seed: u64) -> Row {
         upright_share: up.share,
         side_refused,
         upside_down_refused,
+        by_parts,
         tilt_err,
         ms,
     }
@@ -155,7 +170,7 @@ fn summary(set: &str, rows: &[Row]) {
     let tilts: Vec<f64> = rows.iter().flat_map(|r| r.tilt_err.clone()).collect();
     let mean_tilt = tilts.iter().sum::<f64>() / tilts.len() as f64;
     println!(
-        "| {set} | {n} | {:.1} | {:.2} | {:.2} | {} | {} of {} | {} of {} | {mean_tilt:.1} / {:.1} | {:.0} |",
+        "| {set} | {n} | {:.1} | {:.2} | {:.2} | {} | {} of {} | {} of {} | {} | {mean_tilt:.1} / {:.1} | {:.0} |",
         max(&mut rows.iter().map(|r| r.upright_deg)),
         max(&mut rows.iter().map(|r| r.upright_rms)),
         rows.iter().map(|r| r.upright_share).fold(1.0, f64::min),
@@ -164,6 +179,7 @@ fn summary(set: &str, rows: &[Row]) {
         2 * n,
         rows.iter().map(|r| r.upside_down_refused).sum::<usize>(),
         n,
+        rows.iter().map(|r| r.by_parts).sum::<usize>(),
         max(&mut tilts.iter().copied()),
         ms[n / 2]
     );
@@ -184,9 +200,21 @@ fn measure_pose() {
         .map(|k| measure(&format!("demo {k}"), &prepare(demo_face(k)), k as u64))
         .collect();
     table.push(("synthetic, demo recipe (tuning set)", rows));
-    // FC_TUNING: only the tuning set (the others stay out of every choice).
+    // The face check's tuning faces, tuning the parts' verdict on the
+    // frame (docs/pose.md).
+    let rows: Vec<Row> = (1..=n(22))
+        .map(|k| {
+            let rel = format!("meshmonk/simulated/SIMPOP_{k:02}.obj");
+            let m = prepare(common::real_in_canonical_frame(&rel));
+            measure(&format!("SIMPOP {k}"), &m, 200 + k as u64)
+        })
+        .collect();
+    table.push(("MeshMonk SIMPOP 1-22 (tuning set of the parts)", rows));
+    // FC_TUNING: only the tuning sets (the others stay out of every choice).
     if std::env::var_os("FC_TUNING").is_some() {
-        summary(table[0].0, &table[0].1);
+        for (set, rows) in &table {
+            summary(set, rows);
+        }
         return;
     }
     let model = sfm::SurreyModel::load(&common::samples().join("sfm")).unwrap();
@@ -206,7 +234,7 @@ fn measure_pose() {
         &prepare(common::real_in_canonical_frame("meshmonk/Template.obj")),
         200,
     )];
-    for k in 1..=n(45) {
+    for k in (23..=45).take(n(23)) {
         let rel = format!("meshmonk/simulated/SIMPOP_{k:02}.obj");
         rows.push(measure(
             &format!("SIMPOP {k}"),
@@ -214,7 +242,7 @@ fn measure_pose() {
             200 + k as u64,
         ));
     }
-    table.push(("MeshMonk Template + SIMPOP", rows));
+    table.push(("MeshMonk Template + SIMPOP 23-45", rows));
     let rows = vec![
         measure(
             "james",
@@ -228,8 +256,8 @@ fn measure_pose() {
         ),
     ];
     table.push(("real scans: james, DemoFace_10K", rows));
-    println!("| set | faces | largest upright angle (deg) | largest upright rms (mm) | smallest upright share | upright refused | on its side refused | upside down refused | 20 deg tilt error mean / max (deg) | median ms |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| set | faces | largest upright angle (deg) | largest upright rms (mm) | smallest upright share | upright refused | on its side refused | upside down refused | turns refused by the parts alone | 20 deg tilt error mean / max (deg) | median ms |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for (set, rows) in &table {
         summary(set, rows);
     }

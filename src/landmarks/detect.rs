@@ -286,7 +286,7 @@ pub fn detect_face(
         None => detect_in_frame(mesh, features, mm_per_unit, expert_params, model, shape)?,
     };
     if wrong {
-        let why = found.describe();
+        let why = found.describe(&params);
         out.problems.insert(0, why.clone());
         out.frame = Some(why);
     }

@@ -355,7 +355,7 @@ pub struct ExpertParams {
     /// declared frame is refused (default 45).
     pub pose_max_deg: f64,
     /// A wrong frame is refused only when its fit beats every fit near the
-    /// declared frame this many times (trimmed RMS; default 1.5).
+    /// declared frame this many times (trimmed RMS; default 1.2).
     pub pose_margin: f64,
 }
 
@@ -451,7 +451,7 @@ impl Default for ExpertParams {
             pose_correct: false,
             pose_min_deg: 5.0,
             pose_max_deg: 45.0,
-            pose_margin: 1.5,
+            pose_margin: 1.2,
         }
     }
 }

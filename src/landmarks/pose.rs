@@ -20,7 +20,9 @@
 //! What the caller does with it ([`super::detect::detect_face`]): a face
 //! whose best fit puts its up more than [`PoseParams::max_deg`] from the
 //! declared up, and fits clearly better than any pose near the declared
-//! one, is refused as a wrong frame (`landmarks.expert.frame_check`); and,
+//! one, or whose face parts ([`Pose::regions`]) lie on the surface only
+//! in a pose far from the declared one, is refused as a wrong frame
+//! (`landmarks.expert.frame_check`); and,
 //! when asked (`landmarks.expert.pose_correct`, off by default), a face
 //! tilted by more than [`PoseParams::min_deg`] (and less than `max_deg`)
 //! is turned upright before the rules and the detector run, and its
@@ -62,6 +64,11 @@ pub const MIN_FACE_SHARE: f64 = 0.55;
 /// 0.14 and down; 0.4 at first, lowered after a held-out Surrey face
 /// turned 20 degrees fitted its eyes at 0.33: docs/face-check.md).
 pub const MIN_REGION_SHARE: f64 = 0.3;
+
+/// A face's [`Pose::symmetry`] is at least this: the tuning faces
+/// measure 0.88 and up, the tuning non-faces that have all four face
+/// parts 0.75 and down (docs/face-check.md).
+pub const MIN_SYMMETRY: f64 = 0.8;
 
 /// The range of the average face's scale in the fine fit: the generator's
 /// faces span 0.92 to 1.08 in each axis; people more.
@@ -125,17 +132,36 @@ pub struct Pose {
     /// [`FIT_TOL_MM`] of the surface: whether the scan has each part
     /// where a face has it, whatever its identity ([`MIN_REGION_SHARE`]).
     pub regions: [f64; 4],
+    /// The mirror symmetry of the scan about the best fit's mid-sagittal
+    /// plane: the share of the scan's face (its vertices paired with the
+    /// average face's points), mirrored about that plane and refitted,
+    /// that lies within [`FIT_TOL_MM`] of the scan ([`MIN_SYMMETRY`]). It
+    /// asks nothing of the average face but where the face's middle lies.
+    pub symmetry: f64,
+    /// [`Pose::regions`] of the best fit near the declared frame.
+    pub declared_regions: Option<[f64; 4]>,
+    /// [`Pose::regions`] of the fit farther than `max_deg` from the
+    /// declared frame whose weakest part is best (None when every fit
+    /// lies near it).
+    pub turned_regions: Option<[f64; 4]>,
+    /// That fit's up (`R ẑ`) in the declared frame.
+    pub turned_up: Option<[f64; 3]>,
 }
 
 /// The parts of [`Pose::regions`], in order.
 pub const REGIONS: [&str; 4] = ["nose", "right eye", "left eye", "mouth"];
 
 impl Pose {
-    /// Whether the face's up lies more than `max_deg` from the declared
-    /// up and either the fit beats every pose near the declared frame by
-    /// `margin` or it passes as a face ([`MIN_FACE_SHARE`]) and the best
-    /// fit near the declared frame does not: the declared frame is wrong.
+    /// Whether the declared frame is wrong: by the whole face's fit
+    /// ([`Pose::turned_by_fit`]) or by its parts ([`Pose::parts_turned`]).
     pub fn wrong_frame(&self, p: &PoseParams) -> bool {
+        self.turned_by_fit(p) || self.parts_turned()
+    }
+
+    /// The whole face's part of [`Pose::wrong_frame`]: the best fit lies
+    /// more than `max_deg` from the declared frame and beats every fit
+    /// near it by `margin`, or passes as a face where those do not.
+    pub fn turned_by_fit(&self, p: &PoseParams) -> bool {
         let not_as_declared = self
             .declared_share
             .is_some_and(|d| d < MIN_FACE_SHARE && self.share >= MIN_FACE_SHARE);
@@ -144,6 +170,17 @@ impl Pose {
                 || self
                     .declared_rms_mm
                     .is_none_or(|d| d > p.margin * self.rms_mm))
+    }
+
+    /// Whether the face's parts say the frame is wrong: near the declared
+    /// frame some part of the average face finds no surface
+    /// ([`MIN_REGION_SHARE`]) while turned away from it every part does.
+    pub fn parts_turned(&self) -> bool {
+        self.declared_regions
+            .is_some_and(|d| weakest(&d) < MIN_REGION_SHARE)
+            && self
+                .turned_regions
+                .is_some_and(|t| weakest(&t) >= MIN_REGION_SHARE)
     }
 
     /// The rotation that turns the scan upright (the caller turns it about
@@ -158,19 +195,35 @@ impl Pose {
         (near && self.angle_deg > p.min_deg).then(|| transpose(self.rigid.0))
     }
 
-    /// The wrong-frame finding as a sentence (for the face's reasons).
-    pub fn describe(&self) -> String {
-        let up = [self.rigid.0[0][2], self.rigid.0[1][2], self.rigid.0[2][2]];
-        format!(
-            "the face's up points along ({:+.2}, {:+.2}, {:+.2}) in the declared frame (+x right, +y front, +z up), {:.0} degrees from the declared up: an average face fits the scan with {:.1} mm trimmed RMS turned that way, against {} near the declared frame; check input.up and input.front (--up, --front)",
-            up[0],
-            up[1],
-            up[2],
-            self.up_deg,
-            self.rms_mm,
-            self.declared_rms_mm
-                .map_or("no fit".to_string(), |d| format!("{d:.1} mm"))
-        )
+    /// The wrong-frame finding ([`Pose::wrong_frame`] with `p`) as a
+    /// sentence (for the face's reasons).
+    pub fn describe(&self, p: &PoseParams) -> String {
+        let by_fit = self.turned_by_fit(p);
+        let says = |up: [f64; 3]| {
+            format!(
+                "the face's up points along ({:+.2}, {:+.2}, {:+.2}) in the declared frame (+x right, +y front, +z up), {:.0} degrees from the declared up",
+                up[0],
+                up[1],
+                up[2],
+                angle_between(up, [0.0, 0.0, 1.0])
+            )
+        };
+        let check = "check input.up and input.front (--up, --front)";
+        match (by_fit, self.turned_up, self.turned_regions, self.declared_regions) {
+            (false, Some(up), Some(t), Some(d)) => format!(
+                "{}: turned that way an average face finds its nose, eyes and mouth on the scan (the weakest part {:.0} % within {FIT_TOL_MM} mm), near the declared frame it does not (the weakest {:.0} %); {check}",
+                says(up),
+                100.0 * weakest(&t),
+                100.0 * weakest(&d)
+            ),
+            _ => format!(
+                "{}: an average face fits the scan with {:.1} mm trimmed RMS turned that way, against {} near the declared frame; {check}",
+                says(up_vector(&self.rigid.0)),
+                self.rms_mm,
+                self.declared_rms_mm
+                    .map_or("no fit".to_string(), |d| format!("{d:.1} mm"))
+            ),
+        }
     }
 }
 
@@ -587,23 +640,123 @@ pub fn estimate(
         .collect();
     let up_of = |r: &[[f64; 3]; 3]| angle_between([r[0][2], r[1][2], r[2][2]], [0.0, 0.0, 1.0]);
     let front_of = |r: &[[f64; 3]; 3]| angle_between([r[0][1], r[1][1], r[2][1]], [0.0, 1.0, 0.0]);
-    let best = fits.iter().min_by(|a, b| a.0.total_cmp(&b.0)).cloned()?;
-    let declared = fits
-        .iter()
-        .filter(|(_, p)| up_of(&p.0) <= max_deg && front_of(&p.0) <= max_deg)
-        .min_by(|a, b| a.0.total_cmp(&b.0));
+    // Every fit's parts, and the fits by index: the best (least score),
+    // the best near the declared frame, and the one away from it whose
+    // weakest part lies best on the surface (ties to the better score).
+    let parts: Vec<[f64; 4]> = fits.iter().map(|f| region_shares(&target, &f.1)).collect();
+    let by_score = |a: &usize, b: &usize| fits[*a].0.total_cmp(&fits[*b].0).then(a.cmp(b));
+    let best = (0..fits.len()).min_by(by_score)?;
+    let near = |k: &usize| {
+        let r = &fits[*k].1 .0;
+        up_of(r) <= max_deg && front_of(r) <= max_deg
+    };
+    let declared = (0..fits.len()).filter(near).min_by(by_score);
+    let by_parts = |a: &usize, b: &usize| {
+        weakest(&parts[*a])
+            .total_cmp(&weakest(&parts[*b]))
+            .then(by_score(b, a))
+    };
+    let turned = (0..fits.len()).filter(|k| !near(k)).max_by(by_parts);
+    let (rms, fit) = fits[best];
     Some(Pose {
-        rigid: best.1,
-        rms_mm: best.0,
-        up_deg: up_of(&best.1 .0),
-        front_deg: front_of(&best.1 .0),
-        angle_deg: rotation_angle(&best.1 .0),
-        declared_rms_mm: declared.map(|d| d.0),
-        declared_angle_deg: declared.map(|d| rotation_angle(&d.1 .0)),
-        share: share(&target, &tpl.fine, &best.1),
-        regions: region_shares(&target, &best.1),
-        declared_share: declared.map(|d| share(&target, &tpl.fine, &d.1)),
+        rigid: fit,
+        rms_mm: rms,
+        up_deg: up_of(&fit.0),
+        front_deg: front_of(&fit.0),
+        angle_deg: rotation_angle(&fit.0),
+        declared_rms_mm: declared.map(|d| fits[d].0),
+        declared_angle_deg: declared.map(|d| rotation_angle(&fits[d].1 .0)),
+        share: share(&target, &tpl.fine, &fit),
+        regions: parts[best],
+        symmetry: symmetry(mesh, &target, &fit),
+        declared_share: declared.map(|d| share(&target, &tpl.fine, &fits[d].1)),
+        declared_regions: declared.map(|d| parts[d]),
+        turned_regions: turned.map(|t| parts[t]),
+        turned_up: turned.map(|t| up_vector(&fits[t].1 .0)),
     })
+}
+
+/// The smallest of the parts' shares.
+pub fn weakest(regions: &[f64; 4]) -> f64 {
+    regions.iter().copied().fold(1.0, f64::min)
+}
+
+/// The average face's up (`R ẑ`) under the rotation `r`.
+fn up_vector(r: &[[f64; 3]; 3]) -> [f64; 3] {
+    [r[0][2], r[1][2], r[2][2]]
+}
+
+/// The mirror symmetry of the scan's face under the fit `pose`: the scan
+/// vertices paired with the average face's points, mirrored about the
+/// face's mid-sagittal plane (the template's x = 0 carried by `pose`), the
+/// mirror refitted rigidly onto the scan (8 steps, pairs within 10 mm),
+/// then the share of mirrored vertices within [`FIT_TOL_MM`] of the scan
+/// (normals agreeing), leaving out those that fell off the scan's edge
+/// (whose nearest vertex of the mesh lies on its boundary).
+fn symmetry(mesh: &Mesh, target: &Target, pose: &Similarity) -> f64 {
+    let tpl = template();
+    let mut js: Vec<usize> = tpl
+        .fine
+        .p
+        .iter()
+        .zip(&tpl.fine.n)
+        .filter_map(|(p, n)| pair(target, pose, *p, *n, 10.0).map(|x| x.1))
+        .collect();
+    js.sort_unstable();
+    js.dedup();
+    if js.len() < 50 {
+        return 0.0;
+    }
+    let back = transpose(pose.0);
+    let mirror = |v: [f64; 3]| {
+        let mut u = rotate(&back, v);
+        u[0] = -u[0];
+        rotate(&pose.0, u)
+    };
+    let mirrored = Points {
+        p: js
+            .iter()
+            .map(|&j| mesh::add(mirror(mesh::sub(target.positions[j], pose.1)), pose.1))
+            .collect(),
+        n: js.iter().map(|&j| mirror(target.normals[j])).collect(),
+    };
+    let identity = (
+        [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        [0.0; 3],
+        1.0,
+    );
+    let fit = icp(target, &mirrored, identity, 8, 10.0, false);
+    // A mirrored vertex with no scan vertex within 10 mm whose nearest
+    // vertex of the whole mesh lies on its edge fell off the scan (into a
+    // hole, or onto a side the scanner did not see): it is not counted. A
+    // closed surface has no edge, so all of a blob's misses count.
+    let mut rim: Option<(PointTree, Vec<bool>)> = None;
+    let (mut seen, mut hits) = (0usize, 0usize);
+    for (p, n) in mirrored.p.iter().zip(&mirrored.n) {
+        let q = mesh::add(mesh::scale(rotate(&fit.0, *p), fit.2), fit.1);
+        if target.tree.nearest(q, 10.0).is_none() {
+            let (all, edge) = rim.get_or_insert_with(|| {
+                let topo = crate::geometry::topology::EdgeTopology::new(
+                    mesh.positions.len(),
+                    &mesh.triangles,
+                );
+                (PointTree::new(&mesh.positions), topo.boundary_vertices())
+            });
+            if all
+                .nearest(q, f64::INFINITY)
+                .is_some_and(|(k, _)| edge.get(k).copied().unwrap_or(false))
+            {
+                continue;
+            }
+        }
+        seen += 1;
+        hits += plane_distance(target, &fit, *p, *n, 10.0).is_some_and(|d| d.abs() < FIT_TOL_MM)
+            as usize;
+    }
+    if seen < 50 {
+        return 0.0;
+    }
+    hits as f64 / seen as f64
 }
 
 /// [`Pose::regions`] of the fit `pose`: each region of the average face
@@ -740,6 +893,49 @@ mod tests {
         let p = estimate(&t, &tn, &[tip], 45.0).unwrap();
         assert!(p.up_deg > 170.0, "{p:?}");
         assert!(p.wrong_frame(&params), "{p:?}");
-        assert!(p.describe().contains("180 degrees"), "{}", p.describe());
+        assert!(
+            p.describe(&params).contains("180 degrees"),
+            "{}",
+            p.describe(&params)
+        );
+    }
+
+    #[test]
+    fn the_mirror_leaves_out_what_the_scanner_did_not_see() {
+        // The mean face is mirror-symmetric by construction.
+        let (m, n, tip) = mean_face();
+        let whole = estimate(&m, &n, &[tip], 45.0).unwrap();
+        assert!(whole.symmetry > 0.97, "{}", whole.symmetry);
+        // Its left side cut off beyond 25 mm from the middle (a scan
+        // that did not see it): the mirrored right side falls off the
+        // scan's edge and is left out, so the face stays symmetric.
+        let keep: Vec<bool> = m.positions.iter().map(|q| q[0] > -25.0).collect();
+        let mut index = vec![u32::MAX; keep.len()];
+        let mut cut = Mesh::new(Vec::new(), Vec::new());
+        for (i, q) in m.positions.iter().enumerate() {
+            if keep[i] {
+                index[i] = cut.positions.len() as u32;
+                cut.positions.push(*q);
+            }
+        }
+        cut.triangles = m
+            .triangles
+            .iter()
+            .filter(|t| t.iter().all(|&i| keep[i as usize]))
+            .map(|t| t.map(|i| index[i as usize]))
+            .collect();
+        let nc = cut.vertex_normals();
+        let p = estimate(&cut, &nc, &[tip], 45.0).unwrap();
+        assert!(p.symmetry > 0.95, "{}", p.symmetry);
+        // The same side moved 15 mm forward instead is not symmetric.
+        let mut moved = m.clone();
+        for q in &mut moved.positions {
+            if q[0] < -25.0 {
+                q[1] += 15.0;
+            }
+        }
+        let nm = moved.vertex_normals();
+        let p = estimate(&moved, &nm, &[tip], 45.0).unwrap();
+        assert!(p.symmetry < MIN_SYMMETRY, "{}", p.symmetry);
     }
 }
