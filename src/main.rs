@@ -103,13 +103,14 @@ enum Command {
         /// --up/--front (a tilted face is still turned upright).
         #[arg(long)]
         no_face_check: bool,
-        /// Also test the face parts (docs/face-check.md#the-face-parts):
-        /// refuse a mesh on which an average face's nose, eyes or mouth,
-        /// fitted one by one, do not fit (a sphere or a blob of a head's
-        /// size). Off by default: it refuses about 1 % of the faces
-        /// measured here.
+        /// Skip the face parts and the mirror test of the face check
+        /// (docs/face-check.md#the-face-parts), which refuse a mesh on
+        /// which an average face's nose, eyes or mouth, fitted one by one,
+        /// do not fit, or which is not mirror-symmetric about the fitted
+        /// face's middle (a sphere or a blob of a head's size); they
+        /// refuse under 1 % of the held-out faces measured here.
         #[arg(long)]
-        face_parts: bool,
+        no_face_parts: bool,
         /// Worker threads, 1 to 1024 (default: all cores).
         #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
@@ -144,13 +145,14 @@ enum Command {
         /// --up/--front (a tilted face is still turned upright).
         #[arg(long)]
         no_face_check: bool,
-        /// Also test the face parts (docs/face-check.md#the-face-parts):
-        /// refuse a mesh on which an average face's nose, eyes or mouth,
-        /// fitted one by one, do not fit (a sphere or a blob of a head's
-        /// size). Off by default: it refuses about 1 % of the faces
-        /// measured here.
+        /// Skip the face parts and the mirror test of the face check
+        /// (docs/face-check.md#the-face-parts), which refuse a mesh on
+        /// which an average face's nose, eyes or mouth, fitted one by one,
+        /// do not fit, or which is not mirror-symmetric about the fitted
+        /// face's middle (a sphere or a blob of a head's size); they
+        /// refuse under 1 % of the held-out faces measured here.
         #[arg(long)]
-        face_parts: bool,
+        no_face_parts: bool,
         /// Worker threads, 1 to 1024 (default: all cores).
         #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
@@ -381,7 +383,7 @@ fn detect_command(
     front: &str,
     units: &str,
     face_check: bool,
-    face_parts: bool,
+    no_face_parts: bool,
 ) -> Result<(), String> {
     let mut outputs = vec![("--out", out.as_path())];
     outputs.extend(report.as_deref().map(|r| ("--report", r)));
@@ -408,7 +410,7 @@ fn detect_command(
         max_residual_mm: 20.0,
         face_check: facecorpus::landmarks::face_check::FaceCheckParams {
             enabled: face_check,
-            parts: face_parts,
+            parts: !no_face_parts,
         },
     };
     let (lm, found, read) =
@@ -465,7 +467,7 @@ fn register_command(
     smooth_iterations: u32,
     despike_iterations: usize,
     face_check: bool,
-    face_parts: bool,
+    no_face_parts: bool,
     no_gates: bool,
 ) -> Result<(), String> {
     let default_ref_lm = reference.with_extension("landmarks.json");
@@ -529,7 +531,7 @@ fn register_command(
         },
         face_check: facecorpus::landmarks::face_check::FaceCheckParams {
             enabled: face_check,
-            parts: face_parts,
+            parts: !no_face_parts,
         },
         gates: facecorpus::register::gates::GateParams {
             enabled: !no_gates,
@@ -578,7 +580,7 @@ fn main() -> ExitCode {
             smooth_iterations,
             despike_iterations,
             no_face_check,
-            face_parts,
+            no_face_parts,
             no_gates,
             threads,
         }) => {
@@ -598,7 +600,7 @@ fn main() -> ExitCode {
                     smooth_iterations,
                     despike_iterations,
                     !no_face_check,
-                    face_parts,
+                    no_face_parts,
                     no_gates,
                 )
             })
@@ -620,7 +622,7 @@ fn main() -> ExitCode {
             front,
             units,
             no_face_check,
-            face_parts,
+            no_face_parts,
             threads,
         }) => {
             let res = in_pool(threads, || {
@@ -633,7 +635,7 @@ fn main() -> ExitCode {
                     &front,
                     &units,
                     !no_face_check,
-                    face_parts,
+                    no_face_parts,
                 )
             })
             .and_then(|r| r);

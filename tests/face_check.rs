@@ -198,6 +198,15 @@ fn non_faces() -> Vec<(String, Mesh)> {
     for seed in 0..6 {
         v.push((format!("blob {seed}"), blob(seed, 0.25)));
     }
+    // Lumpier blobs, added to the tuning set after four held-out ones
+    // (amplitude 0.35, seeds 150 to 155) passed the parts test
+    // (docs/face-check.md): other seeds, the same and a larger amplitude.
+    for seed in 10..17 {
+        v.push((format!("blob {seed} amp 0.35"), blob(seed, 0.35)));
+    }
+    for seed in 20..24 {
+        v.push((format!("blob {seed} amp 0.45"), blob(seed, 0.45)));
+    }
     v
 }
 
@@ -340,7 +349,7 @@ const IDENTITY: [[f64; 3]; 3] = [[1., 0., 0.], [0., 1., 0.], [0., 0., 1.]];
 fn describe(c: &FaceCheck) -> String {
     let m = &c.measures;
     format!(
-        "extent {:.0}x{:.0}x{:.0} prominence {:.1} symmetry {:.2} roll {:.0} ridge {:.1}/{:.1} eyes {:.1}/{:.1} cover {:.2} fit share {:?} parts {:?}{}",
+        "extent {:.0}x{:.0}x{:.0} prominence {:.1} symmetry {:.2} roll {:.0} ridge {:.1}/{:.1} eyes {:.1}/{:.1} cover {:.2} fit share {:?} parts {:?} fitted symmetry {:?}{}",
         m.extent_mm[0],
         m.extent_mm[1],
         m.extent_mm[2],
@@ -354,6 +363,7 @@ fn describe(c: &FaceCheck) -> String {
         m.cover,
         m.fit_share,
         m.fit_regions,
+        m.fit_symmetry,
         if c.passed() {
             String::new()
         } else {
@@ -363,7 +373,7 @@ fn describe(c: &FaceCheck) -> String {
 }
 
 /// `m` passes the check as the build runs it by default (the face parts
-/// not tested: `[face_check] parts = false`).
+/// and the mirror tested: `[face_check] parts = true`).
 fn assert_face(name: &str, m: &Mesh) {
     let c = check_face_with(m, FaceCheckParams::default().parts);
     assert!(
@@ -387,21 +397,22 @@ fn assert_not_face(name: &str, m: &Mesh) -> String {
 fn non_faces_are_rejected_with_a_reason() {
     // Every non-face of the tuning set; those with a nose-like peak (a
     // sphere of a head's size, bumps, blobs) by the fitted face parts.
+    let fitted = |why: &str| why.contains("no face parts") || why.contains("mirror-symmetric");
     for (name, m) in non_faces() {
         let why = assert_not_face(&name, &m);
         assert!(why.contains("not a face"), "{name}: {why}");
         if name.starts_with("blob") || name.starts_with("bump") || name == "sphere r100" {
-            assert!(why.contains("no face parts"), "{name}: {why}");
+            assert!(fitted(&why), "{name}: {why}");
         }
     }
     // Held out of the thresholds' choice: spheres, an ellipsoid, smooth
     // blobs, bumps elsewhere, a caricature. Lumpy blobs (amplitude 0.35)
-    // can offer a patch for each part and are not asserted
-    // (docs/face-check.md).
+    // can offer a patch for each part, nearly symmetric, and are not
+    // asserted: three of the six pass (docs/face-check.md).
     for (name, m) in held_out_non_faces() {
         if !name.contains("amp 0.35") {
             let why = assert_not_face(&name, &m);
-            assert!(why.contains("no face parts"), "{name}: {why}");
+            assert!(fitted(&why), "{name}: {why}");
         }
     }
     // Wrong units: a face in metres read as millimetres, and one in
@@ -495,16 +506,40 @@ fn synthetic_and_surrey_faces_are_accepted_also_turned_frontal_and_sparse() {
         ("turned 20 about (1,1,1)", axis_angle([1.0, 1.0, 1.0], 20.0)),
     ];
     let f = sfm::dataset_face(&model, 5, &opts).unwrap();
+    // Every variant passes without the face parts; with them (the
+    // default) one is refused, a known false refusal (docs/face-check.md,
+    // its mouth fits at 6 % turned 20 degrees down): pinned here, so that
+    // a new refusal, or a fix, shows.
+    let mut refused = Vec::new();
     for (name, r) in turns {
-        assert_face(
-            &format!("synthetic face 1 {name}"),
-            &synth_variant(1, 2018, r, (-125.0, 125.0), 20_000),
-        );
-        assert_face(
-            &format!("Surrey face 5 {name}"),
-            &scan_variant(&f.truth, 5, r, (-125.0, 125.0), 20_000),
-        );
+        for (what, m) in [
+            (
+                format!("synthetic face 1 {name}"),
+                synth_variant(1, 2018, r, (-125.0, 125.0), 20_000),
+            ),
+            (
+                format!("Surrey face 5 {name}"),
+                scan_variant(&f.truth, 5, r, (-125.0, 125.0), 20_000),
+            ),
+        ] {
+            let c = check_face_with(&m, false);
+            assert!(
+                c.passed(),
+                "{what} is a face but was rejected: {}",
+                describe(&c)
+            );
+            let c = check_face_with(&m, true);
+            if !c.passed() {
+                assert!(
+                    c.reason().contains("no face parts"),
+                    "{what}: {}",
+                    describe(&c)
+                );
+                refused.push(what);
+            }
+        }
     }
+    assert_eq!(refused, ["Surrey face 5 turned -20 about x"]);
     assert_face(
         "synthetic face 2 frontal",
         &synth_variant(2, 2018, IDENTITY, (-50.0, 50.0), 30_000),
@@ -524,8 +559,8 @@ struct Range {
     name: String,
     n: usize,
     rejected: Vec<String>,
-    lo: [f64; 10],
-    hi: [f64; 10],
+    lo: [f64; 12],
+    hi: [f64; 12],
     ms_max: f64,
 }
 
@@ -535,8 +570,8 @@ impl Range {
             name: name.into(),
             n: 0,
             rejected: Vec::new(),
-            lo: [f64::INFINITY; 10],
-            hi: [f64::NEG_INFINITY; 10],
+            lo: [f64::INFINITY; 12],
+            hi: [f64::NEG_INFINITY; 12],
             ms_max: 0.0,
         }
     }
@@ -558,6 +593,8 @@ impl Range {
             q.fit_share.unwrap_or(f64::NAN),
             q.fit_regions
                 .map_or(f64::NAN, |r| r.iter().cloned().fold(1.0, f64::min)),
+            q.fit_symmetry.unwrap_or(f64::NAN),
+            q.median_edge_mm.unwrap_or(f64::NAN),
         ];
         for (k, x) in v.iter().enumerate() {
             if x.is_finite() {
@@ -567,7 +604,7 @@ impl Range {
         }
         self.n += 1;
         eprintln!(
-            "ROW\t{}\t{what}\t{}\t{:.1}\t{:.2}\t{:.1}\t{:.1}\t{:.1}\t{:.1}\t{:.2}\t{:.2}\t{:.2}\t{:.2}",
+            "ROW\t{}\t{what}\t{}\t{:.1}\t{:.2}\t{:.1}\t{:.1}\t{:.1}\t{:.1}\t{:.2}\t{:.2}\t{:.2}\t{:.2}\t{:.2}",
             self.name,
             c.passed() as u8,
             q.prominence,
@@ -579,7 +616,8 @@ impl Range {
             q.cover,
             q.fit_share.unwrap_or(f64::NAN),
             q.fit_scale.unwrap_or(f64::NAN),
-            q.fit_regions.map_or(f64::NAN, |r| r.iter().cloned().fold(1.0, f64::min))
+            q.fit_regions.map_or(f64::NAN, |r| r.iter().cloned().fold(1.0, f64::min)),
+            q.fit_symmetry.unwrap_or(f64::NAN)
         );
         if !c.passed() {
             self.rejected.push(format!("{what}: {}", describe(&c)));
@@ -595,7 +633,7 @@ impl Range {
             }
         };
         println!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} |",
             self.name,
             self.n,
             self.rejected.len(),
@@ -609,6 +647,8 @@ impl Range {
             f(7, 2),
             f(8, 2),
             f(9, 2),
+            f(10, 2),
+            f(11, 1),
             self.ms_max
         );
         for r in &self.rejected {
@@ -624,8 +664,8 @@ impl Range {
 fn measure_every_face() {
     let quick = std::env::var_os("FC_QUICK").is_some();
     let cap = |n: usize| if quick { n.min(5) } else { n };
-    println!("| set | meshes | rejected | largest extent (mm) | prominence (mm) | symmetry | ridge above (mm) | above - below | eyes above (mm) | above - below | cover | fit share | weakest part | slowest (ms) |");
-    println!("|---|---:|---:|---|---|---|---|---|---|---|---|---|---|---:|");
+    println!("| set | meshes | rejected | largest extent (mm) | prominence (mm) | symmetry | ridge above (mm) | above - below | eyes above (mm) | above - below | cover | fit share | weakest part | fitted symmetry | median edge (mm) | slowest (ms) |");
+    println!("|---|---:|---:|---|---|---|---|---|---|---|---|---|---|---|---|---:|");
     let tuning_only = std::env::var_os("FC_TUNING").is_some();
     let mut r = Range::new("synthetic, demo recipe (24, 65k)");
     for k in 0..cap(24) {
@@ -815,8 +855,8 @@ fn detect_refuses_a_non_face_and_says_why() {
     let o = run(&["--no-face-check"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!err.contains("face check"), "{err}");
-    // A head-sized blob has a nose-like peak, but no face parts
-    // (--face-parts).
+    // A head-sized blob has a nose-like peak, but no face parts (tested
+    // by default; --no-face-parts skips them).
     let blob_scan = dir.join("blob.off");
     facecorpus::io::write_mesh(&blob_scan, &blob(3, 0.25)).unwrap();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
@@ -825,7 +865,6 @@ fn detect_refuses_a_non_face_and_says_why() {
             blob_scan.to_str().unwrap(),
             "--out",
             dir.join("blob.landmarks.json").to_str().unwrap(),
-            "--face-parts",
         ])
         .output()
         .unwrap();
@@ -835,6 +874,18 @@ fn detect_refuses_a_non_face_and_says_why() {
         err.contains("blob.off") && err.contains("no face parts") && err.contains("nose"),
         "{err}"
     );
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+        .args([
+            "detect",
+            blob_scan.to_str().unwrap(),
+            "--out",
+            dir.join("blob.landmarks.json").to_str().unwrap(),
+            "--no-face-parts",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("no face parts"), "{err}");
 }
 
 #[test]
@@ -891,10 +942,11 @@ fn a_build_rejects_a_non_face_with_the_reason_and_goes_on() {
         "{:?}",
         s.rejected
     );
-    // A head-sized sphere has a peak: only the parts test refuses it.
+    // A head-sized sphere has a peak: only the parts test (on by
+    // default) refuses it.
     f.scan = pr::icosphere(5, 100.0);
     synth::write_face(&scans, "face_zsphere", &f).unwrap();
-    let s = recipe("\n[face_check]\nparts = true\n");
+    let s = recipe("");
     assert_eq!(s.faces_ok, 2, "{:?}", s.rejected);
     let why = &s
         .rejected
@@ -903,4 +955,14 @@ fn a_build_rejects_a_non_face_with_the_reason_and_goes_on() {
         .expect("the sphere is rejected")
         .1;
     assert!(why.contains("no face parts"), "{why}");
+    // Without the parts the check lets the sphere through (the quality
+    // gates may still reject it after registration).
+    let s = recipe("\n[face_check]\nparts = false\n");
+    assert!(
+        s.rejected
+            .iter()
+            .all(|(id, why)| id != "face_zsphere" || !why.contains("face check")),
+        "{:?}",
+        s.rejected
+    );
 }

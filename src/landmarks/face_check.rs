@@ -15,12 +15,14 @@
 //! face and non-face (docs/face-check.md), they do not yet separate the
 //! two with a margin.
 //!
-//! With `[face_check] parts = true` (off by default), a last test fits
+//! With `[face_check] parts = true` (the default), a last test fits
 //! an average face in any pose ([`crate::landmarks::pose`]) and asks
 //! that its nose, eyes and mouth, refitted one by one, each lie on the
-//! surface: a sphere, a bump or a blob of a head's size has a peak but
-//! not the rest of a face. It also refuses about 1 % of the held-out
-//! faces measured, hence off by default.
+//! surface, and that the mesh mirrored about the fitted face's middle
+//! lies on itself: a sphere, a bump or a blob of a head's size has a peak
+//! but not the rest of a face, and a lumpy blob that offers a patch for
+//! each part is not symmetric. It also refuses under 1 % of the held-out
+//! faces measured (docs/face-check.md).
 
 use crate::mesh::{self, Mesh};
 use serde::{Deserialize, Serialize};
@@ -41,8 +43,9 @@ const MAX_ROLL_DEG: f64 = 25.0;
 pub struct FaceCheckParams {
     /// Run the check (default true); false lets every mesh through.
     pub enabled: bool,
-    /// Also test the face parts ([`check_face_with`]; default false: on
-    /// the held-out faces measured it refuses about 1 %, docs/face-check.md).
+    /// Also fit an average face and test its parts and the mirror
+    /// symmetry ([`check_face_with`]; default true; on the held-out faces
+    /// measured it refuses under 1 %, docs/face-check.md).
     pub parts: bool,
 }
 
@@ -50,7 +53,7 @@ impl Default for FaceCheckParams {
     fn default() -> Self {
         FaceCheckParams {
             enabled: true,
-            parts: false,
+            parts: true,
         }
     }
 }
@@ -71,6 +74,15 @@ pub mod limits {
     /// that a local fit puts on the surface
     /// ([`crate::landmarks::pose::MIN_REGION_SHARE`]).
     pub const MIN_REGION_SHARE: f64 = crate::landmarks::pose::MIN_REGION_SHARE;
+    /// Smallest share of the scan's face that lies on the surface when
+    /// mirrored about the fitted face's middle
+    /// ([`crate::landmarks::pose::MIN_SYMMETRY`]).
+    pub const MIN_SYMMETRY: f64 = crate::landmarks::pose::MIN_SYMMETRY;
+    /// Largest median edge (mm) of a mesh whose face parts are tested: the
+    /// coarsest face measured (DemoFace_10K) has 5.5 mm; a 502-vertex
+    /// bottle of a head's height (10.2 mm) passed the parts before this
+    /// limit (docs/face-check.md).
+    pub const MAX_MEDIAN_EDGE_MM: f64 = 8.0;
 }
 
 /// What the check measured on the best nose tip candidate.
@@ -103,6 +115,12 @@ pub struct FaceMeasures {
     /// The share of its nose, right eye, left eye and mouth, each
     /// refitted on its own ([`crate::landmarks::pose::Pose::regions`]).
     pub fit_regions: Option<[f64; 4]>,
+    /// The median edge length of the mesh (mm), measured with the face
+    /// parts ([`limits::MAX_MEDIAN_EDGE_MM`]).
+    pub median_edge_mm: Option<f64>,
+    /// The mirror symmetry of the scan about that fit's middle
+    /// ([`crate::landmarks::pose::Pose::symmetry`]).
+    pub fit_symmetry: Option<f64>,
     /// That fit's scale, trimmed RMS (mm) and angle from the declared
     /// up (degrees).
     pub fit_scale: Option<f64>,
@@ -501,6 +519,18 @@ fn problems(m: &FaceMeasures) -> Vec<String> {
 /// nose-like peak but not the rest of a face.
 fn fit_average_face(mesh: &Mesh, c: &mut FaceCheck) {
     use crate::landmarks::pose;
+    // The parts' 3 mm tolerance means nothing on a mesh whose vertices lie
+    // several times farther apart: a tangent plane there matches anything
+    // smooth.
+    let edge = median_edge(mesh);
+    c.measures.median_edge_mm = Some(edge);
+    if edge > limits::MAX_MEDIAN_EDGE_MM {
+        c.problems.push(format!(
+            "it is too coarse to be checked or landmarked: its median edge is {edge:.1} mm (a face scan's is at most {} mm; the coarsest face here, DemoFace_10K, 5.5 mm): remesh or subdivide it",
+            limits::MAX_MEDIAN_EDGE_MM
+        ));
+        return;
+    }
     let normals = mesh.vertex_normals();
     let fit = pose::estimate(mesh, &normals, &pose::front_tips(mesh), 45.0);
     let Some(fit) = fit else {
@@ -514,6 +544,7 @@ fn fit_average_face(mesh: &Mesh, c: &mut FaceCheck) {
     m.fit_rms_mm = Some(fit.rms_mm);
     m.fit_up_deg = Some(fit.up_deg);
     m.fit_regions = Some(fit.regions);
+    m.fit_symmetry = Some(fit.symmetry);
     let missing: Vec<String> = pose::REGIONS
         .iter()
         .zip(fit.regions)
@@ -528,6 +559,34 @@ fn fit_average_face(mesh: &Mesh, c: &mut FaceCheck) {
             100.0 * limits::MIN_REGION_SHARE
         ));
     }
+    if fit.symmetry < limits::MIN_SYMMETRY {
+        c.problems.push(format!(
+            "it is not mirror-symmetric about the middle of the average face fitted to it: mirrored about that plane, only {:.0} % of its face lies within {} mm of its surface (a face's: {:.0} % or more)",
+            100.0 * fit.symmetry,
+            pose::FIT_TOL_MM,
+            100.0 * limits::MIN_SYMMETRY
+        ));
+    }
+}
+
+/// The median length (mm) of the mesh's triangle edges (each triangle's
+/// three, shared edges counted twice; 0 without triangles).
+fn median_edge(mesh: &Mesh) -> f64 {
+    let mut e: Vec<f64> = mesh
+        .triangles
+        .iter()
+        .flat_map(|t| {
+            [(0, 1), (1, 2), (2, 0)].map(|(a, b)| {
+                mesh::dist(mesh.positions[t[a] as usize], mesh.positions[t[b] as usize])
+            })
+        })
+        .filter(|d| d.is_finite())
+        .collect();
+    if e.is_empty() {
+        return 0.0;
+    }
+    let k = e.len() / 2;
+    *e.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// Checks that `mesh` (canonical frame: +x the subject's right, +y toward
@@ -646,10 +705,33 @@ mod tests {
     }
 
     #[test]
-    fn the_parts_key_reads_from_a_recipe_and_defaults_off() {
-        let p: FaceCheckParams = toml::from_str("parts = true").unwrap();
-        assert!(p.enabled && p.parts);
-        assert!(!FaceCheckParams::default().parts);
+    fn a_symmetric_face_is_symmetric_and_a_lopsided_one_is_not() {
+        // The synthetic mean face is mirror-symmetric by construction.
+        let id = crate::synth::face::Identity::mean();
+        let (m, _) = crate::synth::face::sample_grid(&id, 30_000);
+        let c = check_face(&m);
+        assert!(c.passed(), "{}", c.reason());
+        let sym = c.measures.fit_symmetry.expect("the face was fitted");
+        assert!(sym > 0.97, "{sym}");
+        // The same face with its right half pushed 15 mm forward beyond
+        // 15 mm from the middle (a step no face has): its mirror misses.
+        let mut lop = m.clone();
+        for p in &mut lop.positions {
+            if p[0] > 15.0 {
+                p[1] += 15.0 * ((p[0] - 15.0) / 10.0).min(1.0);
+            }
+        }
+        let c = check_face(&lop);
+        let sym = c.measures.fit_symmetry.expect("the face was fitted");
+        assert!(sym < limits::MIN_SYMMETRY, "{sym}: {}", c.reason());
+        assert!(c.reason().contains("mirror-symmetric"), "{}", c.reason());
+    }
+
+    #[test]
+    fn the_parts_key_reads_from_a_recipe_and_defaults_on() {
+        let p: FaceCheckParams = toml::from_str("parts = false").unwrap();
+        assert!(p.enabled && !p.parts);
+        assert!(FaceCheckParams::default().parts);
         assert_eq!(
             toml::from_str::<FaceCheckParams>("").unwrap(),
             FaceCheckParams::default()
