@@ -92,6 +92,12 @@ def meshlab(fmt):
 
 
 write("ply_ascii", "meshlab.ply", meshlab("ascii"))
+# Face lines whose values after the indices do not match the header (as VCG wrote them).
+write("ply_ascii", "face_line_mismatch.ply",
+      ply_header("ascii", 3, "property float x\nproperty float y\nproperty float z\n", 2,
+                 "property list uchar int vertex_indices\nproperty list uchar float texcoord\n"
+                 "property uchar red\n")
+      + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2 6 0 0 1 0 0 1 9 1 1 1 1 1 1 1 1 1\n3 0 2 1 6 0 0 0 1 1 0\n")
 write("ply_ascii", "any_order.ply",
       "ply\nformat ascii 1.0\ncomment TextureFile skin.png\nelement material 1\n"
       "property list uchar uchar name\nelement vertex 3\nproperty double diffuse_blue\n"

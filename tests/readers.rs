@@ -241,6 +241,45 @@ fn ply_any_layout_in_every_encoding_reads_the_same_mesh() {
 }
 
 #[test]
+fn ply_ascii_face_lines_that_do_not_match_the_header_after_their_indices_keep_the_faces() {
+    // MeshLab (VCG) has written ASCII face lines whose values after the
+    // vertex indices do not match the face properties of the header: here
+    // a `texcoord` list and four colour bytes declared, 10 more values
+    // written. The indices are read; the rest of each line is dropped
+    // with one warning.
+    let face = "property list uchar int vertex_indices\nproperty list uchar float texcoord\n\
+                property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n";
+    let vertex = "property float x\nproperty float y\nproperty float z\n";
+    let mut s = ply_header("ascii", 8, vertex, 6, face);
+    for p in CUBE_V {
+        s += &format!("{} {} {}\n", p[0], p[1], p[2]);
+    }
+    for q in CUBE_F {
+        s += &format!(
+            "4 {} {} {} {} 8 0 0 1 0 1 1 0 1 9 1 1 1 1 1 1 1 1 1\n",
+            q[0], q[1], q[2], q[3]
+        );
+    }
+    let (m, r) = ok("meshlab.ply", s.as_bytes());
+    assert_eq!(m.positions, CUBE_V.to_vec());
+    assert_eq!(m.triangles, cube_triangles());
+    assert_eq!(r.warnings.len(), 1, "{:?}", r.warnings);
+    assert!(
+        r.warnings[0].starts_with("line 25: face 0 carries 24 values")
+            && r.warnings[0].contains("the header (line 9) declares")
+            && r.warnings[0].contains("(`texcoord`, `red`, `green`, `blue`, `alpha`)")
+            && r.warnings[0].ends_with("(and 5 more like it)"),
+        "{:?}",
+        r.warnings
+    );
+    robust("meshlab.ply", s.as_bytes());
+    // A line too short for its own indices is still refused, with its line.
+    let short = s.replacen("4 0 ", "4 0\n", 1);
+    let e = refused("short.ply", short.as_bytes());
+    assert!(e.contains("line 25"), "{e}");
+}
+
+#[test]
 fn ply_properties_are_found_by_name_in_any_order() {
     // z before x, colours before positions, `diffuse_*` colours, extra
     // elements before and after, a texture named in a comment.

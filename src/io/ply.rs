@@ -366,6 +366,7 @@ pub fn parse_with_report(
     // The element the triangles come from, and whether it holds strips.
     let tri_elem = fi.or(si);
     let strips = si.is_some();
+    let ascii = encoding == Encoding::Ascii;
     for e in &elements {
         if !(e.name == "vertex"
             || Some(e.name.as_str()) == tri_elem.map(|k| elements[k].name.as_str()))
@@ -462,12 +463,34 @@ pub fn parse_with_report(
             let mut p = [0f64; 3];
             let mut c = [0f32; 3];
             let mut colour_ok = colors.is_some();
+            // An ASCII face line may carry other values after its vertex
+            // indices than the header declares (MeshLab has written
+            // `texcoord` lists so): the face's other properties are never
+            // used, so the rest of such a line is dropped with a warning.
+            let mut loose = false;
             for (pi, prop) in e.props.iter().enumerate() {
                 let ctx = Ctx {
                     elem: &e.name,
                     i,
                     prop: &prop.name,
                 };
+                let after_indices =
+                    ascii && !strips && Some(ei) == tri_elem && face_list.is_some_and(|f| pi > f);
+                if after_indices {
+                    let read = match prop.kind {
+                        Kind::Scalar(t) => body.read(path, t, ctx).map(|_| ()),
+                        Kind::List(ct, it) => match body.read(path, ct, ctx) {
+                            Ok(Num::I(n)) if n >= 0 => body.skip(path, it, n as u64, ctx),
+                            Ok(_) => Err(Error::invalid("face line", "a negative list length")),
+                            Err(e) => Err(e),
+                        },
+                    };
+                    if read.is_err() {
+                        loose = true;
+                        break;
+                    }
+                    continue;
+                }
                 match prop.kind {
                     Kind::Scalar(t) => {
                         let at = body.loc();
@@ -577,6 +600,25 @@ pub fn parse_with_report(
                         } else {
                             body.skip(path, it, n, ctx)?;
                         }
+                    }
+                }
+            }
+            if ascii && !strips && Some(ei) == tri_elem && face_list.is_some() {
+                let left = body.values_left();
+                if loose || left > 0 {
+                    if let Some((line, k)) = body.discard_line() {
+                        warnings.add("face line", || {
+                            format!(
+                                "line {line}: face {i} carries {k} values, which do not match the face properties the header (line {}) declares after its vertex indices ({}): the face's other properties are not read (they are not used)",
+                                e.line,
+                                e.props
+                                    .iter()
+                                    .skip(face_list.map_or(0, |f| f + 1))
+                                    .map(|p| format!("`{}`", p.name))
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            )
+                        });
                     }
                 }
             }
@@ -900,6 +942,29 @@ impl<'a> Body<'a> {
             Body::Binary { pos, .. } => *pos += n as usize * t.size(),
         }
         Ok(())
+    }
+
+    /// ASCII: how many values of the current line are not read yet (0 for
+    /// a binary body).
+    fn values_left(&self) -> usize {
+        match self {
+            Body::Ascii { toks, next, .. } => toks.len() - *next,
+            Body::Binary { .. } => 0,
+        }
+    }
+
+    /// ASCII: drops what is left of the current line and returns its line
+    /// number and how many values it had; None for a binary body.
+    fn discard_line(&mut self) -> Option<(usize, usize)> {
+        match self {
+            Body::Ascii {
+                toks, next, line, ..
+            } => {
+                *next = toks.len();
+                Some((*line, toks.len()))
+            }
+            Body::Binary { .. } => None,
+        }
     }
 
     /// Ends instance `i` of `e` (ASCII: no values may be left on the line).
