@@ -79,7 +79,7 @@ pub mod limits {
     /// ([`crate::landmarks::pose::MIN_SYMMETRY`]).
     pub const MIN_SYMMETRY: f64 = crate::landmarks::pose::MIN_SYMMETRY;
     /// Largest median edge (mm) of a mesh whose face parts are tested: the
-    /// coarsest face measured (DemoFace_10K) has 5.5 mm; a 502-vertex
+    /// coarsest face measured (DemoFace_10K, as prepared) has 5.2 mm; a 502-vertex
     /// bottle of a head's height (10.2 mm) passed the parts before this
     /// limit (docs/face-check.md).
     pub const MAX_MEDIAN_EDGE_MM: f64 = 8.0;
@@ -526,7 +526,7 @@ fn fit_average_face(mesh: &Mesh, c: &mut FaceCheck) {
     c.measures.median_edge_mm = Some(edge);
     if edge > limits::MAX_MEDIAN_EDGE_MM {
         c.problems.push(format!(
-            "it is too coarse to be checked or landmarked: its median edge is {edge:.1} mm (a face scan's is at most {} mm; the coarsest face here, DemoFace_10K, 5.5 mm): remesh or subdivide it",
+            "it is too coarse to be checked or landmarked: its median edge is {edge:.1} mm (a face scan's is at most {} mm; the coarsest face measured here, DemoFace_10K, has 5.2 mm): remesh or subdivide it",
             limits::MAX_MEDIAN_EDGE_MM
         ));
         return;
@@ -702,6 +702,25 @@ mod tests {
         let c = check_face_with(&s, false);
         assert!(c.passed(), "{}", c.reason());
         assert_eq!(c.measures.fit_regions, None);
+    }
+
+    #[test]
+    fn a_face_sampled_too_coarsely_is_refused_as_such() {
+        let id = crate::synth::face::Identity::mean();
+        let (m, _) = crate::synth::face::sample_grid(&id, 400);
+        let c = check_face(&m);
+        let edge = c
+            .measures
+            .median_edge_mm
+            .expect("the resolution was measured");
+        assert!(edge > limits::MAX_MEDIAN_EDGE_MM, "{edge}");
+        assert!(c.reason().contains("too coarse"), "{}", c.reason());
+        assert_eq!(c.measures.fit_regions, None, "no parts fitted");
+        // Finer, the same face passes, well within the limit.
+        let (m, _) = crate::synth::face::sample_grid(&id, 30_000);
+        let c = check_face(&m);
+        assert!(c.passed(), "{}", c.reason());
+        assert!(c.measures.median_edge_mm.unwrap() < 2.0);
     }
 
     #[test]
