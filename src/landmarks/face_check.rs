@@ -21,8 +21,9 @@
 //! surface, and that the mesh mirrored about the fitted face's middle
 //! lies on itself: a sphere, a bump or a blob of a head's size has a peak
 //! but not the rest of a face, and a lumpy blob that offers a patch for
-//! each part is not symmetric. It also refuses under 1 % of the held-out
-//! faces measured (docs/face-check.md).
+//! each part is not symmetric. A mesh too coarse for these tests (median
+//! edge over 8 mm) is refused first. They also refuse under 1 % of the
+//! held-out faces measured (docs/face-check.md).
 
 use crate::mesh::{self, Mesh};
 use serde::{Deserialize, Serialize};
@@ -512,11 +513,14 @@ fn problems(m: &FaceMeasures) -> Vec<String> {
     p
 }
 
-/// The last test: the average face fitted in any pose
-/// ([`crate::landmarks::pose::estimate`]), its nose, eyes and mouth then
+/// The last tests. The mesh must be fine enough for them
+/// ([`limits::MAX_MEDIAN_EDGE_MM`]). Then the average face fitted in any
+/// pose ([`crate::landmarks::pose::estimate`]), its nose, eyes and mouth
 /// refitted one by one, must put [`limits::MIN_REGION_SHARE`] of each
 /// part on the surface: a sphere, a blob or a bump on a dome has a
-/// nose-like peak but not the rest of a face.
+/// nose-like peak but not the rest of a face. And the mesh mirrored about
+/// that fit's middle must lie on itself ([`limits::MIN_SYMMETRY`]): a
+/// lumpy blob can offer a patch for each part, but not symmetrically.
 fn fit_average_face(mesh: &Mesh, c: &mut FaceCheck) {
     use crate::landmarks::pose;
     // The parts' 3 mm tolerance means nothing on a mesh whose vertices lie
