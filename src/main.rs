@@ -108,7 +108,7 @@ enum Command {
         /// which an average face's nose, eyes or mouth, fitted one by one,
         /// do not fit, or which is not mirror-symmetric about the fitted
         /// face's middle (a sphere or a blob of a head's size); they
-        /// refuse under 1 % of the held-out faces measured here.
+        /// refuse about 1 % of the held-out faces measured here.
         #[arg(long)]
         no_face_parts: bool,
         /// Worker threads, 1 to 1024 (default: all cores).
@@ -150,7 +150,7 @@ enum Command {
         /// which an average face's nose, eyes or mouth, fitted one by one,
         /// do not fit, or which is not mirror-symmetric about the fitted
         /// face's middle (a sphere or a blob of a head's size); they
-        /// refuse under 1 % of the held-out faces measured here.
+        /// refuse about 1 % of the held-out faces measured here.
         #[arg(long)]
         no_face_parts: bool,
         /// Worker threads, 1 to 1024 (default: all cores).

@@ -22,7 +22,7 @@
 //! lies on itself: a sphere, a bump or a blob of a head's size has a peak
 //! but not the rest of a face, and a lumpy blob that offers a patch for
 //! each part is not symmetric. A mesh too coarse for these tests (median
-//! edge over 8 mm) is refused first. They also refuse under 1 % of the
+//! edge over 8 mm) is refused first. They also refuse about 1 % of the
 //! held-out faces measured (docs/face-check.md).
 
 use crate::mesh::{self, Mesh};
@@ -46,7 +46,7 @@ pub struct FaceCheckParams {
     pub enabled: bool,
     /// Also fit an average face and test its parts and the mirror
     /// symmetry ([`check_face_with`]; default true; on the held-out faces
-    /// measured it refuses under 1 %, docs/face-check.md).
+    /// measured it refuses about 1 %, docs/face-check.md).
     pub parts: bool,
 }
 
