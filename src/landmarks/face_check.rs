@@ -536,7 +536,7 @@ fn fit_average_face(mesh: &Mesh, c: &mut FaceCheck) {
         return;
     }
     let normals = mesh.vertex_normals();
-    let fit = pose::estimate(mesh, &normals, &pose::front_tips(mesh), 45.0);
+    let fit = pose::estimate_with_mirror(mesh, &normals, &pose::front_tips(mesh), 45.0);
     let Some(fit) = fit else {
         c.problems
             .push("an average face could not be fitted to it (too few vertices)".into());
@@ -548,7 +548,8 @@ fn fit_average_face(mesh: &Mesh, c: &mut FaceCheck) {
     m.fit_rms_mm = Some(fit.rms_mm);
     m.fit_up_deg = Some(fit.up_deg);
     m.fit_regions = Some(fit.regions);
-    m.fit_symmetry = Some(fit.symmetry);
+    m.fit_symmetry = fit.symmetry;
+    let symmetry = fit.symmetry.unwrap_or(0.0);
     let missing: Vec<String> = pose::REGIONS
         .iter()
         .zip(fit.regions)
@@ -563,10 +564,10 @@ fn fit_average_face(mesh: &Mesh, c: &mut FaceCheck) {
             100.0 * limits::MIN_REGION_SHARE
         ));
     }
-    if fit.symmetry < limits::MIN_SYMMETRY {
+    if symmetry < limits::MIN_SYMMETRY {
         c.problems.push(format!(
             "it is not mirror-symmetric about the middle of the average face fitted to it: mirrored about that plane, only {:.0} % of its face lies within {} mm of its surface (a face's: {:.0} % or more)",
-            100.0 * fit.symmetry,
+            100.0 * symmetry,
             pose::FIT_TOL_MM,
             100.0 * limits::MIN_SYMMETRY
         ));

@@ -137,7 +137,8 @@ pub struct Pose {
     /// average face's points), mirrored about that plane and refitted,
     /// that lies within [`FIT_TOL_MM`] of the scan ([`MIN_SYMMETRY`]). It
     /// asks nothing of the average face but where the face's middle lies.
-    pub symmetry: f64,
+    /// None unless asked for ([`estimate_with_mirror`]).
+    pub symmetry: Option<f64>,
     /// [`Pose::regions`] of the best fit near the declared frame.
     pub declared_regions: Option<[f64; 4]>,
     /// [`Pose::regions`] of the fit farther than `max_deg` from the
@@ -573,12 +574,34 @@ pub fn front_tips(mesh: &Mesh) -> Vec<[f64; 3]> {
 /// its unit vertex `normals`, starting from each nose tip candidate of
 /// `tips` (the face check's relief peak, [`front_tips`]). `max_deg` is the
 /// limit of a pose near the declared frame ([`PoseParams::max_deg`]).
-/// None for a mesh with too few vertices to fit, or no tip.
+/// None for a mesh with too few vertices to fit, or no tip. The mirror
+/// symmetry is not measured ([`estimate_with_mirror`] does).
 pub fn estimate(
     mesh: &Mesh,
     normals: &[[f64; 3]],
     tips: &[[f64; 3]],
     max_deg: f64,
+) -> Option<Pose> {
+    estimate_with(mesh, normals, tips, max_deg, false)
+}
+
+/// [`estimate`], and the best fit's [`Pose::symmetry`] measured (the face
+/// check needs it; the frame does not).
+pub fn estimate_with_mirror(
+    mesh: &Mesh,
+    normals: &[[f64; 3]],
+    tips: &[[f64; 3]],
+    max_deg: f64,
+) -> Option<Pose> {
+    estimate_with(mesh, normals, tips, max_deg, true)
+}
+
+fn estimate_with(
+    mesh: &Mesh,
+    normals: &[[f64; 3]],
+    tips: &[[f64; 3]],
+    max_deg: f64,
+    mirror: bool,
 ) -> Option<Pose> {
     if mesh.positions.len() < 100 || normals.len() != mesh.positions.len() || tips.is_empty() {
         return None;
@@ -638,7 +661,7 @@ pub fn estimate(
             (score(&target, &tpl.fine, &p, reach), p)
         })
         .collect();
-    let up_of = |r: &[[f64; 3]; 3]| angle_between([r[0][2], r[1][2], r[2][2]], [0.0, 0.0, 1.0]);
+    let up_of = |r: &[[f64; 3]; 3]| angle_between(up_vector(r), [0.0, 0.0, 1.0]);
     let front_of = |r: &[[f64; 3]; 3]| angle_between([r[0][1], r[1][1], r[2][1]], [0.0, 1.0, 0.0]);
     // Every fit's parts, and the fits by index: the best (least score),
     // the best near the declared frame, and the one away from it whose
@@ -668,7 +691,7 @@ pub fn estimate(
         declared_angle_deg: declared.map(|d| rotation_angle(&fits[d].1 .0)),
         share: share(&target, &tpl.fine, &fit),
         regions: parts[best],
-        symmetry: symmetry(mesh, &target, &fit),
+        symmetry: mirror.then(|| symmetry(mesh, &target, &fit)),
         declared_share: declared.map(|d| share(&target, &tpl.fine, &fits[d].1)),
         declared_regions: declared.map(|d| parts[d]),
         turned_regions: turned.map(|t| parts[t]),
@@ -904,8 +927,14 @@ mod tests {
     fn the_mirror_leaves_out_what_the_scanner_did_not_see() {
         // The mean face is mirror-symmetric by construction.
         let (m, n, tip) = mean_face();
-        let whole = estimate(&m, &n, &[tip], 45.0).unwrap();
-        assert!(whole.symmetry > 0.97, "{}", whole.symmetry);
+        let sym = |m: &Mesh, n: &[[f64; 3]]| {
+            estimate_with_mirror(m, n, &[tip], 45.0)
+                .unwrap()
+                .symmetry
+                .expect("the mirror was measured")
+        };
+        let whole = sym(&m, &n);
+        assert!(whole > 0.97, "{whole}");
         // Its left side cut off beyond 25 mm from the middle (a scan
         // that did not see it): the mirrored right side falls off the
         // scan's edge and is left out, so the face stays symmetric.
@@ -925,8 +954,8 @@ mod tests {
             .map(|t| t.map(|i| index[i as usize]))
             .collect();
         let nc = cut.vertex_normals();
-        let p = estimate(&cut, &nc, &[tip], 45.0).unwrap();
-        assert!(p.symmetry > 0.95, "{}", p.symmetry);
+        let cut_sym = sym(&cut, &nc);
+        assert!(cut_sym > 0.95, "{cut_sym}");
         // The same side moved 15 mm forward instead is not symmetric.
         let mut moved = m.clone();
         for q in &mut moved.positions {
@@ -935,7 +964,9 @@ mod tests {
             }
         }
         let nm = moved.vertex_normals();
-        let p = estimate(&moved, &nm, &[tip], 45.0).unwrap();
-        assert!(p.symmetry < MIN_SYMMETRY, "{}", p.symmetry);
+        let moved_sym = sym(&moved, &nm);
+        assert!(moved_sym < MIN_SYMMETRY, "{moved_sym}");
+        // Without the mirror asked for, none is measured.
+        assert_eq!(estimate(&m, &n, &[tip], 45.0).unwrap().symmetry, None);
     }
 }
