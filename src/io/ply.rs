@@ -458,15 +458,16 @@ pub fn parse_with_report(
             // Nothing to read, however large the count.
             continue;
         }
+        // An ASCII face line may carry other values after its vertex
+        // indices than the header declares (MeshLab has written `texcoord`
+        // lists so): the face's other properties are never used, so the
+        // rest of such a line is dropped with a warning.
+        let loose_faces = ascii && !strips && Some(ei) == tri_elem;
         for i in 0..e.count {
             body.start(path, e, i)?;
             let mut p = [0f64; 3];
             let mut c = [0f32; 3];
             let mut colour_ok = colors.is_some();
-            // An ASCII face line may carry other values after its vertex
-            // indices than the header declares (MeshLab has written
-            // `texcoord` lists so): the face's other properties are never
-            // used, so the rest of such a line is dropped with a warning.
             let mut loose = false;
             for (pi, prop) in e.props.iter().enumerate() {
                 let ctx = Ctx {
@@ -474,18 +475,15 @@ pub fn parse_with_report(
                     i,
                     prop: &prop.name,
                 };
-                let after_indices =
-                    ascii && !strips && Some(ei) == tri_elem && face_list.is_some_and(|f| pi > f);
-                if after_indices {
+                if loose_faces && face_list.is_some_and(|f| pi > f) {
                     let read = match prop.kind {
-                        Kind::Scalar(t) => body.read(path, t, ctx).map(|_| ()),
+                        Kind::Scalar(t) => body.read(path, t, ctx).is_ok(),
                         Kind::List(ct, it) => match body.read(path, ct, ctx) {
-                            Ok(Num::I(n)) if n >= 0 => body.skip(path, it, n as u64, ctx),
-                            Ok(_) => Err(Error::invalid("face line", "a negative list length")),
-                            Err(e) => Err(e),
+                            Ok(Num::I(n)) if n >= 0 => body.skip(path, it, n as u64, ctx).is_ok(),
+                            _ => false,
                         },
                     };
-                    if read.is_err() {
+                    if !read {
                         loose = true;
                         break;
                     }
@@ -603,23 +601,22 @@ pub fn parse_with_report(
                     }
                 }
             }
-            if ascii && !strips && Some(ei) == tri_elem && face_list.is_some() {
-                let left = body.values_left();
-                if loose || left > 0 {
-                    if let Some((line, k)) = body.discard_line() {
-                        warnings.add("face line", || {
-                            format!(
-                                "line {line}: face {i} carries {k} values, which do not match the face properties the header (line {}) declares after its vertex indices ({}): the face's other properties are not read (they are not used)",
-                                e.line,
-                                e.props
-                                    .iter()
-                                    .skip(face_list.map_or(0, |f| f + 1))
-                                    .map(|p| format!("`{}`", p.name))
-                                    .collect::<Vec<_>>()
-                                    .join(", ")
-                            )
-                        });
-                    }
+            // (The face element always has its index list: the header
+            // check refuses it otherwise.)
+            if loose_faces && (loose || body.values_left() > 0) {
+                if let Some((line, k)) = body.discard_line() {
+                    warnings.add("face line", || {
+                        format!(
+                            "line {line}: face {i} carries {k} values, which do not match the face properties the header (line {}) declares after its vertex indices ({}): the face's other properties are not read (they are not used)",
+                            e.line,
+                            e.props
+                                .iter()
+                                .skip(face_list.map_or(0, |f| f + 1))
+                                .map(|p| format!("`{}`", p.name))
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        )
+                    });
                 }
             }
             body.finish(path, e, i)?;
