@@ -592,7 +592,7 @@ impl Range {
             q.cover,
             q.fit_share.unwrap_or(f64::NAN),
             q.fit_regions
-                .map_or(f64::NAN, |r| r.iter().cloned().fold(1.0, f64::min)),
+                .map_or(f64::NAN, |r| facecorpus::landmarks::pose::weakest(&r)),
             q.fit_symmetry.unwrap_or(f64::NAN),
             q.median_edge_mm.unwrap_or(f64::NAN),
         ];
@@ -616,7 +616,8 @@ impl Range {
             q.cover,
             q.fit_share.unwrap_or(f64::NAN),
             q.fit_scale.unwrap_or(f64::NAN),
-            q.fit_regions.map_or(f64::NAN, |r| r.iter().cloned().fold(1.0, f64::min)),
+            q.fit_regions
+                .map_or(f64::NAN, |r| facecorpus::landmarks::pose::weakest(&r)),
             q.fit_symmetry.unwrap_or(f64::NAN)
         );
         if !c.passed() {
@@ -831,7 +832,7 @@ fn detect_refuses_a_non_face_and_says_why() {
     let scan = dir.join("torus.off");
     facecorpus::io::write_mesh(&scan, &torus(80.0, 35.0)).unwrap();
     let out = dir.join("torus.landmarks.json");
-    let run = |extra: &[&str]| {
+    let detect = |scan: &std::path::Path, out: &std::path::Path, extra: &[&str]| {
         std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
             .args([
                 "detect",
@@ -843,6 +844,7 @@ fn detect_refuses_a_non_face_and_says_why() {
             .output()
             .unwrap()
     };
+    let run = |extra: &[&str]| detect(&scan, &out, extra);
     let o = run(&[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "detect accepted a torus: {err}");
@@ -859,31 +861,15 @@ fn detect_refuses_a_non_face_and_says_why() {
     // by default; --no-face-parts skips them).
     let blob_scan = dir.join("blob.off");
     facecorpus::io::write_mesh(&blob_scan, &blob(3, 0.25)).unwrap();
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
-        .args([
-            "detect",
-            blob_scan.to_str().unwrap(),
-            "--out",
-            dir.join("blob.landmarks.json").to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let blob_out = dir.join("blob.landmarks.json");
+    let o = detect(&blob_scan, &blob_out, &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "detect accepted a blob: {err}");
     assert!(
         err.contains("blob.off") && err.contains("no face parts") && err.contains("nose"),
         "{err}"
     );
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
-        .args([
-            "detect",
-            blob_scan.to_str().unwrap(),
-            "--out",
-            dir.join("blob.landmarks.json").to_str().unwrap(),
-            "--no-face-parts",
-        ])
-        .output()
-        .unwrap();
+    let o = detect(&blob_scan, &blob_out, &["--no-face-parts"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!err.contains("no face parts"), "{err}");
 }
