@@ -397,12 +397,18 @@ fn assert_not_face(name: &str, m: &Mesh) -> String {
 fn non_faces_are_rejected_with_a_reason() {
     // Every non-face of the tuning set; those with a nose-like peak (a
     // sphere of a head's size, bumps, blobs) by the fitted face parts.
-    let fitted = |why: &str| why.contains("no face parts") || why.contains("mirror-symmetric");
+    // The lumpy blobs ("amp") by the parts or, offering a patch for each
+    // part, by the mirror; the others by the parts.
     for (name, m) in non_faces() {
         let why = assert_not_face(&name, &m);
         assert!(why.contains("not a face"), "{name}: {why}");
-        if name.starts_with("blob") || name.starts_with("bump") || name == "sphere r100" {
-            assert!(fitted(&why), "{name}: {why}");
+        if name.contains(" amp ") {
+            assert!(
+                why.contains("no face parts") || why.contains("mirror-symmetric"),
+                "{name}: {why}"
+            );
+        } else if name.starts_with("blob") || name.starts_with("bump") || name == "sphere r100" {
+            assert!(why.contains("no face parts"), "{name}: {why}");
         }
     }
     // Held out of the thresholds' choice: spheres, an ellipsoid, smooth
@@ -412,7 +418,7 @@ fn non_faces_are_rejected_with_a_reason() {
     for (name, m) in held_out_non_faces() {
         if !name.contains("amp 0.35") {
             let why = assert_not_face(&name, &m);
-            assert!(fitted(&why), "{name}: {why}");
+            assert!(why.contains("no face parts"), "{name}: {why}");
         }
     }
     // Wrong units: a face in metres read as millimetres, and one in
