@@ -1,7 +1,8 @@
 //! Geometry features on a BJUT-size scan, one thread.
 //!
-//! `cargo bench --bench geometry -- [--repeat N] [--mesh PATH] [--export DIR]
-//! [--eigen-only] [--block B] [--subspace M] [--tol T]`
+//! `cargo bench --bench geometry -- [--repeat N] [--mesh PATH | --sphere]
+//! [--taubin] [--export DIR] [--eigen-only] [--coarse V] [--block B]
+//! [--subspace M] [--tol T]`
 //! times, on the 65,000-vertex synthetic face `synth::generate_face(0, ..)`
 //! (or on the mesh at PATH): orientation, normals and curvature; the
 //! cotangent Laplacian's assembly; the 100 smallest eigenpairs; the
@@ -9,6 +10,13 @@
 //! `compute_features` call. It prints the median over the repeats, the
 //! eigensolver's statistics and accuracy, and the peak resident memory of
 //! the feature computation. Nothing is asserted.
+//!
+//! `--sphere` takes an icosphere of radius 100 (40,962 vertices) instead;
+//! `--taubin` smooths the mesh first as the build does (the default
+//! `[smooth]`). `--coarse V` times the eigenpairs through a mesh
+//! simplified to about V vertices (`features.eigen.coarse_vertices`)
+//! against the exact ones and prints the eigenvalues' and the heat-kernel
+//! signatures' relative differences (docs/features.md).
 //!
 //! With `--export DIR` it also writes the stiffness matrix (COO triplets),
 //! the mass diagonal, its eigenvalues, its shift and its eigensolver time
@@ -82,6 +90,13 @@ fn main() {
             synth::generate_face(0, &opts).unwrap().scan
         }
     };
+    let mut mesh = mesh;
+    if args.iter().any(|a| a == "--sphere") {
+        mesh = facecorpus::geometry::primitives::icosphere(6, 100.0);
+    }
+    if args.iter().any(|a| a == "--taubin") {
+        facecorpus::geometry::smooth::taubin(&mut mesh, &Default::default());
+    }
     println!(
         "mesh: {} vertices, {} triangles; {repeat} repeats, 1 thread",
         mesh.n_vertices(),
@@ -114,6 +129,18 @@ fn main() {
         ..EigenParams::default()
     };
     let (ms_eig, eig) = time(repeat, || laplace_beltrami_eigen(&lap, 100, &ep).unwrap());
+    if let Some(target) = get("--coarse") {
+        compare_coarse(
+            &mesh,
+            &lap,
+            &eig,
+            ms_eig,
+            target.parse().unwrap(),
+            &ep,
+            repeat,
+        );
+        return;
+    }
     if args.iter().any(|a| a == "--eigen-only") {
         let r = residual_norms(&lap, &eig);
         println!(
@@ -206,5 +233,72 @@ fn main() {
         );
         std::fs::write(dir.join("ours.json"), meta).unwrap();
         println!("exported L, M and eigenvalues to {}", dir.display());
+    }
+}
+
+/// `--coarse N`: the eigenpairs through a simplified mesh of about N
+/// vertices against the exact ones: time, eigenvalues and the heat-kernel
+/// signatures (each on its own time grid, as the build computes them).
+fn compare_coarse(
+    mesh: &facecorpus::mesh::Mesh,
+    lap: &facecorpus::geometry::laplacian::Laplacian,
+    exact: &facecorpus::geometry::spectral::Eigenpairs,
+    ms_exact: f64,
+    target: usize,
+    ep: &EigenParams,
+    repeat: usize,
+) {
+    use facecorpus::geometry::coarse::coarse_eigen;
+    let (ms, (eig, info)) = time(repeat, || {
+        coarse_eigen(
+            &mesh.positions,
+            &mesh.triangles,
+            lap,
+            100,
+            target,
+            &LaplacianParams::default(),
+            ep,
+        )
+        .unwrap()
+    });
+    println!("exact: {ms_exact:.1} ms; coarse ({info:?}): {ms:.1} ms");
+    let mut rel: Vec<f64> = (1..100)
+        .map(|i| (eig.values[i] - exact.values[i]) / exact.values[i])
+        .collect();
+    println!(
+        "eigenvalues 2..100 relative error: λ_2 {:+.3} %, λ_10 {:+.3} %, λ_50 {:+.3} %, λ_100 {:+.3} %",
+        100.0 * rel[0],
+        100.0 * rel[8],
+        100.0 * rel[48],
+        100.0 * rel[98]
+    );
+    rel.sort_by(f64::total_cmp);
+    println!(
+        "  median {:+.3} %, min {:+.3} %, max {:+.3} %",
+        100.0 * rel[49],
+        100.0 * rel[0],
+        100.0 * rel[98]
+    );
+    let t_exact = heat_times(&exact.values, 100).unwrap();
+    let t_coarse = heat_times(&eig.values, 100).unwrap();
+    let h_exact = heat_kernel_signature(exact, &t_exact, ZeroModes::Include, HksScaling::None);
+    let h_coarse = heat_kernel_signature(&eig, &t_coarse, ZeroModes::Include, HksScaling::None);
+    for s in [0usize, 2, 9, 29, 49, 99] {
+        let mut d: Vec<f64> = (0..mesh.n_vertices())
+            .filter(|&v| lap.mass[v] > 0.0)
+            .map(|v| {
+                let a = h_exact.value(v, s);
+                ((h_coarse.value(v, s) - a) / a).abs()
+            })
+            .collect();
+        d.sort_by(f64::total_cmp);
+        let q = |f: f64| d[((d.len() - 1) as f64 * f) as usize];
+        println!(
+            "HKS step {s:3}: |relative difference| median {:.2} %, p90 {:.2} %, p99 {:.2} %, max {:.2} %",
+            100.0 * q(0.5),
+            100.0 * q(0.9),
+            100.0 * q(0.99),
+            100.0 * q(1.0)
+        );
     }
 }

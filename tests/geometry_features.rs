@@ -107,7 +107,7 @@ fn a_textured_scan_gets_every_feature_and_a_table() {
 }
 
 #[test]
-fn features_are_the_same_bytes_for_any_thread_count() {
+fn features_are_the_same_bytes_for_any_thread_count_and_read_back() {
     let m = james();
     let run = |threads: usize| {
         rayon::ThreadPoolBuilder::new()
@@ -116,9 +116,17 @@ fn features_are_the_same_bytes_for_any_thread_count() {
             .unwrap()
             .install(|| compute_features(&m, &FeatureParams::default()).unwrap())
     };
-    let a = postcard::to_stdvec(&run(1)).unwrap();
+    let f = run(1);
+    let a = postcard::to_stdvec(&f).unwrap();
     let b = postcard::to_stdvec(&run(2)).unwrap();
     assert_eq!(a, b);
+    // The stage cache stores features in this encoding: they must read
+    // back (james is small enough to be solved exactly, so its eigensolver
+    // statistics say 0 simplified vertices: a field left out when 0 would
+    // not decode).
+    assert_eq!(f.report.eigen.unwrap().coarse_vertices, 0);
+    let back: facecorpus::geometry::features::VertexFeatures = postcard::from_bytes(&a).unwrap();
+    assert_eq!(back, f);
 }
 
 #[test]
@@ -147,5 +155,75 @@ fn parameters_read_from_the_recipe_with_thesis_defaults() {
         let p: FeatureParams = toml::from_str(text).unwrap();
         let e = p.validate().unwrap_err();
         assert!(e.contains(key), "{text}: {e}");
+    }
+}
+
+/// The spectrum through a simplified mesh (`features.eigen.coarse_vertices`,
+/// 8000 by default) against the exact one (`coarse_vertices = 0`), on the 65,000-vertex synthetic face smoothed as
+/// the build smooths it: eigenvalues within about 1 %, the heat-kernel
+/// signatures (each on its own time grid, as the build computes them)
+/// within about 1 % at the median and 2 % at the 99th percentile
+/// (measured: eigenvalues +0.7 % median, HKS step 0 0.85 % / 1.4 %,
+/// docs/features.md), and the same bytes for any thread count.
+#[test]
+fn the_spectrum_through_a_simplified_face_stays_near_the_exact_one() {
+    use facecorpus::geometry::smooth::{taubin, TaubinParams};
+    use facecorpus::synth::{self, SynthOptions};
+    let opts = SynthOptions {
+        faces: 1,
+        ..SynthOptions::default()
+    };
+    let mut m = synth::generate_face(0, &opts).unwrap().scan;
+    taubin(&mut m, &TaubinParams::default());
+    let mut exact_params = FeatureParams::default();
+    exact_params.eigen.coarse_vertices = 0;
+    let exact = compute_features(&m, &exact_params).unwrap();
+    let params = FeatureParams::default();
+    assert_eq!(params.eigen.coarse_vertices, 8000, "the default");
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| compute_features(&m, &params).unwrap())
+    };
+    let coarse = run(2);
+    assert_eq!(
+        postcard::to_stdvec(&coarse).unwrap(),
+        postcard::to_stdvec(&run(1)).unwrap()
+    );
+    let info = coarse.report.eigen.unwrap();
+    assert!(
+        (7000..9500).contains(&info.coarse_vertices),
+        "simplified to {} vertices",
+        info.coarse_vertices
+    );
+    let mut rel: Vec<f64> = (1..100)
+        .map(|i| (coarse.eigenvalues[i] - exact.eigenvalues[i]) / exact.eigenvalues[i])
+        .collect();
+    rel.sort_by(f64::total_cmp);
+    assert!(
+        rel[0] > -1e-6,
+        "an eigenvalue fell below the exact one: {}",
+        rel[0]
+    );
+    assert!(
+        rel[49] < 0.012 && rel[98] < 0.025,
+        "median {} max {}",
+        rel[49],
+        rel[98]
+    );
+    let (he, hc) = (exact.hks.unwrap(), coarse.hks.unwrap());
+    for s in [0usize, 9, 49] {
+        let mut d: Vec<f64> = (0..m.n_vertices())
+            .map(|v| ((hc.value(v, s) - he.value(v, s)) / he.value(v, s)).abs())
+            .filter(|x| x.is_finite())
+            .collect();
+        d.sort_by(f64::total_cmp);
+        let (median, p99) = (d[d.len() / 2], d[d.len() * 99 / 100]);
+        assert!(
+            median < 0.015 && p99 < 0.03,
+            "HKS step {s}: median {median}, p99 {p99}"
+        );
     }
 }

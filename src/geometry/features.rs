@@ -14,6 +14,7 @@
 //! The parameters are the recipe's `[features]` table; defaults are the
 //! thesis's values (100 eigenpairs, 100 time steps).
 
+use super::coarse::coarse_eigen;
 use super::color::vertex_hsv;
 use super::curvature::{principal_curvatures, shape_index};
 use super::hks::{heat_kernel_signature, heat_times, Hks, HksParams};
@@ -158,7 +159,21 @@ pub fn compute_features(mesh: &Mesh, params: &FeatureParams) -> Result<VertexFea
         return Ok(f);
     }
     let lap = cotan_laplacian(&mesh.positions, &mesh.triangles, &params.laplacian)?;
-    let eig = laplace_beltrami_eigen(&lap, params.hks.eigenpairs, &params.eigen)?;
+    let eig = if params.eigen.coarse_vertices > 0 {
+        let (mut eig, coarse) = coarse_eigen(
+            &mesh.positions,
+            &mesh.triangles,
+            &lap,
+            params.hks.eigenpairs,
+            params.eigen.coarse_vertices,
+            &params.laplacian,
+            &params.eigen,
+        )?;
+        eig.info.coarse_vertices = coarse.map_or(0, |c| c.vertices);
+        eig
+    } else {
+        laplace_beltrami_eigen(&lap, params.hks.eigenpairs, &params.eigen)?
+    };
     let times = heat_times(&eig.values, params.hks.steps)?;
     let hks = heat_kernel_signature(&eig, &times, params.hks.zero_modes, params.hks.scaling);
     f.report.mollify_delta = lap.mollify_delta;

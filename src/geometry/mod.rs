@@ -22,6 +22,7 @@
 //!   the `despike` stage).
 //! - [`primitives`]: icospheres, cylinders, height fields, subdivision.
 
+pub mod coarse;
 pub mod color;
 pub mod curvature;
 pub mod depthmap;

@@ -79,6 +79,14 @@ pub struct EigenParams {
     pub shift: f64,
     /// Seed of the random start block (default 2018).
     pub seed: u64,
+    /// Solve on a copy of the mesh simplified to about this many vertices
+    /// and carry the eigenpairs back ([`super::coarse`]; default 8000,
+    /// about 3 times faster on a 65,000-vertex scan, eigenvalues within
+    /// about 1 %, docs/features.md); 0 solves on the mesh itself. Meshes
+    /// with at most twice as many vertices are always solved on
+    /// themselves. Used by [`super::features::compute_features`];
+    /// [`laplace_beltrami_eigen`] itself always solves exactly.
+    pub coarse_vertices: usize,
 }
 
 impl Default for EigenParams {
@@ -90,6 +98,7 @@ impl Default for EigenParams {
             max_restarts: 100,
             shift: 0.01,
             seed: 2018,
+            coarse_vertices: 8000,
         }
     }
 }
@@ -111,6 +120,12 @@ impl EigenParams {
         }
         if self.max_restarts == 0 {
             return Err("features.eigen.max_restarts must be at least 1".into());
+        }
+        if self.coarse_vertices != 0 && !(500..=1_000_000).contains(&self.coarse_vertices) {
+            return Err(format!(
+                "features.eigen.coarse_vertices must be 0 (off) or between 500 and 1000000, not {}",
+                self.coarse_vertices
+            ));
         }
         if !(self.shift > 0.0 && self.shift.is_finite()) {
             return Err(format!(
@@ -137,6 +152,12 @@ pub struct EigenInfo {
     pub restarts: usize,
     /// Vectors passed through the shift-inverted operator.
     pub applications: usize,
+    /// Vertices of the simplified mesh the problem was solved on (0: the
+    /// mesh itself; otherwise the factor, restart and application counts
+    /// above are that solve's, and `active_vertices` the mesh's). Always
+    /// written: the stage cache's encoding (postcard)
+    /// has no field names, so a field left out cannot be read back.
+    pub coarse_vertices: usize,
 }
 
 /// Eigenpairs of `L φ = λ M φ`.
@@ -279,7 +300,7 @@ fn dense_eigen(
 
 /// Eigen-decomposition of a small symmetric matrix: ascending values and
 /// the eigenvectors as columns.
-fn sym_evd(a: MatRef<'_, f64>) -> Result<(Vec<f64>, Mat<f64>)> {
+pub(crate) fn sym_evd(a: MatRef<'_, f64>) -> Result<(Vec<f64>, Mat<f64>)> {
     use faer::linalg::evd;
     let n = a.nrows();
     let mut s = faer::diag::Diag::<f64>::zeros(n);
