@@ -160,7 +160,8 @@ fn prolongation(
     c_tri: &[[u32; 3]],
 ) -> Prolongation {
     let n = positions.len();
-    // Vertex neighbours of the mesh (CSR, sorted, unique).
+    // Vertex neighbours of the mesh (CSR; a neighbour that two triangles
+    // share is listed twice, which the search below does not mind).
     let mut deg = vec![0u32; n + 1];
     for t in triangles {
         for k in 0..3 {

@@ -5,14 +5,17 @@
 //! mean curvature and the shape index ([`super::curvature`]), colour as HSV
 //! ([`super::color`]), and, unless `hks.eigenpairs = 0`, the cotangent
 //! Laplacian ([`super::laplacian`]), its smallest eigenpairs
-//! ([`super::spectral`]) and the heat-kernel signatures ([`super::hks`]).
+//! ([`super::spectral`], through a simplified copy of the mesh by default,
+//! [`super::coarse`]) and the heat-kernel signatures ([`super::hks`]).
 //! Values carry the mesh's units: curvature in 1/unit, HKS in 1/unit²,
 //! times in unit² (mm in the pipeline). [`local_features`] is the cheap
 //! part alone (no spectrum). [`feature_table`] lays the result out as the
 //! per-vertex table that users who study descriptors can export.
 //!
 //! The parameters are the recipe's `[features]` table; defaults are the
-//! thesis's values (100 eigenpairs, 100 time steps).
+//! thesis's values (100 eigenpairs, 100 time steps), except that the
+//! eigenpairs of a scan over 16,000 vertices are solved on a copy
+//! simplified to 8,000 (`features.eigen.coarse_vertices`).
 
 use super::coarse::coarse_eigen;
 use super::color::vertex_hsv;
