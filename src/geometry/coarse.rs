@@ -26,11 +26,12 @@
 //! How close the result comes to the exact solver, and what the build
 //! gains, is measured in docs/features.md. Determinism: the
 //! simplification, the search and every product run on one thread in a
-//! fixed order, and each vector's sign is fixed as the exact solver fixes
-//! it.
+//! fixed order, and each vector's sign is fixed (its largest entry is
+//! positive).
 
 use super::laplacian::{cotan_laplacian, Laplacian, LaplacianParams};
 use super::spectral::{laplace_beltrami_eigen, sym_evd, EigenInfo, EigenParams, Eigenpairs};
+use super::topology::{EdgeTopology, VertexTriangles};
 use crate::error::{Error, Result};
 use crate::mesh;
 use faer::linalg::matmul::matmul;
@@ -61,34 +62,14 @@ pub fn coarse_eigen(
     laplacian: &LaplacianParams,
     params: &EigenParams,
 ) -> Result<(Eigenpairs, Option<CoarseInfo>)> {
-    let n = positions.len();
     let active = fine.mass.iter().filter(|&&m| m > 0.0).count();
     if target == 0 || active <= 2 * target {
         return Ok((laplace_beltrami_eigen(fine, count, params)?, None));
     }
-    let kept = simplify(positions, triangles, target);
-    // Simplified vertices, in the mesh's order, and their new indices.
-    let mut map = vec![u32::MAX; n];
-    for t in &kept {
-        for &v in t {
-            map[v as usize] = 0;
-        }
-    }
-    let mut coarse_of = Vec::new();
-    for (v, m) in map.iter_mut().enumerate() {
-        if *m == 0 {
-            *m = coarse_of.len() as u32;
-            coarse_of.push(v);
-        }
-    }
-    if coarse_of.len() > active / 2 || kept.is_empty() {
+    let (map, c_pos, c_tri) = simplified(positions, triangles, target);
+    if c_pos.len() > active / 2 || c_tri.is_empty() {
         return Ok((laplace_beltrami_eigen(fine, count, params)?, None));
     }
-    let c_pos: Vec<[f64; 3]> = coarse_of.iter().map(|&v| positions[v]).collect();
-    let c_tri: Vec<[u32; 3]> = kept
-        .iter()
-        .map(|t| [map[t[0] as usize], map[t[1] as usize], map[t[2] as usize]])
-        .collect();
     let c_lap = cotan_laplacian(&c_pos, &c_tri, laplacian)?;
     let c_eig = laplace_beltrami_eigen(&c_lap, count, params)?;
     let k = c_eig.values.len();
@@ -109,6 +90,35 @@ pub fn coarse_eigen(
         },
         Some(info),
     ))
+}
+
+/// The mesh simplified to about `target` vertices: for each mesh vertex its
+/// index among the kept ones (`u32::MAX` when dropped), the kept vertices'
+/// positions in the mesh's order, and the simplified triangles over them.
+fn simplified(
+    positions: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    target: usize,
+) -> (Vec<u32>, Vec<[f64; 3]>, Vec<[u32; 3]>) {
+    let kept = simplify(positions, triangles, target);
+    let mut map = vec![u32::MAX; positions.len()];
+    for t in &kept {
+        for &v in t {
+            map[v as usize] = 0;
+        }
+    }
+    let mut c_pos = Vec::new();
+    for (v, slot) in map.iter_mut().enumerate() {
+        if *slot == 0 {
+            *slot = c_pos.len() as u32;
+            c_pos.push(positions[v]);
+        }
+    }
+    let c_tri = kept
+        .iter()
+        .map(|t| [map[t[0] as usize], map[t[1] as usize], map[t[2] as usize]])
+        .collect();
+    (map, c_pos, c_tri)
 }
 
 /// The triangles of the mesh simplified to about `target` vertices (indices
@@ -160,28 +170,7 @@ fn prolongation(
     c_tri: &[[u32; 3]],
 ) -> Prolongation {
     let n = positions.len();
-    // Vertex neighbours of the mesh (CSR; a neighbour that two triangles
-    // share is listed twice, which the search below does not mind).
-    let mut deg = vec![0u32; n + 1];
-    for t in triangles {
-        for k in 0..3 {
-            deg[t[k] as usize + 1] += 2;
-        }
-    }
-    for v in 0..n {
-        deg[v + 1] += deg[v];
-    }
-    let mut nb = vec![0u32; deg[n] as usize];
-    let mut fill = deg.clone();
-    for t in triangles {
-        for k in 0..3 {
-            let a = t[k] as usize;
-            for d in [1, 2] {
-                nb[fill[a] as usize] = t[(k + d) % 3];
-                fill[a] += 1;
-            }
-        }
-    }
+    let (ring_off, ring) = EdgeTopology::new(n, triangles).vertex_rings(false);
     // Multi-source Dijkstra from the kept vertices; the heap pops equal
     // distances by vertex index, so the owners depend on the mesh alone.
     let mut dist = vec![f64::INFINITY; n];
@@ -200,7 +189,7 @@ fn prolongation(
         if d > dist[v] {
             continue;
         }
-        for &u in &nb[deg[v] as usize..deg[v + 1] as usize] {
+        for &u in &ring[ring_off[v] as usize..ring_off[v + 1] as usize] {
             let u = u as usize;
             let du = d + mesh::dist(positions[v], positions[u]);
             if du < dist[u] {
@@ -210,32 +199,14 @@ fn prolongation(
             }
         }
     }
-    // Simplified triangles around each simplified vertex (CSR).
     let nc = c_pos.len();
-    let mut tdeg = vec![0u32; nc + 1];
-    for t in c_tri {
-        for &v in t {
-            tdeg[v as usize + 1] += 1;
-        }
-    }
-    for v in 0..nc {
-        tdeg[v + 1] += tdeg[v];
-    }
-    let mut tri_of = vec![0u32; tdeg[nc] as usize];
-    let mut tfill = tdeg.clone();
-    for (i, t) in c_tri.iter().enumerate() {
-        for &v in t {
-            tri_of[tfill[v as usize] as usize] = i as u32;
-            tfill[v as usize] += 1;
-        }
-    }
+    let around = VertexTriangles::new(nc, c_tri);
     let mut out = Prolongation {
         rows: vec![0],
         cols: Vec::with_capacity(3 * n),
         weights: Vec::with_capacity(3 * n),
         n_coarse: nc,
     };
-    let fan = |c: usize| &tri_of[tdeg[c] as usize..tdeg[c + 1] as usize];
     let mut near: Vec<u32> = Vec::with_capacity(64);
     for v in 0..n {
         if fine.mass[v] > 0.0 && owner[v] != u32::MAX {
@@ -249,9 +220,9 @@ fn prolongation(
                 // lies over.
                 let o = owner[v] as usize;
                 near.clear();
-                for &t in fan(o) {
+                for &t in around.of(o as u32) {
                     for &c in &c_tri[t as usize] {
-                        near.extend_from_slice(fan(c as usize));
+                        near.extend_from_slice(around.of(c));
                     }
                 }
                 near.sort_unstable();
@@ -388,12 +359,7 @@ fn rayleigh_ritz(
     let nc = p.n_coarse;
     // Row-major copies: every product below walks the mesh's rows and
     // handles the k entries of a row at once.
-    let mut phi = vec![0.0; nc * k];
-    for i in 0..nc {
-        for c in 0..k {
-            phi[i * k + c] = phi_c[(i, c)];
-        }
-    }
+    let phi = row_major(phi_c.as_ref().subcols(0, k));
     let q = p.apply(&phi, k);
     // G_L = Pᵀ L Q and G_M = Pᵀ M Q, row by row of L Q (L symmetric: row
     // j of L Q is column j of L against Q).
@@ -502,12 +468,7 @@ fn rayleigh_ritz(
         1.0,
         Par::Seq,
     );
-    let mut py = vec![0.0; nc * r];
-    for i in 0..nc {
-        for c in 0..r {
-            py[i * r + c] = phi_y[(i, c)];
-        }
-    }
+    let py = row_major(phi_y.as_ref());
     let out = p.apply(&py, r);
     let vectors = Mat::<f64>::from_fn(n, r, |i, c| out[i * r + c]);
     drop(out);
@@ -527,6 +488,17 @@ fn rayleigh_ritz(
     }
     let values = vals.iter().map(|&l| l.max(0.0)).collect();
     Ok((values, vectors))
+}
+
+/// The entries of `m`, row after row.
+fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
+    let mut out = Vec::with_capacity(m.nrows() * m.ncols());
+    for i in 0..m.nrows() {
+        for c in 0..m.ncols() {
+            out.push(m[(i, c)]);
+        }
+    }
+    out
 }
 
 /// `(S + Sᵀ) / 2` in place.
@@ -619,26 +591,9 @@ mod tests {
         let m = height_field(80, 80, 50.0, |x, z| 0.2 * x - 0.1 * z);
         let lp = LaplacianParams::default();
         let fine = cotan_laplacian(&m.positions, &m.triangles, &lp).unwrap();
-        let kept = simplify(&m.positions, &m.triangles, 600);
+        let (map, c_pos, c_tri) = simplified(&m.positions, &m.triangles, 600);
         let n = m.positions.len();
-        let mut map = vec![u32::MAX; n];
-        for t in &kept {
-            for &v in t {
-                map[v as usize] = 0;
-            }
-        }
-        let mut c_pos = Vec::new();
-        for (v, slot) in map.iter_mut().enumerate() {
-            if *slot == 0 {
-                *slot = c_pos.len() as u32;
-                c_pos.push(m.positions[v]);
-            }
-        }
         assert!(c_pos.len() < n / 4, "{} of {n} kept", c_pos.len());
-        let c_tri: Vec<[u32; 3]> = kept
-            .iter()
-            .map(|t| [map[t[0] as usize], map[t[1] as usize], map[t[2] as usize]])
-            .collect();
         let p = prolongation(&m.positions, &m.triangles, &fine, &map, &c_pos, &c_tri);
         let mut worst = 0.0f64;
         for v in 0..n {

@@ -1,6 +1,7 @@
 //! Edge topology of a triangle soup: unique edges, the triangles around
 //! each edge and the sorted 1-ring of every vertex; and the rims of a
-//! mesh's holes ([`hole_vertices`]).
+//! mesh's holes ([`hole_vertices`]); the triangles around each vertex
+//! ([`VertexTriangles`]).
 //!
 //! [`EdgeTopology`] is built in linear time (a counting sort of the
 //! half-edges by their smaller vertex, then tiny per-vertex sorts), so the
@@ -178,6 +179,49 @@ impl EdgeTopology {
             }
         }
         (offsets, idx)
+    }
+}
+
+/// The triangles around each vertex, as compressed rows in ascending
+/// triangle order (every triangle listed under each of its corners; one
+/// that repeats a vertex is listed twice under it).
+#[derive(Debug, Clone)]
+pub struct VertexTriangles {
+    start: Vec<u32>,
+    triangles: Vec<u32>,
+}
+
+impl VertexTriangles {
+    /// The rows of `triangles` over `n_vertices` vertices.
+    pub fn new(n_vertices: usize, triangles: &[[u32; 3]]) -> VertexTriangles {
+        let n = n_vertices;
+        let mut start = vec![0u32; n + 1];
+        for t in triangles {
+            for &v in t {
+                start[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..n {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut list = vec![0u32; 3 * triangles.len()];
+        for (ti, t) in triangles.iter().enumerate() {
+            for &v in t {
+                list[fill[v as usize] as usize] = ti as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        VertexTriangles {
+            start,
+            triangles: list,
+        }
+    }
+
+    /// The triangles around vertex `v`, ascending.
+    pub fn of(&self, v: u32) -> &[u32] {
+        let v = v as usize;
+        &self.triangles[self.start[v] as usize..self.start[v + 1] as usize]
     }
 }
 

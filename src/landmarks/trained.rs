@@ -38,7 +38,7 @@ use crate::error::{Error, Location, Result};
 use crate::geometry::depthmap::DepthMap;
 use crate::geometry::features::VertexFeatures;
 use crate::geometry::spatial::SurfaceIndex;
-use crate::geometry::topology::hole_vertices;
+use crate::geometry::topology::{hole_vertices, VertexTriangles};
 use crate::landmarks::shape::{ShapeModel, ShapeParams};
 use crate::landmarks::{LandmarkName, Landmarks};
 use crate::learn::{
@@ -802,7 +802,7 @@ pub(crate) struct Source<'a> {
     mesh: &'a Mesh,
     radii: &'a [f64],
     depth: OnceCell<DepthMap>,
-    incident: OnceCell<Incidence>,
+    incident: OnceCell<VertexTriangles>,
     holes: OnceCell<Vec<[f64; 3]>>,
 }
 
@@ -827,8 +827,9 @@ impl<'a> Source<'a> {
         Source::new(&model.params.relief, mesh, features)
     }
 
-    fn incident(&self) -> &Incidence {
-        self.incident.get_or_init(|| Incidence::new(self.mesh))
+    fn incident(&self) -> &VertexTriangles {
+        self.incident
+            .get_or_init(|| VertexTriangles::new(self.mesh.n_vertices(), &self.mesh.triangles))
     }
 
     /// Appends vertex `v`'s descriptor to `out` (features checked
@@ -1559,7 +1560,7 @@ impl TrainedModel {
 /// incidence `incident`.
 fn local_surface(
     m: &Mesh,
-    incident: &Incidence,
+    incident: &VertexTriangles,
     cluster: &[(f64, u32)],
 ) -> Option<Result<SurfaceIndex>> {
     let mut ids: Vec<u32> = cluster
@@ -1586,41 +1587,6 @@ fn local_surface(
         })
         .collect();
     Some(SurfaceIndex::new(&Mesh::new(positions, triangles)))
-}
-
-/// The triangles around each vertex (compressed rows, ascending).
-struct Incidence {
-    start: Vec<u32>,
-    triangles: Vec<u32>,
-}
-
-impl Incidence {
-    fn new(m: &Mesh) -> Incidence {
-        let n = m.n_vertices();
-        let mut start = vec![0u32; n + 1];
-        for t in &m.triangles {
-            for &v in t {
-                start[v as usize + 1] += 1;
-            }
-        }
-        for i in 0..n {
-            start[i + 1] += start[i];
-        }
-        let mut fill = start.clone();
-        let mut triangles = vec![0u32; 3 * m.triangles.len()];
-        for (ti, t) in m.triangles.iter().enumerate() {
-            for &v in t {
-                triangles[fill[v as usize] as usize] = ti as u32;
-                fill[v as usize] += 1;
-            }
-        }
-        Incidence { start, triangles }
-    }
-
-    fn of(&self, v: u32) -> &[u32] {
-        let v = v as usize;
-        &self.triangles[self.start[v] as usize..self.start[v + 1] as usize]
-    }
 }
 
 /// One detected landmark.
