@@ -89,7 +89,7 @@ enum Command {
         /// Taubin smoothing iterations applied to the scan (thesis: 10; 0 disables).
         #[arg(long, default_value_t = 10)]
         smooth_iterations: u32,
-        /// Spike-removal rounds applied to the scan after smoothing (thesis: 5; 0 disables).
+        /// Spike-removal rounds applied to the scan before smoothing (thesis: 5; 0 disables).
         #[arg(long, default_value_t = 5)]
         despike_iterations: usize,
         /// Write the face even when it fails the quality gates (their

@@ -4,7 +4,7 @@
 //! ([`crate::corpus::cache`]):
 //!
 //! ```text
-//! ingest -> clean -> normalise -> smooth -> despike -> [features] -> register (+ measure)
+//! ingest -> clean -> normalise -> despike -> smooth -> [features] -> register (+ measure)
 //! ```
 //!
 //! `ingest` reads the scan, its landmark file and its optional dense ground
@@ -18,12 +18,17 @@
 //! distances of every step.
 //!
 //! Order: the thesis smooths first (3.2.2) and removes spikes "before
-//! establishing the correspondence" (5.2.1) because the eye spikes trap
-//! the landmark rules; so `despike` runs right after `smooth`, and the
-//! features, the landmarks and the registration all see the spike-free
+//! establishing the correspondence" (5.2.1), because the eye spikes trap
+//! the landmark rules. Here `despike` runs *before* `smooth`: Taubin
+//! smoothing spreads a one-vertex spike over its rings into a low bump
+//! that no spike test can tell from the face (on tuning scans, 1,413
+//! vertices stayed more than 1 mm off the true surface with the thesis's
+//! order and rule, 755 with this order and the local rule, against 690
+//! on the same scans without spikes; `docs/spikes.md`). The features,
+//! the landmarks and the registration all see the despiked, smoothed
 //! mesh.
 //!
-//! The artefacts of `smooth` and `despike` (the prepared scan), of
+//! The artefacts of `despike` and `smooth` (the prepared scan), of
 //! `features` (compact, [`CompactFeatures`]) and of `register`+`measure`
 //! (the face result) are kept in the cache, each with the wall time of
 //! the stages that made it; `measure` shares the register entry because
@@ -65,10 +70,10 @@ pub mod versions {
     pub const CLEAN: u32 = 1;
     /// normalise
     pub const NORMALISE: u32 = 1;
-    /// smooth
-    pub const SMOOTH: u32 = 1;
-    /// despike
-    pub const DESPIKE: u32 = 1;
+    /// smooth (2: runs after despike)
+    pub const SMOOTH: u32 = 2;
+    /// despike (2: before smoothing, and the local rule by default)
+    pub const DESPIKE: u32 = 2;
     /// features
     pub const FEATURES: u32 = 2;
     /// landmarks (detection; 4: the frame check; 5: the pose search; 6:
@@ -85,8 +90,8 @@ pub const STAGES: [&str; 11] = [
     "ingest",
     "clean",
     "normalise",
-    "smooth",
     "despike",
+    "smooth",
     "features",
     "landmarks",
     "tps",
@@ -146,11 +151,12 @@ pub struct FaceInput {
     pub truth: Option<PathBuf>,
 }
 
-/// A scan after ingest, clean, normalise and smooth (the `smooth`
-/// artefact), and after spike removal (the `despike` artefact).
+/// A scan after ingest, clean, normalise and spike removal (the `despike`
+/// artefact), and after smoothing (the `smooth` artefact).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PreparedScan {
-    /// The smoothed mesh, canonical frame, mm.
+    /// The mesh (despiked, then smoothed, as far as the stages ran),
+    /// canonical frame, mm.
     pub mesh: Mesh,
     /// The landmarks, canonical frame, mm.
     pub landmarks: Landmarks,
@@ -540,11 +546,11 @@ fn stage_keys(
     );
     let clean = StageKey::new(&[&ingest], "clean", versions::CLEAN, &plan.clean);
     let norm = StageKey::new(&[&clean], "normalise", versions::NORMALISE, &());
-    let smooth = StageKey::new(&[&norm], "smooth", versions::SMOOTH, &plan.smooth);
-    let despike = StageKey::new(&[&smooth], "despike", versions::DESPIKE, &plan.despike);
+    let despike = StageKey::new(&[&norm], "despike", versions::DESPIKE, &plan.despike);
+    let smooth = StageKey::new(&[&despike], "smooth", versions::SMOOTH, &plan.smooth);
     let features = features_used(plan).then(|| {
         StageKey::new(
-            &[&despike],
+            &[&smooth],
             "features",
             versions::FEATURES,
             &(plan.features.params(), &model.hks_steps),
@@ -559,7 +565,7 @@ fn stage_keys(
         )),
         _ => None,
     };
-    let mut up: Vec<&StageKey> = vec![&despike, reference];
+    let mut up: Vec<&StageKey> = vec![&smooth, reference];
     if let Some(l) = &landmarks {
         up.push(l);
     }
@@ -625,21 +631,21 @@ pub fn prepare(
         *p = plan.frame.apply(*p);
     }
     let ms_ingest = t.elapsed().as_secs_f64() * 1e3;
-    let mut p = prepare_mesh(mesh, landmarks, &plan.clean, &plan.smooth, &face.path)?;
+    let mut p = prepare_mesh(mesh, landmarks, &plan.clean, &face.path)?;
     p.truth = truth;
     p.ms[0].ms = ms_ingest;
     p.read_warnings = report.warnings;
     Ok(p)
 }
 
-/// Cleans, normalises and smooths a scan already in the canonical frame
-/// (the `clean`, `normalise` and `smooth` stages); `path` names the scan in
-/// errors. The ingest time is left at 0 for the caller to fill in.
+/// Cleans and normalises a scan already in the canonical frame (the
+/// `clean` and `normalise` stages; [`despike_stage`] and
+/// [`smooth_stage`] follow); `path` names the scan in errors. The ingest
+/// time is left at 0 for the caller to fill in.
 pub fn prepare_mesh(
     mesh: Mesh,
     landmarks: Landmarks,
     clean_params: &crate::mesh::clean::CleanParams,
-    smooth_params: &smooth::TaubinParams,
     path: &Path,
 ) -> Result<PreparedScan> {
     let t = Instant::now();
@@ -661,12 +667,8 @@ pub fn prepare_mesh(
         )
     })?;
     let ms_norm = t.elapsed().as_secs_f64() * 1e3;
-    let t = Instant::now();
-    let mut mesh = cleaned.mesh;
-    smooth::taubin(&mut mesh, smooth_params);
-    let ms_smooth = t.elapsed().as_secs_f64() * 1e3;
     Ok(PreparedScan {
-        mesh,
+        mesh: cleaned.mesh,
         landmarks,
         truth: None,
         input_vertices,
@@ -678,19 +680,28 @@ pub fn prepare_mesh(
             stage_time("ingest", 0.0),
             stage_time("clean", ms_clean),
             stage_time("normalise", ms_norm),
-            stage_time("smooth", ms_smooth),
         ],
         read_warnings: Vec::new(),
     })
 }
 
-/// The `despike` stage: the thesis's spike removal on a prepared scan.
+/// The `despike` stage: spike removal (thesis 5.2.1) on a cleaned and
+/// normalised scan, before smoothing.
 pub fn despike_stage(mut scan: PreparedScan, params: &DespikeParams) -> PreparedScan {
     let t = Instant::now();
     let report = spikes::despike(&mut scan.mesh, params);
     scan.despike = Some(report);
     scan.ms
         .push(stage_time("despike", t.elapsed().as_secs_f64() * 1e3));
+    scan
+}
+
+/// The `smooth` stage: Taubin smoothing (thesis 3.2.2) of a despiked scan.
+pub fn smooth_stage(mut scan: PreparedScan, params: &smooth::TaubinParams) -> PreparedScan {
+    let t = Instant::now();
+    smooth::taubin(&mut scan.mesh, params);
+    scan.ms
+        .push(stage_time("smooth", t.elapsed().as_secs_f64() * 1e3));
     scan
 }
 
@@ -1093,25 +1104,26 @@ fn front(
         ctx.reference_key,
         ctx.model,
     );
-    let scan = match cache.get::<PreparedScan>("despike", &keys.despike) {
+    let scan = match cache.get::<PreparedScan>("smooth", &keys.smooth) {
         Some(p) => p,
         None => {
-            let smoothed = match cache.get::<PreparedScan>("smooth", &keys.smooth) {
+            let despiked = match cache.get::<PreparedScan>("despike", &keys.despike) {
                 Some(p) => p,
                 None => {
                     ctx.progress
-                        .stage(&face.id, "ingest, clean, normalise, smooth");
+                        .stage(&face.id, "ingest, clean, normalise, despike");
                     let n_ref = ctx.reference.mesh.n_vertices();
                     let p = prepare(plan, face, scan_bytes, lm_ok, n_ref)?;
-                    computed.extend(["ingest", "clean", "normalise", "smooth"]);
-                    cache.put("smooth", &keys.smooth, &p)?;
+                    let p = despike_stage(p, &plan.despike);
+                    computed.extend(["ingest", "clean", "normalise", "despike"]);
+                    cache.put("despike", &keys.despike, &p)?;
                     p
                 }
             };
-            ctx.progress.stage(&face.id, "despike");
-            let p = despike_stage(smoothed, &plan.despike);
-            computed.push("despike");
-            cache.put("despike", &keys.despike, &p)?;
+            ctx.progress.stage(&face.id, "smooth");
+            let p = smooth_stage(despiked, &plan.smooth);
+            computed.push("smooth");
+            cache.put("smooth", &keys.smooth, &p)?;
             p
         }
     };

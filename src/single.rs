@@ -1,7 +1,7 @@
 //! One-scan operations behind `build-corpus register`.
 //!
 //! [`register_scan`] runs exactly the stages the build runs on a face
-//! (ingest, clean, normalise, smooth, despike, TPS, refit, ICP, measure; see
+//! (ingest, clean, normalise, despike, smooth, TPS, refit, ICP, measure; see
 //! [`crate::pipeline`]) on one scan and one reference, without a recipe or
 //! a cache, and returns the registered face in the *scan's* frame and
 //! units: the reference's vertex count, order and triangles, so that
@@ -141,9 +141,10 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
             )
         })?;
     let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
-    let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &req.smooth, &req.scan)?;
+    let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &req.scan)?;
     prepared.ms[0].ms = ms_ingest;
-    let mut prepared = pipeline::despike_stage(prepared, &req.despike);
+    let prepared = pipeline::despike_stage(prepared, &req.despike);
+    let mut prepared = pipeline::smooth_stage(prepared, &req.smooth);
     pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
     let detected = match &req.landmarks {
         Some(_) => None,
@@ -335,9 +336,9 @@ pub fn detect_scan_with_report(
     for p in &mut scan.positions {
         *p = frame.apply(*p);
     }
-    let prepared =
-        pipeline::prepare_mesh(scan, Landmarks::new(), &req.clean, &req.smooth, &req.scan)?;
-    let mut prepared = pipeline::despike_stage(prepared, &req.despike);
+    let prepared = pipeline::prepare_mesh(scan, Landmarks::new(), &req.clean, &req.scan)?;
+    let prepared = pipeline::despike_stage(prepared, &req.despike);
+    let mut prepared = pipeline::smooth_stage(prepared, &req.smooth);
     pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
     let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
     let expert = model_expert(&req.expert, model.as_ref());

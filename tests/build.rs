@@ -226,10 +226,19 @@ fn changing_an_icp_parameter_reruns_only_registration() {
     assert_eq!(s.computed, 4);
     let ran: Vec<&str> = s.stage_runs.keys().map(|k| k.as_str()).collect();
     assert_eq!(ran, vec!["icp", "measure", "refit", "tps"]);
-    // And a smoothing change reruns everything from ingest on.
+    // A smoothing change reruns smoothing and what follows, not the
+    // reading and spike removal before it.
     let r = folder_recipe(
         &dir,
         "\n[register.icp]\niterations = 3\n\n[smooth]\niterations = 4\n",
+    );
+    let s = build(&r, None);
+    let ran: Vec<&str> = s.stage_runs.keys().map(|k| k.as_str()).collect();
+    assert_eq!(ran, vec!["icp", "measure", "refit", "smooth", "tps"]);
+    // And a cleaning change reruns everything from ingest on.
+    let r = folder_recipe(
+        &dir,
+        "\n[register.icp]\niterations = 3\n\n[smooth]\niterations = 4\n\n[clean]\ncomponents = \"all\"\n",
     );
     let s = build(&r, None);
     assert_eq!(s.stage_runs.get("ingest"), Some(&4));
@@ -244,14 +253,29 @@ fn despike_and_features_are_cached_stages_and_features_export_to_parquet() {
     // Features run only when something uses them.
     assert!(s.stage_runs.contains_key("despike"));
     assert!(!s.stage_runs.contains_key("features"));
-    // A spike-removal change reruns spike removal and registration only.
-    let r = folder_recipe(&dir, "\n[despike]\nsigmas = 2.5\n");
+    // A spike-removal change reruns the stages up to it (reading,
+    // cleaning, normalising and spike removal share one cache entry), the
+    // smoothing after it and registration.
+    let r = folder_recipe(&dir, "\n[despike]\nmin_height_mm = 2.0\n");
     let s = build(&r, None);
     let ran: Vec<&str> = s.stage_runs.keys().map(|k| k.as_str()).collect();
-    assert_eq!(ran, vec!["despike", "icp", "measure", "refit", "tps"]);
+    assert_eq!(
+        ran,
+        vec![
+            "clean",
+            "despike",
+            "icp",
+            "ingest",
+            "measure",
+            "normalise",
+            "refit",
+            "smooth",
+            "tps"
+        ]
+    );
     // Exporting the features runs the features stage only, and writes one
     // table per face, listed in the manifest.
-    let extra = "\n[despike]\nsigmas = 2.5\n\n[features]\nexport = true\n[features.hks]\neigenpairs = 12\nsteps = 6\n";
+    let extra = "\n[despike]\nmin_height_mm = 2.0\n\n[features]\nexport = true\n[features.hks]\neigenpairs = 12\nsteps = 6\n";
     let r = folder_recipe(&dir, extra);
     let s = build(&r, None);
     let ran: Vec<&str> = s.stage_runs.keys().map(|k| k.as_str()).collect();
@@ -312,7 +336,7 @@ fn despike_and_features_are_cached_stages_and_features_export_to_parquet() {
     let moved = read_faces_u32(&out, "despike_moved_vertices");
     assert!(moved.iter().all(|&m| m > 0), "{moved:?}");
     // Turning the export off removes the tables; nothing is recomputed.
-    let r = folder_recipe(&dir, "\n[despike]\nsigmas = 2.5\n");
+    let r = folder_recipe(&dir, "\n[despike]\nmin_height_mm = 2.0\n");
     let s = build(&r, None);
     assert!(s.stage_runs.is_empty());
     assert!(std::fs::read_dir(out.join("features")).map_or(true, |mut d| d.next().is_none()));

@@ -171,12 +171,11 @@ fn any_accepted_input_registers_without_nan() {
         let (mut scan, mut lm) = (f.scan.clone(), f.landmarks.clone());
         let what = perturb(&mut rng, &mut scan, &mut lm);
         let path = Path::new("case.off");
-        let Ok(prepared) =
-            pipeline::prepare_mesh(scan, lm, &Default::default(), &Default::default(), path)
-        else {
+        let Ok(prepared) = pipeline::prepare_mesh(scan, lm, &Default::default(), path) else {
             refused += 1;
             continue;
         };
+        let prepared = pipeline::smooth_stage(prepared, &Default::default());
         let measured = pipeline::register_and_measure(
             &params, &gates, &reference, &anchors, &prepared, None, None, path,
         );

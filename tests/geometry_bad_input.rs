@@ -5,7 +5,7 @@
 
 use facecorpus::geometry::features::{compute_features, FeatureParams, VertexFeatures};
 use facecorpus::geometry::primitives;
-use facecorpus::geometry::spikes::{despike, DespikeParams};
+use facecorpus::geometry::spikes::{despike, DespikeParams, SpikeRule};
 use facecorpus::mesh::Mesh;
 
 fn all_finite(f: &VertexFeatures) -> bool {
@@ -132,12 +132,20 @@ fn damaged_meshes_give_finite_features() {
         let h = f.hks.as_ref().unwrap();
         assert_eq!(h.values.len(), m.n_vertices() * h.times.len(), "{name}");
         println!("{name}: {:?}", f.report);
-        let mut d = m.clone();
-        despike(&mut d, &DespikeParams::default());
-        assert!(
-            d.positions.iter().flatten().all(|x| x.is_finite()),
-            "{name}: despike"
-        );
+        for rule in [SpikeRule::Local, SpikeRule::Curvature] {
+            let mut d = m.clone();
+            despike(
+                &mut d,
+                &DespikeParams {
+                    rule,
+                    ..DespikeParams::default()
+                },
+            );
+            assert!(
+                d.positions.iter().flatten().all(|x| x.is_finite()),
+                "{name}: despike ({rule:?})"
+            );
+        }
     }
     // What the report says about them.
     let f = compute_features(&with_isolated_vertices(), &FeatureParams::default()).unwrap();

@@ -440,8 +440,13 @@ fn real_scans_with_the_expert_rules_alone() {
     assert_eq!(james.offsets.len(), 12);
     let demo = score_real_scan(&samples, &REAL_SCANS[1], None, &expert).unwrap();
     assert_eq!(demo.offsets.len(), 5);
-    // Measured (mm): nasion 3.18, pronasal 3.07, subnasal 1.69, mouth
-    // corners 3.08 / 1.88, chin 23.6 (the Surrey "pogonion" is the menton).
+    // Measured (mm): nasion 3.18, pronasal 2.68, subnasal 1.71, mouth
+    // corners 3.08 / 4.12, chin 23.6 (the Surrey "pogonion" is the menton).
+    // Before the seventh session the pronasal was 3.07 and the left mouth
+    // corner 1.88: spike removal then ran after the smoothing with the
+    // thesis's curvature band, which filtered the most curved clean
+    // vertices (the lips among them) every round; it now runs before the
+    // smoothing and leaves them (docs/spikes.md).
     check_bounds(
         "james",
         &james,
@@ -450,7 +455,7 @@ fn real_scans_with_the_expert_rules_alone() {
             (Pronasal, 3.7),
             (Subnasal, 2.2),
             (CheilionRight, 3.7),
-            (CheilionLeft, 2.4),
+            (CheilionLeft, 4.8),
             (Pogonion, 26.2),
         ],
     );

@@ -353,6 +353,7 @@ fn how_made_section(i: &CardInput) -> Result<String> {
             ),
         ),
         ("normalise", "scale each face to unit height and keep the factor (mm per unit, thesis 3.2.2)".into()),
+        ("despike", format!("spike removal along the front axis, before smoothing (thesis 5.2.1 smooths first): {}", j(serde_json::to_value(p.despike)))),
         (
             "smooth",
             format!(
@@ -360,7 +361,6 @@ fn how_made_section(i: &CardInput) -> Result<String> {
                 p.smooth.iterations, p.smooth.lambda, p.smooth.mu
             ),
         ),
-        ("despike", format!("spike removal along the front axis (thesis 5.2.1): {}", j(serde_json::to_value(p.despike)))),
         (
             "landmarks",
             if crate::pipeline::detects(p) {

@@ -67,18 +67,18 @@ pub fn real_in_canonical_frame(rel: &str) -> facecorpus::mesh::Mesh {
     m
 }
 
-/// `m` cleaned, normalised, smoothed and despiked as the build does it
+/// `m` cleaned, normalised, despiked and smoothed as the build does it
 /// (default settings), with its scale.
 pub fn prepared_scan(m: facecorpus::mesh::Mesh) -> facecorpus::pipeline::PreparedScan {
     let p = facecorpus::pipeline::prepare_mesh(
         m,
         Default::default(),
         &Default::default(),
-        &Default::default(),
         Path::new("x"),
     )
     .unwrap();
-    facecorpus::pipeline::despike_stage(p, &Default::default())
+    let p = facecorpus::pipeline::despike_stage(p, &Default::default());
+    facecorpus::pipeline::smooth_stage(p, &Default::default())
 }
 
 /// The mesh of [`prepared_scan`].
