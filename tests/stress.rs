@@ -444,9 +444,11 @@ fn real_scans_with_the_expert_rules_alone() {
     // corners 3.08 / 4.12, chin 23.6 (the Surrey "pogonion" is the menton).
     // Before the seventh session the pronasal was 3.07 and the left mouth
     // corner 1.88: spike removal then ran after the smoothing with the
-    // thesis's curvature band, which filtered the most curved clean
-    // vertices (the lips among them) every round; it now runs before the
-    // smoothing and leaves them (docs/spikes.md).
+    // thesis's curvature band, which filters the most curved clean
+    // vertices every round; it now runs before the smoothing and moves
+    // only 7 vertices of james, none near the mouth (docs/spikes.md). That
+    // the band's filtering of the lips made the difference is likely, not
+    // shown.
     check_bounds(
         "james",
         &james,
