@@ -1,6 +1,9 @@
-//! Spike removal (thesis 5.2.1): spikes injected into smooth surfaces
-//! with known shape, then the eye spikes of a synthetic scan whose true
-//! surface is known.
+//! Spike removal (thesis 5.2.1), both rules: spikes injected into smooth
+//! surfaces with known shape, the eye spikes of a synthetic scan whose
+//! true surface is known, and tuning scans (synthetic and Surrey faces of
+//! a seed no data set uses, with spikes of this file's own making) that
+//! measure the build's order and rule against the thesis's
+//! (docs/spikes.md).
 
 use facecorpus::geometry::normals::NormalWeighting;
 use facecorpus::geometry::primitives;
