@@ -323,9 +323,7 @@ pub fn despike(mesh: &mut Mesh, params: &DespikeParams) -> DespikeReport {
                     if nb.is_empty() {
                         continue;
                     }
-                    scratch.clear();
-                    scratch.extend(nb.iter().map(|&u| mesh.positions[u as usize][FRONT_AXIS]));
-                    let y = crate::measure::median(&mut scratch);
+                    let y = front_median(&mesh.positions, nb, &mut scratch);
                     let d = mesh.positions[v][FRONT_AXIS] - y;
                     if !(d.abs() > tiny) || (params.toward_viewer && d < 0.0) {
                         continue;
@@ -411,39 +409,27 @@ fn curvature_candidates(
 }
 
 /// The front coordinate at `p`'s sideways position of the least-squares
-/// plane `front = a + b·x + c·z` through the neighbours `nb`; `None` when
-/// they are fewer than three or lie nearly on a line sideways.
+/// plane `front = a + b·(x - p.x) + c·(z - p.z)` through the neighbours
+/// `nb` (that is, `a`); `None` when they are fewer than three or lie
+/// nearly on a line sideways.
 fn plane_prediction(positions: &[[f64; 3]], nb: &[u32], p: [f64; 3]) -> Option<f64> {
-    plane_fit(positions, nb.iter().copied(), p).map(|c| c[0])
-}
-
-/// The least-squares plane `front = a + b·(x - p.x) + c·(z - p.z)` through
-/// the points `nb`, as `[a, b, c]`; `None` when they are fewer than three
-/// or nearly on a line sideways.
-fn plane_fit(
-    positions: &[[f64; 3]],
-    nb: impl Iterator<Item = u32>,
-    p: [f64; 3],
-) -> Option<[f64; 3]> {
+    if nb.len() < 3 {
+        return None;
+    }
     let mut m = nalgebra::Matrix3::<f64>::zeros();
     let mut r = nalgebra::Vector3::<f64>::zeros();
-    let mut count = 0usize;
     let mut spread = 0.0;
-    for u in nb {
+    for &u in nb {
         let q = positions[u as usize];
         let row = nalgebra::Vector3::new(1.0, q[0] - p[0], q[2] - p[2]);
         m += row * row.transpose();
         r += row * q[FRONT_AXIS];
         spread += row[1] * row[1] + row[2] * row[2];
-        count += 1;
-    }
-    if count < 3 {
-        return None;
     }
     // The sideways scatter's smaller principal value against the points'
     // mean squared sideways distance from p: below 1 % they lie nearly on
     // a line and the plane tilts freely about it.
-    let n = count as f64;
+    let n = nb.len() as f64;
     let (mx, mz) = (m[(0, 1)] / n, m[(0, 2)] / n);
     let cov = nalgebra::Matrix2::new(
         m[(1, 1)] / n - mx * mx,
@@ -456,7 +442,15 @@ fn plane_fit(
         return None;
     }
     let c = m.cholesky()?.solve(&r);
-    c.iter().all(|x| x.is_finite()).then(|| [c[0], c[1], c[2]])
+    c.iter().all(|x| x.is_finite()).then_some(c[0])
+}
+
+/// The median of the front coordinates of the vertices `nb` (`scratch` is
+/// working space).
+fn front_median(positions: &[[f64; 3]], nb: &[u32], scratch: &mut Vec<f64>) -> f64 {
+    scratch.clear();
+    scratch.extend(nb.iter().map(|&u| positions[u as usize][FRONT_AXIS]));
+    crate::measure::median(scratch)
 }
 
 /// The local rule's candidates: the count, each candidate's new front
@@ -497,10 +491,6 @@ fn local_candidates(
         if nb.len() < 3 {
             continue;
         }
-        scratch.clear();
-        scratch.extend(nb.iter().map(|&u| positions[u as usize][FRONT_AXIS]));
-        scratch.sort_by(f64::total_cmp);
-        let y = crate::measure::median(scratch);
         let (d, target) = if boundary[v] {
             // A boundary vertex's ring is one-sided, so its median stands
             // for the surface beside it only where that is level: the
@@ -513,6 +503,7 @@ fn local_candidates(
                 None => continue,
             }
         } else {
+            let y = front_median(positions, nb, scratch);
             (p[FRONT_AXIS] - y, y)
         };
         if !(d.abs() > tiny) || (params.toward_viewer && d < 0.0) {
