@@ -75,6 +75,103 @@ impl fmt::Display for SignedAxis {
     }
 }
 
+/// An input axis as a recipe or `--up`/`--front` gives it: a signed axis,
+/// or `auto`, the frame found per scan by fitting an average face
+/// (`landmarks::pose::estimate_frame`, docs/pose.md).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum AxisChoice {
+    /// This axis.
+    Given(SignedAxis),
+    /// Found per scan.
+    Auto,
+}
+
+impl FromStr for AxisChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s.trim().eq_ignore_ascii_case("auto") {
+            return Ok(AxisChoice::Auto);
+        }
+        s.parse().map(AxisChoice::Given).map_err(|_| {
+            format!("`{s}` is not an axis; expected one of +x, -x, +y, -y, +z, -z or auto")
+        })
+    }
+}
+
+impl TryFrom<String> for AxisChoice {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<AxisChoice> for String {
+    fn from(a: AxisChoice) -> String {
+        match a {
+            AxisChoice::Given(x) => x.to_string(),
+            AxisChoice::Auto => "auto".into(),
+        }
+    }
+}
+
+/// The frame an input declares: its up and front axes, or found per scan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Orientation {
+    /// These axes.
+    Declared(SignedAxis, SignedAxis),
+    /// Found per scan (`up = "auto"`).
+    Auto,
+}
+
+impl Orientation {
+    /// The orientation `up` and `front` give (`front` None: not given,
+    /// +y unless `up` is `auto`). `auto` goes with `auto` or no front: the
+    /// search finds both axes, so a given front with `up = "auto"` (or a
+    /// front `auto` with a given up) is refused with what to write.
+    pub fn new(up: AxisChoice, front: Option<AxisChoice>) -> Result<Self, String> {
+        let y = SignedAxis { axis: 1, sign: 1.0 };
+        match (up, front) {
+            (AxisChoice::Auto, None | Some(AxisChoice::Auto)) => Ok(Orientation::Auto),
+            (AxisChoice::Auto, Some(AxisChoice::Given(f))) => Err(format!(
+                "up = auto finds the front too, so front = {f} cannot be given with it; leave the front out (or give both axes)"
+            )),
+            (AxisChoice::Given(u), Some(AxisChoice::Auto)) => Err(format!(
+                "front = auto needs up = auto (the search finds both), not up = {u}"
+            )),
+            (AxisChoice::Given(u), f) => {
+                let f = match f {
+                    Some(AxisChoice::Given(f)) => f,
+                    _ => y,
+                };
+                if u.axis == f.axis {
+                    return Err(format!("up ({u}) and front ({f}) must be different axes"));
+                }
+                Ok(Orientation::Declared(u, f))
+            }
+        }
+    }
+
+    /// The transform from the input to the canonical frame, in mm: the
+    /// declared axes', or for `Auto` the input's axes as they are (the
+    /// frame search turns each scan afterwards).
+    pub fn transform(self, mm_per_unit: f64) -> Result<FrameTransform, String> {
+        match self {
+            Orientation::Declared(u, f) => FrameTransform::new(u, f, mm_per_unit),
+            Orientation::Auto => FrameTransform::new(
+                SignedAxis { axis: 2, sign: 1.0 },
+                SignedAxis { axis: 1, sign: 1.0 },
+                mm_per_unit,
+            ),
+        }
+    }
+
+    /// Whether the frame is found per scan.
+    pub fn is_auto(self) -> bool {
+        self == Orientation::Auto
+    }
+}
+
 /// A rigid rotation plus uniform scale from input coordinates to the
 /// canonical frame in millimetres.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -181,6 +278,38 @@ mod tests {
         let p = [0.3, -2.0, 5.5];
         let q = t.invert(t.apply(p));
         assert!(crate::mesh::dist(p, q) < 1e-12);
+    }
+
+    #[test]
+    fn auto_goes_with_auto_or_no_front() {
+        let a = |s: &str| s.parse::<AxisChoice>().unwrap();
+        assert_eq!(Orientation::new(a("auto"), None), Ok(Orientation::Auto));
+        assert_eq!(
+            Orientation::new(a("AUTO"), Some(a("auto"))),
+            Ok(Orientation::Auto)
+        );
+        let e = Orientation::new(a("auto"), Some(a("+z"))).unwrap_err();
+        assert!(e.contains("leave the front out"), "{e}");
+        let e = Orientation::new(a("+y"), Some(a("auto"))).unwrap_err();
+        assert!(e.contains("needs up = auto"), "{e}");
+        let axis = |s: &str| s.parse::<SignedAxis>().unwrap();
+        // No front: +y, as before `auto` existed.
+        assert_eq!(
+            Orientation::new(a("+z"), None),
+            Ok(Orientation::Declared(axis("+z"), axis("+y")))
+        );
+        assert!(Orientation::new(a("+y"), None).is_err());
+        assert_eq!(
+            Orientation::Auto.transform(10.0).unwrap(),
+            FrameTransform {
+                rows: FrameTransform::identity().rows,
+                mm_per_unit: 10.0
+            }
+        );
+        let e = "+w".parse::<AxisChoice>().unwrap_err();
+        assert!(e.contains("or auto"), "{e}");
+        assert_eq!(String::from(a("auto")), "auto");
+        assert_eq!(String::from(a("-x")), "-x");
     }
 
     #[test]

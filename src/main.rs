@@ -77,12 +77,15 @@ enum Command {
         /// Write a JSON report (distances per step, ray fallbacks, time per stage).
         #[arg(long)]
         report: Option<PathBuf>,
-        /// The input axis that points up (as in the recipe).
+        /// The input axis that points up (as in the recipe), or `auto`:
+        /// the scan's and the reference's frames are each found by
+        /// fitting an average face (docs/pose.md).
         #[arg(long, default_value = "+z", allow_hyphen_values = true)]
         up: String,
-        /// The input axis that points toward the viewer.
-        #[arg(long, default_value = "+y", allow_hyphen_values = true)]
-        front: String,
+        /// The input axis that points toward the viewer (default +y; not
+        /// with --up auto, which finds it).
+        #[arg(long, allow_hyphen_values = true)]
+        front: Option<String>,
         /// Units of the scan and the reference: mm, cm or m.
         #[arg(long, default_value = "mm")]
         units: String,
@@ -130,12 +133,14 @@ enum Command {
         /// Write a JSON report (rules used, landmarks left out and why, sanity problems).
         #[arg(long)]
         report: Option<PathBuf>,
-        /// The input axis that points up.
+        /// The input axis that points up, or `auto`: the frame is found
+        /// by fitting an average face from every side (docs/pose.md).
         #[arg(long, default_value = "+z", allow_hyphen_values = true)]
         up: String,
-        /// The input axis that points toward the viewer.
-        #[arg(long, default_value = "+y", allow_hyphen_values = true)]
-        front: String,
+        /// The input axis that points toward the viewer (default +y; not
+        /// with --up auto, which finds it).
+        #[arg(long, allow_hyphen_values = true)]
+        front: Option<String>,
         /// Units of the scan: mm, cm or m.
         #[arg(long, default_value = "mm")]
         units: String,
@@ -373,6 +378,16 @@ where
     }
 }
 
+/// The orientation `--up` and `--front` give.
+fn orientation(up: &str, front: Option<&str>) -> Result<facecorpus::frame::Orientation, String> {
+    use facecorpus::frame::{AxisChoice, Orientation};
+    let up: AxisChoice = up.parse().map_err(|e| format!("--up: {e}"))?;
+    let front: Option<AxisChoice> = front
+        .map(|f| f.parse().map_err(|e| format!("--front: {e}")))
+        .transpose()?;
+    Orientation::new(up, front).map_err(|e| format!("--up/--front: {e}"))
+}
+
 #[allow(clippy::too_many_arguments)]
 fn detect_command(
     scan: PathBuf,
@@ -380,7 +395,7 @@ fn detect_command(
     out: PathBuf,
     report: Option<PathBuf>,
     up: &str,
-    front: &str,
+    front: Option<&str>,
     units: &str,
     face_check: bool,
     no_face_parts: bool,
@@ -396,8 +411,7 @@ fn detect_command(
     let req = facecorpus::single::DetectRequest {
         scan,
         model,
-        up: up.parse().map_err(|e| format!("--up: {e}"))?,
-        front: front.parse().map_err(|e| format!("--front: {e}"))?,
+        orientation: orientation(up, front)?,
         units,
         clean: Default::default(),
         smooth: Default::default(),
@@ -413,8 +427,18 @@ fn detect_command(
             parts: !no_face_parts,
         },
     };
-    let (lm, found, read) =
-        facecorpus::single::detect_scan_with_report(&req).map_err(|e| e.to_string())?;
+    let facecorpus::single::Detected {
+        landmarks: lm,
+        found,
+        read,
+        frame,
+    } = facecorpus::single::detect_scan_with_report(&req).map_err(|e| e.to_string())?;
+    if let Some(f) = &frame {
+        eprintln!(
+            "  frame found: up {}, front {} (the face {:.0} degrees from that up)",
+            f.up, f.front, f.up_off_deg
+        );
+    }
     for w in &read.warnings {
         eprintln!("  warning: {}: {w}", req.scan.display());
     }
@@ -426,10 +450,13 @@ fn detect_command(
             #[serde(flatten)]
             found: &'a facecorpus::landmarks::detect::FaceLandmarks,
             read: &'a facecorpus::io::ReadReport,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            frame: Option<facecorpus::landmarks::pose::FrameFound>,
         }
         let text = serde_json::to_string_pretty(&DetectReport {
             found: &found,
             read: &read,
+            frame,
         })
         .map_err(|e| e.to_string())?;
         facecorpus::io::write_atomic(&r, format!("{text}\n").as_bytes())
@@ -462,7 +489,7 @@ fn register_command(
     preset: &str,
     report: Option<PathBuf>,
     up: &str,
-    front: &str,
+    front: Option<&str>,
     units: &str,
     smooth_iterations: u32,
     despike_iterations: usize,
@@ -516,8 +543,7 @@ fn register_command(
         max_residual_mm: 20.0,
         reference,
         reference_landmarks,
-        up: up.parse().map_err(|e| format!("--up: {e}"))?,
-        front: front.parse().map_err(|e| format!("--front: {e}"))?,
+        orientation: orientation(up, front)?,
         units,
         params,
         clean: Default::default(),
@@ -595,7 +621,7 @@ fn main() -> ExitCode {
                     &preset,
                     report,
                     &up,
-                    &front,
+                    front.as_deref(),
                     &units,
                     smooth_iterations,
                     despike_iterations,
@@ -632,7 +658,7 @@ fn main() -> ExitCode {
                     out,
                     report,
                     &up,
-                    &front,
+                    front.as_deref(),
                     &units,
                     !no_face_check,
                     no_face_parts,

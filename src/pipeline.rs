@@ -45,6 +45,7 @@ use crate::geometry::spikes::{self, DespikeParams, DespikeReport};
 use crate::geometry::{normalise, smooth, spatial::SurfaceIndex};
 use crate::io::{self, landmarks as lmio};
 use crate::landmarks::detect::{self, FaceLandmarks};
+use crate::landmarks::pose::{self, FrameFound};
 use crate::landmarks::trained::{ControlSource, TrainReport, TrainedModel, TrainingFace};
 use crate::landmarks::{Anchor, LandmarkName, Landmarks};
 use crate::measure::{self, Stats};
@@ -68,8 +69,9 @@ pub mod versions {
     pub const INGEST: u32 = 2;
     /// clean
     pub const CLEAN: u32 = 1;
-    /// normalise
-    pub const NORMALISE: u32 = 1;
+    /// normalise (2: the prepared scan carries the frame found with
+    /// `input.up = "auto"`)
+    pub const NORMALISE: u32 = 2;
     /// smooth (2: runs after despike)
     pub const SMOOTH: u32 = 2;
     /// despike (2: before smoothing, and the local rule by default)
@@ -176,6 +178,9 @@ pub struct PreparedScan {
     pub ms: Vec<StageTime>,
     /// What the reader dropped from the file, and why (see [`io::ReadReport`]).
     pub read_warnings: Vec<String>,
+    /// The frame the search found (`input.up = "auto"`, [`orient_stage`]);
+    /// None for a declared frame.
+    pub frame: Option<FrameFound>,
 }
 
 /// Statistics of one registration step.
@@ -278,6 +283,8 @@ pub struct FaceRecord {
     /// What the reader dropped from the scan, and why (empty when it was
     /// read whole, or not read).
     pub read_warnings: Vec<String>,
+    /// The frame the search found for the scan (`input.up = "auto"`).
+    pub frame: Option<FrameFound>,
     /// The quality gates' metrics, when the face got as far as them (also
     /// for a face they rejected), and the gates it failed.
     pub gates: Option<(GateMetrics, Vec<String>)>,
@@ -545,7 +552,12 @@ fn stage_keys(
         &(plan.format, format!("{:?}", plan.read), fr),
     );
     let clean = StageKey::new(&[&ingest], "clean", versions::CLEAN, &plan.clean);
-    let norm = StageKey::new(&[&clean], "normalise", versions::NORMALISE, &());
+    let norm = StageKey::new(
+        &[&clean],
+        "normalise",
+        versions::NORMALISE,
+        &plan.frame_auto,
+    );
     let despike = StageKey::new(&[&norm], "despike", versions::DESPIKE, &plan.despike);
     let smooth = StageKey::new(&[&despike], "smooth", versions::SMOOTH, &plan.smooth);
     let features = features_used(plan).then(|| {
@@ -635,6 +647,9 @@ pub fn prepare(
     p.truth = truth;
     p.ms[0].ms = ms_ingest;
     p.read_warnings = report.warnings;
+    if plan.frame_auto {
+        p = orient_stage(p, &face.path)?;
+    }
     Ok(p)
 }
 
@@ -682,7 +697,54 @@ pub fn prepare_mesh(
             stage_time("normalise", ms_norm),
         ],
         read_warnings: Vec::new(),
+        frame: None,
     })
+}
+
+/// The frame search of `input.up = "auto"`, the first part of the
+/// `normalise` stage: on a cleaned scan read in its own axes (mm), the
+/// average face is fitted from every side ([`pose::estimate_frame`]) and
+/// the scan, its landmarks and its ground truth are turned into the frame
+/// of the signed axes nearest the fitted face's up and front, as if the
+/// recipe had declared them; mm per unit height is measured again. Its
+/// time is added to the stage's. `path` names the scan in errors.
+pub fn orient_stage(mut scan: PreparedScan, path: &Path) -> Result<PreparedScan> {
+    let t = Instant::now();
+    let normals = scan.mesh.vertex_normals();
+    let found = pose::estimate_frame(&scan.mesh, &normals).ok_or_else(|| {
+        Error::invalid(
+            path.display().to_string(),
+            format!(
+                "the frame search (input.up = \"auto\") needs at least 100 vertices, not {}; give input.up and input.front (--up, --front)",
+                scan.mesh.n_vertices()
+            ),
+        )
+    })?;
+    let turn = FrameTransform::new(found.up, found.front, 1.0)
+        .map_err(|m| Error::invalid(path.display().to_string(), m))?;
+    for p in &mut scan.mesh.positions {
+        *p = turn.apply(*p);
+    }
+    for p in scan.landmarks.0.values_mut() {
+        *p = turn.apply(*p);
+    }
+    if let Some(truth) = &mut scan.truth {
+        for p in truth.iter_mut() {
+            *p = turn.apply(*p);
+        }
+    }
+    scan.mm_per_unit = normalise::unit_height_scale(&scan.mesh).ok_or_else(|| {
+        Error::invalid(
+            path.display().to_string(),
+            "the scan is flat along the up axis the frame search found; give input.up and input.front (--up, --front)",
+        )
+    })?;
+    scan.frame = Some(found);
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    if let Some(st) = scan.ms.iter_mut().find(|s| s.stage == "normalise") {
+        st.ms += ms;
+    }
+    Ok(scan)
 }
 
 /// The `despike` stage: spike removal (thesis 5.2.1) on a cleaned and
@@ -1191,6 +1253,7 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
         file_landmarks: Landmarks::new(),
         ms: Vec::new(),
         read_warnings: Vec::new(),
+        frame: None,
         gates: None,
     };
     ctx.progress.stage(&face.id, "hashing inputs");
@@ -1211,6 +1274,7 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
         rec.ms.extend(fr.scan.ms.iter().cloned());
         rec.file_landmarks = fr.scan.landmarks.clone();
         rec.read_warnings = fr.scan.read_warnings.clone();
+        rec.frame = fr.scan.frame;
         if let (Some(fk), Some(a)) = (&fr.keys.features, &fr.features) {
             rec.ms.push(stage_time("features", a.ms));
             rec.features_key = Some(fk.clone());

@@ -10,7 +10,7 @@
 //! relative to the recipe file.
 
 use crate::error::{Error, Location, Result};
-use crate::frame::{FrameTransform, SignedAxis, Units};
+use crate::frame::{AxisChoice, FrameTransform, Orientation, SignedAxis, Units};
 use crate::geometry::features::FeatureParams;
 use crate::geometry::hks::HksParams;
 use crate::geometry::laplacian::LaplacianParams;
@@ -124,12 +124,12 @@ pub struct RawInput {
     /// Input units.
     #[serde(default = "default_units")]
     pub units: Units,
-    /// Which input axis points up.
+    /// Which input axis points up, or `auto` (found per scan).
     #[serde(default = "default_up")]
-    pub up: SignedAxis,
-    /// Which input axis points toward the viewer.
-    #[serde(default = "default_front")]
-    pub front: SignedAxis,
+    pub up: AxisChoice,
+    /// Which input axis points toward the viewer (default +y; none with
+    /// `up = "auto"`, which finds it too).
+    pub front: Option<AxisChoice>,
     /// BJUT text index base.
     #[serde(default)]
     pub index_base: IndexBase,
@@ -161,11 +161,8 @@ fn default_glob() -> String {
 fn default_units() -> Units {
     Units::Mm
 }
-fn default_up() -> SignedAxis {
-    SignedAxis { axis: 2, sign: 1.0 }
-}
-fn default_front() -> SignedAxis {
-    SignedAxis { axis: 1, sign: 1.0 }
+fn default_up() -> AxisChoice {
+    AxisChoice::Given(SignedAxis { axis: 2, sign: 1.0 })
 }
 fn default_landmarks() -> String {
     "{stem}.landmarks.json".into()
@@ -347,8 +344,11 @@ pub struct Plan {
     pub format: Option<Format>,
     /// Reader options.
     pub read: ReadOptions,
-    /// Input frame.
+    /// Input frame (with [`Plan::frame_auto`], the input's own axes in mm).
     pub frame: FrameTransform,
+    /// `input.up = "auto"`: each scan's frame is found by the frame
+    /// search in the `normalise` stage ([`crate::landmarks::pose::estimate_frame`]).
+    pub frame_auto: bool,
     /// Landmark file pattern.
     pub landmarks: String,
     /// Truth file pattern.
@@ -467,6 +467,9 @@ impl Plan {
             "frame_rows": plan.frame.rows,
             "mm_per_unit": plan.frame.mm_per_unit,
         });
+        if plan.frame_auto {
+            input["frame"] = "auto".into();
+        }
         if plan.mode == crate::recipe::InputMode::Synth {
             input["synth"] = to(serde_json::to_value(&plan.synth))?;
         }
@@ -558,7 +561,10 @@ impl Plan {
                 format!("a version X.Y.Z, not `{}`", raw.corpus.version),
             ));
         }
-        let frame = FrameTransform::new(raw.input.up, raw.input.front, raw.input.units.mm())
+        let orientation =
+            Orientation::new(raw.input.up, raw.input.front).map_err(|m| key_err("input.up", m))?;
+        let frame = orientation
+            .transform(raw.input.units.mm())
             .map_err(|m| key_err("input.up", m))?;
         let (folder, reference_mesh, reference_landmarks, reference_frame) = match raw.input.mode {
             InputMode::Synth => {
@@ -668,9 +674,24 @@ impl Plan {
                     Some(l) => abs(l),
                     None => mesh.with_extension("landmarks.json"),
                 };
+                let (up, front) = match orientation {
+                    Orientation::Declared(u, f) => (
+                        raw.reference.up.unwrap_or(u),
+                        raw.reference.front.unwrap_or(f),
+                    ),
+                    Orientation::Auto => match (raw.reference.up, raw.reference.front) {
+                        (Some(u), Some(f)) => (u, f),
+                        _ => {
+                            return Err(key_err(
+                                "reference.up",
+                                "the reference's own axes: input.up = \"auto\" finds each scan's frame, and the reference's is given with reference.up and reference.front (e.g. up = \"+y\", front = \"+z\")".into(),
+                            ))
+                        }
+                    },
+                };
                 let rf = FrameTransform::new(
-                    raw.reference.up.unwrap_or(raw.input.up),
-                    raw.reference.front.unwrap_or(raw.input.front),
+                    up,
+                    front,
                     raw.reference.units.unwrap_or(raw.input.units).mm(),
                 )
                 .map_err(|m| key_err("reference.up", m))?;
@@ -810,6 +831,7 @@ impl Plan {
             reference_mesh,
             reference_landmarks,
             reference_frame,
+            frame_auto: orientation.is_auto(),
             clean: raw.clean,
             smooth: raw.smooth,
             despike: raw.despike,

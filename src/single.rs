@@ -13,7 +13,7 @@
 //! error naming every failed gate, and nothing is returned to write.
 
 use crate::error::{Error, Result};
-use crate::frame::{FrameTransform, SignedAxis, Units};
+use crate::frame::{FrameTransform, Orientation, Units};
 use crate::geometry::features::FeatureParams;
 use crate::geometry::smooth::TaubinParams;
 use crate::geometry::spikes::DespikeParams;
@@ -21,6 +21,7 @@ use crate::io;
 use crate::landmarks::detect::{self, FaceLandmarks};
 use crate::landmarks::expert::ExpertParams;
 use crate::landmarks::face_check::FaceCheckParams;
+use crate::landmarks::pose::{self, FrameFound};
 use crate::landmarks::trained::TrainedModel;
 use crate::landmarks::LandmarkName;
 use crate::landmarks::Landmarks;
@@ -55,10 +56,9 @@ pub struct RegisterRequest {
     pub reference: PathBuf,
     /// The reference's landmark file (default: `<reference>.landmarks.json` beside it).
     pub reference_landmarks: Option<PathBuf>,
-    /// The up axis of both meshes.
-    pub up: SignedAxis,
-    /// The front axis of both meshes.
-    pub front: SignedAxis,
+    /// The axes of both meshes ([`Orientation::Auto`]: each mesh's found
+    /// by the frame search).
+    pub orientation: Orientation,
     /// The meshes' units.
     pub units: Units,
     /// Registration parameters.
@@ -83,6 +83,10 @@ pub struct RegisterReport {
     pub scan: String,
     /// The reference.
     pub reference: String,
+    /// The scan's frame as the search found it (`--up auto`).
+    pub frame: Option<FrameFound>,
+    /// The reference's frame as the search found it (`--up auto`).
+    pub reference_frame: Option<FrameFound>,
     /// Landmarks used by the spline.
     pub landmarks_used: Vec<LandmarkName>,
     /// What detection found (when the landmarks were detected; canonical
@@ -108,7 +112,9 @@ pub struct RegisterReport {
 /// Registers the reference onto one scan; returns the registered face in
 /// the scan's frame and units, and the report.
 pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
-    let frame = FrameTransform::new(req.up, req.front, req.units.mm())
+    let frame = req
+        .orientation
+        .transform(req.units.mm())
         .map_err(|m| Error::invalid("--up/--front", m))?;
     let t = Instant::now();
     let (mut scan, read) = io::read_mesh_with_report(&req.scan, None, &io::ReadOptions::default())?;
@@ -124,11 +130,31 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     for p in &mut reference_mesh.positions {
         *p = frame.apply(*p);
     }
+    // With `auto` the reference's frame is found as the scan's is.
+    let (ref_frame, reference_found) = if req.orientation.is_auto() {
+        let found = pose::estimate_frame(&reference_mesh, &reference_mesh.vertex_normals())
+            .ok_or_else(|| {
+                Error::invalid(
+                    req.reference.display().to_string(),
+                    "the frame search (--up auto) needs at least 100 vertices; give --up and --front",
+                )
+            })?;
+        let turn = FrameTransform::new(found.up, found.front, 1.0)
+            .map_err(|m| Error::invalid(req.reference.display().to_string(), m))?;
+        for p in &mut reference_mesh.positions {
+            *p = turn.apply(*p);
+        }
+        let f = FrameTransform::new(found.up, found.front, req.units.mm())
+            .map_err(|m| Error::invalid(req.reference.display().to_string(), m))?;
+        (f, Some(found))
+    } else {
+        (frame, None)
+    };
     let ref_lm_path = req
         .reference_landmarks
         .clone()
         .unwrap_or_else(|| req.reference.with_extension("landmarks.json"));
-    let ref_lm = pipeline::read_landmarks(&ref_lm_path, &frame)?;
+    let ref_lm = pipeline::read_landmarks(&ref_lm_path, &ref_frame)?;
     let reference =
         Reference::new(reference_mesh, ref_lm, req.params.refit.samples).map_err(|e| {
             Error::invalid(
@@ -143,6 +169,11 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
     let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &req.scan)?;
     prepared.ms[0].ms = ms_ingest;
+    if req.orientation.is_auto() {
+        prepared = pipeline::orient_stage(prepared, &req.scan)?;
+    }
+    // The frame the registered face is written back in: the scan's.
+    let frame = scan_frame(&prepared, frame, req.units)?;
     let prepared = pipeline::despike_stage(prepared, &req.despike);
     let mut prepared = pipeline::smooth_stage(prepared, &req.smooth);
     pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
@@ -211,6 +242,8 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
     let report = RegisterReport {
         scan: req.scan.display().to_string(),
         reference: req.reference.display().to_string(),
+        frame: prepared.frame,
+        reference_frame: reference_found,
         landmarks_used: s.landmarks_used.clone(),
         detected,
         distance: s.steps.last().map(|st| st.surface).unwrap_or_default(),
@@ -297,10 +330,8 @@ pub struct DetectRequest {
     pub scan: PathBuf,
     /// The trained model (None: the expert rules' 10 landmarks only).
     pub model: Option<PathBuf>,
-    /// The scan's up axis.
-    pub up: SignedAxis,
-    /// The scan's front axis.
-    pub front: SignedAxis,
+    /// The scan's axes ([`Orientation::Auto`]: found by the frame search).
+    pub orientation: Orientation,
     /// The scan's units.
     pub units: Units,
     /// Cleaning parameters.
@@ -322,21 +353,26 @@ pub struct DetectRequest {
 /// Detects the landmarks of one scan; returns them in the scan's frame
 /// and units, and what detection found (canonical frame, mm).
 pub fn detect_scan(req: &DetectRequest) -> Result<(Landmarks, FaceLandmarks)> {
-    detect_scan_with_report(req).map(|(l, f, _)| (l, f))
+    detect_scan_with_report(req).map(|d| (d.landmarks, d.found))
 }
 
 /// [`detect_scan`], also saying what the reader read from the scan, kept
 /// and dropped.
-pub fn detect_scan_with_report(
-    req: &DetectRequest,
-) -> Result<(Landmarks, FaceLandmarks, io::ReadReport)> {
-    let frame = FrameTransform::new(req.up, req.front, req.units.mm())
+pub fn detect_scan_with_report(req: &DetectRequest) -> Result<Detected> {
+    let frame = req
+        .orientation
+        .transform(req.units.mm())
         .map_err(|m| Error::invalid("--up/--front", m))?;
     let (mut scan, read) = io::read_mesh_with_report(&req.scan, None, &io::ReadOptions::default())?;
     for p in &mut scan.positions {
         *p = frame.apply(*p);
     }
-    let prepared = pipeline::prepare_mesh(scan, Landmarks::new(), &req.clean, &req.scan)?;
+    let mut prepared = pipeline::prepare_mesh(scan, Landmarks::new(), &req.clean, &req.scan)?;
+    if req.orientation.is_auto() {
+        prepared = pipeline::orient_stage(prepared, &req.scan)?;
+    }
+    let frame = scan_frame(&prepared, frame, req.units)?;
+    let found_frame = prepared.frame;
     let prepared = pipeline::despike_stage(prepared, &req.despike);
     let mut prepared = pipeline::smooth_stage(prepared, &req.smooth);
     pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
@@ -356,7 +392,40 @@ pub fn detect_scan_with_report(
         return Err(Error::invalid(req.scan.display().to_string(), f.clone()));
     }
     let out = found.landmarks.map(|p| frame.invert(p));
-    Ok((out, found, read))
+    Ok(Detected {
+        landmarks: out,
+        found,
+        read,
+        frame: found_frame,
+    })
+}
+
+/// The transform from the scan's file to the canonical frame: `declared`,
+/// or the axes the frame search found for it (`prepared.frame`), in
+/// `units`.
+fn scan_frame(
+    prepared: &pipeline::PreparedScan,
+    declared: FrameTransform,
+    units: Units,
+) -> Result<FrameTransform> {
+    match &prepared.frame {
+        Some(f) => FrameTransform::new(f.up, f.front, units.mm())
+            .map_err(|m| Error::invalid("--up auto", m)),
+        None => Ok(declared),
+    }
+}
+
+/// What [`detect_scan_with_report`] found.
+#[derive(Debug, Clone)]
+pub struct Detected {
+    /// The landmarks, in the scan's frame and units.
+    pub landmarks: Landmarks,
+    /// What detection found (canonical frame, mm).
+    pub found: FaceLandmarks,
+    /// What the reader read from the scan, kept and dropped.
+    pub read: io::ReadReport,
+    /// The frame the search found (`--up auto`).
+    pub frame: Option<FrameFound>,
 }
 
 /// Writes a report as pretty JSON.

@@ -367,6 +367,19 @@ pub fn write_corpus(
                     .collect(),
             ),
         )
+        .col(
+            "frame",
+            Column::OptStr(records.iter().map(|r| r.frame.map(|f| f.axes())).collect()),
+        )
+        .col(
+            "frame_tilt_deg",
+            Column::OptF64(
+                records
+                    .iter()
+                    .map(|r| r.frame.map(|f| f.up_off_deg))
+                    .collect(),
+            ),
+        )
         .col("input_vertices", u(&|s| s.input_vertices))
         .col("input_triangles", u(&|s| s.input_triangles))
         .col("clean_vertices", u(&|s| s.clean_vertices))

@@ -535,8 +535,10 @@ pub fn score_real_scan(
     let req = crate::single::DetectRequest {
         scan: mesh.clone(),
         model: model.map(|m| m.to_path_buf()),
-        up: crate::frame::SignedAxis { axis: 1, sign: 1.0 },
-        front: crate::frame::SignedAxis { axis: 2, sign: 1.0 },
+        orientation: crate::frame::Orientation::Declared(
+            crate::frame::SignedAxis { axis: 1, sign: 1.0 },
+            crate::frame::SignedAxis { axis: 2, sign: 1.0 },
+        ),
         units: truth.units,
         clean: Default::default(),
         smooth: Default::default(),

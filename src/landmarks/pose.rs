@@ -32,6 +32,7 @@
 //! Not in the thesis; the choices and their measurements (on the demo's
 //! synthetic faces, then on held-out scans) are in `docs/pose.md`.
 
+use crate::frame::SignedAxis;
 use crate::geometry::features::VertexFeatures;
 use crate::geometry::kdtree::PointTree;
 use crate::landmarks::LandmarkName;
@@ -78,6 +79,9 @@ const MAX_SCALE: f64 = 1.25;
 /// Scan vertices the fit pairs with (at most; a regular subsample): a
 /// query off the surface costs in proportion to the points near it.
 const SCAN_POINTS: usize = 6_000;
+
+/// Starts that get a coarse fit, after every start is scored as it stands.
+const COARSE_STARTS: usize = 12;
 
 /// The pose search's settings (`[landmarks.expert]` keys `pose`,
 /// `pose_min_deg`, `pose_max_deg`, `pose_margin`).
@@ -634,7 +638,7 @@ fn estimate_with(
         .map(|(k, s)| (score(&target, &tpl.coarse, s, 10.0), k))
         .collect();
     first.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let mut chosen: Vec<usize> = first.iter().take(12).map(|x| x.1).collect();
+    let mut chosen: Vec<usize> = first.iter().take(COARSE_STARTS).map(|x| x.1).collect();
     if !chosen.contains(&0) {
         chosen.push(0);
     }
@@ -696,6 +700,223 @@ fn estimate_with(
         declared_regions: declared.map(|d| parts[d]),
         turned_regions: turned.map(|t| parts[t]),
         turned_up: turned.map(|t| up_vector(&fits[t].1 .0)),
+    })
+}
+
+/// What the frame search found for a scan given with `up = "auto"`
+/// ([`estimate_frame`]): the signed input axes nearest the fitted average
+/// face's up and front, and how well that fit and the best fit in any
+/// other such frame lie on the scan.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrameFound {
+    /// The input axis nearest the face's up.
+    pub up: SignedAxis,
+    /// The input axis nearest the face's front (another axis than `up`).
+    pub front: SignedAxis,
+    /// Angle (degrees) between the fitted face's up and `up`: the tilt
+    /// left once the scan is read in the chosen frame.
+    pub up_off_deg: f64,
+    /// Angle (degrees) between the fitted face's front and `front`.
+    pub front_off_deg: f64,
+    /// Trimmed RMS (mm) of the chosen fit ([`Pose::rms_mm`]).
+    pub rms_mm: f64,
+    /// The weakest of the chosen fit's face parts ([`Pose::regions`]).
+    pub weakest_part: f64,
+    /// The best fit that snaps to another frame: its trimmed RMS (mm)
+    /// and weakest part; None when every fit refined snaps to the same.
+    pub other: Option<(f64, f64)>,
+}
+
+impl FrameFound {
+    /// The frame as `up/front`, e.g. `+y/+z`.
+    pub fn axes(&self) -> String {
+        format!("{}/{}", self.up, self.front)
+    }
+}
+
+/// The frame search's nose-tip directions: each of the six axes, and
+/// eight directions 30 degrees from each (as [`front_tips`] around the
+/// declared front), in a fixed order. A face tilted by 20 degrees has its
+/// nose furthest along one of them; the 26 directions of a cube's faces,
+/// edges and corners missed 2 in 12 such faces, and an even lattice of 100
+/// directions cost half as much again (docs/pose.md).
+fn search_directions() -> Vec<[f64; 3]> {
+    let (s30, c30) = 30f64.to_radians().sin_cos();
+    let mut dirs = Vec::with_capacity(54);
+    for a in 0..3 {
+        for sign in [1.0, -1.0] {
+            let mut d = [0.0; 3];
+            d[a] = sign;
+            dirs.push(d);
+            let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+            for k in 0..8 {
+                let (sa, ca) = (45.0 * k as f64).to_radians().sin_cos();
+                let mut v = [0.0; 3];
+                v[a] = sign * c30;
+                v[b] = s30 * ca;
+                v[c] = s30 * sa;
+                dirs.push(v);
+            }
+        }
+    }
+    dirs
+}
+
+/// A rotation taking the average face's front (+y) to the unit vector
+/// `d`, its up (+z) to the direction nearest +z (nearest +y when `d` is
+/// nearly vertical) at right angles to `d`.
+fn facing(d: [f64; 3]) -> [[f64; 3]; 3] {
+    let h = if d[2].abs() < 0.9 {
+        [0.0, 0.0, 1.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
+    let z = mesh::sub(h, mesh::scale(d, mesh::dot(h, d)));
+    let z = mesh::scale(z, 1.0 / mesh::norm(z));
+    let x = mesh::cross(d, z);
+    // Columns x, d, z: the images of the average face's axes.
+    [[x[0], d[0], z[0]], [x[1], d[1], z[1]], [x[2], d[2], z[2]]]
+}
+
+/// The signed axes nearest the face's up and front under the rotation
+/// `r` (the front among the two axes the up does not take).
+fn snap(r: &[[f64; 3]; 3]) -> (SignedAxis, SignedAxis) {
+    let up = up_vector(r);
+    let front = [r[0][1], r[1][1], r[2][1]];
+    let pick = |v: [f64; 3], not: Option<usize>| {
+        let axis = (0..3)
+            .filter(|&k| Some(k) != not)
+            .max_by(|&a, &b| v[a].abs().total_cmp(&v[b].abs()).then(b.cmp(&a)))
+            .unwrap_or(0);
+        SignedAxis {
+            axis,
+            sign: if v[axis] < 0.0 { -1.0 } else { 1.0 },
+        }
+    };
+    let u = pick(up, None);
+    (u, pick(front, Some(u.axis)))
+}
+
+/// A fit whose face parts all find the surface is chosen over one with
+/// less RMS whose parts do not, when within this factor of it (the
+/// declared frame's `pose_margin` default).
+const FRAME_MARGIN: f64 = 1.2;
+
+/// Candidates the frame search refines, each the best coarse fit of a
+/// different frame.
+const FRAME_CANDIDATES: usize = 3;
+
+/// The frame of a scan read in its own axes (mm) with its unit vertex
+/// `normals`, for `up = "auto"`: the average face is fitted as in
+/// [`estimate`], but from nose-tip candidates furthest along each of 54
+/// directions around the scan ([`search_directions`], not only toward a
+/// declared front), each start facing its direction and turned about it
+/// by each eighth of a turn. The coarse fits are grouped by the frame
+/// they snap to ([`snap`]), the best of each of the [`FRAME_CANDIDATES`]
+/// best frames refined, and the one with the least trimmed RMS chosen
+/// (unless a part of it finds no surface and a fit whose parts all do
+/// comes within [`FRAME_MARGIN`]). None for a mesh with too few vertices
+/// to fit.
+pub fn estimate_frame(mesh: &Mesh, normals: &[[f64; 3]]) -> Option<FrameFound> {
+    if mesh.positions.len() < 100 || normals.len() != mesh.positions.len() {
+        return None;
+    }
+    let tpl = template();
+    let stride = mesh.positions.len().div_ceil(SCAN_POINTS);
+    let positions: Vec<[f64; 3]> = mesh.positions.iter().copied().step_by(stride).collect();
+    let sub_normals: Vec<[f64; 3]> = normals.iter().copied().step_by(stride).collect();
+    let target = Target {
+        tree: PointTree::new(&positions),
+        positions: &positions,
+        normals: &sub_normals,
+    };
+    let idx: Vec<usize> = (0..mesh.positions.len())
+        .filter(|&i| mesh.positions[i].iter().all(|c| c.is_finite()))
+        .collect();
+    let k = idx.len().min(20);
+    if k == 0 {
+        return None;
+    }
+    let mut starts: Vec<Similarity> = Vec::new();
+    for d in search_directions() {
+        let mut idx = idx.clone();
+        let h = |i: usize| mesh::dot(d, mesh.positions[i]);
+        idx.select_nth_unstable_by(k - 1, |&a, &b| h(b).total_cmp(&h(a)).then(a.cmp(&b)));
+        let mut tip = [0.0; 3];
+        for &i in &idx[..k] {
+            tip = mesh::add(tip, mesh::scale(mesh.positions[i], 1.0 / k as f64));
+        }
+        // The same tip found along two directions gets the starts of
+        // each: they face differently.
+        let base = facing(d);
+        for q in 0..8 {
+            let r = compose(rotation(d, 45.0 * q as f64), base);
+            starts.push((r, mesh::sub(tip, rotate(&r, tpl.tip)), 1.0));
+        }
+    }
+    let mut first: Vec<(f64, usize)> = starts
+        .iter()
+        .enumerate()
+        .map(|(k, s)| (score(&target, &tpl.coarse, s, 10.0), k))
+        .collect();
+    first.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut coarse: Vec<(f64, Similarity)> = first
+        .iter()
+        .take(COARSE_STARTS)
+        .map(|&(_, k)| {
+            let p = icp(&target, &tpl.coarse, starts[k], 6, 30.0, false);
+            (score(&target, &tpl.coarse, &p, 30.0), p)
+        })
+        .collect();
+    coarse.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut frames: Vec<(SignedAxis, SignedAxis)> = Vec::new();
+    let mut picked: Vec<Similarity> = Vec::new();
+    for (_, p) in &coarse {
+        let f = snap(&p.0);
+        if !frames.contains(&f) && frames.len() < FRAME_CANDIDATES {
+            frames.push(f);
+            picked.push(*p);
+        }
+    }
+    let reach = 15.0;
+    let mut fits: Vec<(f64, Similarity, f64)> = picked
+        .iter()
+        .map(|p0| {
+            let p = icp(&target, &tpl.fine, *p0, 6, 20.0, false);
+            let p = icp(&target, &tpl.fine, p, 12, reach, true);
+            let parts = region_shares(&target, &p);
+            (score(&target, &tpl.fine, &p, reach), p, weakest(&parts))
+        })
+        .collect();
+    // The least RMS, unless some part of it finds no surface and a fit
+    // whose parts all do comes within FRAME_MARGIN of it: a face tilted and
+    // read upside down can fit with a little less RMS than upright while its
+    // eyes or mouth find nothing; a tilted face read right can lose a part
+    // too, and then fits clearly better.
+    fits.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let whole = |f: &(f64, Similarity, f64)| f.2 >= MIN_REGION_SHARE;
+    let best = fits.first()?;
+    let chosen = if whole(best) {
+        0
+    } else {
+        fits.iter()
+            .position(|f| whole(f) && f.0 <= FRAME_MARGIN * best.0)
+            .unwrap_or(0)
+    };
+    let (rms, fit, part) = fits[chosen];
+    let (up, front) = snap(&fit.0);
+    let other = fits
+        .iter()
+        .find(|f| snap(&f.1 .0) != (up, front))
+        .map(|f| (f.0, f.2));
+    Some(FrameFound {
+        up,
+        front,
+        up_off_deg: angle_between(up_vector(&fit.0), up.vector()),
+        front_off_deg: angle_between([fit.0[0][1], fit.0[1][1], fit.0[2][1]], front.vector()),
+        rms_mm: rms,
+        weakest_part: part,
+        other,
     })
 }
 
