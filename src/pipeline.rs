@@ -782,6 +782,16 @@ pub fn face_check_stage(
     let c = crate::landmarks::face_check::check_face_with(&scan.mesh, params.parts);
     if c.passed() {
         Ok(())
+    } else if let Some(f) = &scan.frame {
+        Err(Error::invalid(
+            path.display().to_string(),
+            format!(
+                "not a face (face check, in the frame up {}, front {} the frame search found for input.up = \"auto\"): {}; if it is a face, give its axes (input.up/input.front, --up/--front) and check the units, or turn the check off (face_check.enabled = false, --no-face-check)",
+                f.up,
+                f.front,
+                c.problems.join("; ")
+            ),
+        ))
     } else {
         Err(Error::invalid(path.display().to_string(), c.reason()))
     }

@@ -3,7 +3,8 @@
 //! 20 degrees about a random axis. The ignored `measure_frame` prints the
 //! table of docs/pose.md ("up = auto") over every face the project has;
 //! `FC_TUNING=1` runs the tuning sets only (the demo's synthetic faces and
-//! MeshMonk SIMPOP 1-22), which alone chose the search.
+//! MeshMonk SIMPOP 1-22), which alone chose the search; `FC_STRESS=1` the
+//! stress benchmark's faces only.
 
 mod common;
 
@@ -169,7 +170,10 @@ fn summary(set: &str, t: &mut Tally) {
 fn measure_frame() {
     let quick = std::env::var_os("FC_QUICK").is_some();
     let n = |k: usize| if quick { k.min(3) } else { k };
-    let mut table: Vec<(&str, Tally)> = Vec::new();
+    // FC_STRESS=1: the stress benchmark's rows only.
+    let stress_only = std::env::var_os("FC_STRESS").is_some();
+    let n = |k: usize| if stress_only { 0 } else { n(k) };
+    let mut table: Vec<(String, Tally)> = Vec::new();
     let mut t = Tally::default();
     for k in 0..n(24) {
         measure(
@@ -179,14 +183,14 @@ fn measure_frame() {
             &mut t,
         );
     }
-    table.push(("synthetic, demo recipe (tuning)", t));
+    table.push(("synthetic, demo recipe (tuning)".into(), t));
     let mut t = Tally::default();
     for k in 1..=n(22) {
         let rel = format!("meshmonk/simulated/SIMPOP_{k:02}.obj");
         let m = cleaned(common::real_in_canonical_frame(&rel));
         measure(&format!("SIMPOP {k}"), &m, 200 + k as u64, &mut t);
     }
-    table.push(("MeshMonk SIMPOP 1-22 (tuning)", t));
+    table.push(("MeshMonk SIMPOP 1-22 (tuning)".into(), t));
     if std::env::var_os("FC_TUNING").is_none() {
         let model = sfm::SurreyModel::load(&common::samples().join("sfm")).unwrap();
         let opts = sfm::SfmDatasetOptions {
@@ -198,30 +202,58 @@ fn measure_frame() {
             let m = cleaned(sfm::dataset_face(&model, k, &opts).unwrap().scan);
             measure(&format!("Surrey {k}"), &m, 100 + k as u64, &mut t);
         }
-        table.push(("Surrey re-scans (first 30)", t));
+        table.push(("Surrey re-scans (first 30)".into(), t));
         let mut t = Tally::default();
-        let m = cleaned(common::real_in_canonical_frame("meshmonk/Template.obj"));
-        measure("Template", &m, 200, &mut t);
+        if !stress_only {
+            let m = cleaned(common::real_in_canonical_frame("meshmonk/Template.obj"));
+            measure("Template", &m, 200, &mut t);
+        }
         for k in (23..=45).take(n(23)) {
             let rel = format!("meshmonk/simulated/SIMPOP_{k:02}.obj");
             let m = cleaned(common::real_in_canonical_frame(&rel));
             measure(&format!("SIMPOP {k}"), &m, 200 + k as u64, &mut t);
         }
-        table.push(("MeshMonk Template + SIMPOP 23-45", t));
+        table.push(("MeshMonk Template + SIMPOP 23-45".into(), t));
         let mut t = Tally::default();
         for (k, rel) in ["menpo3d/james.obj", "meshmonk/DemoFace_10K.obj"]
             .iter()
             .enumerate()
+            .filter(|_| !stress_only)
         {
             let m = cleaned(common::real_in_canonical_frame(rel));
             measure(rel, &m, 300 + k as u64, &mut t);
         }
-        table.push(("real scans: james, DemoFace_10K", t));
+        table.push(("real scans: james, DemoFace_10K".into(), t));
+        // The stress benchmark's held-out faces (recipes/stress.toml), one
+        // row per variation: its pose faces are already turned by up to
+        // 20 degrees and shifted.
+        use facecorpus::synth::stress::{self, StressOptions, Variation};
+        let opts = StressOptions {
+            model: common::samples().join("sfm"),
+            faces: 5,
+            seed: 15,
+            ..Default::default()
+        };
+        for v in Variation::ALL {
+            let mut t = Tally::default();
+            for k in 0..if quick { 1 } else { opts.faces } {
+                let m = cleaned(stress::stress_face(&opts, v, k).unwrap().scan);
+                measure(
+                    &format!("stress {} {k}", v.as_str()),
+                    &m,
+                    400 + k as u64,
+                    &mut t,
+                );
+            }
+            table.push((format!("stress: {}", v.as_str()), t));
+        }
     }
     println!("| set | frame found (24 frames a face) | also tilted 20 degrees | least RMS margin to another frame | largest tilt left (deg) | median ms |");
     println!("|---|---:|---:|---:|---:|---:|");
     for (set, t) in &mut table {
-        summary(set, t);
+        if t.runs > 0 {
+            summary(set, t);
+        }
     }
 }
 
@@ -401,4 +433,77 @@ fn detect_with_up_auto_finds_the_frame_and_the_declared_landmarks() {
         "{err}"
     );
     assert!(!d.join("x.json").exists());
+}
+
+/// `register --up auto`: MeshMonk's template onto DemoFace_10K (both +y
+/// up, +z front as stored), each mesh's frame found by the search, writes
+/// the bytes `--up +y --front +z` writes, and the report says both frames.
+#[test]
+fn register_with_up_auto_writes_what_the_declared_frame_writes() {
+    let m = common::samples().join("meshmonk");
+    let d = common::tempdir("frame-auto-register");
+    let run = |axes: &[&str], name: &str| {
+        let out = d.join(format!("{name}.obj"));
+        let report = d.join(format!("{name}.json"));
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+            .arg("register")
+            .arg(m.join("DemoFace_10K.obj"))
+            .arg("--reference")
+            .arg(m.join("Template.obj"))
+            .arg("--landmarks")
+            .arg(m.join("DemoFace.landmarks.json"))
+            .args(axes)
+            .arg("--out")
+            .arg(&out)
+            .arg("--report")
+            .arg(&report)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        (std::fs::read(&out).unwrap(), r)
+    };
+    let (declared, r) = run(&["--up", "+y", "--front", "+z"], "declared");
+    assert!(
+        r["frame"].is_null() && r["reference_frame"].is_null(),
+        "{r}"
+    );
+    let (auto, r) = run(&["--up", "auto"], "auto");
+    assert!(declared == auto, "the registered faces differ");
+    for k in ["frame", "reference_frame"] {
+        assert_eq!(
+            (r[k]["up"].as_str(), r[k]["front"].as_str()),
+            (Some("+y"), Some("+z")),
+            "{k}: {r}"
+        );
+    }
+}
+
+/// A sphere of a head's size is still refused as not a face when the
+/// frame is left to the search: `auto` finds an orientation for anything,
+/// and the face check after it judges the result.
+#[test]
+fn a_sphere_with_up_auto_is_refused_as_not_a_face() {
+    let d = common::tempdir("frame-auto-sphere");
+    let scan = d.join("sphere.off");
+    facecorpus::io::write_mesh(
+        &scan,
+        &facecorpus::geometry::primitives::icosphere(5, 100.0),
+    )
+    .unwrap();
+    let out = d.join("sphere.landmarks.json");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+        .args(["detect", "--up", "auto", "--out"])
+        .arg(&out)
+        .arg(&scan)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("not a face (face check, in the frame"),
+        "{err}"
+    );
+    assert!(!out.exists());
 }
