@@ -551,27 +551,42 @@ pub fn front_tips(mesh: &Mesh) -> Vec<[f64; 3]> {
         let (sa, ca) = (45.0 * k as f64).to_radians().sin_cos();
         dirs.push([s * ca, c, s * sa]);
     }
-    let idx: Vec<usize> = (0..mesh.positions.len())
-        .filter(|&i| mesh.positions[i].iter().all(|c| c.is_finite()))
-        .collect();
-    let k = idx.len().min(20);
+    let finite = finite_vertices(mesh);
     let mut tips: Vec<[f64; 3]> = Vec::new();
-    if k == 0 {
-        return tips;
-    }
     for d in dirs {
-        let mut idx = idx.clone();
-        let h = |i: usize| mesh::dot(d, mesh.positions[i]);
-        idx.select_nth_unstable_by(k - 1, |&a, &b| h(b).total_cmp(&h(a)).then(a.cmp(&b)));
-        let mut c = [0.0; 3];
-        for &i in &idx[..k] {
-            c = mesh::add(c, mesh::scale(mesh.positions[i], 1.0 / k as f64));
-        }
+        let Some(c) = tip_along(mesh, &finite, d) else {
+            return tips;
+        };
         if tips.iter().all(|t| mesh::dist(*t, c) > 8.0) {
             tips.push(c);
         }
     }
     tips
+}
+
+/// The indices of `mesh`'s vertices with finite coordinates.
+fn finite_vertices(mesh: &Mesh) -> Vec<usize> {
+    (0..mesh.positions.len())
+        .filter(|&i| mesh.positions[i].iter().all(|c| c.is_finite()))
+        .collect()
+}
+
+/// The thesis's "closest" nose tip along the direction `d`: the mean of
+/// the 20 vertices of `finite` (indices into `mesh`) furthest along it
+/// (all of them when fewer). None when `finite` is empty.
+fn tip_along(mesh: &Mesh, finite: &[usize], d: [f64; 3]) -> Option<[f64; 3]> {
+    let k = finite.len().min(20);
+    if k == 0 {
+        return None;
+    }
+    let mut idx = finite.to_vec();
+    let h = |i: usize| mesh::dot(d, mesh.positions[i]);
+    idx.select_nth_unstable_by(k - 1, |&a, &b| h(b).total_cmp(&h(a)).then(a.cmp(&b)));
+    let mut c = [0.0; 3];
+    for &i in &idx[..k] {
+        c = mesh::add(c, mesh::scale(mesh.positions[i], 1.0 / k as f64));
+    }
+    Some(c)
 }
 
 /// Estimates the pose of `mesh` (canonical frame as declared, mm) with
@@ -611,9 +626,7 @@ fn estimate_with(
         return None;
     }
     let tpl = template();
-    let stride = mesh.positions.len().div_ceil(SCAN_POINTS);
-    let positions: Vec<[f64; 3]> = mesh.positions.iter().copied().step_by(stride).collect();
-    let sub_normals: Vec<[f64; 3]> = normals.iter().copied().step_by(stride).collect();
+    let (positions, sub_normals) = subsample(mesh, normals);
     let target = Target {
         tree: PointTree::new(&positions),
         positions: &positions,
@@ -822,30 +835,16 @@ pub fn estimate_frame(mesh: &Mesh, normals: &[[f64; 3]]) -> Option<FrameFound> {
         return None;
     }
     let tpl = template();
-    let stride = mesh.positions.len().div_ceil(SCAN_POINTS);
-    let positions: Vec<[f64; 3]> = mesh.positions.iter().copied().step_by(stride).collect();
-    let sub_normals: Vec<[f64; 3]> = normals.iter().copied().step_by(stride).collect();
+    let (positions, sub_normals) = subsample(mesh, normals);
     let target = Target {
         tree: PointTree::new(&positions),
         positions: &positions,
         normals: &sub_normals,
     };
-    let idx: Vec<usize> = (0..mesh.positions.len())
-        .filter(|&i| mesh.positions[i].iter().all(|c| c.is_finite()))
-        .collect();
-    let k = idx.len().min(20);
-    if k == 0 {
-        return None;
-    }
+    let finite = finite_vertices(mesh);
     let mut starts: Vec<Similarity> = Vec::new();
     for d in search_directions() {
-        let mut idx = idx.clone();
-        let h = |i: usize| mesh::dot(d, mesh.positions[i]);
-        idx.select_nth_unstable_by(k - 1, |&a, &b| h(b).total_cmp(&h(a)).then(a.cmp(&b)));
-        let mut tip = [0.0; 3];
-        for &i in &idx[..k] {
-            tip = mesh::add(tip, mesh::scale(mesh.positions[i], 1.0 / k as f64));
-        }
+        let tip = tip_along(mesh, &finite, d)?;
         // The same tip found along two directions gets the starts of
         // each: they face differently.
         let base = facing(d);
@@ -918,6 +917,16 @@ pub fn estimate_frame(mesh: &Mesh, normals: &[[f64; 3]]) -> Option<FrameFound> {
         weakest_part: part,
         other,
     })
+}
+
+/// The scan's vertices and normals the fit pairs with: a regular
+/// subsample of at most [`SCAN_POINTS`].
+fn subsample(mesh: &Mesh, normals: &[[f64; 3]]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+    let stride = mesh.positions.len().div_ceil(SCAN_POINTS);
+    (
+        mesh.positions.iter().copied().step_by(stride).collect(),
+        normals.iter().copied().step_by(stride).collect(),
+    )
 }
 
 /// The smallest of the parts' shares.
