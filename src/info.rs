@@ -4,11 +4,14 @@
 //! default read limits) and says what was read: the format and its variant,
 //! the vertex, triangle and polygon counts, colours, texture, normals, the
 //! bounding box in the file's units (and in mm with `--units`), what the
-//! reader ignores by design and what it dropped and why. `--json` prints the
-//! same as one JSON object. A file the reader refuses is an error.
+//! reader ignores by design and what it dropped and why; with `--frame`,
+//! the frame the search of `up = "auto"` finds for it (the axes to declare
+//! in a recipe). `--json` prints the same as one JSON object. A file the
+//! reader refuses is an error.
 
 use facecorpus::frame::Units;
 use facecorpus::io::{self, ReadReport};
+use facecorpus::landmarks::pose::{self, FrameFound};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -52,11 +55,38 @@ pub struct Info {
     pub units: Option<Units>,
     /// The bounding box in mm (with `--units`).
     pub bounds_mm: Option<Bounds>,
+    /// The frame the search finds (with `--frame`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame: Option<FrameFound>,
 }
 
-/// Reads `path` and describes it.
-pub fn info(path: &Path, units: Option<Units>) -> facecorpus::error::Result<Info> {
+/// Reads `path` and describes it; with `frame`, also runs the frame search
+/// on it, cleaned as the build cleans it, in `units` (mm when None).
+pub fn info(path: &Path, units: Option<Units>, frame: bool) -> facecorpus::error::Result<Info> {
     let (mesh, read) = io::read_mesh_with_report(path, None, &io::ReadOptions::default())?;
+    let found = if frame {
+        let mm = units.unwrap_or(Units::Mm).mm();
+        let mut m = mesh.clone();
+        for p in &mut m.positions {
+            *p = p.map(|c| c * mm);
+        }
+        let prepared =
+            facecorpus::pipeline::prepare_mesh(m, Default::default(), &Default::default(), path)?;
+        let normals = prepared.mesh.vertex_normals();
+        Some(
+            pose::estimate_frame(&prepared.mesh, &normals).ok_or_else(|| {
+                facecorpus::error::Error::invalid(
+                    path.display().to_string(),
+                    format!(
+                        "the frame search needs at least 100 vertices after cleaning, not {}",
+                        prepared.mesh.n_vertices()
+                    ),
+                )
+            })?,
+        )
+    } else {
+        None
+    };
     let bounds = mesh.bounds().map(|(lo, hi)| Bounds {
         min: lo,
         max: hi,
@@ -70,6 +100,7 @@ pub fn info(path: &Path, units: Option<Units>) -> facecorpus::error::Result<Info
         units,
         read,
         bounds,
+        frame: found,
     })
 }
 
@@ -150,6 +181,13 @@ pub fn text(i: &Info) -> String {
     if let (Some(b), Some(u)) = (&i.bounds_mm, i.units) {
         let u = format!("{u:?}").to_lowercase();
         let _ = writeln!(s, "  in mm      {} (--units {u})", bounds_text(b));
+    }
+    if let Some(f) = &i.frame {
+        let _ = writeln!(
+            s,
+            "  frame      up {}, front {}: an average face fits it so, its up {:.0} degrees from {} (declare up = \"{}\", front = \"{}\", or use up = \"auto\")",
+            f.up, f.front, f.up_off_deg, f.up, f.up, f.front
+        );
     }
     if !r.ignored.is_empty() {
         let _ = writeln!(s, "  ignored    {}", r.ignored.join("; "));

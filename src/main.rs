@@ -238,6 +238,10 @@ enum Command {
         /// The scan's units (mm, cm or m): also give the bounding box in mm.
         #[arg(long)]
         units: Option<String>,
+        /// Also find the scan's frame as `up = "auto"` does (the axes to
+        /// declare in a recipe; --units, mm by default, must be right).
+        #[arg(long)]
+        frame: bool,
     },
 }
 
@@ -875,7 +879,12 @@ fn main() -> ExitCode {
                 ExitCode::from(1)
             }
         },
-        Some(Command::Info { scan, json, units }) => {
+        Some(Command::Info {
+            scan,
+            json,
+            units,
+            frame,
+        }) => {
             let units = match units
                 .map(|u| {
                     serde_json::from_value::<facecorpus::frame::Units>(serde_json::Value::String(
@@ -891,7 +900,7 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            match info::info(&scan, units) {
+            match info::info(&scan, units, frame) {
                 Ok(i) => {
                     if json {
                         match serde_json::to_string_pretty(&i) {

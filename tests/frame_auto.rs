@@ -507,3 +507,33 @@ fn a_sphere_with_up_auto_is_refused_as_not_a_face() {
     );
     assert!(!out.exists());
 }
+
+/// `info --frame` says which axes to declare: james is stored +y up, +z
+/// front; without `--frame` nothing is searched.
+#[test]
+fn info_with_frame_names_the_axes_to_declare() {
+    let james = common::samples().join("menpo3d/james.obj");
+    let run = |args: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+            .arg("info")
+            .arg(&james)
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let text = run(&["--frame"]);
+    assert!(
+        text.contains("frame      up +y, front +z")
+            && text.contains("declare up = \"+y\", front = \"+z\""),
+        "{text}"
+    );
+    let json: serde_json::Value = serde_json::from_str(&run(&["--frame", "--json"])).unwrap();
+    assert_eq!(json["frame"]["up"], "+y", "{json}");
+    assert_eq!(json["frame"]["front"], "+z", "{json}");
+    assert!(!run(&[]).contains("frame "));
+    assert!(
+        serde_json::from_str::<serde_json::Value>(&run(&["--json"])).unwrap()["frame"].is_null()
+    );
+}
