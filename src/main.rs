@@ -258,6 +258,7 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
             eprintln!("  rejected {id}: {why}");
         }
         print_read_warnings(s);
+        print_frames(s);
         if !s.stage_ms.is_empty() {
             eprintln!("stage time computed in this build (sum over faces):");
             for st in pipeline::STAGES {
@@ -345,6 +346,38 @@ fn check_outputs(outputs: &[(&str, &Path)], inputs: &[(&str, &Path)]) -> Result<
         }
     }
     Ok(())
+}
+
+/// With `input.up = "auto"`: how many scans were found in each frame, most
+/// common first, naming the first few scans of the others (a scan found in
+/// another frame than the rest of its folder is worth a look).
+fn print_frames(s: &BuildSummary) {
+    if s.frames.is_empty() {
+        return;
+    }
+    let mut frames: Vec<(&String, &Vec<String>)> = s.frames.iter().collect();
+    frames.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.0.cmp(b.0)));
+    let parts: Vec<String> = frames
+        .iter()
+        .enumerate()
+        .map(|(k, (axes, ids))| {
+            let n = ids.len();
+            let scans = if n == 1 { "scan" } else { "scans" };
+            if k == 0 {
+                format!("{axes} {n} {scans}")
+            } else {
+                let mut named = ids.iter().take(5).cloned().collect::<Vec<_>>().join(", ");
+                if n > 5 {
+                    named.push_str(", ...");
+                }
+                format!("{axes} {n} {scans} ({named})")
+            }
+        })
+        .collect();
+    eprintln!(
+        "frames found (input.up = \"auto\"; faces.parquet, column frame): {}",
+        parts.join("; ")
+    );
 }
 
 /// The reader's warnings of the build's faces: every warning of the first

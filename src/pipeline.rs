@@ -301,6 +301,9 @@ pub struct BuildSummary {
     pub rejected: Vec<(String, String)>,
     /// Faces whose scan was read with warnings (data dropped): id and warnings.
     pub read_warnings: Vec<(String, Vec<String>)>,
+    /// With `input.up = "auto"`: the ids of the scans the frame search
+    /// found in each frame (`up/front`, e.g. `+y/+z`), in face order.
+    pub frames: BTreeMap<String, Vec<String>>,
     /// Registered faces in the corpus.
     pub faces_ok: usize,
     /// Total ms computed per stage in this build.
@@ -1886,6 +1889,13 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
             summary
                 .read_warnings
                 .push((r.input.id.clone(), r.read_warnings.clone()));
+        }
+        if let Some(f) = &r.frame {
+            summary
+                .frames
+                .entry(f.axes())
+                .or_default()
+                .push(r.input.id.clone());
         }
         match &r.outcome {
             Ok(_) => {

@@ -323,6 +323,16 @@ fn a_folder_of_scans_stored_in_other_frames_builds_as_if_each_frame_were_declare
     let auto = run(&recipe("turned", "up = \"auto\"\n"));
     assert_eq!(declared.faces_ok, 4, "{:?}", declared.rejected);
     assert_eq!(auto.faces_ok, 4, "{:?}", auto.rejected);
+    // The summary the command line prints from: each frame with its scan.
+    assert!(declared.frames.is_empty());
+    for (k, axes) in stored.iter().enumerate() {
+        assert_eq!(
+            auto.frames.get(*axes),
+            Some(&vec![synth::face_name(k)]),
+            "{:?}",
+            auto.frames
+        );
+    }
     let bytes = |c: &str, f: &str| std::fs::read(dir.join(c).join(f)).unwrap();
     assert!(
         bytes("upright-corpus", "shapes.parquet") == bytes("turned-corpus", "shapes.parquet"),
