@@ -496,3 +496,146 @@ fn detect_refuses_a_real_scan_on_its_side_with_the_pose_reason() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.exists());
 }
+
+/// The mean of rotations `rs`: the rotation nearest their sum (chordal
+/// mean, by SVD).
+fn mean_rotation(rs: &[[[f64; 3]; 3]]) -> [[f64; 3]; 3] {
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    for r in rs {
+        m += nalgebra::Matrix3::from_fn(|i, j| r[i][j]);
+    }
+    let svd = m.svd(true, true);
+    let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
+    let mut d = nalgebra::Matrix3::<f64>::identity();
+    d[(2, 2)] = (u * vt).determinant().signum();
+    let q = u * d * vt;
+    [0, 1, 2].map(|i| [0, 1, 2].map(|j| q[(i, j)]))
+}
+
+/// The expert rules' error (mean over the landmarks with truth, mm) on
+/// `m` (features `feats`) turned by `tilt`: as declared (`None`), or
+/// turned so that its estimated pose becomes `target` before the rules run
+/// (`Some(target)`: the identity is the average face's upright), the
+/// landmarks turned back. The rules' pose search is off in both.
+fn rules_error_towards(
+    m: &Mesh,
+    feats: &facecorpus::geometry::features::VertexFeatures,
+    truth: &facecorpus::landmarks::Landmarks,
+    tilt: &[[f64; 3]; 3],
+    target: Option<&[[f64; 3]; 3]>,
+    expert: &facecorpus::landmarks::expert::ExpertParams,
+) -> f64 {
+    let (lo, hi) = m.bounds().unwrap();
+    let c = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+    let (tm, tf) = pose::turned(m, feats, tilt, c);
+    let truth = truth.map(|p| pose::turn_about(tilt, c, p));
+    let params = facecorpus::landmarks::expert::ExpertParams {
+        pose: false,
+        pose_correct: false,
+        frame_check: false,
+        ..*expert
+    };
+    let (run_m, run_f, back) = match target {
+        None => (tm, tf, None),
+        Some(t) => {
+            let p = estimate(&tm).unwrap();
+            let turn = compose(*t, transpose(p.rigid.0));
+            let (lo, hi) = tm.bounds().unwrap();
+            let c2 = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+            let (um, uf) = pose::turned(&tm, &tf, &turn, c2);
+            (um, uf, Some((transpose(turn), c2)))
+        }
+    };
+    let mm = facecorpus::geometry::normalise::unit_height_scale(&run_m).unwrap();
+    let d = facecorpus::landmarks::detect::detect_face(&run_m, &run_f, mm, &params, None, None)
+        .unwrap();
+    let (mut sum, mut n) = (0.0, 0);
+    for (name, p) in &d.landmarks.0 {
+        let p = back.map_or(*p, |(r, c)| pose::turn_about(&r, c, *p));
+        if let Some(t) = truth.get(*name) {
+            sum += mesh::dist(p, t);
+            n += 1;
+        }
+    }
+    sum / n.max(1) as f64
+}
+
+/// Tuning only (recipes/sfm.toml's train split; no test face, no stress
+/// face): does turning a tilted face to the *training faces'* mean pose,
+/// instead of the average face's upright, keep what the correction gains
+/// without its cost on faces upright in their own convention (docs/pose.md,
+/// "Why the correction is off by default")? The mean pose is taken over
+/// 20 train faces, the rules (sfm.toml's thresholds, no model) run on 20
+/// others, upright and tilted by 20 degrees about two random axes each.
+#[test]
+#[ignore]
+fn measure_correction_towards_the_training_pose() {
+    use facecorpus::recipe::Plan;
+    let plan = Plan::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes/sfm.toml")).unwrap();
+    let model = sfm::SurreyModel::load(&common::samples().join("sfm")).unwrap();
+    let train: Vec<usize> = (0..plan.sfm.faces)
+        .filter(|k| {
+            facecorpus::pipeline::split_of(
+                &format!("sfm_{k:03}"),
+                plan.split.seed,
+                plan.split.test_fraction,
+            ) == "train"
+        })
+        .collect();
+    let face = |k: usize| sfm::dataset_face(&model, k, &plan.sfm).unwrap();
+    let poses: Vec<[[f64; 3]; 3]> = train[..20]
+        .iter()
+        .map(|&k| estimate(&prepare(face(k).scan)).unwrap().rigid.0)
+        .collect();
+    let mean = mean_rotation(&poses);
+    let spread: Vec<f64> = poses
+        .iter()
+        .map(|r| rotation_angle(&compose(*r, transpose(mean))))
+        .collect();
+    println!(
+        "training mean pose: {:.1} deg from the average face's upright; the 20 faces {:.1} to {:.1} deg from it",
+        rotation_angle(&mean),
+        spread.iter().copied().fold(f64::INFINITY, f64::min),
+        spread.iter().copied().fold(0.0, f64::max)
+    );
+    let upright = rotation([1.0, 0.0, 0.0], 0.0);
+    let mut sums = [[0.0; 3]; 2];
+    let mut n = [0usize; 2];
+    for (i, &k) in train[20..40].iter().enumerate() {
+        let f = face(k);
+        let m = prepare(f.scan.clone());
+        let feats =
+            facecorpus::geometry::features::compute_features(&m, &Default::default()).unwrap();
+        let mut s = (k as u64 + 11).wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+        let mut r = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s % 20_001) as f64 / 10_000.0 - 1.0
+        };
+        let tilts = [
+            upright,
+            rotation([r(), r(), r()], 20.0),
+            rotation([r(), r(), r()], 20.0),
+        ];
+        for (t, tilt) in tilts.iter().enumerate() {
+            let row = usize::from(t > 0);
+            let e = [
+                rules_error_towards(&m, &feats, &f.landmarks, tilt, None, &plan.expert),
+                rules_error_towards(&m, &feats, &f.landmarks, tilt, Some(&upright), &plan.expert),
+                rules_error_towards(&m, &feats, &f.landmarks, tilt, Some(&mean), &plan.expert),
+            ];
+            println!("  train face {i} (sfm_{k:03}) tilt {t}: {e:.2?}");
+            for (j, x) in e.iter().enumerate() {
+                sums[row][j] += x;
+            }
+            n[row] += 1;
+        }
+    }
+    println!("| faces | as declared (mm) | turned to the average face's upright | turned to the training faces' mean pose |");
+    println!("|---|---:|---:|---:|");
+    for (row, name) in ["20 upright", "20 x 2 tilted 20 deg"].iter().enumerate() {
+        let m = |j: usize| sums[row][j] / n[row] as f64;
+        println!("| {name} | {:.2} | {:.2} | {:.2} |", m(0), m(1), m(2));
+    }
+}
