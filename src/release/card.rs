@@ -337,10 +337,15 @@ fn how_made_section(i: &CardInput) -> Result<String> {
         )
     } else {
         format!(
-            "scans matching `{}` in the input folder, format {}, {} mm per input unit, rotated into the canonical frame",
+            "scans matching `{}` in the input folder, format {}, {} mm per input unit, rotated into the canonical frame{}",
             p.glob,
             p.format.map_or_else(|| "from each file's extension".to_string(), |f| j(serde_json::to_value(f))),
-            p.frame.mm_per_unit
+            p.frame.mm_per_unit,
+            if p.frame_auto {
+                " (each scan's axes found by fitting an average face, `input.up = \"auto\"`; `faces.parquet` column `frame`)"
+            } else {
+                ""
+            }
         )
     };
     let stages = [
