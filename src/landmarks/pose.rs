@@ -29,6 +29,11 @@
 //! landmarks are turned back. Smaller tilts are left alone: the upright
 //! demo faces estimate at 3.7 degrees or less.
 //!
+//! For a scan whose axes are not known (`input.up = "auto"`),
+//! [`estimate_frame`] fits the same average face from every side and
+//! names the signed input axes nearest its up and front; the build then
+//! reads the scan as if those had been declared.
+//!
 //! Not in the thesis; the choices and their measurements (on the demo's
 //! synthetic faces, then on held-out scans) are in `docs/pose.md`.
 
