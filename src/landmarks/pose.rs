@@ -827,13 +827,13 @@ const FRAME_CANDIDATES: usize = 3;
 /// The frame of a scan read in its own axes (mm) with its unit vertex
 /// `normals`, for `up = "auto"`: the average face is fitted as in
 /// [`estimate`], but from nose-tip candidates furthest along each of 54
-/// directions around the scan ([`search_directions`], not only toward a
+/// directions around the scan (`search_directions`, not only toward a
 /// declared front), each start facing its direction and turned about it
 /// by each eighth of a turn. The coarse fits are grouped by the frame
-/// they snap to ([`snap`]), the best of each of the [`FRAME_CANDIDATES`]
+/// they snap to (`snap`), the best of each of the `FRAME_CANDIDATES`
 /// best frames refined, and the one with the least trimmed RMS chosen
 /// (unless a part of it finds no surface and a fit whose parts all do
-/// comes within [`FRAME_MARGIN`]). None for a mesh with too few vertices
+/// comes within `FRAME_MARGIN`). None for a mesh with too few vertices
 /// to fit.
 pub fn estimate_frame(mesh: &Mesh, normals: &[[f64; 3]]) -> Option<FrameFound> {
     if mesh.positions.len() < 100 || normals.len() != mesh.positions.len() {
