@@ -566,42 +566,6 @@ fn every_shipped_recipe_parses() {
     }
 }
 
-/// A string column of `faces.parquet` (None for null), with the face ids.
-fn read_faces_str(out: &Path, column: &str) -> Vec<(String, Option<String>)> {
-    let file = std::fs::File::open(out.join("faces.parquet")).unwrap();
-    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
-        .unwrap()
-        .build()
-        .unwrap();
-    let mut v = Vec::new();
-    for b in reader {
-        let b = b.unwrap();
-        let s = |name: &str| {
-            arrow::compute::cast(
-                b.column_by_name(name).unwrap(),
-                &arrow::datatypes::DataType::Utf8,
-            )
-            .unwrap()
-        };
-        let (ids, col) = (s("face"), s(column));
-        let ids = ids
-            .as_any()
-            .downcast_ref::<arrow::array::StringArray>()
-            .unwrap();
-        let col = col
-            .as_any()
-            .downcast_ref::<arrow::array::StringArray>()
-            .unwrap();
-        for i in 0..b.num_rows() {
-            v.push((
-                ids.value(i).to_string(),
-                (!col.is_null(i)).then(|| col.value(i).to_string()),
-            ));
-        }
-    }
-    v
-}
-
 /// Registrations that finish but are worthless (landmarks at one point or
 /// on a line, left and right swapped, landmarks a kilometre off, the scan
 /// a metre away) are rejected by the quality gates with the gate in the
@@ -673,8 +637,8 @@ fn broken_registrations_are_rejected_by_the_quality_gates() {
     }
     assert!(!err.contains("0.000 mm"), "{err}");
     let out = dir.join("out");
-    let failed = read_faces_str(&out, "gates_failed");
-    let status = read_faces_str(&out, "status");
+    let failed = common::read_faces_str(&out, "gates_failed");
+    let status = common::read_faces_str(&out, "status");
     for ((id, f), (_, st)) in failed.iter().zip(&status) {
         let broken = id.starts_with("face_bad");
         assert_eq!(st.as_deref() == Some("rejected"), broken, "{id}: {st:?}");

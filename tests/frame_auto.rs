@@ -53,18 +53,9 @@ fn search(m: &Mesh) -> Option<FrameFound> {
     pose::estimate_frame(m, &m.vertex_normals())
 }
 
-fn demo_face(k: usize) -> Mesh {
-    let opts = SynthOptions {
-        scan_vertices: 65_000,
-        seed: 1,
-        ..Default::default()
-    };
-    synth::generate_face(k, &opts).unwrap().scan
-}
-
 #[test]
 fn a_face_stored_in_any_of_the_24_frames_is_found_in_it() {
-    let m = cleaned(demo_face(3));
+    let m = cleaned(common::demo_face(3));
     for (up, front) in frames() {
         let f = search(&as_stored(&m, up, front)).unwrap();
         assert_eq!((f.up, f.front), (up, front), "stored {up}/{front}: {f:?}");
@@ -178,7 +169,7 @@ fn measure_frame() {
     for k in 0..n(24) {
         measure(
             &format!("demo {k}"),
-            &cleaned(demo_face(k)),
+            &cleaned(common::demo_face(k)),
             k as u64,
             &mut t,
         );
@@ -263,7 +254,6 @@ fn measure_frame() {
 /// declared, and `faces.parquet` says which frame was found for each.
 #[test]
 fn a_folder_of_scans_stored_in_other_frames_builds_as_if_each_frame_were_declared() {
-    use arrow::array::Array;
     use facecorpus::pipeline::{self, BuildOptions};
     use facecorpus::recipe::Plan;
     let dir = common::tempdir("frame-auto-build");
@@ -339,24 +329,10 @@ fn a_folder_of_scans_stored_in_other_frames_builds_as_if_each_frame_were_declare
         "the registered shapes differ"
     );
     let frames = |c: &str| -> Vec<Option<String>> {
-        let file = std::fs::File::open(dir.join(c).join("faces.parquet")).unwrap();
-        let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
-            .unwrap()
-            .build()
-            .unwrap();
-        let mut v = Vec::new();
-        for b in reader {
-            let b = b.unwrap();
-            let col = b.column_by_name("frame").unwrap();
-            let col = col
-                .as_any()
-                .downcast_ref::<arrow::array::StringArray>()
-                .unwrap();
-            for i in 0..b.num_rows() {
-                v.push((!col.is_null(i)).then(|| col.value(i).to_string()));
-            }
-        }
-        v
+        common::read_faces_str(&dir.join(c), "frame")
+            .into_iter()
+            .map(|(_, f)| f)
+            .collect()
     };
     assert_eq!(frames("upright-corpus"), vec![None; 4]);
     assert_eq!(

@@ -35,16 +35,6 @@ fn real(rel: &str) -> Mesh {
     common::real_in_canonical_frame(rel)
 }
 
-/// A demo-recipe synthetic face (65,000 vertices, seed 1).
-fn demo_face(k: usize) -> Mesh {
-    let opts = SynthOptions {
-        scan_vertices: 65_000,
-        seed: 1,
-        ..Default::default()
-    };
-    synth::generate_face(k, &opts).unwrap().scan
-}
-
 /// The check's verdict on `p` turned by `quarters` in its frame.
 fn verdict(p: &Prepared, quarters: u8) -> Option<String> {
     let (m, f) = frame_check::turned(&p.mesh, &p.features, quarters);
@@ -55,7 +45,7 @@ fn verdict(p: &Prepared, quarters: u8) -> Option<String> {
 
 #[test]
 fn a_face_upside_down_or_on_its_side_is_refused_and_upright_is_not() {
-    let p = prepare(demo_face(0));
+    let p = prepare(common::demo_face(0));
     assert_eq!(verdict(&p, 0), None, "demo face 0 upright");
     let why = verdict(&p, 2).expect("demo face 0 upside down was accepted");
     assert!(why.contains("upside down"), "{why}");
@@ -107,7 +97,7 @@ fn the_build_rejects_a_face_upside_down_in_its_frame() {
     let dir = common::tempdir("frame_check_build");
     let scans = dir.join("scans");
     std::fs::create_dir_all(&scans).unwrap();
-    let face = demo_face(0);
+    let face = common::demo_face(0);
     for (name, sign) in [("upright", 1.0), ("upside_down", -1.0)] {
         // Upside down: x and z negated (a half turn about +y, the front
         // axis of the synthetic faces' frame).
@@ -233,7 +223,7 @@ fn measure_turns() {
         }
     };
     let faces: Vec<_> = (0..n(24))
-        .map(|k| (format!("demo {k}"), prepare(demo_face(k))))
+        .map(|k| (format!("demo {k}"), prepare(common::demo_face(k))))
         .collect();
     row("synthetic, demo recipe (tuning set)", &faces);
     let model = sfm::SurreyModel::load(&common::samples().join("sfm")).unwrap();

@@ -14,16 +14,7 @@ use facecorpus::synth::{self, sfm, SynthOptions};
 use std::path::Path;
 use std::time::Instant;
 
-use common::prepared_mesh as prepare;
-
-fn demo_face(k: usize) -> Mesh {
-    let opts = SynthOptions {
-        scan_vertices: 65_000,
-        seed: 1,
-        ..Default::default()
-    };
-    synth::generate_face(k, &opts).unwrap().scan
-}
+use common::{demo_face, prepared_mesh as prepare};
 
 /// `m` turned by `r` about its bounding-box centre.
 fn turned(m: &Mesh, r: &[[f64; 3]; 3]) -> Mesh {

@@ -85,3 +85,50 @@ pub fn prepared_scan(m: facecorpus::mesh::Mesh) -> facecorpus::pipeline::Prepare
 pub fn prepared_mesh(m: facecorpus::mesh::Mesh) -> facecorpus::mesh::Mesh {
     prepared_scan(m).mesh
 }
+
+/// A demo-recipe synthetic face's scan (65,000 vertices, seed 1).
+pub fn demo_face(k: usize) -> facecorpus::mesh::Mesh {
+    let opts = facecorpus::synth::SynthOptions {
+        scan_vertices: 65_000,
+        seed: 1,
+        ..Default::default()
+    };
+    facecorpus::synth::generate_face(k, &opts).unwrap().scan
+}
+
+/// A string column of `faces.parquet` (None for null), with the face ids.
+pub fn read_faces_str(out: &Path, column: &str) -> Vec<(String, Option<String>)> {
+    use arrow::array::Array;
+    let file = std::fs::File::open(out.join("faces.parquet")).unwrap();
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap();
+    let mut v = Vec::new();
+    for b in reader {
+        let b = b.unwrap();
+        let s = |name: &str| {
+            arrow::compute::cast(
+                b.column_by_name(name).unwrap(),
+                &arrow::datatypes::DataType::Utf8,
+            )
+            .unwrap()
+        };
+        let (ids, col) = (s("face"), s(column));
+        let ids = ids
+            .as_any()
+            .downcast_ref::<arrow::array::StringArray>()
+            .unwrap();
+        let col = col
+            .as_any()
+            .downcast_ref::<arrow::array::StringArray>()
+            .unwrap();
+        for i in 0..b.num_rows() {
+            v.push((
+                ids.value(i).to_string(),
+                (!col.is_null(i)).then(|| col.value(i).to_string()),
+            ));
+        }
+    }
+    v
+}
