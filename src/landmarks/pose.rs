@@ -408,6 +408,49 @@ struct Target<'a> {
     normals: &'a [[f64; 3]],
 }
 
+impl<'a> Target<'a> {
+    /// The scan side of the fit over these vertices and unit normals.
+    fn new(positions: &'a [[f64; 3]], normals: &'a [[f64; 3]]) -> Self {
+        Target {
+            tree: PointTree::new(positions),
+            positions,
+            normals,
+        }
+    }
+}
+
+/// Every start's index with its score as it stands (the coarse points,
+/// pairs within 10 mm), best first (ties to the earlier start).
+fn ranked(target: &Target, starts: &[Similarity]) -> Vec<(f64, usize)> {
+    let tpl = template();
+    let mut first: Vec<(f64, usize)> = starts
+        .iter()
+        .enumerate()
+        .map(|(k, s)| (score(target, &tpl.coarse, s, 10.0), k))
+        .collect();
+    first.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    first
+}
+
+/// The coarse fit of a start: 6 rigid steps of the coarse points (pairs
+/// within 30 mm), and its score there.
+fn coarse_fit(target: &Target, start: Similarity) -> (f64, Similarity) {
+    let tpl = template();
+    let p = icp(target, &tpl.coarse, start, 6, 30.0, false);
+    (score(target, &tpl.coarse, &p, 30.0), p)
+}
+
+/// The fine fit of a coarse fit: 6 rigid steps of the fine points (pairs
+/// within 20 mm), then 12 with the scale (within 15 mm), and its trimmed
+/// RMS there.
+fn fine_fit(target: &Target, start: Similarity) -> (f64, Similarity) {
+    let tpl = template();
+    let reach = 15.0;
+    let p = icp(target, &tpl.fine, start, 6, 20.0, false);
+    let p = icp(target, &tpl.fine, p, 12, reach, true);
+    (score(target, &tpl.fine, &p, reach), p)
+}
+
 /// The scan vertex paired with template point `p` (normal `n`) under
 /// `pose`: the nearest within `reach` whose normal agrees
 /// ([`MIN_NORMAL_COS`]), with the turned point and the squared distance.
@@ -632,11 +675,7 @@ fn estimate_with(
     }
     let tpl = template();
     let (positions, sub_normals) = subsample(mesh, normals);
-    let target = Target {
-        tree: PointTree::new(&positions),
-        positions: &positions,
-        normals: &sub_normals,
-    };
+    let target = Target::new(&positions, &sub_normals);
     // Eight starts about the front axis for each tip, the template's tip
     // on the candidate; the first start of the first tip is the declared
     // frame.
@@ -650,22 +689,14 @@ fn estimate_with(
     // Every start scored as it stands, the best twelve (and the declared
     // start) fitted coarsely, then the best three of those (and the
     // declared start) refined.
-    let mut first: Vec<(f64, usize)> = starts
-        .iter()
-        .enumerate()
-        .map(|(k, s)| (score(&target, &tpl.coarse, s, 10.0), k))
-        .collect();
-    first.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let first = ranked(&target, &starts);
     let mut chosen: Vec<usize> = first.iter().take(COARSE_STARTS).map(|x| x.1).collect();
     if !chosen.contains(&0) {
         chosen.push(0);
     }
     let coarse: Vec<(f64, Similarity)> = chosen
         .iter()
-        .map(|&k| {
-            let p = icp(&target, &tpl.coarse, starts[k], 6, 30.0, false);
-            (score(&target, &tpl.coarse, &p, 30.0), p)
-        })
+        .map(|&k| coarse_fit(&target, starts[k]))
         .collect();
     let mut order: Vec<usize> = (0..coarse.len()).collect();
     order.sort_by(|&a, &b| coarse[a].0.total_cmp(&coarse[b].0).then(a.cmp(&b)));
@@ -674,14 +705,9 @@ fn estimate_with(
     if !refine.contains(&declared_start) {
         refine.push(declared_start);
     }
-    let reach = 15.0;
     let fits: Vec<(f64, Similarity)> = refine
         .iter()
-        .map(|&k| {
-            let p = icp(&target, &tpl.fine, coarse[k].1, 6, 20.0, false);
-            let p = icp(&target, &tpl.fine, p, 12, reach, true);
-            (score(&target, &tpl.fine, &p, reach), p)
-        })
+        .map(|&k| fine_fit(&target, coarse[k].1))
         .collect();
     let up_of = |r: &[[f64; 3]; 3]| angle_between(up_vector(r), [0.0, 0.0, 1.0]);
     let front_of = |r: &[[f64; 3]; 3]| angle_between([r[0][1], r[1][1], r[2][1]], [0.0, 1.0, 0.0]);
@@ -841,11 +867,7 @@ pub fn estimate_frame(mesh: &Mesh, normals: &[[f64; 3]]) -> Option<FrameFound> {
     }
     let tpl = template();
     let (positions, sub_normals) = subsample(mesh, normals);
-    let target = Target {
-        tree: PointTree::new(&positions),
-        positions: &positions,
-        normals: &sub_normals,
-    };
+    let target = Target::new(&positions, &sub_normals);
     let finite = finite_vertices(mesh);
     let mut starts: Vec<Similarity> = Vec::new();
     for d in search_directions() {
@@ -858,19 +880,11 @@ pub fn estimate_frame(mesh: &Mesh, normals: &[[f64; 3]]) -> Option<FrameFound> {
             starts.push((r, mesh::sub(tip, rotate(&r, tpl.tip)), 1.0));
         }
     }
-    let mut first: Vec<(f64, usize)> = starts
-        .iter()
-        .enumerate()
-        .map(|(k, s)| (score(&target, &tpl.coarse, s, 10.0), k))
-        .collect();
-    first.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let first = ranked(&target, &starts);
     let mut coarse: Vec<(f64, Similarity)> = first
         .iter()
         .take(COARSE_STARTS)
-        .map(|&(_, k)| {
-            let p = icp(&target, &tpl.coarse, starts[k], 6, 30.0, false);
-            (score(&target, &tpl.coarse, &p, 30.0), p)
-        })
+        .map(|&(_, k)| coarse_fit(&target, starts[k]))
         .collect();
     coarse.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut frames: Vec<(SignedAxis, SignedAxis)> = Vec::new();
@@ -882,14 +896,11 @@ pub fn estimate_frame(mesh: &Mesh, normals: &[[f64; 3]]) -> Option<FrameFound> {
             picked.push(*p);
         }
     }
-    let reach = 15.0;
     let mut fits: Vec<(f64, Similarity, f64)> = picked
         .iter()
         .map(|p0| {
-            let p = icp(&target, &tpl.fine, *p0, 6, 20.0, false);
-            let p = icp(&target, &tpl.fine, p, 12, reach, true);
-            let parts = region_shares(&target, &p);
-            (score(&target, &tpl.fine, &p, reach), p, weakest(&parts))
+            let (rms, p) = fine_fit(&target, *p0);
+            (rms, p, weakest(&region_shares(&target, &p)))
         })
         .collect();
     // The least RMS, unless some part of it finds no surface and a fit
