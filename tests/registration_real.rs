@@ -186,3 +186,83 @@ fn template_onto_the_real_demo_face() {
     assert!(d1.p95 < BOUND_DEMOFACE_P95, "p95 {:.2}", d1.p95);
     assert!(d1.median < d0.median);
 }
+
+/// The face regions (`corpus::regions`) of the two real references: every
+/// face region has a real share of the vertices, and the regions stack as
+/// a face does (forehead over eyes over nose over mouth over chin, the eyes
+/// either side of the nose, the cheeks beside it).
+#[test]
+fn the_real_references_get_face_regions_in_their_anatomical_order() {
+    use facecorpus::corpus::regions::{self, REGIONS};
+    let template = common::real_in_canonical_frame("meshmonk/Template.obj");
+    let f = FrameTransform::new("+y".parse().unwrap(), "+z".parse().unwrap(), 1.0).unwrap();
+    let template_lm = pipeline::read_landmarks(
+        &common::samples().join("meshmonk/Template.landmarks.json"),
+        &f,
+    )
+    .unwrap();
+    let model = SurreyModel::load(&common::samples().join("sfm")).unwrap();
+    let mean = model.mean_face();
+    let mean_lm = model.landmarks(&mean);
+    for (name, mesh, lm) in [
+        ("MeshMonk template", &template, &template_lm),
+        ("Surrey mean", &mean, &mean_lm),
+    ] {
+        let labels = regions::label(&mesh.positions, lm).unwrap();
+        let n = labels.len() as f64;
+        let counts = regions::counts(&labels);
+        let centre = |r: usize| {
+            let pts: Vec<[f64; 3]> = mesh
+                .positions
+                .iter()
+                .zip(&labels)
+                .filter(|(_, l)| **l as usize == r)
+                .map(|(p, _)| *p)
+                .collect();
+            let k = pts.len() as f64;
+            pts.iter().fold([0.0; 3], |a, p| {
+                [a[0] + p[0] / k, a[1] + p[1] / k, a[2] + p[2] / k]
+            })
+        };
+        for (r, c) in counts.iter().enumerate().take(6) {
+            assert!(
+                *c as f64 > 0.02 * n,
+                "{name}: {} has {c} of {n} vertices ({counts:?})",
+                REGIONS[r]
+            );
+        }
+        let z = |r: &str| centre(regions::index(r).unwrap())[2];
+        let order = ["forehead", "eyes", "nose", "mouth", "chin"];
+        for w in order.windows(2) {
+            assert!(
+                z(w[0]) > z(w[1]),
+                "{name}: {} at z {:.1}, {} at {:.1}",
+                w[0],
+                z(w[0]),
+                w[1],
+                z(w[1])
+            );
+        }
+        // Each eye region's side holds about half of it; the nose is central.
+        let eyes = regions::index("eyes").unwrap() as u8;
+        let right = mesh
+            .positions
+            .iter()
+            .zip(&labels)
+            .filter(|(p, l)| {
+                **l == eyes && p[0] > lm.get(facecorpus::LandmarkName::Pronasal).unwrap()[0]
+            })
+            .count() as f64;
+        let share = right / counts[eyes as usize] as f64;
+        assert!(
+            (share - 0.5).abs() < 0.1,
+            "{name}: {share:.2} of the eye region on the right"
+        );
+        let nose_x = centre(regions::index("nose").unwrap())[0];
+        let prn_x = lm.get(facecorpus::LandmarkName::Pronasal).unwrap()[0];
+        assert!(
+            (nose_x - prn_x).abs() < 3.0,
+            "{name}: nose centre x {nose_x:.1}, nose tip {prn_x:.1}"
+        );
+    }
+}

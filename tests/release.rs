@@ -130,6 +130,7 @@ fn releasing_the_demo_corpus_gives_card_figures_and_a_manifest_verify_accepts() 
     // Figures: exact sizes, not blank; the distance map is in colour.
     let expected = [
         ("figures/average_face.png", 1200, 680),
+        ("figures/regions.png", 1200, 680),
         ("figures/distance_map.png", 1320, 680),
         ("figures/landmark_error.png", 1000, 720),
         ("figures/icp_distance.png", 1000, 620),

@@ -10,6 +10,7 @@
 //! landmark_accuracy.*  detected against file landmarks per landmark and split (.parquet, .md)
 //! iterations.parquet   distance statistics after every registration step
 //! reference.off        the reference face (canonical frame, mm)
+//! regions.parquet      the face region of every reference vertex ([`regions`])
 //! average.off          the mean registered face after similarity alignment
 //! meshes/<id>.off      every registered face
 //! features/<id>.parquet per-vertex features of every scan (features.export)
@@ -36,6 +37,7 @@
 pub mod cache;
 pub mod own;
 pub mod publish;
+pub mod regions;
 pub mod tables;
 
 use crate::error::{Error, Result};
@@ -248,6 +250,23 @@ pub fn write_corpus(
         ),
     )?;
     files.push("reference.off".into());
+    // Without the landmarks the rules need, there are no regions (the
+    // scorer then reports the whole face only).
+    if let Ok(labels) = regions::label(&reference.mesh.positions, &reference.landmarks) {
+        let t = Table::new()
+            .col("vertex", Column::U32((0..labels.len() as u32).collect()))
+            .col(
+                "region",
+                Column::Str(
+                    labels
+                        .iter()
+                        .map(|&l| regions::REGIONS[l as usize].to_string())
+                        .collect(),
+                ),
+            );
+        tables::write_parquet(&out.join("regions.parquet"), [t.batch()])?;
+        files.push("regions.parquet".into());
+    }
     if n_ok > 0 {
         let avg: Vec<[f64; 3]> = sum
             .iter()

@@ -4,6 +4,7 @@
 //! | file | size | what |
 //! |---|---|---|
 //! | `figures/average_face.png` | [`AVERAGE_FACE`] | the average face, shaded, front and side |
+//! | `figures/regions.png` | [`REGIONS`] | the face regions the scorer reports per region, as colour on the average face (when the corpus has them) |
 //! | `figures/distance_map.png` | [`DISTANCE_MAP`] | per-vertex mean final distance to the scan, as colour on the average face, with a colour bar in mm |
 //! | `figures/landmark_error.png` | [`LANDMARK_ERROR`] | box plots of the landmark transfer error per landmark |
 //! | `figures/icp_distance.png` | [`ICP_DISTANCE`] | distance to the scan per registration step (thesis figure 5.4) |
@@ -40,6 +41,12 @@ pub struct FigureSpec {
 /// The average face, front and side.
 pub const AVERAGE_FACE: FigureSpec = FigureSpec {
     file: "figures/average_face.png",
+    width: 1200,
+    height: 680,
+};
+/// The face regions on the average face.
+pub const REGIONS: FigureSpec = FigureSpec {
+    file: "figures/regions.png",
     width: 1200,
     height: 680,
 };
@@ -105,6 +112,16 @@ pub fn write_all(corpus: &Corpus, release_dir: &Path) -> Result<Vec<Figure>> {
             "The average of the {n_ok} registered faces (after similarity alignment to the reference), shaded, from the front and from the subject's right."
         ),
     });
+
+    if let Some(labels) = super::read::regions(&corpus.dir, avg.n_vertices())? {
+        let c = regions_figure(&avg, &labels);
+        c.save(&release_dir.join(REGIONS.file))?;
+        out.push(Figure {
+            spec: REGIONS,
+            title: "Face regions".into(),
+            caption: "The face regions of the reference (regions.parquet, defined from the reference's landmarks), shown on the average face: `build-corpus score` reports its errors per region.".into(),
+        });
+    }
 
     let dist = corpus.vertex_mean_distance(avg.n_vertices())?;
     let c = distance_map(&avg, &dist, n_ok);
@@ -336,6 +353,57 @@ fn average_face(avg: &Mesh, n_ok: usize) -> Canvas {
             avg.n_vertices(),
             avg.n_triangles()
         ),
+    );
+    c
+}
+
+/// The colour of each region of [`crate::corpus::regions::REGIONS`].
+const REGION_COLOURS: [Rgb; 7] = [
+    [70, 120, 200],
+    [230, 140, 40],
+    [200, 50, 60],
+    [140, 90, 170],
+    [90, 170, 90],
+    [225, 200, 80],
+    [175, 175, 175],
+];
+
+fn regions_figure(avg: &Mesh, labels: &[u8]) -> Canvas {
+    use crate::corpus::regions::REGIONS as NAMES;
+    let s = REGIONS;
+    let mut c = Canvas::new(s.width, s.height, WHITE);
+    plot::title(
+        &mut c,
+        s.width as i32 / 2,
+        14,
+        "Face regions of the reference",
+    );
+    let colors: Vec<[f64; 3]> = labels
+        .iter()
+        .map(|&l| REGION_COLOURS[(l as usize).min(6)].map(f64::from))
+        .collect();
+    let p = Panels {
+        x0: 20,
+        y0: 50,
+        w: 500,
+        h: 580,
+        gap: 20,
+        ambient: 0.35,
+    };
+    face_panels(&mut c, avg, &colors, p);
+    let counts = crate::corpus::regions::counts(labels);
+    let items: Vec<(String, Rgb)> = NAMES
+        .iter()
+        .zip(REGION_COLOURS)
+        .zip(counts)
+        .map(|((n, col), k)| (format!("{n} ({k})"), col))
+        .collect();
+    plot::legend(&mut c, s.width as i32 - 20, 60, &items);
+    plot::note(
+        &mut c,
+        20,
+        s.height as i32 - 20,
+        "vertices per region in brackets; rules from the reference's landmarks (src/corpus/regions.rs)",
     );
     c
 }

@@ -434,3 +434,40 @@ impl Corpus {
             .collect())
     }
 }
+
+/// The face region (an index into [`crate::corpus::regions::REGIONS`]) of
+/// each of the `n_vertices` reference vertices, from the corpus folder's
+/// `regions.parquet`; `None` when the corpus has no regions (its reference
+/// lacks the landmarks the rules need).
+pub fn regions(dir: &Path, n_vertices: usize) -> Result<Option<Vec<u8>>> {
+    use crate::corpus::regions::{index, REGIONS};
+    let p = dir.join("regions.parquet");
+    if !p.is_file() {
+        return Ok(None);
+    }
+    let t = Columns::read(&p, &["vertex", "region"])?;
+    let (v, r) = (t.u32("vertex")?, t.text("region")?);
+    if v.len() != n_vertices {
+        return Err(Error::invalid(
+            p.display().to_string(),
+            format!(
+                "has {} rows, the reference {n_vertices} vertices; rebuild the corpus",
+                v.len()
+            ),
+        ));
+    }
+    let mut labels = vec![(REGIONS.len() - 1) as u8; n_vertices];
+    for (row, (v, r)) in v.iter().zip(&r).enumerate() {
+        let (Some(v), Some(k)) = (v.filter(|v| (*v as usize) < n_vertices), index(r)) else {
+            return Err(Error::invalid(
+                format!("{} row {}", p.display(), row + 1),
+                format!(
+                    "vertex {v:?} region `{r}`: expected a reference vertex below {n_vertices} and one of {}; rebuild the corpus",
+                    REGIONS.join(", ")
+                ),
+            ));
+        };
+        labels[v as usize] = k as u8;
+    }
+    Ok(Some(labels))
+}
