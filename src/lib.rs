@@ -25,6 +25,7 @@ pub mod pipeline;
 pub mod recipe;
 pub mod register;
 pub mod release;
+pub mod score;
 pub mod single;
 pub mod synth;
 

@@ -226,6 +226,37 @@ enum Command {
         #[arg(long)]
         manifest_blake3: Option<String>,
     },
+    /// Score a method's output against a corpus or a release: meshes in
+    /// the reference topology (correspondence), landmark files
+    /// (landmarks) or meshes of any topology with their landmarks
+    /// (reconstruction), one per face named by its id (docs/benchmark.md).
+    /// Prints the Markdown report.
+    Score {
+        /// The release folder (`<releases>/X.Y.Z`) or corpus folder.
+        target: PathBuf,
+        /// The folder of per-face files (`<face>.off`, `<face>.landmarks.json`).
+        #[arg(long)]
+        submission: PathBuf,
+        /// correspondence, landmarks or reconstruction.
+        #[arg(long, default_value = "correspondence")]
+        task: facecorpus::score::Task,
+        /// The faces scored: test, train or all (registered faces only).
+        #[arg(long, default_value = "test")]
+        split: facecorpus::score::Split,
+        /// The submission's frame: corpus (canonical axes, mm, as
+        /// shapes.parquet) or input (each scan's own axes and units).
+        #[arg(long, default_value = "corpus")]
+        frame: facecorpus::score::SubmissionFrame,
+        /// Reconstruction: similarity or rigid alignment on the landmarks.
+        #[arg(long, default_value = "similarity")]
+        alignment: facecorpus::score::Alignment,
+        /// Also write the score as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Also write the Markdown report here.
+        #[arg(long)]
+        markdown: Option<PathBuf>,
+    },
     /// Read one scan and say what was read: format and variant, counts,
     /// colours, texture, normals, bounding box, what was dropped and why;
     /// non-zero exit when the reader refuses the file.
@@ -850,6 +881,45 @@ fn main() -> ExitCode {
                         s.dir.display(),
                         s.manifest_blake3
                     );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+        Some(Command::Score {
+            target,
+            submission,
+            task,
+            split,
+            frame,
+            alignment,
+            json,
+            markdown,
+        }) => {
+            let req = facecorpus::score::Request {
+                target,
+                submission,
+                task,
+                split,
+                frame,
+                alignment,
+            };
+            let written = facecorpus::score::score(&req).and_then(|score| {
+                let md = score.markdown();
+                if let Some(p) = &json {
+                    facecorpus::io::write_atomic(p, score.json().as_bytes())?;
+                }
+                if let Some(p) = &markdown {
+                    facecorpus::io::write_atomic(p, md.as_bytes())?;
+                }
+                Ok(md)
+            });
+            match written {
+                Ok(md) => {
+                    print!("{md}");
                     ExitCode::SUCCESS
                 }
                 Err(e) => {

@@ -2,7 +2,9 @@
 //! figures and a manifest that `verify` accepts; a published version is
 //! refused a second time; a flipped byte, a missing and an extra file are
 //! named by `verify`; a second release after new scans lists exactly the
-//! added faces; a stale corpus is refused.
+//! added faces; a stale corpus is refused. `score` on the released demo:
+//! the corpus's own faces score zero, a shift scores the shift, the same
+//! bytes whatever the thread count, and each bad submission its message.
 
 mod common;
 
@@ -698,4 +700,283 @@ fn a_second_release_after_adding_scans_lists_exactly_the_added_faces() {
     assert_eq!(keys, ["register.icp.iterations"]);
     assert!(s.changelog.recipe_changed && s.changelog.added.is_empty());
     assert_eq!(s.changelog.changed_registration.len(), 6);
+}
+
+/// The reduced demo, built and released once for the scoring tests:
+/// (the temporary folder, the corpus folder, the release folder).
+fn scored_demo() -> &'static (common::TempDir, PathBuf, PathBuf) {
+    static DEMO: std::sync::OnceLock<(common::TempDir, PathBuf, PathBuf)> =
+        std::sync::OnceLock::new();
+    DEMO.get_or_init(|| {
+        let dir = common::tempdir("score-demo");
+        let recipe = reduced_demo(&dir);
+        let plan = build(&recipe);
+        release::release(&plan, None).unwrap();
+        let corpus = dir.join("demo-corpus");
+        let rel = corpus.join("releases/0.1.0");
+        (dir, corpus, rel)
+    })
+}
+
+/// The test faces of a corpus folder.
+fn test_faces(corpus: &Path) -> Vec<String> {
+    common::read_faces_str(corpus, "split")
+        .into_iter()
+        .filter(|(_, s)| s.as_deref() == Some("test"))
+        .map(|(f, _)| f)
+        .collect()
+}
+
+/// A submission folder `name` with every test face's registered mesh,
+/// moved by `shift` and scaled by `scale` about the origin, plus its
+/// landmark file (the corpus's file landmarks, moved the same way).
+fn submission(name: &str, corpus: &Path, shift: [f64; 3], scale: f64) -> PathBuf {
+    let sub = scored_demo().0.join(name);
+    std::fs::create_dir_all(&sub).unwrap();
+    for face in test_faces(corpus) {
+        let m = facecorpus::io::read_mesh(
+            &corpus.join(format!("meshes/{face}.off")),
+            None,
+            &Default::default(),
+        )
+        .unwrap();
+        let moved = |p: [f64; 3]| [0, 1, 2].map(|k| p[k] * scale + shift[k]);
+        let out = facecorpus::Mesh::new(
+            m.positions.iter().map(|p| moved(*p)).collect(),
+            m.triangles.clone(),
+        );
+        facecorpus::io::write_mesh(&sub.join(format!("{face}.off")), &out).unwrap();
+        let lm =
+            facecorpus::io::landmarks::read(&corpus.join(format!("synth/{face}.landmarks.json")))
+                .unwrap();
+        facecorpus::io::landmarks::write(
+            &sub.join(format!("{face}.landmarks.json")),
+            lm.units,
+            &lm.landmarks.map(moved),
+        )
+        .unwrap();
+    }
+    sub
+}
+
+fn score_args(target: &Path, sub: &Path, task: &str, extra: &[&str]) -> std::process::Output {
+    let mut a = vec![
+        "score".to_string(),
+        target.display().to_string(),
+        "--submission".into(),
+        sub.display().to_string(),
+        "--task".into(),
+        task.into(),
+    ];
+    a.extend(extra.iter().map(|s| s.to_string()));
+    std::process::Command::new(exe()).args(&a).output().unwrap()
+}
+
+fn score_json(target: &Path, sub: &Path, task: &str, extra: &[&str]) -> serde_json::Value {
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let k = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let out = scored_demo().0.join(format!("score-{k}.json"));
+    let mut e: Vec<&str> = extra.to_vec();
+    let o = out.display().to_string();
+    e.extend(["--json", o.as_str()]);
+    let r = score_args(target, sub, task, &e);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap()
+}
+
+fn f(v: &serde_json::Value, path: &[&str]) -> f64 {
+    let mut x = v;
+    for k in path {
+        x = &x[*k];
+    }
+    x.as_f64().unwrap_or_else(|| panic!("{path:?} in {v}"))
+}
+
+#[test]
+fn a_submission_equal_to_the_corpus_scores_zero_and_a_shift_scores_the_shift() {
+    let (_, corpus, rel) = scored_demo();
+    let n_test = test_faces(corpus).len();
+    assert!(n_test >= 1, "the reduced demo has no test face");
+    let same = submission("same", corpus, [0.0; 3], 1.0);
+    for task in ["correspondence", "landmarks", "reconstruction"] {
+        let s = score_json(rel, &same, task, &[]);
+        assert_eq!(s["target"]["kind"], "release");
+        assert_eq!(s["faces"].as_array().unwrap().len(), n_test, "{task}");
+        assert!(
+            f(&s, &["overall", "max_mm"]) < 1e-3,
+            "{task}: {}",
+            s["overall"]
+        );
+        assert_eq!(f(&s, &["overall", "within_1mm"]), 1.0, "{task}");
+    }
+    // The release's own manifest is named, and the corpus folder scores the
+    // same distances under its own manifest.
+    let m = std::fs::read(rel.join("manifest.json")).unwrap();
+    let s = score_json(rel, &same, "correspondence", &[]);
+    assert_eq!(
+        s["target"]["manifest_blake3"],
+        blake3::hash(&m).to_hex().to_string()
+    );
+    let c = score_json(corpus, &same, "correspondence", &[]);
+    assert_eq!(c["target"]["kind"], "corpus");
+    assert_eq!(c["overall"], s["overall"]);
+    // Every region of the reference is scored, and they add up.
+    let regions = s["regions"].as_array().unwrap();
+    assert!(regions.len() >= 6, "{regions:?}");
+    let n: f64 = regions.iter().map(|r| f(r, &["errors", "n"])).sum();
+    assert_eq!(n, f(&s, &["overall", "n"]));
+
+    // A shift of 3 mm: every vertex and landmark 3 mm off; the
+    // reconstruction, aligned on its landmarks, not off at all.
+    let shifted = submission("shifted", corpus, [1.0, 2.0, 2.0], 1.0);
+    let s = score_json(rel, &shifted, "correspondence", &[]);
+    for k in ["mean_mm", "median_mm", "max_mm"] {
+        assert!(
+            (f(&s, &["overall", k]) - 3.0).abs() < 1e-3,
+            "{k}: {}",
+            s["overall"]
+        );
+    }
+    assert_eq!(f(&s, &["overall", "within_2mm"]), 0.0);
+    assert_eq!(f(&s, &["overall", "within_5mm"]), 1.0);
+    let s = score_json(rel, &shifted, "landmarks", &[]);
+    for l in s["landmarks"].as_array().unwrap() {
+        assert!((f(l, &["mean_mm"]) - 3.0).abs() < 1e-6, "{l}");
+        assert_eq!(f(l, &["missing"]), 0.0);
+    }
+    let s = score_json(rel, &shifted, "reconstruction", &[]);
+    assert!(f(&s, &["overall", "max_mm"]) < 1e-3, "{}", s["overall"]);
+    assert_eq!(s["alignment"], "similarity");
+
+    // Scaled by 1.1: the similarity alignment undoes it, the rigid one not.
+    let scaled = submission("scaled", corpus, [0.0; 3], 1.1);
+    let sim = score_json(rel, &scaled, "reconstruction", &[]);
+    assert!(f(&sim, &["overall", "max_mm"]) < 1e-3, "{}", sim["overall"]);
+    let rigid = score_json(rel, &scaled, "reconstruction", &["--alignment", "rigid"]);
+    assert!(
+        f(&rigid, &["overall", "mean_mm"]) > 1.0,
+        "{}",
+        rigid["overall"]
+    );
+}
+
+#[test]
+fn a_score_is_the_same_bytes_whatever_the_thread_count() {
+    let (dir, corpus, rel) = scored_demo();
+    let sub = submission("threads", corpus, [0.5, -0.25, 0.125], 1.0);
+    let mut outs = Vec::new();
+    for threads in ["1", "2", "3"] {
+        for task in ["correspondence", "reconstruction"] {
+            let (j, m) = (
+                dir.join(format!("t{threads}-{task}.json")),
+                dir.join(format!("t{threads}-{task}.md")),
+            );
+            let r = std::process::Command::new(exe())
+                .env("RAYON_NUM_THREADS", threads)
+                .args(["score", &rel.display().to_string(), "--submission"])
+                .arg(&sub)
+                .args(["--task", task, "--json"])
+                .arg(&j)
+                .arg("--markdown")
+                .arg(&m)
+                .output()
+                .unwrap();
+            assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+            assert_eq!(
+                String::from_utf8_lossy(&r.stdout),
+                std::fs::read_to_string(&m).unwrap()
+            );
+            outs.push((task, std::fs::read(&j).unwrap(), std::fs::read(&m).unwrap()));
+        }
+    }
+    for o in &outs[2..] {
+        let first = outs.iter().find(|x| x.0 == o.0).unwrap();
+        assert_eq!((&first.1, &first.2), (&o.1, &o.2), "{}", o.0);
+    }
+}
+
+#[test]
+fn each_bad_submission_is_refused_with_its_message() {
+    let (dir, corpus, rel) = scored_demo();
+    let faces = test_faces(corpus);
+    let err = |sub: &Path, task: &str, extra: &[&str]| {
+        let r = score_args(rel, sub, task, extra);
+        assert!(
+            !r.status.success(),
+            "{task} on {} was accepted",
+            sub.display()
+        );
+        String::from_utf8_lossy(&r.stderr).to_string()
+    };
+
+    // A face missing: named, with the file expected.
+    let missing = submission("missing", corpus, [0.0; 3], 1.0);
+    std::fs::remove_file(missing.join(format!("{}.off", faces[0]))).unwrap();
+    let e = err(&missing, "correspondence", &[]);
+    assert!(
+        e.contains(&format!("{}.off (or .obj, .ply, .stl)", faces[0])),
+        "{e}"
+    );
+    std::fs::remove_file(missing.join(format!("{}.landmarks.json", faces[0]))).unwrap();
+    let e = err(&missing, "landmarks", &[]);
+    assert!(e.contains(&format!("{}.landmarks.json", faces[0])), "{e}");
+
+    // A mesh of another topology for the correspondence task.
+    let wrong = submission("wrong-count", corpus, [0.0; 3], 1.0);
+    let p = wrong.join(format!("{}.off", faces[0]));
+    let m = facecorpus::io::read_mesh(&p, None, &Default::default()).unwrap();
+    let n = m.n_vertices();
+    let cut = facecorpus::Mesh::new(
+        m.positions[..n - 1].to_vec(),
+        m.triangles
+            .iter()
+            .copied()
+            .filter(|t| t.iter().all(|&v| (v as usize) < n - 1))
+            .collect(),
+    );
+    facecorpus::io::write_mesh(&p, &cut).unwrap();
+    let e = err(&wrong, "correspondence", &[]);
+    assert!(
+        e.contains(&format!("has {} vertices, the reference {n}", n - 1)),
+        "{e}"
+    );
+
+    // Metres instead of millimetres.
+    let metres = submission("metres", corpus, [0.0; 3], 0.001);
+    let e = err(&metres, "correspondence", &[]);
+    assert!(e.contains("it looks like metres"), "{e}");
+    let e = err(&metres, "reconstruction", &["--alignment", "rigid"]);
+    assert!(e.contains("it looks like metres"), "{e}");
+
+    // Too few landmarks to align a reconstruction.
+    let few = submission("few", corpus, [0.0; 3], 1.0);
+    let lp = few.join(format!("{}.landmarks.json", faces[0]));
+    let lm = facecorpus::io::landmarks::read(&lp).unwrap();
+    let mut two = facecorpus::Landmarks::new();
+    for (k, v) in lm.landmarks.0.iter().take(2) {
+        two.insert(*k, *v);
+    }
+    facecorpus::io::landmarks::write(&lp, lm.units, &two).unwrap();
+    let e = err(&few, "reconstruction", &[]);
+    assert!(
+        e.contains("shares 2 landmarks") && e.contains("at least 3"),
+        "{e}"
+    );
+
+    // Not a folder, not a corpus, unknown task and split.
+    let e = err(&lp, "correspondence", &[]);
+    assert!(e.contains("not a folder"), "{e}");
+    let r = score_args(dir, &few, "correspondence", &[]);
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && e.contains("no manifest.json here"),
+        "{e}"
+    );
+    let e = err(&few, "dense", &[]);
+    assert!(
+        e.contains("expected correspondence, landmarks or reconstruction"),
+        "{e}"
+    );
+    let e = err(&few, "landmarks", &["--split", "validation"]);
+    assert!(e.contains("expected test, train or all"), "{e}");
 }
