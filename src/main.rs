@@ -215,6 +215,15 @@ enum Command {
         /// The version to publish (default: the recipe's corpus.version).
         #[arg(long)]
         version: Option<String>,
+        /// Publish the test split's scans but not its registered shapes
+        /// and landmarks; those go to `<releases>/X.Y.Z.sealed/`, which
+        /// `score` reads (docs/benchmark.md).
+        #[arg(long)]
+        withhold_test: bool,
+        /// Leave out the baselines of the data card (they register the
+        /// test scans again with the other preset).
+        #[arg(long)]
+        no_baselines: bool,
     },
     /// Check a release folder against its manifest: names every missing,
     /// extra or changed file; non-zero exit on any mismatch.
@@ -250,6 +259,10 @@ enum Command {
         /// Reconstruction: similarity or rigid alignment on the landmarks.
         #[arg(long, default_value = "similarity")]
         alignment: facecorpus::score::Alignment,
+        /// A release whose test split is withheld: its sealed folder
+        /// (default: X.Y.Z.sealed beside the release).
+        #[arg(long)]
+        sealed: Option<PathBuf>,
         /// Also write the score as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -853,7 +866,12 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Some(Command::Release { recipe, version }) => {
+        Some(Command::Release {
+            recipe,
+            version,
+            withhold_test,
+            no_baselines,
+        }) => {
             let plan = match Plan::load(&recipe) {
                 Ok(p) => p,
                 Err(e) => {
@@ -861,7 +879,12 @@ fn main() -> ExitCode {
                     return ExitCode::from(1);
                 }
             };
-            match facecorpus::release::release(&plan, version.as_deref()) {
+            let opts = facecorpus::release::ReleaseOptions {
+                version,
+                withhold_test,
+                no_baselines,
+            };
+            match facecorpus::release::release_with(&plan, &opts) {
                 Ok(s) => {
                     for w in &s.warnings {
                         eprintln!("warning: {w}");
@@ -881,6 +904,13 @@ fn main() -> ExitCode {
                         s.dir.display(),
                         s.manifest_blake3
                     );
+                    if let Some((dir, h)) = &s.sealed {
+                        eprintln!(
+                            "the test split's answers are sealed in {} (manifest blake3 {h}); keep that folder private: `build-corpus score {} --submission DIR` reads it",
+                            dir.display(),
+                            s.dir.display()
+                        );
+                    }
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
@@ -896,6 +926,7 @@ fn main() -> ExitCode {
             split,
             frame,
             alignment,
+            sealed,
             json,
             markdown,
         }) => {
@@ -906,6 +937,7 @@ fn main() -> ExitCode {
                 split,
                 frame,
                 alignment,
+                sealed,
             };
             let written = facecorpus::score::score(&req).and_then(|score| {
                 let md = score.markdown();
@@ -964,6 +996,12 @@ fn main() -> ExitCode {
                         dir.join("manifest.json").display(),
                         r.manifest_blake3
                     );
+                    if let Some(sealed) = &r.sealed {
+                        eprintln!(
+                            "ok: the sealed part {} matches the hash the release recorded",
+                            sealed.display()
+                        );
+                    }
                     ExitCode::SUCCESS
                 } else {
                     eprintln!(

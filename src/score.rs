@@ -173,6 +173,9 @@ pub struct Request {
     pub frame: SubmissionFrame,
     /// The alignment of reconstructions.
     pub alignment: Alignment,
+    /// The sealed folder of a release with a withheld test split (default:
+    /// `X.Y.Z.sealed` beside the release).
+    pub sealed: Option<PathBuf>,
 }
 
 /// What was scored against.
@@ -296,13 +299,22 @@ pub struct Score {
     pub faces: Vec<FaceScore>,
 }
 
-/// A located target: where its corpus is and what it is.
+/// A located target: where its corpus and its answers are, and what it is.
 struct Target {
     info: TargetInfo,
+    /// The corpus folder (faces, manifest, reference, regions).
     corpus: PathBuf,
+    /// The table of registered shapes, one row group per face.
+    shapes: PathBuf,
+    /// The landmarks table.
+    landmarks: PathBuf,
+    /// Whose row groups `shapes` holds: every registered face, or only the
+    /// train split's (a release whose test split is withheld, without its
+    /// sealed part).
+    train_only: bool,
 }
 
-fn locate(dir: &Path) -> Result<Target> {
+fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<Target> {
     let inner = dir.join("corpus");
     if inner.join("manifest.json").is_file() && dir.join("manifest.json").is_file() {
         let p = dir.join("manifest.json");
@@ -313,15 +325,51 @@ fn locate(dir: &Path) -> Result<Target> {
                 format!("not a release manifest ({e}); give a release folder or a corpus folder"),
             )
         })?;
-        return Ok(Target {
-            info: TargetInfo {
-                kind: "release".into(),
-                name: m.name,
-                version: m.version,
-                manifest_blake3: blake3::hash(&bytes).to_hex().to_string(),
-            },
-            corpus: inner,
-        });
+        let info = TargetInfo {
+            kind: "release".into(),
+            name: m.name.clone(),
+            version: m.version.clone(),
+            manifest_blake3: blake3::hash(&bytes).to_hex().to_string(),
+        };
+        let Some(expected) = &m.sealed_manifest_blake3 else {
+            return Ok(Target {
+                info,
+                shapes: inner.join("shapes.parquet"),
+                landmarks: inner.join("landmarks.parquet"),
+                corpus: inner,
+                train_only: false,
+            });
+        };
+        let sdir = sealed.map_or_else(|| crate::release::sealed_dir(dir), Path::to_path_buf);
+        if sdir.is_dir() {
+            crate::release::read_sealed(dir, &sdir, expected)?;
+            return Ok(Target {
+                info,
+                shapes: sdir.join("corpus/shapes.parquet"),
+                landmarks: sdir.join("corpus/landmarks.parquet"),
+                corpus: inner,
+                train_only: false,
+            });
+        }
+        if split == Split::Train {
+            return Ok(Target {
+                info,
+                shapes: dir.join("data/shapes/train.parquet"),
+                landmarks: dir.join("data/landmarks/train.parquet"),
+                corpus: inner,
+                train_only: true,
+            });
+        }
+        return Err(Error::invalid(
+            dir.display().to_string(),
+            format!(
+                "release {} withholds its test split's answers and its sealed part is not at {}: give --sealed DIR (the {}{} folder, kept by whoever made the release), or score --split train",
+                m.version,
+                sdir.display(),
+                m.version,
+                crate::release::SEALED_SUFFIX
+            ),
+        ));
     }
     if !dir.join("manifest.json").is_file() {
         return Err(Error::invalid(
@@ -338,6 +386,9 @@ fn locate(dir: &Path) -> Result<Target> {
             manifest_blake3: h,
         },
         corpus: dir.to_path_buf(),
+        shapes: dir.join("shapes.parquet"),
+        landmarks: dir.join("landmarks.parquet"),
+        train_only: false,
     })
 }
 
@@ -352,8 +403,9 @@ struct Face {
 /// Extensions a submitted mesh may have, in the order they are looked for.
 const MESH_EXTENSIONS: [&str; 4] = ["off", "obj", "ply", "stl"];
 
-/// The faces to score, with the transform from each one's input frame.
-fn faces(corpus: &Path, split: Split) -> Result<Vec<Face>> {
+/// The faces to score, with the transform from each one's input frame;
+/// `train_only`: the shapes table holds only the train split's faces.
+fn faces(corpus: &Path, split: Split, train_only: bool) -> Result<Vec<Face>> {
     let fp = corpus.join("faces.parquet");
     let t = Columns::read(&fp, &[])?;
     let (id, sp, status) = (t.text("face")?, t.text("split")?, t.text("status")?);
@@ -373,7 +425,7 @@ fn faces(corpus: &Path, split: Split) -> Result<Vec<Face>> {
     let mut out = Vec::new();
     let mut ok_index = 0;
     for i in 0..t.len() {
-        if status[i] != "ok" {
+        if status[i] != "ok" || (train_only && sp[i] != "train") {
             continue;
         }
         if split.takes(&sp[i]) {
@@ -418,10 +470,9 @@ fn frame_of(s: &str, mm: f64) -> std::result::Result<FrameTransform, String> {
 
 /// The registered vertices of the `k`-th registered face and which lie
 /// over the scan.
-fn shape(corpus: &Path, k: usize, id: &str) -> Result<(Vec<[f64; 3]>, Vec<bool>)> {
-    let p = corpus.join("shapes.parquet");
+fn shape(p: &Path, k: usize, id: &str) -> Result<(Vec<[f64; 3]>, Vec<bool>)> {
     let bad = |m: String| Error::invalid(p.display().to_string(), m);
-    let f = std::fs::File::open(&p).map_err(|e| Error::io(&p, e))?;
+    let f = std::fs::File::open(p).map_err(|e| Error::io(p, e))?;
     let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| {
         bad(format!(
             "cannot read this Parquet table ({e}); rebuild the corpus"
@@ -479,14 +530,15 @@ fn shape(corpus: &Path, k: usize, id: &str) -> Result<(Vec<[f64; 3]>, Vec<bool>)
     Ok((pos, over))
 }
 
-/// The landmarks of every face from `landmarks.parquet` with `origin`.
-fn corpus_landmarks(corpus: &Path, origin: &str) -> Result<BTreeMap<String, Landmarks>> {
-    let p = corpus.join("landmarks.parquet");
+/// The landmarks of every face in the landmarks table at `p` (a corpus's
+/// `landmarks.parquet`) whose `origin` is `origin` (`file`, `detected` or
+/// `registered`); empty when there is no such table.
+pub fn landmarks_table(p: &Path, origin: &str) -> Result<BTreeMap<String, Landmarks>> {
     let mut out: BTreeMap<String, Landmarks> = BTreeMap::new();
     if !p.is_file() {
         return Ok(out);
     }
-    let t = Columns::read(&p, &["face", "landmark", "origin", "x", "y", "z"])?;
+    let t = Columns::read(p, &["face", "landmark", "origin", "x", "y", "z"])?;
     let (f, l, o) = (t.text("face")?, t.text("landmark")?, t.text("origin")?);
     let (x, y, z) = (t.f64("x")?, t.f64("y")?, t.f64("z")?);
     for i in 0..t.len() {
@@ -593,14 +645,14 @@ fn check_units(
 
 /// Scores a submission.
 pub fn score(req: &Request) -> Result<Score> {
-    let target = locate(&req.target)?;
+    let target = locate(&req.target, req.split, req.sealed.as_deref())?;
     if !req.submission.is_dir() {
         return Err(Error::invalid(
             req.submission.display().to_string(),
             "the submission is not a folder: give the folder of per-face files",
         ));
     }
-    let faces = faces(&target.corpus, req.split)?;
+    let faces = faces(&target.corpus, req.split, target.train_only)?;
     let reference = crate::io::read_mesh(
         &target.corpus.join("reference.off"),
         None,
@@ -609,10 +661,10 @@ pub fn score(req: &Request) -> Result<Score> {
     let labels = read::regions(&target.corpus, reference.n_vertices())?;
     let truth_lm = match req.task {
         Task::Correspondence => BTreeMap::new(),
-        _ => corpus_landmarks(&target.corpus, "file")?,
+        _ => landmarks_table(&target.landmarks, "file")?,
     };
     let registered_lm = match req.task {
-        Task::Reconstruction => corpus_landmarks(&target.corpus, "registered")?,
+        Task::Reconstruction => landmarks_table(&target.landmarks, "registered")?,
         _ => BTreeMap::new(),
     };
     // Per face: its file, its distances, and per distance the region (or
@@ -621,12 +673,12 @@ pub fn score(req: &Request) -> Result<Score> {
         .par_iter()
         .map(|face| match req.task {
             Task::Correspondence => {
-                correspondence(req, &target.corpus, face, &reference, labels.as_deref())
+                correspondence(req, &target.shapes, face, &reference, labels.as_deref())
             }
             Task::Landmarks => landmarks(req, face, truth_lm.get(&face.id)),
             Task::Reconstruction => reconstruction(
                 req,
-                &target.corpus,
+                &target.shapes,
                 face,
                 labels.as_deref(),
                 truth_lm.get(&face.id).or(registered_lm.get(&face.id)),
@@ -730,7 +782,7 @@ type FaceDistances = (String, Vec<f64>, Vec<usize>);
 
 fn correspondence(
     req: &Request,
-    corpus: &Path,
+    shapes: &Path,
     face: &Face,
     reference: &Mesh,
     labels: Option<&[u8]>,
@@ -747,10 +799,10 @@ fn correspondence(
             ),
         ));
     }
-    let (pos, over) = shape(corpus, face.ok_index, &face.id)?;
+    let (pos, over) = shape(shapes, face.ok_index, &face.id)?;
     if pos.len() != sub.n_vertices() {
         return Err(Error::invalid(
-            corpus.join("shapes.parquet").display().to_string(),
+            shapes.display().to_string(),
             format!(
                 "face {} has {} vertices, reference.off {}; rebuild the corpus",
                 face.id,
@@ -786,7 +838,7 @@ fn landmarks(req: &Request, face: &Face, truth: Option<&Landmarks>) -> Result<Fa
 
 fn reconstruction(
     req: &Request,
-    corpus: &Path,
+    shapes: &Path,
     face: &Face,
     labels: Option<&[u8]>,
     truth: Option<&Landmarks>,
@@ -815,7 +867,7 @@ fn reconstruction(
     }
     let src: Vec<[f64; 3]> = shared.iter().filter_map(|n| lm.get(*n)).collect();
     let dst: Vec<[f64; 3]> = shared.iter().filter_map(|n| truth.get(*n)).collect();
-    let (pos, over) = shape(corpus, face.ok_index, &face.id)?;
+    let (pos, over) = shape(shapes, face.ok_index, &face.id)?;
     check_units(&sub.positions, &pos, &shown, req.frame)?;
     let t = align(&src, &dst, req.alignment).map_err(|e| {
         Error::invalid(

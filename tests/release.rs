@@ -980,3 +980,218 @@ fn each_bad_submission_is_refused_with_its_message() {
     let e = err(&few, "landmarks", &["--split", "validation"]);
     assert!(e.contains("expected test, train or all"), "{e}");
 }
+
+#[test]
+fn a_withheld_release_publishes_the_test_scans_and_seals_their_answers() {
+    let dir = common::tempdir("release-withheld");
+    let recipe = reduced_demo(&dir);
+    let plan = build(&recipe);
+    let corpus = dir.join("demo-corpus");
+    let s = release::release_with(
+        &plan,
+        &release::ReleaseOptions {
+            withhold_test: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let rel = corpus.join("releases/0.1.0");
+    let sealed = corpus.join("releases/0.1.0.sealed");
+    assert_eq!(
+        s.sealed.as_ref().map(|x| x.0.clone()),
+        Some(plan.releases.join("0.1.0.sealed"))
+    );
+    let test = test_faces(&corpus);
+    assert!(!test.is_empty());
+
+    // Public: the test scans byte for byte, none of the answers.
+    for f in &test {
+        let scan = std::fs::read(corpus.join(format!("synth/{f}.txt"))).unwrap();
+        assert_eq!(
+            std::fs::read(rel.join(format!("scans/{f}.txt"))).unwrap(),
+            scan
+        );
+        assert!(!rel.join(format!("corpus/meshes/{f}.off")).exists(), "{f}");
+        assert!(
+            sealed.join(format!("corpus/meshes/{f}.off")).is_file(),
+            "{f}"
+        );
+    }
+    for f in [
+        "corpus/shapes.parquet",
+        "corpus/landmarks.parquet",
+        "data/shapes/test.parquet",
+        "data/landmarks/test.parquet",
+    ] {
+        assert!(!rel.join(f).exists(), "{f} is published");
+        assert!(sealed.join(f).is_file(), "{f} is not sealed");
+    }
+    assert!(rel.join("data/shapes/train.parquet").is_file());
+    let m = release::read_release_manifest(&rel).unwrap();
+    assert_eq!(m.withheld.len(), 4 + test.len(), "{:?}", m.withheld);
+    let sm = std::fs::read(sealed.join("manifest.json")).unwrap();
+    assert_eq!(
+        m.sealed_manifest_blake3.as_deref(),
+        Some(blake3::hash(&sm).to_hex().as_str())
+    );
+    let card = std::fs::read_to_string(rel.join("README.md")).unwrap();
+    assert!(card.contains("**The test split is withheld.**"), "{card}");
+    assert!(card.contains(m.sealed_manifest_blake3.as_deref().unwrap()));
+    assert!(
+        !card.contains("data/shapes/test.parquet"),
+        "the card points to a withheld file"
+    );
+    let r = release::verify(&rel).unwrap();
+    assert!(r.ok(), "{r:?}");
+    assert!(r.sealed.is_some(), "{r:?}");
+
+    // Scoring reads the sealed part; without it only the train split.
+    let sub = dir.join("sub");
+    std::fs::create_dir_all(&sub).unwrap();
+    for f in common::read_faces_str(&corpus, "split")
+        .iter()
+        .map(|x| &x.0)
+    {
+        std::fs::copy(
+            corpus.join(format!("meshes/{f}.off")),
+            sub.join(format!("{f}.off")),
+        )
+        .unwrap();
+    }
+    let s = score_json(&rel, &sub, "correspondence", &[]);
+    assert_eq!(s["faces"].as_array().unwrap().len(), test.len());
+    assert!(f(&s, &["overall", "max_mm"]) < 1e-3);
+    let away = dir.join("kept-elsewhere");
+    std::fs::rename(&sealed, &away).unwrap();
+    let r = score_args(&rel, &sub, "correspondence", &[]);
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && e.contains("give --sealed DIR"),
+        "{e}"
+    );
+    let with = score_json(
+        &rel,
+        &sub,
+        "correspondence",
+        &["--sealed", away.to_str().unwrap()],
+    );
+    assert_eq!(with["overall"], s["overall"]);
+    let train = score_json(&rel, &sub, "correspondence", &["--split", "train"]);
+    let train_corpus = score_json(&corpus, &sub, "correspondence", &["--split", "train"]);
+    assert_eq!(train["overall"], train_corpus["overall"]);
+    assert!(f(&train, &["overall", "n"]) > 0.0);
+
+    // A changed sealed file is named, by score and by verify.
+    let p = away.join("corpus/shapes.parquet");
+    let mut bytes = std::fs::read(&p).unwrap();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 1;
+    std::fs::write(&p, bytes).unwrap();
+    let r = score_args(
+        &rel,
+        &sub,
+        "correspondence",
+        &["--sealed", away.to_str().unwrap()],
+    );
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && e.contains("changed since the release"),
+        "{e}"
+    );
+    std::fs::rename(&away, &sealed).unwrap();
+    let r = release::verify(&rel).unwrap();
+    assert!(
+        r.problems
+            .iter()
+            .any(|p| p.contains("changed since the release")),
+        "{r:?}"
+    );
+
+    // A sealed folder without its release is refused, not overwritten.
+    let e = release::release_with(
+        &plan,
+        &release::ReleaseOptions {
+            version: Some("0.2.0".into()),
+            withhold_test: true,
+            ..Default::default()
+        },
+    )
+    .map(|_| ())
+    .and_then(|_| {
+        std::fs::remove_dir_all(corpus.join("releases/0.2.0")).unwrap();
+        release::release_with(
+            &plan,
+            &release::ReleaseOptions {
+                version: Some("0.2.0".into()),
+                ..Default::default()
+            },
+        )
+        .map(|_| ())
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("a sealed folder of 0.2.0 exists without its release"),
+        "{e}"
+    );
+    assert!(corpus.join("releases/0.2.0.sealed/manifest.json").is_file());
+}
+
+#[test]
+fn the_baselines_reproduce_the_corpus_with_its_own_preset_and_fill_the_card() {
+    let (dir, corpus, rel) = scored_demo();
+    let card = std::fs::read_to_string(rel.join("README.md")).unwrap();
+    let table = card
+        .split("**Baselines**")
+        .nth(1)
+        .expect("no baselines in the card");
+    for row in [
+        "| mean face | correspondence |",
+        "| mean face | reconstruction |",
+        "| preset thesis | correspondence |",
+        "| dense truth | correspondence |",
+        "| detected landmarks | landmarks |",
+        "| registered landmarks | landmarks |",
+    ] {
+        assert!(table.contains(row), "{row} missing:\n{table}");
+    }
+    let b: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(rel.join("benchmark/baselines.json")).unwrap())
+            .unwrap();
+    let named = |n: &str, task: &str| {
+        b["baselines"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["name"] == n && x["score"]["task"] == task)
+            .unwrap_or_else(|| panic!("{n} {task}"))
+            .clone()
+    };
+    // Registering does better than not registering.
+    let mean = f(
+        &named("mean face", "correspondence"),
+        &["score", "overall", "mean_mm"],
+    );
+    let thesis = f(
+        &named("preset thesis", "correspondence"),
+        &["score", "overall", "mean_mm"],
+    );
+    assert!(thesis < mean, "thesis {thesis} mm, mean face {mean} mm");
+
+    // The baseline path prepares and registers the scans as the build did:
+    // under another name, the corpus's own preset gives the corpus back.
+    let mut plan = Plan::load(&dir.join("recipes/demo.toml")).unwrap();
+    plan.preset = "renamed".into();
+    let work = dir.join("baseline-work");
+    let own = release::baselines::run(&plan, corpus, &work).unwrap();
+    let default = own
+        .baselines
+        .iter()
+        .find(|x| x.name == "preset default")
+        .unwrap_or_else(|| panic!("{:?}", own.notes));
+    assert!(
+        default.score.overall.max_mm < 1e-3,
+        "{:?}",
+        default.score.overall
+    );
+}

@@ -26,7 +26,7 @@ use std::path::Path;
 pub const TEMPLATE: &str = include_str!("../../data-cards/template.md");
 
 /// The names a template may use, each filled with a generated section.
-pub const PLACEHOLDERS: [&str; 23] = [
+pub const PLACEHOLDERS: [&str; 24] = [
     "front_matter",
     "pretty_name",
     "version",
@@ -43,6 +43,7 @@ pub const PLACEHOLDERS: [&str; 23] = [
     "splits",
     "landmarks",
     "registration",
+    "benchmark",
     "timing",
     "figures",
     "rejected",
@@ -87,6 +88,10 @@ pub struct CardInput<'a> {
     pub figures: &'a [Figure],
     /// The per-split tables.
     pub splits: &'a [SplitFile],
+    /// With `--withhold-test`: what was withheld and published instead.
+    pub withheld: Option<&'a super::Withheld>,
+    /// The baselines' scores (none with `--no-baselines`).
+    pub baselines: Option<&'a super::baselines::Baselines>,
     /// The release folder being assembled.
     pub release_dir: &'a Path,
 }
@@ -546,6 +551,17 @@ fn splits_section(i: &CardInput) -> String {
         let _ = writeln!(s, "| `{}` | {} |", f.path, f.rows);
     }
     s.push_str("\nRejected scans keep their row in `faces` (with `status = rejected` and the reason) and have no rows in the other tables.");
+    if let Some(w) = i.withheld {
+        let _ = write!(
+            s,
+            "\n\n**The test split is withheld.** Its {} registered faces' scans are in `scans/` (byte for byte as they were read, in their own frame and units), but their registered shapes, meshes and landmarks are not published: the {} withheld files ({}) are kept in a sealed folder whose `manifest.json` has blake3 `{}` (also in this release's `manifest.json`), which `build-corpus score` reads to score submissions. The corpus's own `shapes.parquet` and `landmarks.parquet` (which hold every face) are withheld with them: the train split's are in `data/shapes/train.parquet` and `data/landmarks/train.parquet`. The average face, the figures and the aggregate tables were computed over every face, the test faces included.",
+            w.faces,
+            w.files.len(),
+            w.files.iter().map(|f| format!("`{f}`")).take(4).collect::<Vec<_>>().join(", ")
+                + if w.files.len() > 4 { ", …" } else { "" },
+            w.manifest_blake3
+        );
+    }
     s
 }
 
@@ -883,10 +899,51 @@ With the Hugging Face `datasets` library, from this folder or from the Hub (each
 
 ```python
 from datasets import load_dataset
-shapes = load_dataset("parquet", data_files={{"train": "data/shapes/train.parquet", "test": "data/shapes/test.parquet"}})
+shapes = load_dataset("parquet", data_files={{{files}}})
 # or, once uploaded: load_dataset("<owner>/<name>", "shapes")
-```"#
+```"#,
+        files = if i.withheld.is_some() {
+            r#""train": "data/shapes/train.parquet""#
+        } else {
+            r#""train": "data/shapes/train.parquet", "test": "data/shapes/test.parquet""#
+        }
     )
+}
+
+fn benchmark_section(i: &CardInput) -> String {
+    let mut s = String::from("This release is also a benchmark: `build-corpus score` scores a method's output on the test split against it, the same way for everyone (the protocol is `docs/benchmark.md` in facecorpus's repository).\n\n**How to submit.** Run your method on each test face and write one file per face, named by its id (`faces.parquet`'s `face`), into one folder: a mesh in the reference's topology (`corpus/reference.off`'s vertices in order) for `correspondence`, a landmark file for `landmarks`, any mesh plus a landmark file on it for `reconstruction`. Then:\n\n```sh\nbuild-corpus score path/to/this/release --submission my-method/ --task correspondence --json score.json\n```\n\nCoordinates are in the corpus frame (canonical axes, mm), or in each scan's own frame and units with `--frame input`.");
+    if i.withheld.is_some() {
+        s.push_str(" The test split's answers are sealed (see Splits and counts): the scans to run a method on are in `scans/`, and only the holder of the sealed folder can score the test split; anyone can score the train split (`--split train`).");
+    }
+    let Some(b) = i.baselines else {
+        s.push_str("\n\nThis release was made without baselines (`--no-baselines`).");
+        return s;
+    };
+    if !b.baselines.is_empty() {
+        s.push_str("\n\n**Baselines** on the test split (mm; the corpus's own registration scores 0 against itself by construction):\n\n| baseline | task | faces | mean | median | p95 | within 2 mm | what |\n|---|---|---:|---:|---:|---:|---:|---|\n");
+        for x in &b.baselines {
+            let o = &x.score.overall;
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.1} % | {} |",
+                x.name,
+                x.score.task.as_str(),
+                x.score.faces.len(),
+                o.mean_mm,
+                o.median_mm,
+                o.p95_mm,
+                100.0 * o.within_2mm,
+                x.description
+            );
+        }
+        s.push_str(
+            "\nEvery score is in `benchmark/baselines.json` (per region, landmark and face).",
+        );
+    }
+    for n in &b.notes {
+        let _ = write!(s, "\n\nLeft out: {n}.");
+    }
+    s
 }
 
 fn integrity_section(i: &CardInput) -> String {
@@ -989,6 +1046,7 @@ pub fn render(template: &str, template_name: &str, i: &CardInput) -> Result<(Str
     v.insert("splits", splits_section(i));
     v.insert("landmarks", landmark_section(i));
     v.insert("registration", registration_section(i));
+    v.insert("benchmark", benchmark_section(i));
     v.insert("timing", timing_section(i));
     v.insert("figures", figures_section(i));
     v.insert("rejected", rejected_section(i));

@@ -32,6 +32,7 @@
 //! (drawing), [`figures`], [`changelog`] and [`card`] (data card and
 //! Croissant).
 
+pub mod baselines;
 pub mod canvas;
 pub mod card;
 pub mod changelog;
@@ -89,6 +90,63 @@ pub struct ReleaseManifest {
     pub parameters: serde_json::Value,
     /// Every file of the release except this manifest, sorted by path.
     pub files: Vec<FileEntry>,
+    /// With `--withhold-test`: the files of the corpus and of `data/` that
+    /// went to the sealed folder instead (the test split's registered
+    /// shapes and landmarks), sorted.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub withheld: Vec<String>,
+    /// With `--withhold-test`: blake3 of the sealed folder's
+    /// `manifest.json` ([`SealedManifest`]), so that a scorer can check it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sealed_manifest_blake3: Option<String>,
+}
+
+/// The manifest of a release's sealed folder (`<releases>/X.Y.Z.sealed/`),
+/// the part of a release made with `--withhold-test` that is not published:
+/// the test split's registered shapes and landmarks, which
+/// `build-corpus score` reads to score submissions.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SealedManifest {
+    /// Always "facecorpus".
+    pub tool: String,
+    /// Corpus name.
+    pub name: String,
+    /// The release's version.
+    pub version: String,
+    /// blake3 of the release's `corpus/manifest.json`.
+    pub corpus_manifest_blake3: String,
+    /// Every file of the sealed folder but this manifest, sorted by path
+    /// (the same relative paths they have in an unsealed release).
+    pub files: Vec<FileEntry>,
+}
+
+/// The baselines' scores in a release ([`baselines`]), as JSON.
+pub const BASELINES_FILE: &str = "benchmark/baselines.json";
+
+/// The suffix of a release's sealed folder: `X.Y.Z.sealed` beside `X.Y.Z`.
+pub const SEALED_SUFFIX: &str = ".sealed";
+
+/// The sealed folder beside the release folder `dir`.
+pub fn sealed_dir(dir: &Path) -> PathBuf {
+    let mut name = dir
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(SEALED_SUFFIX);
+    dir.with_file_name(name)
+}
+
+/// How a release is made.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReleaseOptions {
+    /// The version to publish (default: the recipe's `corpus.version`).
+    pub version: Option<String>,
+    /// Publish the test split's scans but not its registered shapes and
+    /// landmarks; those go to the sealed folder beside the release.
+    pub withhold_test: bool,
+    /// Leave out the baselines ([`baselines`]), which register the test
+    /// scans again with the other presets.
+    pub no_baselines: bool,
 }
 
 /// What [`release`] made.
@@ -112,6 +170,8 @@ pub struct ReleaseSummary {
     pub warnings: Vec<String>,
     /// blake3 of the release's `manifest.json` (its identity, to cite).
     pub manifest_blake3: String,
+    /// With `--withhold-test`: the sealed folder and its manifest's blake3.
+    pub sealed: Option<(PathBuf, String)>,
 }
 
 /// A file whose size or hash differs from the manifest.
@@ -149,6 +209,10 @@ pub struct VerifyReport {
     /// blake3 of `manifest.json`: the release's identity, to cite and to
     /// check with `verify --manifest-blake3`.
     pub manifest_blake3: String,
+    /// For a release with a withheld test split whose sealed folder is
+    /// beside it: that folder (checked: its manifest's blake3 is the one
+    /// the release recorded, and its files match that manifest).
+    pub sealed: Option<PathBuf>,
 }
 
 impl VerifyReport {
@@ -459,8 +523,20 @@ fn freeze_corpus(src: &Path, dst: &Path, recipe: &Path) -> Result<()> {
 /// when there is no built corpus, when the corpus was built from another
 /// recipe, or when a corpus file changed since the build.
 pub fn release(plan: &Plan, version: Option<&str>) -> Result<ReleaseSummary> {
+    release_with(
+        plan,
+        &ReleaseOptions {
+            version: version.map(str::to_string),
+            ..Default::default()
+        },
+    )
+}
+
+/// [`release`] with every option; with [`ReleaseOptions::withhold_test`]
+/// the test split's answers go to `<releases>/X.Y.Z.sealed/`.
+pub fn release_with(plan: &Plan, opts: &ReleaseOptions) -> Result<ReleaseSummary> {
     let recipe = &plan.recipe_path;
-    let version = version.unwrap_or(&plan.version).to_string();
+    let version = opts.version.as_deref().unwrap_or(&plan.version).to_string();
     let Some(ver) = parse_version(&version) else {
         let tagged = if version.contains(['-', '+']) {
             " (pre-release and build tags such as -rc.1 are not supported: a release is final; publish the candidate as its own X.Y.Z)"
@@ -524,6 +600,13 @@ pub fn release(plan: &Plan, version: Option<&str>) -> Result<ReleaseSummary> {
             format!("release {version} already exists and a published version is immutable; release a new version instead (--version X.Y.Z, or corpus.version in {})", recipe.display()),
         ));
     }
+    let sealed_final = sealed_dir(&final_dir);
+    if sealed_final.exists() {
+        return Err(Error::invalid(
+            sealed_final.display().to_string(),
+            format!("a sealed folder of {version} exists without its release (left by an interrupted release, or put there by hand); move it away, then release again"),
+        ));
+    }
     let existing = existing_releases(releases)?;
     if let Some(latest) = existing.last() {
         if parse_version(latest).is_some_and(|l| l >= ver) {
@@ -554,32 +637,76 @@ pub fn release(plan: &Plan, version: Option<&str>) -> Result<ReleaseSummary> {
         std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
     }
     std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-    let made = assemble(plan, &version, previous.as_deref(), &tmp);
+    let sealed_tmp = opts.withhold_test.then(|| {
+        releases.join(format!(
+            ".{version}{SEALED_SUFFIX}.partial-{}",
+            std::process::id()
+        ))
+    });
+    let clean = || {
+        let _ = std::fs::remove_dir_all(&tmp);
+        if let Some(t) = &sealed_tmp {
+            let _ = std::fs::remove_dir_all(t);
+        }
+    };
+    let work = releases.join(format!(
+        ".{version}.baselines.partial-{}",
+        std::process::id()
+    ));
+    let baseline_work = (!opts.no_baselines).then_some(work.as_path());
+    let made = assemble(
+        plan,
+        &version,
+        previous.as_deref(),
+        &tmp,
+        sealed_tmp.as_deref(),
+        baseline_work,
+    );
+    let _ = std::fs::remove_dir_all(&work);
     let mut summary = match made {
         Ok(s) => s,
         Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
+            clean();
             return Err(e);
         }
     };
+    // The sealed part first: a release never stands without it.
+    if let Some(t) = &sealed_tmp {
+        if let Err(e) = std::fs::rename(t, &sealed_final) {
+            clean();
+            return Err(Error::invalid(
+                sealed_final.display().to_string(),
+                format!("could not move the sealed part into place ({e})"),
+            ));
+        }
+    }
     if let Err(e) = std::fs::rename(&tmp, &final_dir) {
-        let _ = std::fs::remove_dir_all(&tmp);
+        clean();
+        if sealed_tmp.is_some() {
+            let _ = std::fs::remove_dir_all(&sealed_final);
+        }
         return Err(Error::invalid(
             final_dir.display().to_string(),
             format!("could not move the finished release into place ({e}); if another release of {version} was made meanwhile, it stands"),
         ));
+    }
+    if let Some((p, _)) = &mut summary.sealed {
+        *p = sealed_final;
     }
     summary.dir = final_dir;
     summary.warnings.splice(0..0, notes);
     Ok(summary)
 }
 
-/// Builds the whole release in `dir` (the hidden temporary folder).
+/// Builds the whole release in `dir` (the hidden temporary folder), and,
+/// with `sealed`, its sealed part there.
 fn assemble(
     plan: &Plan,
     version: &str,
     previous: Option<&str>,
     dir: &Path,
+    sealed: Option<&Path>,
+    baseline_work: Option<&Path>,
 ) -> Result<ReleaseSummary> {
     let recipe = &plan.recipe_path;
     let cdir = dir.join("corpus");
@@ -592,9 +719,30 @@ fn assemble(
     let corpus = read::Corpus::read(&cdir)?;
     let params = parameters(plan)?;
 
-    let splits = write_splits(&cdir, dir, &corpus.faces)?;
+    let mut splits = write_splits(&cdir, dir, &corpus.faces)?;
     std::fs::create_dir_all(dir.join("figures")).map_err(|e| Error::io(dir, e))?;
     let figures = figures::write_all(&corpus, dir)?;
+    let baselines = match baseline_work {
+        Some(w) => {
+            let b = baselines::run(plan, &cdir, w)?;
+            let text = serde_json::to_string_pretty(&b)
+                .map_err(|e| Error::invalid("baselines", e.to_string()))?;
+            crate::io::write_atomic(&dir.join(BASELINES_FILE), format!("{text}\n").as_bytes())?;
+            Some(b)
+        }
+        None => None,
+    };
+    let withheld = match sealed {
+        Some(sdir) => Some(withhold_test(
+            plan,
+            version,
+            &corpus,
+            dir,
+            sdir,
+            &mut splits,
+        )?),
+        None => None,
+    };
 
     let prev_loaded = match previous {
         Some(v) => {
@@ -642,6 +790,8 @@ fn assemble(
         figures: &figures,
         splits: &splits,
         release_dir: dir,
+        withheld: withheld.as_ref(),
+        baselines: baselines.as_ref(),
     };
     let (text, warnings) = card::render(&template, &template_name, &input)?;
     crate::io::write_atomic(&dir.join("README.md"), text.as_bytes())?;
@@ -676,6 +826,11 @@ fn assemble(
         reference_vertices: corpus.manifest.reference_vertices,
         parameters: params,
         files,
+        withheld: withheld
+            .as_ref()
+            .map(|w| w.files.clone())
+            .unwrap_or_default(),
+        sealed_manifest_blake3: withheld.as_ref().map(|w| w.manifest_blake3.clone()),
     };
     let text =
         serde_json::to_string_pretty(&m).map_err(|e| Error::invalid("manifest", e.to_string()))?;
@@ -696,6 +851,111 @@ fn assemble(
         figures: figures.iter().map(|f| f.spec.file.to_string()).collect(),
         changelog: log,
         warnings,
+        manifest_blake3,
+        sealed: withheld.map(|w| (sealed.unwrap_or(dir).to_path_buf(), w.manifest_blake3)),
+    })
+}
+
+/// What [`withhold_test`] set aside.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Withheld {
+    /// The withheld files (paths as in an unsealed release), sorted.
+    pub files: Vec<String>,
+    /// The test scans published instead (paths in the release), sorted.
+    pub scans: Vec<String>,
+    /// Registered test faces.
+    pub faces: usize,
+    /// blake3 of the sealed folder's `manifest.json`.
+    pub manifest_blake3: String,
+}
+
+/// Moves the test split's answers (the corpus's `shapes.parquet` and
+/// `landmarks.parquet`, which hold every face, the test faces' meshes and
+/// the test split files of those tables) from the release being made in
+/// `dir` to `sealed`, writes the sealed manifest, and copies the
+/// registered test faces' scans into `dir/scans/` (checked against the
+/// hashes the corpus recorded). `splits` loses the withheld files.
+fn withhold_test(
+    plan: &Plan,
+    version: &str,
+    corpus: &read::Corpus,
+    dir: &Path,
+    sealed: &Path,
+    splits: &mut Vec<card::SplitFile>,
+) -> Result<Withheld> {
+    let test: Vec<&read::FaceRow> = corpus
+        .faces
+        .iter()
+        .filter(|f| f.ok() && f.split == "test")
+        .collect();
+    if test.is_empty() {
+        return Err(Error::invalid(
+            "release --withhold-test",
+            "the corpus has no registered test face, so there is nothing to withhold; release without --withhold-test, or raise split.test_fraction",
+        ));
+    }
+    let mut files: Vec<String> = vec![
+        "corpus/shapes.parquet".into(),
+        "corpus/landmarks.parquet".into(),
+    ];
+    files.extend(test.iter().map(|f| format!("corpus/meshes/{}.off", f.face)));
+    files.extend([
+        "data/shapes/test.parquet".into(),
+        "data/landmarks/test.parquet".into(),
+    ]);
+    files.retain(|f| dir.join(f).is_file());
+    files.sort();
+    std::fs::create_dir_all(sealed).map_err(|e| Error::io(sealed, e))?;
+    let mut entries = Vec::new();
+    for rel in &files {
+        let (from, to) = (dir.join(rel), sealed.join(rel));
+        if let Some(d) = to.parent() {
+            std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
+        }
+        std::fs::rename(&from, &to).map_err(|e| Error::io(&from, e))?;
+        let (blake3, size) = hash_file(&to)?;
+        entries.push(FileEntry {
+            path: rel.clone(),
+            blake3,
+            size,
+        });
+    }
+    splits.retain(|s| !files.contains(&s.path));
+    let m = SealedManifest {
+        tool: "facecorpus".into(),
+        name: plan.name.clone(),
+        version: version.to_string(),
+        corpus_manifest_blake3: corpus.manifest_blake3.clone(),
+        files: entries,
+    };
+    let text = serde_json::to_string_pretty(&m)
+        .map_err(|e| Error::invalid("sealed manifest", e.to_string()))?;
+    let text = format!("{text}\n");
+    crate::io::write_atomic(&sealed.join("manifest.json"), text.as_bytes())?;
+    let manifest_blake3 = blake3::hash(text.as_bytes()).to_hex().to_string();
+
+    let mut scans = Vec::new();
+    for f in &test {
+        let from = plan.folder.join(&f.source);
+        let rel = format!("scans/{}", f.source);
+        let (h, _) = copy_hashed(&from, &dir.join(&rel))?;
+        if h != f.source_blake3 {
+            return Err(Error::invalid(
+                from.display().to_string(),
+                format!(
+                    "changed since the corpus was built (blake3 {h}, the corpus recorded {}); rebuild the corpus (build-corpus {}) before releasing",
+                    f.source_blake3,
+                    plan.recipe_path.display()
+                ),
+            ));
+        }
+        scans.push(rel);
+    }
+    scans.sort();
+    Ok(Withheld {
+        files,
+        scans,
+        faces: test.len(),
         manifest_blake3,
     })
 }
@@ -806,6 +1066,7 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
         }
     }
     check_against_corpus(dir, &m, &listed, &mut r.problems);
+    r.sealed = check_sealed(dir, &m, &mut r.problems);
     check_card_figures(dir, &listed, &mut r.problems);
     check_previous(dir, &m, &mut r.problems);
     Ok(r)
@@ -893,6 +1154,9 @@ fn check_against_corpus(
     }
     for f in &cm.files {
         let rel = format!("corpus/{}", f.path);
+        if m.withheld.contains(&rel) {
+            continue;
+        }
         match listed.get(&rel) {
             None => problems.push(format!(
                 "{rel} is in the frozen corpus's manifest but not in manifest.json"
@@ -925,6 +1189,86 @@ fn check_card_figures(
             problems.push(format!(
                 "the data card shows {name}, which manifest.json does not list"
             ));
+        }
+    }
+}
+
+/// Reads and checks the sealed folder of the release in `dir` against the
+/// blake3 the release recorded: its manifest's hash, and every file it
+/// lists. Returns the sealed manifest and its folder; an error names what
+/// does not match.
+pub fn read_sealed(dir: &Path, sealed: &Path, expected_blake3: &str) -> Result<SealedManifest> {
+    let mp = sealed.join("manifest.json");
+    let bytes = std::fs::read(&mp).map_err(|e| Error::io(&mp, e))?;
+    let h = blake3::hash(&bytes).to_hex().to_string();
+    if h != expected_blake3 {
+        return Err(Error::invalid(
+            mp.display().to_string(),
+            format!(
+                "has blake3 {h}, but the release {} recorded {expected_blake3}: this is not its sealed part, or it changed",
+                dir.display()
+            ),
+        ));
+    }
+    let m: SealedManifest = serde_json::from_slice(&bytes).map_err(|e| {
+        Error::invalid(
+            mp.display().to_string(),
+            format!("not a sealed manifest ({e})"),
+        )
+    })?;
+    for f in &m.files {
+        let p = sealed.join(&f.path);
+        let rel = Path::new(&f.path);
+        if rel.is_absolute()
+            || rel
+                .components()
+                .any(|c| !matches!(c, std::path::Component::Normal(_)))
+        {
+            return Err(Error::invalid(
+                mp.display().to_string(),
+                format!(
+                    "lists `{}`, a path outside the sealed folder; the manifest is damaged",
+                    f.path
+                ),
+            ));
+        }
+        let (fh, n) = hash_file(&p)?;
+        if fh != f.blake3 || n != f.size {
+            return Err(Error::invalid(
+                p.display().to_string(),
+                format!(
+                    "changed since the release ({n} bytes, blake3 {fh}; the sealed manifest says {} bytes, blake3 {})",
+                    f.size, f.blake3
+                ),
+            ));
+        }
+    }
+    Ok(m)
+}
+
+/// The sealed folder beside a release with a withheld test split, when it
+/// is there: checked with [`read_sealed`], its withheld list against the
+/// release's. Absent is not a problem (a published copy has no sealed part).
+fn check_sealed(dir: &Path, m: &ReleaseManifest, problems: &mut Vec<String>) -> Option<PathBuf> {
+    let h = m.sealed_manifest_blake3.as_ref()?;
+    let sdir = sealed_dir(dir);
+    if !sdir.is_dir() {
+        return None;
+    }
+    match read_sealed(dir, &sdir, h) {
+        Ok(sm) => {
+            let listed: Vec<&String> = sm.files.iter().map(|f| &f.path).collect();
+            if listed != m.withheld.iter().collect::<Vec<_>>() {
+                problems.push(format!(
+                    "the sealed folder {} lists other files than manifest.json's `withheld`",
+                    sdir.display()
+                ));
+            }
+            Some(sdir)
+        }
+        Err(e) => {
+            problems.push(e.to_string());
+            None
         }
     }
 }

@@ -1,0 +1,293 @@
+//! The baselines a release scores through `build-corpus score` and shows
+//! in its data card: what simple or alternative methods score on the test
+//! split, so that a submitted method's score has something to stand
+//! beside.
+//!
+//! | baseline | task | what |
+//! |---|---|---|
+//! | `mean face` | correspondence, reconstruction | the corpus's average face, aligned to each face by a similarity on its landmarks: a method that registers nothing |
+//! | `preset <name>` | correspondence | each test scan prepared as the build does and registered with the other presets (`register::RegisterParams::preset`, without the recipe's overrides), from the landmarks the build used |
+//! | `dense truth` | correspondence | the true positions of the reference's vertices on each scan (only when the recipe gives truth files): how far the corpus itself is from the truth, in the scorer's terms |
+//! | `detected landmarks` | landmarks | the landmarks the build detected (only when it detects) |
+//! | `registered landmarks` | landmarks | the reference's landmarks where the registration carried them |
+//!
+//! The corpus's own preset is not a baseline: it scores 0 against itself
+//! by construction. A baseline that cannot be computed (no test face, a
+//! registration that fails) is left out with the reason in
+//! [`Baselines::notes`].
+
+use crate::error::{Error, Result};
+use crate::landmarks::Landmarks;
+use crate::mesh::Mesh;
+use crate::recipe::Plan;
+use crate::score::{self, Alignment, Score, Split, SubmissionFrame, Task};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The presets tried as baselines (besides the corpus's own).
+pub const PRESETS: [&str; 2] = ["default", "thesis"];
+
+/// One baseline's score.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Baseline {
+    /// Its name (`mean face`, `preset thesis`, ...).
+    pub name: String,
+    /// What it is, in one sentence.
+    pub description: String,
+    /// Its score.
+    pub score: Score,
+}
+
+/// Every baseline of a release, and why any was left out.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct Baselines {
+    /// The scores, in the order of the module's table.
+    pub baselines: Vec<Baseline>,
+    /// Baselines left out, each with the reason.
+    pub notes: Vec<String>,
+}
+
+/// Scores the baselines of the corpus frozen in `corpus_dir` (built from
+/// `plan`), writing their submissions under `work` (a folder the caller
+/// removes).
+pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
+    let corpus = super::read::Corpus::read(corpus_dir)?;
+    let test: Vec<&super::read::FaceRow> = corpus
+        .faces
+        .iter()
+        .filter(|f| f.ok() && f.split == "test")
+        .collect();
+    let mut out = Baselines::default();
+    if test.is_empty() {
+        out.notes
+            .push("no registered test face: the baselines score the test split".into());
+        return Ok(out);
+    }
+    let ids: Vec<String> = test.iter().map(|f| f.face.clone()).collect();
+    let lm_of = |origin: &str| -> Result<BTreeMap<String, Landmarks>> {
+        score::landmarks_table(&corpus_dir.join("landmarks.parquet"), origin)
+    };
+    let (file_lm, detected_lm, registered_lm) =
+        (lm_of("file")?, lm_of("detected")?, lm_of("registered")?);
+    // The landmarks each face was registered from.
+    let used = |id: &str| -> Option<Landmarks> {
+        if crate::pipeline::detects(plan) {
+            detected_lm.get(id).map(|l| {
+                Landmarks(
+                    l.0.iter()
+                        .filter(|(n, _)| plan.registration_landmarks.contains(n))
+                        .map(|(n, p)| (*n, *p))
+                        .collect(),
+                )
+            })
+        } else {
+            file_lm.get(id).cloned()
+        }
+    };
+    let score_dir = |name: &str, task: Task| -> Result<Score> {
+        score::score(&score::Request {
+            target: corpus_dir.to_path_buf(),
+            submission: work.join(name),
+            task,
+            split: Split::Test,
+            frame: SubmissionFrame::Corpus,
+            alignment: Alignment::Similarity,
+            sealed: None,
+        })
+    };
+    let (reference, _) = crate::pipeline::load_reference(plan)?;
+
+    // The mean face, aligned on each face's landmarks.
+    let avg = corpus.mesh("average.off")?;
+    let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
+    let avg_lm = Landmarks(
+        anchors
+            .iter()
+            .map(|a| (a.name, a.position(&avg.positions)))
+            .collect(),
+    );
+    let dir = work.join("mean");
+    let mut placed = true;
+    for id in &ids {
+        let Some(target) = file_lm.get(id).cloned().or_else(|| used(id)) else {
+            placed = false;
+            break;
+        };
+        let names = avg_lm.shared_names(&target);
+        let src: Vec<[f64; 3]> = names.iter().filter_map(|n| avg_lm.get(*n)).collect();
+        let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| target.get(*n)).collect();
+        let Ok(t) = crate::register::tps::umeyama(&src, &dst, None) else {
+            placed = false;
+            break;
+        };
+        let moved = |p: [f64; 3]| crate::register::tps::apply_linear(&t, p);
+        let m = Mesh::new(
+            avg.positions.iter().map(|p| moved(*p)).collect(),
+            avg.triangles.clone(),
+        );
+        write_submission(&dir, id, Some(&m), Some(&avg_lm.map(moved)))?;
+    }
+    if placed {
+        let what = "the corpus's average face, aligned to each face by a similarity on its landmarks (no registration)";
+        for task in [Task::Correspondence, Task::Reconstruction] {
+            out.baselines.push(Baseline {
+                name: "mean face".into(),
+                description: what.into(),
+                score: score_dir("mean", task)?,
+            });
+        }
+    } else {
+        out.notes.push(
+            "mean face: a test face has fewer than 3 landmarks in common with the reference".into(),
+        );
+    }
+
+    // The other presets and the dense truth, from the scans prepared again.
+    let inputs = crate::pipeline::discover(plan)?;
+    let faces: Vec<_> = inputs.iter().filter(|f| ids.contains(&f.id)).collect();
+    let prepared: Vec<Result<crate::pipeline::PreparedScan>> = faces
+        .par_iter()
+        .map(|f| {
+            let bytes = std::fs::read(&f.path).map_err(|e| Error::io(&f.path, e))?;
+            let lm_ok = f.landmarks.is_file();
+            let p = crate::pipeline::prepare(plan, f, &bytes, lm_ok, reference.mesh.n_vertices())?;
+            let p = crate::pipeline::despike_stage(p, &plan.despike);
+            let mut p = crate::pipeline::smooth_stage(p, &plan.smooth);
+            if let Some(l) = used(&f.id) {
+                p.landmarks = l;
+            }
+            Ok(p)
+        })
+        .collect();
+    let prepared: Vec<crate::pipeline::PreparedScan> = match prepared.into_iter().collect() {
+        Ok(p) => p,
+        Err(e) => {
+            out.notes.push(format!(
+                "presets and dense truth: a test scan could not be prepared again ({e})"
+            ));
+            return finish(out, &ids, &detected_lm, &registered_lm, work, score_dir);
+        }
+    };
+    let mut gates = plan.gates.clone();
+    gates.enabled = false;
+    for preset in PRESETS.iter().filter(|p| **p != plan.preset) {
+        let Some(params) = crate::register::RegisterParams::preset(preset) else {
+            continue;
+        };
+        let shapes: Vec<Result<Vec<[f64; 3]>>> = faces
+            .par_iter()
+            .zip(&prepared)
+            .map(|(f, p)| {
+                match crate::pipeline::register_and_measure(
+                    &params, &gates, &reference, &anchors, p, None, None, &f.path,
+                )? {
+                    crate::pipeline::Measured::Face(r) => Ok(r.shape.positions),
+                    crate::pipeline::Measured::Refused(_, why) => {
+                        Err(Error::invalid(f.path.display().to_string(), why.join("; ")))
+                    }
+                }
+            })
+            .collect();
+        let name = format!("preset-{preset}");
+        let mut ok = true;
+        for (f, s) in faces.iter().zip(shapes) {
+            match s {
+                Ok(pos) => write_submission(
+                    &work.join(&name),
+                    &f.id,
+                    Some(&Mesh::new(pos, reference.mesh.triangles.clone())),
+                    None,
+                )?,
+                Err(e) => {
+                    out.notes
+                        .push(format!("preset {preset}: {} did not register ({e})", f.id));
+                    ok = false;
+                    break;
+                }
+            }
+        }
+        if ok {
+            out.baselines.push(Baseline {
+                name: format!("preset {preset}"),
+                description: format!("each test scan prepared as the build does and registered from the same landmarks with the `{preset}` preset (without the recipe's [register] overrides)"),
+                score: score_dir(&name, Task::Correspondence)?,
+            });
+        }
+    }
+    if prepared.iter().all(|p| p.truth.is_some()) {
+        for (f, p) in faces.iter().zip(&prepared) {
+            let truth = p.truth.clone().unwrap_or_default();
+            write_submission(
+                &work.join("truth"),
+                &f.id,
+                Some(&Mesh::new(truth, reference.mesh.triangles.clone())),
+                None,
+            )?;
+        }
+        out.baselines.push(Baseline {
+            name: "dense truth".into(),
+            description: "the true position of every reference vertex on each scan (the recipe's truth files): how far this corpus is from the truth".into(),
+            score: score_dir("truth", Task::Correspondence)?,
+        });
+    }
+    finish(out, &ids, &detected_lm, &registered_lm, work, score_dir)
+}
+
+/// The landmark baselines, which need nothing but the corpus's tables.
+fn finish(
+    mut out: Baselines,
+    ids: &[String],
+    detected: &BTreeMap<String, Landmarks>,
+    registered: &BTreeMap<String, Landmarks>,
+    work: &Path,
+    score_dir: impl Fn(&str, Task) -> Result<Score>,
+) -> Result<Baselines> {
+    for (name, table, what) in [
+        (
+            "detected landmarks",
+            detected,
+            "the landmarks the build detected on each scan",
+        ),
+        (
+            "registered landmarks",
+            registered,
+            "the reference's landmarks where the registration carried them on each face",
+        ),
+    ] {
+        if !ids.iter().all(|id| table.contains_key(id)) {
+            continue;
+        }
+        let dir = name.replace(' ', "-");
+        for id in ids {
+            write_submission(&work.join(&dir), id, None, table.get(id))?;
+        }
+        out.baselines.push(Baseline {
+            name: name.into(),
+            description: what.into(),
+            score: score_dir(&dir, Task::Landmarks)?,
+        });
+    }
+    Ok(out)
+}
+
+fn write_submission(
+    dir: &Path,
+    id: &str,
+    mesh: Option<&Mesh>,
+    lm: Option<&Landmarks>,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    if let Some(m) = mesh {
+        crate::io::write_mesh(&dir.join(format!("{id}.off")), m)?;
+    }
+    if let Some(l) = lm {
+        crate::io::landmarks::write(
+            &dir.join(format!("{id}.landmarks.json")),
+            crate::frame::Units::Mm,
+            l,
+        )?;
+    }
+    Ok(())
+}
