@@ -263,6 +263,11 @@ enum Command {
         /// (default: X.Y.Z.sealed beside the release).
         #[arg(long)]
         sealed: Option<PathBuf>,
+        /// Correspondence: score against the meshes of this folder (such
+        /// as a synthetic corpus's dense truth, `<face>.off` in the
+        /// reference's topology) instead of the corpus's registered faces.
+        #[arg(long)]
+        truth: Option<PathBuf>,
         /// Also write the score as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -927,6 +932,7 @@ fn main() -> ExitCode {
             frame,
             alignment,
             sealed,
+            truth,
             json,
             markdown,
         }) => {
@@ -938,6 +944,7 @@ fn main() -> ExitCode {
                 frame,
                 alignment,
                 sealed,
+                truth,
             };
             let written = facecorpus::score::score(&req).and_then(|score| {
                 let md = score.markdown();

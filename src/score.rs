@@ -176,6 +176,12 @@ pub struct Request {
     /// The sealed folder of a release with a withheld test split (default:
     /// `X.Y.Z.sealed` beside the release).
     pub sealed: Option<PathBuf>,
+    /// Correspondence: score against the meshes of this folder (one
+    /// `<face>.off` per face in the reference's topology, in the
+    /// submission's frame, such as the dense truth of a synthetic corpus)
+    /// instead of the corpus's registered faces. The vertices scored are
+    /// still those that lie over the scan.
+    pub truth: Option<PathBuf>,
 }
 
 /// What was scored against.
@@ -288,6 +294,9 @@ pub struct Score {
     /// The alignment (reconstruction only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub alignment: Option<Alignment>,
+    /// What the submission was scored against: `corpus` (its registered
+    /// faces or landmark files) or `truth` (the meshes of [`Request::truth`]).
+    pub against: String,
     /// Every distance of every face, pooled.
     pub overall: ErrorStats,
     /// Per face region (correspondence and reconstruction, when the corpus
@@ -652,6 +661,12 @@ pub fn score(req: &Request) -> Result<Score> {
             "the submission is not a folder: give the folder of per-face files",
         ));
     }
+    if req.truth.is_some() && req.task != Task::Correspondence {
+        return Err(Error::invalid(
+            "score --truth",
+            "scoring against truth meshes is for the correspondence task only",
+        ));
+    }
     let faces = faces(&target.corpus, req.split, target.train_only)?;
     let reference = crate::io::read_mesh(
         &target.corpus.join("reference.off"),
@@ -771,6 +786,12 @@ pub fn score(req: &Request) -> Result<Score> {
         split: req.split,
         frame: req.frame,
         alignment: (req.task == Task::Reconstruction).then_some(req.alignment),
+        against: if req.truth.is_some() {
+            "truth"
+        } else {
+            "corpus"
+        }
+        .into(),
         overall,
         regions: region_scores,
         landmarks: landmark_scores,
@@ -799,7 +820,7 @@ fn correspondence(
             ),
         ));
     }
-    let (pos, over) = shape(shapes, face.ok_index, &face.id)?;
+    let (mut pos, over) = shape(shapes, face.ok_index, &face.id)?;
     if pos.len() != sub.n_vertices() {
         return Err(Error::invalid(
             shapes.display().to_string(),
@@ -810,6 +831,22 @@ fn correspondence(
                 sub.n_vertices()
             ),
         ));
+    }
+    if let Some(dir) = &req.truth {
+        let (t, file) = submitted_mesh(dir, face, req.frame)?;
+        let shown = dir.join(&file).display().to_string();
+        if t.n_vertices() != pos.len() {
+            return Err(Error::invalid(
+                shown,
+                format!(
+                    "has {} vertices, the reference {}: the truth is in the reference's topology",
+                    t.n_vertices(),
+                    pos.len()
+                ),
+            ));
+        }
+        check_units(&t.positions, &pos, &shown, req.frame)?;
+        pos = t.positions;
     }
     check_units(&sub.positions, &pos, &shown, req.frame)?;
     let (mut d, mut r) = (Vec::new(), Vec::new());
@@ -958,6 +995,9 @@ impl Score {
             t.version,
             t.kind
         ));
+        if self.against == "truth" {
+            s.push_str("- scored against the truth meshes given with --truth, not the corpus's registered faces\n");
+        }
         s.push_str(&format!(
             "- target manifest blake3: `{}`\n- split: {}, {} faces scored\n- submission frame: {}\n",
             t.manifest_blake3,

@@ -848,6 +848,41 @@ fn a_submission_equal_to_the_corpus_scores_zero_and_a_shift_scores_the_shift() {
     assert!(f(&s, &["overall", "max_mm"]) < 1e-3, "{}", s["overall"]);
     assert_eq!(s["alignment"], "similarity");
 
+    // Against the dense truth instead of the corpus: the corpus's own faces
+    // then score what the release's `dense truth` baseline scored.
+    let truth = scored_demo().0.join("truth");
+    std::fs::create_dir_all(&truth).unwrap();
+    for face in test_faces(corpus) {
+        std::fs::copy(
+            corpus.join(format!("synth/{face}.truth.off")),
+            truth.join(format!("{face}.off")),
+        )
+        .unwrap();
+    }
+    let t = truth.display().to_string();
+    let s = score_json(rel, &same, "correspondence", &["--truth", &t]);
+    assert_eq!(s["against"], "truth");
+    let b: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(rel.join("benchmark/baselines.json")).unwrap())
+            .unwrap();
+    let dense = b["baselines"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["name"] == "dense truth")
+        .unwrap();
+    for k in ["n", "mean_mm", "max_mm", "within_2mm"] {
+        let (a, d) = (f(&s, &["overall", k]), f(dense, &["score", "overall", k]));
+        assert!(
+            (a - d).abs() < 1e-6,
+            "{k}: {a} against the truth, {d} in the baseline"
+        );
+    }
+    assert!(f(&s, &["overall", "mean_mm"]) > 0.1);
+    let r = score_args(rel, &same, "landmarks", &["--truth", &t]);
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("correspondence task only"));
+
     // Scaled by 1.1: the similarity alignment undoes it, the rigid one not.
     let scaled = submission("scaled", corpus, [0.0; 3], 1.1);
     let sim = score_json(rel, &scaled, "reconstruction", &[]);

@@ -7,7 +7,7 @@
 //! |---|---|---|
 //! | `mean face` | correspondence, reconstruction | the corpus's average face, aligned to each face by a similarity on its landmarks: a method that registers nothing |
 //! | `preset <name>` | correspondence | each test scan prepared as the build does and registered with the other presets (`register::RegisterParams::preset`, without the recipe's overrides), from the landmarks the build used |
-//! | `dense truth` | correspondence | the true positions of the reference's vertices on each scan (only when the recipe gives truth files): how far the corpus itself is from the truth, in the scorer's terms |
+//! | `dense truth` | correspondence | the true positions of the reference's vertices on each scan (only when the recipe gives truth files): how far the corpus itself is from the truth, in the scorer's terms; with it, every other correspondence baseline is also scored against the truth ([`Baseline::truth_score`]) |
 //! | `detected landmarks` | landmarks | the landmarks the build detected (only when it detects) |
 //! | `registered landmarks` | landmarks | the reference's landmarks where the registration carried them |
 //!
@@ -36,8 +36,15 @@ pub struct Baseline {
     pub name: String,
     /// What it is, in one sentence.
     pub description: String,
-    /// Its score.
+    /// Its score against the corpus.
     pub score: Score,
+    /// Correspondence baselines of a corpus with dense truth: the same
+    /// submission scored against the truth (`score --truth`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth_score: Option<Score>,
+    /// The work folder it was scored from (not kept after the release).
+    #[serde(skip)]
+    pub submission: String,
 }
 
 /// Every baseline of a release, and why any was left out.
@@ -95,6 +102,7 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
             frame: SubmissionFrame::Corpus,
             alignment: Alignment::Similarity,
             sealed: None,
+            truth: None,
         })
     };
     let (reference, _) = crate::pipeline::load_reference(plan)?;
@@ -136,6 +144,8 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
                 name: "mean face".into(),
                 description: what.into(),
                 score: score_dir("mean", task)?,
+                truth_score: None,
+                submission: "mean".into(),
             });
         }
     } else {
@@ -213,6 +223,8 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
                 name: format!("preset {preset}"),
                 description: format!("each test scan prepared as the build does and registered from the same landmarks with the `{preset}` preset (without the recipe's [register] overrides)"),
                 score: score_dir(&name, Task::Correspondence)?,
+                truth_score: None,
+                submission: name.clone(),
             });
         }
     }
@@ -230,7 +242,25 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
             name: "dense truth".into(),
             description: "the true position of every reference vertex on each scan (the recipe's truth files): how far this corpus is from the truth".into(),
             score: score_dir("truth", Task::Correspondence)?,
+            truth_score: None,
+            submission: "truth".into(),
         });
+        for b in out
+            .baselines
+            .iter_mut()
+            .filter(|b| b.score.task == Task::Correspondence && b.submission != "truth")
+        {
+            b.truth_score = Some(score::score(&score::Request {
+                target: corpus_dir.to_path_buf(),
+                submission: work.join(&b.submission),
+                task: Task::Correspondence,
+                split: Split::Test,
+                frame: SubmissionFrame::Corpus,
+                alignment: Alignment::Similarity,
+                sealed: None,
+                truth: Some(work.join("truth")),
+            })?);
+        }
     }
     finish(out, &ids, &detected_lm, &registered_lm, work, score_dir)
 }
@@ -267,6 +297,8 @@ fn finish(
             name: name.into(),
             description: what.into(),
             score: score_dir(&dir, Task::Landmarks)?,
+            truth_score: None,
+            submission: dir.clone(),
         });
     }
     Ok(out)

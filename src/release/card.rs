@@ -920,12 +920,18 @@ fn benchmark_section(i: &CardInput) -> String {
         return s;
     };
     if !b.baselines.is_empty() {
-        s.push_str("\n\n**Baselines** on the test split (mm; the corpus's own registration scores 0 against itself by construction):\n\n| baseline | task | faces | mean | median | p95 | within 2 mm | what |\n|---|---|---:|---:|---:|---:|---:|---|\n");
+        let truth = b.baselines.iter().any(|x| x.truth_score.is_some());
+        s.push_str(&format!(
+            "\n\n**Baselines** on the test split (mm; the corpus's own registration scores 0 against itself by construction{}):\n\n| baseline | task | faces | mean | median | p95 | within 2 mm |{} what |\n|---|---|---:|---:|---:|---:|---:|{}---|\n",
+            if truth { "; *against truth*: the same submission scored against the dense truth, where the corpus itself is at the `dense truth` row's mean" } else { "" },
+            if truth { " mean against truth |" } else { "" },
+            if truth { "---:|" } else { "" },
+        ));
         for x in &b.baselines {
             let o = &x.score.overall;
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.1} % | {} |",
+                "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.1} % |{} {} |",
                 x.name,
                 x.score.task.as_str(),
                 x.score.faces.len(),
@@ -933,6 +939,11 @@ fn benchmark_section(i: &CardInput) -> String {
                 o.median_mm,
                 o.p95_mm,
                 100.0 * o.within_2mm,
+                match (&x.truth_score, truth) {
+                    (Some(t), _) => format!(" {:.2} |", t.overall.mean_mm),
+                    (None, true) => " – |".to_string(),
+                    (None, false) => String::new(),
+                },
                 x.description
             );
         }
