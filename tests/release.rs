@@ -1230,3 +1230,52 @@ fn the_baselines_reproduce_the_corpus_with_its_own_preset_and_fill_the_card() {
         default.score.overall
     );
 }
+
+/// MeshMonk among the baselines: run by `.ci/run` with
+/// `FACECORPUS_PEER_PYTHON` naming a Python that has `pip install meshmonk
+/// numpy` (it is not a dependency of the plain test command).
+#[test]
+#[ignore = "needs MeshMonk: .ci/run installs it and runs this with --ignored"]
+fn meshmonk_is_scored_as_a_baseline_when_its_python_is_given() {
+    let py = std::env::var(release::baselines::PEER_PYTHON).unwrap_or_else(|_| {
+        panic!(
+            "set {} to a Python with `pip install meshmonk numpy` (.ci/run makes one)",
+            release::baselines::PEER_PYTHON
+        )
+    });
+    assert!(
+        std::process::Command::new(&py)
+            .args(["-c", "import meshmonk"])
+            .status()
+            .is_ok_and(|s| s.success()),
+        "{py} cannot import meshmonk"
+    );
+    let dir = common::tempdir("release-meshmonk");
+    let recipe = reduced_demo(&dir);
+    let plan = build(&recipe);
+    let corpus = dir.join("demo-corpus");
+    let work = dir.join("work");
+    let b = release::baselines::run(&plan, &corpus, &work).unwrap();
+    let mm = b
+        .baselines
+        .iter()
+        .find(|x| x.name == "MeshMonk")
+        .unwrap_or_else(|| panic!("no MeshMonk baseline: {:?}", b.notes));
+    assert!(mm.description.contains("MeshMonk 0."), "{}", mm.description);
+    assert_eq!(mm.score.faces.len(), test_faces(&corpus).len());
+    // A registration: closer to the truth than the unregistered mean face
+    // is to the corpus, and not the corpus itself.
+    let t = mm.truth_score.as_ref().expect("the reduced demo has truth");
+    let mean = b.baselines.iter().find(|x| x.name == "mean face").unwrap();
+    assert!(t.overall.mean_mm.is_finite() && mm.score.overall.mean_mm > 0.01);
+    assert!(
+        mm.score.overall.mean_mm < 2.0 * mean.score.overall.mean_mm,
+        "MeshMonk {} mm, mean face {} mm",
+        mm.score.overall.mean_mm,
+        mean.score.overall.mean_mm
+    );
+    // The same score a second time: the card's bytes do not depend on the run.
+    let again = release::baselines::run(&plan, &corpus, &dir.join("work2")).unwrap();
+    let mm2 = again.baselines.iter().find(|x| x.name == "MeshMonk").unwrap();
+    assert_eq!(mm2.score, mm.score);
+}

@@ -7,6 +7,7 @@
 //! |---|---|---|
 //! | `mean face` | correspondence, reconstruction | the corpus's average face, aligned to each face by a similarity on its landmarks: a method that registers nothing |
 //! | `preset <name>` | correspondence | each test scan prepared as the build does and registered with the other presets (`register::RegisterParams::preset`, without the recipe's overrides), from the landmarks the build used |
+//! | `MeshMonk` | correspondence | MeshMonk's pyramid registration (default parameters) of the reference, aligned on the landmarks, onto each prepared test scan, when the Python named by `FACECORPUS_PEER_PYTHON` (default `python3`) imports `meshmonk` (`scripts/meshmonk_baseline.py`) |
 //! | `dense truth` | correspondence | the true positions of the reference's vertices on each scan (only when the recipe gives truth files): how far the corpus itself is from the truth, in the scorer's terms; with it, every other correspondence baseline is also scored against the truth ([`Baseline::truth_score`]) |
 //! | `detected landmarks` | landmarks | the landmarks the build detected (only when it detects) |
 //! | `registered landmarks` | landmarks | the reference's landmarks where the registration carried them |
@@ -228,6 +229,20 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
             });
         }
     }
+    match meshmonk(&reference, &faces, &prepared, work) {
+        Ok(Some(version)) => out.baselines.push(Baseline {
+            name: "MeshMonk".into(),
+            description: format!("MeshMonk {version}'s pyramid registration with its default parameters of the reference, aligned by a similarity on the landmarks, onto each test scan as the build prepared it"),
+            score: score_dir("meshmonk", Task::Correspondence)?,
+            truth_score: None,
+            submission: "meshmonk".into(),
+        }),
+        Ok(None) => out.notes.push(format!(
+            "MeshMonk: not installed for `{}` (pip install meshmonk numpy; {PEER_PYTHON} names another Python)",
+            peer_python()
+        )),
+        Err(e) => out.notes.push(format!("MeshMonk: {e}")),
+    }
     if prepared.iter().all(|p| p.truth.is_some()) {
         for (f, p) in faces.iter().zip(&prepared) {
             let truth = p.truth.clone().unwrap_or_default();
@@ -263,6 +278,92 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
         }
     }
     finish(out, &ids, &detected_lm, &registered_lm, work, score_dir)
+}
+
+/// The environment variable naming the Python that has MeshMonk (default
+/// `python3`).
+pub const PEER_PYTHON: &str = "FACECORPUS_PEER_PYTHON";
+
+/// The MeshMonk baseline's script, written into the work folder to run.
+const MESHMONK_SCRIPT: &str = include_str!("../../scripts/meshmonk_baseline.py");
+
+fn peer_python() -> String {
+    std::env::var(PEER_PYTHON).unwrap_or_else(|_| "python3".into())
+}
+
+/// Registers the reference onto each prepared test scan with MeshMonk
+/// (`scripts/meshmonk_baseline.py`) into `work/meshmonk/`; the MeshMonk
+/// version, or `None` when the peer Python cannot import it.
+fn meshmonk(
+    reference: &crate::register::Reference,
+    faces: &[&crate::pipeline::FaceInput],
+    prepared: &[crate::pipeline::PreparedScan],
+    work: &Path,
+) -> Result<Option<String>> {
+    let py = peer_python();
+    let found = std::process::Command::new(&py)
+        .args(["-c", "import meshmonk, numpy"])
+        .output();
+    if !found.is_ok_and(|o| o.status.success()) {
+        return Ok(None);
+    }
+    let input = work.join("meshmonk-in");
+    std::fs::create_dir_all(&input).map_err(|e| Error::io(&input, e))?;
+    for (f, p) in faces.iter().zip(prepared) {
+        let names = reference.landmarks.shared_names(&p.landmarks);
+        let src: Vec<[f64; 3]> = names
+            .iter()
+            .filter_map(|n| reference.landmarks.get(*n))
+            .collect();
+        let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| p.landmarks.get(*n)).collect();
+        let t = crate::register::tps::umeyama(&src, &dst, None).map_err(|e| {
+            Error::invalid(
+                f.path.display().to_string(),
+                format!("cannot align the reference on its landmarks ({e})"),
+            )
+        })?;
+        let floating = Mesh::new(
+            reference
+                .mesh
+                .positions
+                .iter()
+                .map(|q| crate::register::tps::apply_linear(&t, *q))
+                .collect(),
+            reference.mesh.triangles.clone(),
+        );
+        crate::io::write_mesh(&input.join(format!("{}.floating.off", f.id)), &floating)?;
+        let plain = Mesh::new(p.mesh.positions.clone(), p.mesh.triangles.clone());
+        crate::io::write_mesh(&input.join(format!("{}.scan.off", f.id)), &plain)?;
+    }
+    let script = work.join("meshmonk_baseline.py");
+    crate::io::write_atomic(&script, MESHMONK_SCRIPT.as_bytes())?;
+    let out = std::process::Command::new(&py)
+        .arg(&script)
+        .arg(&input)
+        .arg(work.join("meshmonk"))
+        .output()
+        .map_err(|e| Error::io(&script, e))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let tail: Vec<&str> = err.lines().rev().take(3).collect();
+        return Err(Error::invalid(
+            "MeshMonk baseline",
+            format!(
+                "{py} {} failed ({}): {}",
+                script.display(),
+                out.status,
+                tail.into_iter().rev().collect::<Vec<_>>().join(" / ")
+            ),
+        ));
+    }
+    let version = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .next()
+        .and_then(|l| l.strip_prefix("meshmonk "))
+        .unwrap_or("(version unknown)")
+        .trim()
+        .to_string();
+    Ok(Some(version))
 }
 
 /// The landmark baselines, which need nothing but the corpus's tables.
