@@ -1276,6 +1276,10 @@ fn meshmonk_is_scored_as_a_baseline_when_its_python_is_given() {
     );
     // The same score a second time: the card's bytes do not depend on the run.
     let again = release::baselines::run(&plan, &corpus, &dir.join("work2")).unwrap();
-    let mm2 = again.baselines.iter().find(|x| x.name == "MeshMonk").unwrap();
+    let mm2 = again
+        .baselines
+        .iter()
+        .find(|x| x.name == "MeshMonk")
+        .unwrap();
     assert_eq!(mm2.score, mm.score);
 }

@@ -856,7 +856,7 @@ fn assemble(
     })
 }
 
-/// What [`withhold_test`] set aside.
+/// What `--withhold-test` ([`ReleaseOptions::withhold_test`]) set aside.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Withheld {
     /// The withheld files (paths as in an unsealed release), sorted.
