@@ -1283,3 +1283,30 @@ fn meshmonk_is_scored_as_a_baseline_when_its_python_is_given() {
         .unwrap();
     assert_eq!(mm2.score, mm.score);
 }
+
+#[test]
+fn a_release_whose_test_scans_moved_leaves_their_baselines_out_with_the_reason() {
+    let dir = common::tempdir("release-moved-scans");
+    let recipe = reduced_demo(&dir);
+    let plan = build(&recipe);
+    let corpus = dir.join("demo-corpus");
+    let gone = &test_faces(&corpus)[0];
+    std::fs::rename(
+        corpus.join(format!("synth/{gone}.txt")),
+        dir.join(format!("{gone}.txt")),
+    )
+    .unwrap();
+    let s = release::release(&plan, None).unwrap();
+    let card = std::fs::read_to_string(s.dir.join("README.md")).unwrap();
+    assert!(
+        card.contains("Left out: presets, MeshMonk and dense truth: 1 of the"),
+        "{card}"
+    );
+    // The baselines that need only the corpus are still there.
+    assert!(card.contains("| mean face | correspondence |"), "{card}");
+    assert!(
+        card.contains("| registered landmarks | landmarks |"),
+        "{card}"
+    );
+    assert!(release::verify(&s.dir).unwrap().ok());
+}

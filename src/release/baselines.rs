@@ -106,7 +106,18 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
             truth: None,
         })
     };
-    let (reference, _) = crate::pipeline::load_reference(plan)?;
+    // The reference and the scans are read again from where the recipe
+    // names them: when they moved since the build, the baselines that need
+    // them are left out (with the reason), not the release.
+    let reference = match crate::pipeline::load_reference(plan) {
+        Ok((r, _)) => r,
+        Err(e) => {
+            out.notes.push(format!(
+                "mean face, presets, MeshMonk and dense truth: the reference cannot be read again ({e})"
+            ));
+            return finish(out, &ids, &detected_lm, &registered_lm, work, score_dir);
+        }
+    };
 
     // The mean face, aligned on each face's landmarks.
     let avg = corpus.mesh("average.off")?;
@@ -156,12 +167,39 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
     }
 
     // The other presets and the dense truth, from the scans prepared again.
-    let inputs = crate::pipeline::discover(plan)?;
+    let inputs = match crate::pipeline::discover(plan) {
+        Ok(i) => i,
+        Err(e) => {
+            out.notes.push(format!(
+                "presets, MeshMonk and dense truth: the scans cannot be found again ({e})"
+            ));
+            return finish(out, &ids, &detected_lm, &registered_lm, work, score_dir);
+        }
+    };
     let faces: Vec<_> = inputs.iter().filter(|f| ids.contains(&f.id)).collect();
+    if faces.len() != ids.len() {
+        out.notes.push(format!(
+            "presets, MeshMonk and dense truth: {} of the {} test scans are no longer in the input folder",
+            ids.len() - faces.len(),
+            ids.len()
+        ));
+        return finish(out, &ids, &detected_lm, &registered_lm, work, score_dir);
+    }
+    let hashes: BTreeMap<&str, &str> = test
+        .iter()
+        .map(|f| (f.face.as_str(), f.source_blake3.as_str()))
+        .collect();
     let prepared: Vec<Result<crate::pipeline::PreparedScan>> = faces
         .par_iter()
         .map(|f| {
             let bytes = std::fs::read(&f.path).map_err(|e| Error::io(&f.path, e))?;
+            let h = blake3::hash(&bytes).to_hex().to_string();
+            if hashes.get(f.id.as_str()) != Some(&h.as_str()) {
+                return Err(Error::invalid(
+                    f.path.display().to_string(),
+                    "changed since the corpus was built",
+                ));
+            }
             let lm_ok = f.landmarks.is_file();
             let p = crate::pipeline::prepare(plan, f, &bytes, lm_ok, reference.mesh.n_vertices())?;
             let p = crate::pipeline::despike_stage(p, &plan.despike);
