@@ -27,17 +27,23 @@
 //! The result ([`Score`]) names the target's version and manifest hash,
 //! and its JSON and Markdown are the same bytes for the same inputs,
 //! whatever the thread count.
+//!
+//! The parts: `answers` (locating the target and its sealed part, the
+//! faces, shapes and landmark tables, reading and checking each face's
+//! submitted files) and `report` (the JSON and the Markdown).
+
+mod answers;
+mod report;
+
+pub use answers::landmarks_table;
 
 use crate::corpus::regions;
 use crate::error::{Error, Result};
-use crate::frame::{FrameTransform, SignedAxis};
 use crate::landmarks::{LandmarkName, Landmarks};
 use crate::mesh::{self, Mesh};
-use crate::release::read::{self, Columns};
+use crate::release::read;
 use crate::release::stats;
-use arrow::array::{Array, Float32Array, StringArray};
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use parquet::arrow::ProjectionMask;
+use answers::{check_units, submitted_landmarks, submitted_mesh, Face};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -308,353 +314,9 @@ pub struct Score {
     pub faces: Vec<FaceScore>,
 }
 
-/// A located target: where its corpus and its answers are, and what it is.
-struct Target {
-    info: TargetInfo,
-    /// The corpus folder (faces, manifest, reference, regions).
-    corpus: PathBuf,
-    /// The table of registered shapes, one row group per face.
-    shapes: PathBuf,
-    /// The landmarks table.
-    landmarks: PathBuf,
-    /// Whose row groups `shapes` holds: every registered face, or only the
-    /// train split's (a release whose test split is withheld, without its
-    /// sealed part).
-    train_only: bool,
-}
-
-fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<Target> {
-    let inner = dir.join("corpus");
-    if inner.join("manifest.json").is_file() && dir.join("manifest.json").is_file() {
-        let p = dir.join("manifest.json");
-        let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-        let m: crate::release::ReleaseManifest = serde_json::from_slice(&bytes).map_err(|e| {
-            Error::invalid(
-                p.display().to_string(),
-                format!("not a release manifest ({e}); give a release folder or a corpus folder"),
-            )
-        })?;
-        let info = TargetInfo {
-            kind: "release".into(),
-            name: m.name.clone(),
-            version: m.version.clone(),
-            manifest_blake3: blake3::hash(&bytes).to_hex().to_string(),
-        };
-        let Some(expected) = &m.sealed_manifest_blake3 else {
-            return Ok(Target {
-                info,
-                shapes: inner.join("shapes.parquet"),
-                landmarks: inner.join("landmarks.parquet"),
-                corpus: inner,
-                train_only: false,
-            });
-        };
-        let sdir = sealed.map_or_else(|| crate::release::sealed_dir(dir), Path::to_path_buf);
-        if sdir.is_dir() {
-            crate::release::read_sealed(dir, &sdir, expected)?;
-            return Ok(Target {
-                info,
-                shapes: sdir.join("corpus/shapes.parquet"),
-                landmarks: sdir.join("corpus/landmarks.parquet"),
-                corpus: inner,
-                train_only: false,
-            });
-        }
-        if split == Split::Train {
-            return Ok(Target {
-                info,
-                shapes: dir.join("data/shapes/train.parquet"),
-                landmarks: dir.join("data/landmarks/train.parquet"),
-                corpus: inner,
-                train_only: true,
-            });
-        }
-        return Err(Error::invalid(
-            dir.display().to_string(),
-            format!(
-                "release {} withholds its test split's answers and its sealed part is not at {}: give --sealed DIR (the {}{} folder, kept by whoever made the release), or score --split train",
-                m.version,
-                sdir.display(),
-                m.version,
-                crate::release::SEALED_SUFFIX
-            ),
-        ));
-    }
-    if !dir.join("manifest.json").is_file() {
-        return Err(Error::invalid(
-            dir.display().to_string(),
-            "no manifest.json here: give a release folder (releases/X.Y.Z) or a corpus folder ([corpus] output)",
-        ));
-    }
-    let (m, h) = read::manifest(dir)?;
-    Ok(Target {
-        info: TargetInfo {
-            kind: "corpus".into(),
-            name: m.name,
-            version: m.version,
-            manifest_blake3: h,
-        },
-        corpus: dir.to_path_buf(),
-        shapes: dir.join("shapes.parquet"),
-        landmarks: dir.join("landmarks.parquet"),
-        train_only: false,
-    })
-}
-
-/// One registered face of the corpus, in `faces.parquet` order.
-struct Face {
-    id: String,
-    /// Its index among the registered faces (its row group in `shapes.parquet`).
-    ok_index: usize,
-    frame: FrameTransform,
-}
-
-/// Extensions a submitted mesh may have, in the order they are looked for.
-const MESH_EXTENSIONS: [&str; 4] = ["off", "obj", "ply", "stl"];
-
-/// The faces to score, with the transform from each one's input frame;
-/// `train_only`: the shapes table holds only the train split's faces.
-fn faces(corpus: &Path, split: Split, train_only: bool) -> Result<Vec<Face>> {
-    let fp = corpus.join("faces.parquet");
-    let t = Columns::read(&fp, &[])?;
-    let (id, sp, status) = (t.text("face")?, t.text("split")?, t.text("status")?);
-    let found = if t.has("frame") {
-        t.str("frame")?
-    } else {
-        vec![None; t.len()]
-    };
-    let (m, _) = read::manifest(corpus)?;
-    let input = &m.parameters["input"];
-    let rows: Option<[[f64; 3]; 3]> = serde_json::from_value(input["frame_rows"].clone()).ok();
-    let mm = input["mm_per_unit"].as_f64().unwrap_or(1.0);
-    let declared = FrameTransform {
-        rows: rows.unwrap_or(FrameTransform::identity().rows),
-        mm_per_unit: mm,
-    };
-    let mut out = Vec::new();
-    let mut ok_index = 0;
-    for i in 0..t.len() {
-        if status[i] != "ok" || (train_only && sp[i] != "train") {
-            continue;
-        }
-        if split.takes(&sp[i]) {
-            let frame = match &found[i] {
-                Some(f) => frame_of(f, mm).map_err(|e| {
-                    Error::invalid(fp.display().to_string(), format!("face {}: {e}", id[i]))
-                })?,
-                None => declared,
-            };
-            out.push(Face {
-                id: id[i].clone(),
-                ok_index,
-                frame,
-            });
-        }
-        ok_index += 1;
-    }
-    if out.is_empty() {
-        return Err(Error::invalid(
-            fp.display().to_string(),
-            format!(
-                "no registered face in the {} split: nothing to score (try --split all)",
-                serde_json::to_value(split)
-                    .ok()
-                    .and_then(|v| v.as_str().map(String::from))
-                    .unwrap_or_default()
-            ),
-        ));
-    }
-    Ok(out)
-}
-
-/// The transform of a found frame written `up/front` (`faces.parquet`'s `frame`).
-fn frame_of(s: &str, mm: f64) -> std::result::Result<FrameTransform, String> {
-    let (u, f) = s
-        .split_once('/')
-        .ok_or_else(|| format!("frame `{s}` is not up/front"))?;
-    let up: SignedAxis = u.parse()?;
-    let front: SignedAxis = f.parse()?;
-    FrameTransform::new(up, front, mm)
-}
-
-/// The registered vertices of the `k`-th registered face and which lie
-/// over the scan.
-fn shape(p: &Path, k: usize, id: &str) -> Result<(Vec<[f64; 3]>, Vec<bool>)> {
-    let bad = |m: String| Error::invalid(p.display().to_string(), m);
-    let f = std::fs::File::open(p).map_err(|e| Error::io(p, e))?;
-    let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| {
-        bad(format!(
-            "cannot read this Parquet table ({e}); rebuild the corpus"
-        ))
-    })?;
-    if k >= b.metadata().num_row_groups() {
-        return Err(bad(format!(
-            "has {} row groups, but face {id} is registered face {}; rebuild the corpus",
-            b.metadata().num_row_groups(),
-            k + 1
-        )));
-    }
-    let schema = b.schema().clone();
-    let names = ["face", "x", "y", "z", "distance_mm"];
-    let idx: Vec<usize> = names
-        .iter()
-        .map(|n| {
-            schema
-                .index_of(n)
-                .map_err(|_| bad(format!("no column `{n}` (schemas/tables.md)")))
-        })
-        .collect::<Result<_>>()?;
-    let mask = ProjectionMask::roots(b.parquet_schema(), idx);
-    let reader = b
-        .with_row_groups(vec![k])
-        .with_projection(mask)
-        .build()
-        .map_err(|e| bad(e.to_string()))?;
-    let (mut pos, mut over) = (Vec::new(), Vec::new());
-    for batch in reader {
-        let batch = batch.map_err(|e| bad(e.to_string()))?;
-        let col = |n: &str| batch.column_by_name(n).cloned();
-        let faces = col("face")
-            .and_then(|c| c.as_any().downcast_ref::<StringArray>().cloned())
-            .ok_or_else(|| bad("column `face` is not a string".into()))?;
-        if faces.len() > 0 && faces.value(0) != id {
-            return Err(bad(format!(
-                "row group {k} holds face {}, not {id}; rebuild the corpus",
-                faces.value(0)
-            )));
-        }
-        let f32s: Vec<Float32Array> = ["x", "y", "z", "distance_mm"]
-            .iter()
-            .map(|n| {
-                col(n)
-                    .and_then(|c| c.as_any().downcast_ref::<Float32Array>().cloned())
-                    .ok_or_else(|| bad(format!("column `{n}` is not f32 (schemas/tables.md)")))
-            })
-            .collect::<Result<_>>()?;
-        for i in 0..batch.num_rows() {
-            pos.push([0, 1, 2].map(|c| f32s[c].value(i) as f64));
-            over.push(!f32s[3].is_null(i));
-        }
-    }
-    Ok((pos, over))
-}
-
-/// The landmarks of every face in the landmarks table at `p` (a corpus's
-/// `landmarks.parquet`) whose `origin` is `origin` (`file`, `detected` or
-/// `registered`); empty when there is no such table.
-pub fn landmarks_table(p: &Path, origin: &str) -> Result<BTreeMap<String, Landmarks>> {
-    let mut out: BTreeMap<String, Landmarks> = BTreeMap::new();
-    if !p.is_file() {
-        return Ok(out);
-    }
-    let t = Columns::read(p, &["face", "landmark", "origin", "x", "y", "z"])?;
-    let (f, l, o) = (t.text("face")?, t.text("landmark")?, t.text("origin")?);
-    let (x, y, z) = (t.f64("x")?, t.f64("y")?, t.f64("z")?);
-    for i in 0..t.len() {
-        if o[i] != origin {
-            continue;
-        }
-        let (Some(x), Some(y), Some(z)) = (x[i], y[i], z[i]) else {
-            continue;
-        };
-        let name: LandmarkName = serde_json::from_value(serde_json::Value::String(l[i].clone()))
-            .map_err(|_| {
-                Error::invalid(
-                    p.display().to_string(),
-                    format!("unknown landmark `{}`", l[i]),
-                )
-            })?;
-        out.entry(f[i].clone()).or_default().insert(name, [x, y, z]);
-    }
-    Ok(out)
-}
-
-/// The submitted mesh of `face`, in the corpus frame.
-fn submitted_mesh(dir: &Path, face: &Face, frame: SubmissionFrame) -> Result<(Mesh, String)> {
-    let Some((path, rel)) = MESH_EXTENSIONS.iter().find_map(|e| {
-        let rel = format!("{}.{e}", face.id);
-        let p = dir.join(&rel);
-        p.is_file().then_some((p, rel))
-    }) else {
-        return Err(missing_file(dir, &face.id, "mesh"));
-    };
-    let mut m = crate::io::read_mesh(&path, None, &Default::default())?;
-    if frame == SubmissionFrame::Input {
-        for p in &mut m.positions {
-            *p = face.frame.apply(*p);
-        }
-    }
-    Ok((m, rel))
-}
-
-/// The submitted landmarks of `face`, in the corpus frame.
-fn submitted_landmarks(
-    dir: &Path,
-    face: &Face,
-    frame: SubmissionFrame,
-) -> Result<(Landmarks, String)> {
-    let rel = format!("{}.landmarks.json", face.id);
-    let p = dir.join(&rel);
-    if !p.is_file() {
-        return Err(missing_file(dir, &face.id, "landmarks"));
-    }
-    let rows = match frame {
-        SubmissionFrame::Corpus => FrameTransform::identity(),
-        SubmissionFrame::Input => face.frame,
-    };
-    Ok((crate::pipeline::read_landmarks(&p, &rows)?, rel))
-}
-
-fn missing_file(dir: &Path, id: &str, what: &str) -> Error {
-    let expected = if what == "mesh" {
-        format!("{id}.off (or .obj, .ply, .stl)")
-    } else {
-        format!("{id}.landmarks.json")
-    };
-    Error::invalid(
-        dir.display().to_string(),
-        format!("the submission has no {what} for face {id}: expected {expected}; every scored face needs one (--split picks the faces)"),
-    )
-}
-
-/// Refuses a mesh whose size is far from the face's: a submission in
-/// metres or centimetres, or in the wrong frame's units.
-fn check_units(
-    sub: &[[f64; 3]],
-    face: &[[f64; 3]],
-    file: &str,
-    frame: SubmissionFrame,
-) -> Result<()> {
-    let diag = |p: &[[f64; 3]]| {
-        Mesh::new(p.to_vec(), Vec::new())
-            .bounds()
-            .map_or(0.0, |(lo, hi)| mesh::norm(mesh::sub(hi, lo)))
-    };
-    let (a, b) = (diag(sub), diag(face));
-    let r = a / b;
-    if !(r > 0.2 && r < 5.0) {
-        let hint = if (r - 0.001).abs() < 0.0005 {
-            " (it looks like metres)"
-        } else if (r - 0.1).abs() < 0.05 {
-            " (it looks like centimetres)"
-        } else {
-            ""
-        };
-        let want = match frame {
-            SubmissionFrame::Corpus => "millimetres in the corpus frame",
-            SubmissionFrame::Input => "the scan's own units (--frame input)",
-        };
-        return Err(Error::invalid(
-            file.to_string(),
-            format!("the mesh is {a:.3} across, the face {b:.1} mm{hint}: write it in {want}"),
-        ));
-    }
-    Ok(())
-}
-
 /// Scores a submission.
 pub fn score(req: &Request) -> Result<Score> {
-    let target = locate(&req.target, req.split, req.sealed.as_deref())?;
+    let target = answers::locate(&req.target, req.split, req.sealed.as_deref())?;
     if !req.submission.is_dir() {
         return Err(Error::invalid(
             req.submission.display().to_string(),
@@ -667,7 +329,7 @@ pub fn score(req: &Request) -> Result<Score> {
             "scoring against truth meshes is for the correspondence task only",
         ));
     }
-    let faces = faces(&target.corpus, req.split, target.train_only)?;
+    let faces = answers::faces(&target.corpus, req.split, target.train_only)?;
     let reference = crate::io::read_mesh(
         &target.corpus.join("reference.off"),
         None,
@@ -820,7 +482,7 @@ fn correspondence(
             ),
         ));
     }
-    let (mut pos, over) = shape(shapes, face.ok_index, &face.id)?;
+    let (mut pos, over) = answers::shape(shapes, face.ok_index, &face.id)?;
     if pos.len() != sub.n_vertices() {
         return Err(Error::invalid(
             shapes.display().to_string(),
@@ -904,7 +566,7 @@ fn reconstruction(
     }
     let src: Vec<[f64; 3]> = shared.iter().filter_map(|n| lm.get(*n)).collect();
     let dst: Vec<[f64; 3]> = shared.iter().filter_map(|n| truth.get(*n)).collect();
-    let (pos, over) = shape(shapes, face.ok_index, &face.id)?;
+    let (pos, over) = answers::shape(shapes, face.ok_index, &face.id)?;
     check_units(&sub.positions, &pos, &shown, req.frame)?;
     let t = align(&src, &dst, req.alignment).map_err(|e| {
         Error::invalid(
@@ -960,114 +622,6 @@ fn align(src: &[[f64; 3]], dst: &[[f64; 3]], how: Alignment) -> Result<([[f64; 3
     }
 }
 
-fn f(x: f64, digits: usize) -> String {
-    if x.is_finite() {
-        format!("{x:.digits$}")
-    } else {
-        "–".into()
-    }
-}
-
-fn pct(x: f64) -> String {
-    if x.is_finite() {
-        format!("{:.1} %", 100.0 * x)
-    } else {
-        "–".into()
-    }
-}
-
-impl Score {
-    /// The score as pretty JSON (ends with a newline).
-    pub fn json(&self) -> String {
-        let mut s = serde_json::to_string_pretty(self).unwrap_or_default();
-        s.push('\n');
-        s
-    }
-
-    /// The score as a Markdown report: what was scored, then the tables.
-    pub fn markdown(&self) -> String {
-        let mut s = String::new();
-        let t = &self.target;
-        s.push_str(&format!(
-            "# Score: {} task on {} {} ({})\n\n",
-            self.task.as_str(),
-            t.name,
-            t.version,
-            t.kind
-        ));
-        if self.against == "truth" {
-            s.push_str("- scored against the truth meshes given with --truth, not the corpus's registered faces\n");
-        }
-        s.push_str(&format!(
-            "- target manifest blake3: `{}`\n- split: {}, {} faces scored\n- submission frame: {}\n",
-            t.manifest_blake3,
-            json_word(&self.split),
-            self.faces.len(),
-            json_word(&self.frame)
-        ));
-        if let Some(a) = self.alignment {
-            s.push_str(&format!(
-                "- alignment on the landmarks: {}\n",
-                json_word(&a)
-            ));
-        }
-        s.push_str(&format!("- scored by facecorpus {}\n\n", self.tool_version));
-        let head = "| | n | mean (mm) | median | p95 | max | within 1 mm | 2 mm | 5 mm |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
-        let row = |name: &str, e: &ErrorStats| {
-            format!(
-                "| {name} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-                e.n,
-                f(e.mean_mm, 3),
-                f(e.median_mm, 3),
-                f(e.p95_mm, 3),
-                f(e.max_mm, 3),
-                pct(e.within_1mm),
-                pct(e.within_2mm),
-                pct(e.within_5mm)
-            )
-        };
-        if self.task == Task::Landmarks {
-            s.push_str("| landmark | n | missing | mean (mm) | std | max | within 10 mm | within 20 mm |\n|---|---:|---:|---:|---:|---:|---:|---:|\n");
-            for l in &self.landmarks {
-                s.push_str(&format!(
-                    "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
-                    l.landmark,
-                    l.n,
-                    l.missing,
-                    f(l.mean_mm, 2),
-                    f(l.std_mm, 2),
-                    f(l.max_mm, 2),
-                    pct(l.within_10mm),
-                    pct(l.within_20mm)
-                ));
-            }
-            s.push_str(&format!("\nAll landmarks pooled:\n\n{head}"));
-            s.push_str(&row("all", &self.overall));
-        } else {
-            s.push_str(head);
-            s.push_str(&row("**all**", &self.overall));
-            for r in &self.regions {
-                s.push_str(&row(&r.region, &r.errors));
-            }
-        }
-        s.push_str(&format!(
-            "\n## Per face\n\n{}",
-            head.replacen("| |", "| face |", 1)
-        ));
-        for fs in &self.faces {
-            s.push_str(&row(&fs.face, &fs.errors));
-        }
-        s
-    }
-}
-
-fn json_word<T: Serialize>(v: &T) -> String {
-    serde_json::to_value(v)
-        .ok()
-        .and_then(|v| v.as_str().map(String::from))
-        .unwrap_or_default()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1111,13 +665,5 @@ mod tests {
             (0.25, 0.5, 0.75)
         );
         assert!(ErrorStats::of(&[]).is_none());
-    }
-
-    #[test]
-    fn found_frames_parse() {
-        let t = frame_of("+y/+z", 10.0).unwrap();
-        assert_eq!(t.apply([0.0, 1.0, 0.0]), [0.0, 0.0, 10.0]);
-        assert!(frame_of("+y", 1.0).is_err());
-        assert!(frame_of("+y/+y", 1.0).is_err());
     }
 }
