@@ -995,11 +995,7 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
     let mut listed: BTreeMap<String, &FileEntry> = BTreeMap::new();
     for f in &m.files {
         let rel = Path::new(&f.path);
-        if rel.is_absolute()
-            || rel
-                .components()
-                .any(|c| !matches!(c, std::path::Component::Normal(_)))
-        {
+        if leaves_folder(rel) {
             return Err(Error::invalid(
                 mpath.display().to_string(),
                 format!(
@@ -1070,6 +1066,15 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
     check_card_figures(dir, &listed, &mut r.problems);
     check_previous(dir, &m, &mut r.problems);
     Ok(r)
+}
+
+/// Whether a manifest's relative path `rel` is absolute or steps out of
+/// (or sideways in) its folder: anything but plain names.
+fn leaves_folder(rel: &Path) -> bool {
+    rel.is_absolute()
+        || rel
+            .components()
+            .any(|c| !matches!(c, std::path::Component::Normal(_)))
 }
 
 /// The first symbolic link among the components of `rel` under `dir`.
@@ -1218,12 +1223,7 @@ pub fn read_sealed(dir: &Path, sealed: &Path, expected_blake3: &str) -> Result<S
     })?;
     for f in &m.files {
         let p = sealed.join(&f.path);
-        let rel = Path::new(&f.path);
-        if rel.is_absolute()
-            || rel
-                .components()
-                .any(|c| !matches!(c, std::path::Component::Normal(_)))
-        {
+        if leaves_folder(Path::new(&f.path)) {
             return Err(Error::invalid(
                 mp.display().to_string(),
                 format!(
