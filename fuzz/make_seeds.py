@@ -165,3 +165,33 @@ write("landmarks", "empty.json", '{"units": "m", "landmarks": {}}')
 for name in ["demo.toml", "bjut.toml", "synth150.toml", "demo.release.toml"]:
     with open(os.path.join("..", "recipes", name), "rb") as f:
         write("recipe", name, f.read())
+
+# NumPy archives (the shape model's format): stored entries, as
+# numpy.savez writes them, made with the standard library's zipfile.
+import io
+import zipfile
+
+
+def npy(descr, shape, payload):
+    dims = "()" if not shape else "(" + ", ".join(str(d) for d in shape) + ("," if len(shape) == 1 else "") + ")"
+    h = "{'descr': '%s', 'fortran_order': False, 'shape': %s, }" % (descr, dims)
+    h += " " * ((64 - (10 + len(h) + 1) % 64) % 64) + "\n"
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(h)) + h.encode() + payload
+
+
+def npz(arrays):
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        for name, data in arrays:
+            z.writestr(zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0)), data)
+    return buf.getvalue()
+
+
+write("npz", "model.npz", npz([
+    ("mean", npy("<f4", [2, 3], struct.pack("<6f", 1.5, -2, 3.25, 0, 7, 8))),
+    ("components", npy("<f4", [1, 2, 3], struct.pack("<6f", 1, 0, 0, 0, 0, 0))),
+    ("variances", npy("<f8", [1], struct.pack("<d", 4.0))),
+    ("vertices", npy("<u4", [2], struct.pack("<2I", 0, 1))),
+    ("triangles", npy("<u4", [0, 3], b"")),
+]))
+write("npz", "scalar_i4.npz", npz([("n", npy("<i4", [], struct.pack("<i", -7)))]))

@@ -6,8 +6,9 @@
 //! [`obj`] (Wavefront OBJ, materials through `tobj`, texture colours
 //! sampled at the UVs), [`ply`] (ASCII, binary little- and big-endian, any
 //! element layout), [`stl`] (ASCII and binary), [`landmarks`] (the JSON
-//! landmark files, `schemas/landmarks.md`) and [`npy`] (NumPy arrays, for
-//! shape models). Readers keep the vertex order of the file and return
+//! landmark files, `schemas/landmarks.md`), [`npy`] (NumPy arrays, for
+//! shape models) and [`npz`] (NumPy archives, the corpus's shape model,
+//! written and read). Readers keep the vertex order of the file and return
 //! positions exactly as written (no frame or unit conversion; see
 //! [`crate::frame`]; STL, which repeats every corner, merges equal corners
 //! into the first one). Every reader checks header counts against
@@ -24,6 +25,7 @@
 pub mod bjut;
 pub mod landmarks;
 pub mod npy;
+pub mod npz;
 pub mod obj;
 pub mod off;
 pub mod ply;

@@ -69,7 +69,6 @@ pub fn parse(b: &[u8], path: &Path) -> Result<NpyArray> {
         .map(|s| s.trim().parse::<usize>())
         .collect::<std::result::Result<_, _>>()
         .map_err(|_| bad(start as u64, "integer dimensions", header.to_string()))?;
-    let n: usize = shape.iter().product();
     let data = &b[start + hlen..];
     let width = match descr {
         "<f4" | "<u4" | "<i4" => 4,
@@ -82,13 +81,21 @@ pub fn parse(b: &[u8], path: &Path) -> Result<NpyArray> {
             ))
         }
     };
-    if data.len() < n * width {
-        return Err(bad(
-            (start + hlen) as u64,
-            &format!("{n} values of {width} bytes"),
-            format!("{} bytes", data.len()),
-        ));
-    }
+    // Checked: a header may claim any shape.
+    let n = shape
+        .iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .filter(|n| {
+            n.checked_mul(width)
+                .is_some_and(|bytes| bytes <= data.len())
+        })
+        .ok_or_else(|| {
+            bad(
+                (start + hlen) as u64,
+                &format!("the values of shape {shape:?}, {width} bytes each"),
+                format!("{} bytes", data.len()),
+            )
+        })?;
     let w = |c: &[u8]| -> [u8; 4] { [c[0], c[1], c[2], c[3]] };
     let values = data[..n * width].chunks_exact(width);
     let data = match descr {
