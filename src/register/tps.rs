@@ -224,6 +224,60 @@ pub fn apply_linear(t: &([[f64; 3]; 3], [f64; 3]), p: [f64; 3]) -> [f64; 3] {
     ]
 }
 
+/// How one point set is aligned onto another: the shape model's
+/// Procrustes alignment and the scorer's reconstruction alignment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Alignment {
+    /// Rotation, translation and one scale (Umeyama).
+    Similarity,
+    /// Rotation and translation only.
+    Rigid,
+}
+
+impl std::str::FromStr for Alignment {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "similarity" => Ok(Alignment::Similarity),
+            "rigid" => Ok(Alignment::Rigid),
+            _ => Err(format!(
+                "unknown alignment `{s}`: expected similarity or rigid"
+            )),
+        }
+    }
+}
+
+/// The least-squares map of `how` from `src` onto `dst` (unweighted), as
+/// `(rows, c)` for [`apply_linear`]. The rigid map is Umeyama's rotation
+/// without its scale, which is the least-squares rotation too, with the
+/// translation that then matches the centroids.
+pub fn align(
+    src: &[[f64; 3]],
+    dst: &[[f64; 3]],
+    how: Alignment,
+) -> Result<([[f64; 3]; 3], [f64; 3])> {
+    let (m, c) = umeyama(src, dst, None)?;
+    match how {
+        Alignment::Similarity => Ok((m, c)),
+        Alignment::Rigid => {
+            let s = mesh::norm(m[0]);
+            let r = m.map(|row| row.map(|x| x / s));
+            let n = src.len() as f64;
+            let mean = |p: &[[f64; 3]]| {
+                mesh::scale(p.iter().fold([0.0; 3], |a, q| mesh::add(a, *q)), 1.0 / n)
+            };
+            let (ms, md) = (mean(src), mean(dst));
+            let rm = [
+                mesh::dot(r[0], ms),
+                mesh::dot(r[1], ms),
+                mesh::dot(r[2], ms),
+            ];
+            Ok((r, mesh::sub(md, rm)))
+        }
+    }
+}
+
 /// Least-squares similarity `x -> s R x + c` from `src` to `dst` (Umeyama
 /// 1991), optionally weighted; returns (s R as rows, c).
 pub fn umeyama(

@@ -108,27 +108,7 @@ impl std::str::FromStr for SubmissionFrame {
 }
 
 /// How a reconstruction is aligned to the face by its landmarks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Alignment {
-    /// Rotation, translation and one scale (Umeyama).
-    Similarity,
-    /// Rotation and translation only.
-    Rigid,
-}
-
-impl std::str::FromStr for Alignment {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        match s {
-            "similarity" => Ok(Alignment::Similarity),
-            "rigid" => Ok(Alignment::Rigid),
-            _ => Err(format!(
-                "unknown alignment `{s}`: expected similarity or rigid"
-            )),
-        }
-    }
-}
+pub use crate::register::tps::Alignment;
 
 /// Which faces are scored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -601,25 +581,7 @@ fn reconstruction(
 
 /// The similarity (or rigid) map from `src` to `dst` by least squares.
 fn align(src: &[[f64; 3]], dst: &[[f64; 3]], how: Alignment) -> Result<([[f64; 3]; 3], [f64; 3])> {
-    let (m, c) = crate::register::tps::umeyama(src, dst, None)?;
-    match how {
-        Alignment::Similarity => Ok((m, c)),
-        Alignment::Rigid => {
-            let s = mesh::norm(m[0]);
-            let r = m.map(|row| row.map(|x| x / s));
-            let n = src.len() as f64;
-            let mean = |p: &[[f64; 3]]| {
-                mesh::scale(p.iter().fold([0.0; 3], |a, q| mesh::add(a, *q)), 1.0 / n)
-            };
-            let (ms, md) = (mean(src), mean(dst));
-            let rm = [
-                mesh::dot(r[0], ms),
-                mesh::dot(r[1], ms),
-                mesh::dot(r[2], ms),
-            ];
-            Ok((r, mesh::sub(md, rm)))
-        }
-    }
+    crate::register::tps::align(src, dst, how)
 }
 
 #[cfg(test)]
