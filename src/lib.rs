@@ -26,6 +26,7 @@ pub mod recipe;
 pub mod register;
 pub mod release;
 pub mod score;
+pub mod shape_model;
 pub mod single;
 pub mod synth;
 

@@ -59,6 +59,14 @@ pub const ICP_SMOOTH_PASSES: u64 = 1000;
 /// twice the thesis's 500 BJUT scans.
 pub const GENERATED_FACES: u64 = 1000;
 
+/// Shape-model components kept: default 200; each is a `3 V` vector in
+/// the model file (2,000 over 65,000 vertices is 1.6 GB of float32).
+pub const MODEL_COMPONENTS: u64 = 2000;
+
+/// Random instances for the shape model's specificity: default 100; each
+/// is compared with every train face at every measured component count.
+pub const MODEL_SAMPLES: u64 = 10_000;
+
 /// Vertices of a generated scan: BJUT scans have about 65,000.
 pub const GENERATED_SCAN_VERTICES: u64 = 1_000_000;
 
