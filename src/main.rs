@@ -186,6 +186,19 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Build (or update) the corpus and report its shape model: a PCA of
+    /// the train split's registered faces (model/ in the corpus,
+    /// docs/model.md) with its compactness, generalisation and specificity.
+    Model {
+        /// The recipe.
+        recipe: PathBuf,
+        /// Worker threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_arg)]
+        threads: Option<usize>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Write synthetic face scans with landmarks and dense ground truth.
     Synth {
         /// Output folder.
@@ -325,6 +338,9 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
         for (id, why) in &s.rejected {
             eprintln!("rejected {id}: {why}");
         }
+    }
+    if let (Some(m), false) = (&s.model, quiet) {
+        eprintln!("{m}");
     }
     for w in &s.warnings {
         eprintln!("warning: {w}");
@@ -827,6 +843,73 @@ fn main() -> ExitCode {
                             ExitCode::from(1)
                         }
                     }
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+        Some(Command::Model {
+            recipe,
+            threads,
+            quiet,
+        }) => {
+            let plan = match Plan::load(&recipe) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(1);
+                }
+            };
+            if !plan.shape_model.enabled {
+                eprintln!(
+                    "error: {}: [model] enabled = false turns the shape model off; remove that line",
+                    recipe.display()
+                );
+                return ExitCode::from(1);
+            }
+            let opts = BuildOptions {
+                threads,
+                strict: false,
+                quiet,
+            };
+            let s = match pipeline::build(&plan, &opts) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(1);
+                }
+            };
+            print_summary(&s, quiet);
+            match facecorpus::corpus::shape::read(&plan.output) {
+                Ok(Some((info, rows))) => {
+                    println!(
+                        "# Shape model of {} {}\n\n{} components from {} train faces over {} vertices ({} alignment); generalisation: {}.\n\n{}",
+                        plan.name,
+                        plan.version,
+                        info.components,
+                        info.train_faces.len(),
+                        info.vertices,
+                        serde_json::to_value(info.params.alignment)
+                            .ok()
+                            .and_then(|v| v.as_str().map(String::from))
+                            .unwrap_or_default(),
+                        info.generalisation.method,
+                        facecorpus::corpus::shape::markdown(
+                            &rows,
+                            &facecorpus::corpus::shape::table_counts(&info)
+                        )
+                    );
+                    eprintln!("wrote {}", plan.output.join("model").display());
+                    ExitCode::SUCCESS
+                }
+                Ok(None) => {
+                    eprintln!(
+                        "error: {}",
+                        s.model.unwrap_or_else(|| "no shape model was built".into())
+                    );
+                    ExitCode::from(1)
                 }
                 Err(e) => {
                     eprintln!("error: {e}");

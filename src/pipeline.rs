@@ -315,6 +315,9 @@ pub struct BuildSummary {
     /// Things the user should know that did not stop the build (damaged
     /// cache entries that were recomputed, ...).
     pub warnings: Vec<String>,
+    /// One line on the shape model (built, or why not); none when the
+    /// recipe turns it off.
+    pub model: Option<String>,
 }
 
 /// Hex blake3 of a file, or an I/O error naming it.
@@ -1932,7 +1935,7 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         return Err(kept(plan, why, &summary.rejected));
     }
     say("writing the corpus".into());
-    crate::corpus::write_corpus(plan, &cache, &reference, &records)?;
+    summary.model = crate::corpus::write_corpus(plan, &cache, &reference, &records)?.line();
     summary.warnings = cache.warnings();
     summary.seconds = start.elapsed().as_secs_f64();
     Ok(summary)

@@ -70,6 +70,9 @@ pub struct RawRecipe {
     /// `[gates]`: the quality gates every registered face passes.
     #[serde(default)]
     pub gates: GateParams,
+    /// `[model]`: the shape model of the registered corpus.
+    #[serde(default)]
+    pub model: crate::shape_model::ModelParams,
 }
 
 /// `[corpus]`.
@@ -397,6 +400,8 @@ pub struct Plan {
     pub split: SplitParams,
     /// The quality gates' thresholds.
     pub gates: GateParams,
+    /// The shape model's settings (`[model]`).
+    pub shape_model: crate::shape_model::ModelParams,
 }
 
 fn toml_error(path: &Path, text: &str, e: toml::de::Error) -> Error {
@@ -513,6 +518,7 @@ impl Plan {
             },
             "split": to(serde_json::to_value(&plan.split))?,
             "gates": to(serde_json::to_value(&plan.gates))?,
+            "model": to(serde_json::to_value(plan.shape_model))?,
             "stage_versions": {
                 "ingest": crate::pipeline::versions::INGEST,
                 "clean": crate::pipeline::versions::CLEAN,
@@ -787,6 +793,7 @@ impl Plan {
         register.validate().map_err(|m| key_err("register", m))?;
         crate::limits::register(&register).map_err(|m| key_err("register", m))?;
         raw.gates.validate().map_err(|m| key_err("gates", m))?;
+        raw.model.validate().map_err(|m| key_err("model", m))?;
         check_output(
             path,
             &raw.corpus.output,
@@ -852,6 +859,7 @@ impl Plan {
             register,
             split: raw.split,
             gates: raw.gates,
+            shape_model: raw.model,
         })
     }
 }

@@ -98,6 +98,7 @@ fn demo_recipe_builds_then_rebuilds_identically_then_grows_by_one_face() {
     );
     let first = corpus_bytes(&out);
     assert!(first.contains_key("average.off") && first.contains_key("meshes/face_023.off"));
+    the_shape_model_is_that_of_the_published_train_faces(&out);
 
     // Nothing changed: nothing computed, the same bytes.
     let s = build(&recipe, None);
@@ -135,6 +136,105 @@ fn demo_recipe_builds_then_rebuilds_identically_then_grows_by_one_face() {
     assert!(mean < 3.0, "mean correspondence error {mean:.2} mm");
 }
 
+/// The corpus's shape model, read back from its files, is the model of
+/// its train split's published meshes (as anyone can rebuild it), its
+/// components are orthonormal, and its quality curves run as they must.
+fn the_shape_model_is_that_of_the_published_train_faces(out: &Path) {
+    use facecorpus::shape_model::{fit, ModelParams};
+    let arrays: BTreeMap<String, facecorpus::io::npy::NpyArray> =
+        facecorpus::io::npz::read(&out.join("model/shape-model.npz"))
+            .unwrap()
+            .into_iter()
+            .collect();
+    let (info, rows) = facecorpus::corpus::shape::read(out).unwrap().unwrap();
+    let (nv, k) = (info.vertices, info.components);
+    assert_eq!(arrays["mean"].shape, vec![nv, 3]);
+    assert_eq!(arrays["components"].shape, vec![k, nv, 3]);
+    assert_eq!(arrays["variances"].shape, vec![k]);
+    assert!(arrays["triangles"].data.iter().all(|&t| (t as usize) < nv));
+    // The face regions only: fewer vertices than the reference.
+    let reference =
+        facecorpus::io::read_mesh(&out.join("reference.off"), None, &Default::default()).unwrap();
+    assert!(nv > 1000 && nv < reference.n_vertices(), "{nv}");
+    let u = &arrays["components"].data;
+    for a in 0..k {
+        for b in 0..k {
+            let d: f64 = (0..3 * nv)
+                .map(|i| u[a * 3 * nv + i] * u[b * 3 * nv + i])
+                .sum();
+            assert!(
+                (d - if a == b { 1.0 } else { 0.0 }).abs() < 1e-4,
+                "{a} {b} {d}"
+            );
+        }
+    }
+    // The train faces of faces.parquet, read from their meshes.
+    let t = facecorpus::release::read::Columns::read(
+        &out.join("faces.parquet"),
+        &["face", "split", "status"],
+    )
+    .unwrap();
+    let (ids, splits, status) = (
+        t.text("face").unwrap(),
+        t.text("split").unwrap(),
+        t.text("status").unwrap(),
+    );
+    let train: Vec<&String> = (0..ids.len())
+        .filter(|&i| splits[i] == "train" && status[i] == "ok")
+        .map(|i| &ids[i])
+        .collect();
+    assert_eq!(info.train_faces.iter().collect::<Vec<_>>(), train);
+    assert_eq!(info.components, train.len() - 1);
+    let vertices: Vec<usize> = arrays["vertices"]
+        .data
+        .iter()
+        .map(|&v| v as usize)
+        .collect();
+    let shapes: Vec<Vec<[f64; 3]>> = train
+        .iter()
+        .map(|id| {
+            let m = facecorpus::io::read_mesh(
+                &out.join(format!("meshes/{id}.off")),
+                None,
+                &Default::default(),
+            )
+            .unwrap();
+            vertices.iter().map(|&v| m.positions[v]).collect()
+        })
+        .collect();
+    let anchor: Vec<[f64; 3]> = vertices.iter().map(|&v| reference.positions[v]).collect();
+    let p = ModelParams::default();
+    let again = fit(&shapes, &anchor, p.alignment, p.max_components)
+        .unwrap()
+        .model;
+    for (i, (a, b)) in again
+        .variances
+        .iter()
+        .zip(&arrays["variances"].data)
+        .enumerate()
+    {
+        assert!((a - b).abs() < 1e-3 * b, "variance {i}: {a} against {b}");
+    }
+    // Compactness rises to 1; the test faces' error falls with every
+    // component (nested projections); the mean is the k = 0 row.
+    assert_eq!(rows.len(), k + 1);
+    assert!(rows.windows(2).all(|w| w[1].explained >= w[0].explained));
+    assert!((rows[k].explained - 1.0).abs() < 1e-9);
+    assert_eq!(info.generalisation.method, "test split");
+    let g: Vec<f64> = rows
+        .iter()
+        .map(|r| r.generalisation_mean_mm.unwrap())
+        .collect();
+    assert!(g.windows(2).all(|w| w[1] <= w[0] + 1e-12), "{g:?}");
+    assert!(g[k] < 0.5 * g[0], "{g:?}");
+    // Specificity at 0 is the mean's distance to its nearest train face.
+    assert!(rows[0].specificity_mean_mm.unwrap() > 0.0);
+    println!(
+        "demo shape model: {} components over {nv} vertices; generalisation {:.2} mm (mean) to {:.2} mm ({k} components)",
+        k, g[0], g[k]
+    );
+}
+
 /// The final truth error of every face, read back from the registered meshes.
 fn facecorpus_faces_truth(out: &Path) -> Vec<f64> {
     let synth = out.join("synth");
@@ -169,10 +269,13 @@ fn same_bytes_whatever_the_thread_count() {
     for threads in [1, 2] {
         let dir = common::tempdir(&format!("threads{threads}"));
         synth::write_dataset(&dir.join("scans"), &small()).unwrap();
-        let r = folder_recipe(&dir, "");
+        // Every face in the train split: a shape model of 4 faces.
+        let r = folder_recipe(&dir, "\n[split]\ntest_fraction = 0.0\n");
         let s = build(&r, Some(threads));
         assert_eq!(s.faces_ok, 4);
-        hashes.push(corpus_bytes(&dir.join("out")));
+        let h = corpus_bytes(&dir.join("out"));
+        assert!(h.contains_key("model/shape-model.npz"), "{h:?}");
+        hashes.push(h);
     }
     assert_eq!(hashes[0], hashes[1]);
 }
@@ -661,4 +764,80 @@ fn broken_registrations_are_rejected_by_the_quality_gates() {
     let off = folder_recipe(&dir, "\n[gates]\nenabled = false\n");
     let s = build(&off, None);
     assert_eq!(s.faces_ok, 7, "{:?}", s.rejected);
+}
+
+/// The shape model's files load in NumPy as schemas/tables.md documents
+/// them: run by `.ci/run` with `FACECORPUS_PEER_PYTHON` naming a Python
+/// that has numpy (it is not a dependency of the plain test command).
+#[test]
+#[ignore = "needs numpy: .ci/run makes a virtual environment and runs this with --ignored"]
+fn the_shape_model_loads_in_numpy() {
+    let py = std::env::var(facecorpus::release::baselines::PEER_PYTHON).unwrap_or_else(|_| {
+        panic!(
+            "set {} to a Python with numpy (.ci/run makes one)",
+            facecorpus::release::baselines::PEER_PYTHON
+        )
+    });
+    let dir = common::tempdir("model-numpy");
+    synth::write_dataset(&dir.join("scans"), &small()).unwrap();
+    let r = folder_recipe(&dir, "\n[split]\ntest_fraction = 0.0\n");
+    assert_eq!(build(&r, None).faces_ok, 4);
+    let npz = dir.join("out/model/shape-model.npz");
+    // The documented recipe: an instance is mean + b @ components; the
+    // statismo layout is components.reshape(K, -1).T.
+    let script = r#"
+import json, sys
+import numpy as np
+m = np.load(sys.argv[1])
+K, V = m["components"].shape[:2]
+U = m["components"].reshape(K, -1).astype(np.float64)
+b = np.sqrt(m["variances"]) * 0.5
+x = m["mean"] + (b @ U).reshape(V, 3)
+print(json.dumps({
+    "files": sorted(m.files),
+    "dtypes": {k: str(m[k].dtype) for k in m.files},
+    "K": int(K), "V": int(V),
+    "orthonormal": float(np.abs(U @ U.T - np.eye(K)).max()),
+    "instance_first": [float(c) for c in x[0]],
+    "pca_basis": list(U.T.shape),
+    "triangles_max": int(m["triangles"].max()),
+}))
+"#;
+    let out = std::process::Command::new(&py)
+        .arg("-c")
+        .arg(script)
+        .arg(&npz)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        v["files"],
+        serde_json::json!(["components", "mean", "triangles", "variances", "vertices"])
+    );
+    assert_eq!(v["dtypes"]["mean"], "float32");
+    assert_eq!(v["dtypes"]["components"], "float32");
+    assert_eq!(v["dtypes"]["variances"], "float64");
+    assert_eq!(v["dtypes"]["vertices"], "uint32");
+    assert_eq!(v["K"], 3);
+    assert!(v["orthonormal"].as_f64().unwrap() < 1e-4, "{v}");
+    // NumPy's instance is the Rust reader's.
+    let a: BTreeMap<String, facecorpus::io::npy::NpyArray> = facecorpus::io::npz::read(&npz)
+        .unwrap()
+        .into_iter()
+        .collect();
+    let (k, nv) = (3usize, v["V"].as_u64().unwrap() as usize);
+    assert!((v["triangles_max"].as_u64().unwrap() as usize) < nv);
+    for c in 0..3 {
+        let mut x = a["mean"].data[c];
+        for i in 0..k {
+            x += 0.5 * a["variances"].data[i].sqrt() * a["components"].data[i * 3 * nv + c];
+        }
+        let py_x = v["instance_first"][c].as_f64().unwrap();
+        assert!((x - py_x).abs() < 1e-3, "{c}: {x} against {py_x}");
+    }
 }

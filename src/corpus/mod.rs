@@ -12,6 +12,7 @@
 //! reference.off        the reference face (canonical frame, mm)
 //! regions.parquet      the face region of every reference vertex ([`regions`])
 //! average.off          the mean registered face after similarity alignment
+//! model/               the shape model: shape-model.npz, quality.parquet, model.json ([`shape`])
 //! meshes/<id>.off      every registered face
 //! features/<id>.parquet per-vertex features of every scan (features.export)
 //! timings.parquet      wall time per face and stage (listed in build.json)
@@ -38,6 +39,7 @@ pub mod cache;
 pub mod own;
 pub mod publish;
 pub mod regions;
+pub mod shape;
 pub mod tables;
 
 use crate::error::{Error, Result};
@@ -133,13 +135,14 @@ fn variation(plan: &Plan, id: &str) -> &'static str {
     crate::synth::stress::variation_of(id).map_or("", |v| v.as_str())
 }
 
-/// Writes the corpus of `records` (in id order) to the plan's output folder.
+/// Writes the corpus of `records` (in id order) to the plan's output
+/// folder; says what became of the shape model.
 pub fn write_corpus(
     plan: &Plan,
     cache: &Cache,
     reference: &Reference,
     records: &[FaceRecord],
-) -> Result<()> {
+) -> Result<shape::Outcome> {
     let target = &plan.output;
     let staging = target.join(publish::STAGING);
     if staging.exists() {
@@ -149,9 +152,16 @@ pub fn write_corpus(
     std::fs::create_dir_all(out.join("meshes")).map_err(|e| Error::io(out, e))?;
     let mut files: Vec<String> = Vec::new();
 
+    // Without the landmarks the rules need, there are no regions (the
+    // scorer then reports the whole face only, and the shape model takes
+    // every vertex).
+    let labels = regions::label(&reference.mesh.positions, &reference.landmarks).ok();
+    let nv = reference.mesh.n_vertices();
+    let model_vertices = shape::model_vertices(&plan.shape_model, labels.as_deref(), nv);
+    let mut model_faces: Vec<shape::ModelFace> = Vec::new();
+
     // Meshes, shapes and the average, one face at a time.
     let mut shapes = ParquetStream::new(&out.join("shapes.parquet"));
-    let nv = reference.mesh.n_vertices();
     let mut sum = vec![[0.0f64; 3]; nv];
     let mut n_ok = 0usize;
     for r in records {
@@ -204,6 +214,16 @@ pub fn write_corpus(
             )
             .batch()?;
         shapes.write(b)?;
+        if plan.shape_model.enabled {
+            model_faces.push(shape::ModelFace {
+                id: r.input.id.clone(),
+                split: r.split,
+                positions: model_vertices
+                    .iter()
+                    .map(|&v| positions[v as usize].map(|c| c as f32 as f64))
+                    .collect(),
+            });
+        }
         let t = tps::umeyama(positions, &reference.mesh.positions, None)?;
         for (s, p) in sum.iter_mut().zip(positions) {
             *s = mesh::add(*s, tps::apply_linear(&t, *p));
@@ -250,9 +270,7 @@ pub fn write_corpus(
         ),
     )?;
     files.push("reference.off".into());
-    // Without the landmarks the rules need, there are no regions (the
-    // scorer then reports the whole face only).
-    if let Ok(labels) = regions::label(&reference.mesh.positions, &reference.landmarks) {
+    if let Some(labels) = &labels {
         let t = Table::new()
             .col("vertex", Column::U32((0..labels.len() as u32).collect()))
             .col(
@@ -277,6 +295,18 @@ pub fn write_corpus(
             &Mesh::new(f32m(&avg), reference.mesh.triangles.clone()),
         )?;
         files.push("average.off".into());
+    }
+    let model = shape::write(
+        out,
+        &plan.shape_model,
+        &reference.mesh,
+        &model_vertices,
+        labels.is_some(),
+        &model_faces,
+    )?;
+    drop(model_faces);
+    if matches!(model, shape::Outcome::Built(_)) {
+        files.extend(shape::FILES.iter().map(|f| f.to_string()));
     }
 
     // faces.parquet
@@ -857,5 +887,6 @@ pub fn write_corpus(
             new.push(f.to_string());
         }
     }
-    publish::publish(&staging, target, &new)
+    publish::publish(&staging, target, &new)?;
+    Ok(model)
 }
