@@ -26,7 +26,7 @@ use std::path::Path;
 pub const TEMPLATE: &str = include_str!("../../data-cards/template.md");
 
 /// The names a template may use, each filled with a generated section.
-pub const PLACEHOLDERS: [&str; 24] = [
+pub const PLACEHOLDERS: [&str; 25] = [
     "front_matter",
     "pretty_name",
     "version",
@@ -44,6 +44,7 @@ pub const PLACEHOLDERS: [&str; 24] = [
     "landmarks",
     "registration",
     "benchmark",
+    "model",
     "timing",
     "figures",
     "rejected",
@@ -92,6 +93,11 @@ pub struct CardInput<'a> {
     pub withheld: Option<&'a super::Withheld>,
     /// The baselines' scores (none with `--no-baselines`).
     pub baselines: Option<&'a super::baselines::Baselines>,
+    /// The corpus's shape model (`corpus/model/`), if it has one.
+    pub model: Option<&'a (
+        crate::corpus::shape::ModelInfo,
+        Vec<crate::shape_model::quality::Row>,
+    )>,
     /// The release folder being assembled.
     pub release_dir: &'a Path,
 }
@@ -957,6 +963,52 @@ fn benchmark_section(i: &CardInput) -> String {
     s
 }
 
+fn model_section(i: &CardInput) -> String {
+    use crate::corpus::shape;
+    let Some((info, rows)) = i.model else {
+        return "This corpus has no shape model (`[model] enabled = false`, or fewer than 3 registered train faces).".into();
+    };
+    let pct = |s: &str| {
+        info.components_for.get(s).copied().flatten().map_or_else(
+            || format!("more than {}", info.components),
+            |k| k.to_string(),
+        )
+    };
+    let alignment = match info.params.alignment {
+        crate::register::tps::Alignment::Rigid => {
+            "a rigid Procrustes alignment (sizes stay in the model)"
+        }
+        crate::register::tps::Alignment::Similarity => {
+            "a similarity Procrustes alignment (one scale taken out of every face)"
+        }
+    };
+    let vertices = if info.vertex_set == "face" {
+        format!(
+            "the {} vertices of the face regions (not the back of the head, the neck or the ears)",
+            info.vertices
+        )
+    } else {
+        format!("all {} reference vertices", info.vertices)
+    };
+    let mut s = format!(
+        "`corpus/model/` holds a principal-component shape model of the {} registered train faces: a mean face and {} orthonormal components over {vertices}, after {alignment}, in millimetres (`shape-model.npz`, loads with `numpy.load`; `quality.parquet`; `model.json`). 90, 95 and 99 % of the variance are in {}, {} and {} components.\n\nIts quality, as the morphable-model literature reports it (Styner et al. 2003): **generalisation**, the mean vertex error of held-out faces ({}, {} faces) projected on the first *k* components; **specificity**, the mean vertex distance of {} random model faces to their nearest train face (mm, mean ± sd):\n\n{}",
+        info.train_faces.len(),
+        info.components,
+        pct("0.90"),
+        pct("0.95"),
+        pct("0.99"),
+        info.generalisation.method,
+        info.generalisation.faces.len(),
+        info.specificity_samples,
+        shape::markdown(rows, &shape::table_counts(info))
+    );
+    s.push_str("\n```python\nimport numpy as np\nm = np.load(\"corpus/model/shape-model.npz\")\nb = np.random.default_rng(0).standard_normal(len(m[\"variances\"])) * np.sqrt(m[\"variances\"])\nface = m[\"mean\"] + np.tensordot(b, m[\"components\"], axes=1)   # a random face, (V, 3) mm\n```");
+    if info.train_faces.len() < 50 {
+        s.push_str(&format!("\n\nWith {} train faces the model spans at most {} directions: it describes these faces, not a population.", info.train_faces.len(), info.train_faces.len() - 1));
+    }
+    s
+}
+
 fn integrity_section(i: &CardInput) -> String {
     format!(
         "`manifest.json` lists every file of this release with its blake3 and size, the version ({}), the version it follows ({}), the tool version and the blake3 of `corpus/manifest.json` (`{}`), which in turn lists every input scan, landmark and truth file with its blake3. Check a copy with\n\n```sh\nbuild-corpus verify path/to/this/folder\n```\n\nwhich recomputes every hash and size and names every missing, extra or changed file (non-zero exit on any mismatch). A published version is never changed: a corrected corpus is a new version.",
@@ -1058,6 +1110,7 @@ pub fn render(template: &str, template_name: &str, i: &CardInput) -> Result<(Str
     v.insert("landmarks", landmark_section(i));
     v.insert("registration", registration_section(i));
     v.insert("benchmark", benchmark_section(i));
+    v.insert("model", model_section(i));
     v.insert("timing", timing_section(i));
     v.insert("figures", figures_section(i));
     v.insert("rejected", rejected_section(i));

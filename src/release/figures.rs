@@ -10,6 +10,7 @@
 //! | `figures/icp_distance.png` | [`ICP_DISTANCE`] | distance to the scan per registration step (thesis figure 5.4) |
 //! | `figures/icp_truth_error.png` | [`ICP_TRUTH`] | correspondence error against dense truth per step (only with truth) |
 //! | `figures/timings.png` | [`TIMINGS`] | wall time per face by stage, and per stage over faces (thesis figure 5.5) |
+//! | `figures/model_modes.png`, `figures/model_quality.png` | [`super::model_figures`] | the shape model's first components as faces, and its quality curves (when the corpus has a model) |
 //!
 //! Faces are drawn with an orthographic z-buffered rasteriser
 //! ([`super::canvas::Raster`]) at twice the size and averaged down, lit by
@@ -157,6 +158,22 @@ pub fn write_all(corpus: &Corpus, release_dir: &Path) -> Result<Vec<Figure>> {
         });
     }
 
+    if let Some((info, rows)) = crate::corpus::shape::read(&corpus.dir)? {
+        use super::model_figures::{self as mf, MODEL_MODES, MODEL_QUALITY};
+        mf::modes(&corpus.dir, &info)?.save(&release_dir.join(MODEL_MODES.file))?;
+        out.push(Figure {
+            spec: MODEL_MODES,
+            title: "Shape model: the first components".into(),
+            caption: "The shape model's mean face and its first components, each at 3 standard deviations below and above the mean, from the front and the side, all at one scale (`corpus/model/`).".into(),
+        });
+        mf::quality(&info, &rows).save(&release_dir.join(MODEL_QUALITY.file))?;
+        out.push(Figure {
+            spec: MODEL_QUALITY,
+            title: "Shape model quality".into(),
+            caption: "Compactness (variance explained), generalisation (error of held-out faces projected on the model) and specificity (distance of random model faces to the nearest train face) against the number of components (`corpus/model/quality.parquet`).".into(),
+        });
+    }
+
     let c = timings(corpus);
     c.save(&release_dir.join(TIMINGS.file))?;
     out.push(Figure {
@@ -169,7 +186,7 @@ pub fn write_all(corpus: &Corpus, release_dir: &Path) -> Result<Vec<Figure>> {
 
 /// A view direction for the face renders.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum View {
+pub(super) enum View {
     /// From +y (in front of the face): screen right is -x (the subject's left).
     Front,
     /// From +x (the subject's right): screen right is +y (the face looks right).
@@ -193,12 +210,12 @@ impl View {
 
 /// Screen placement shared by the views of one figure: millimetres per
 /// pixel and the centre of each view's projected bounding box.
-struct Layout {
-    px_per_mm: f64,
-    centres: Vec<(f64, f64)>,
+pub(super) struct Layout {
+    pub(super) px_per_mm: f64,
+    pub(super) centres: Vec<(f64, f64)>,
 }
 
-fn layout(mesh: &Mesh, views: &[View], w: f64, h: f64) -> Layout {
+pub(super) fn layout(mesh: &Mesh, views: &[View], w: f64, h: f64) -> Layout {
     let mut px_per_mm = f64::INFINITY;
     let mut centres = Vec::new();
     for v in views {
@@ -222,25 +239,25 @@ fn layout(mesh: &Mesh, views: &[View], w: f64, h: f64) -> Layout {
 
 /// Where and how the two views of a face figure are drawn.
 #[derive(Debug, Clone, Copy)]
-struct Panels {
+pub(super) struct Panels {
     /// Top left corner of the first view.
-    x0: i32,
+    pub(super) x0: i32,
     /// Top edge.
-    y0: i32,
+    pub(super) y0: i32,
     /// Size of each view, pixels.
-    w: u32,
+    pub(super) w: u32,
     /// Height of each view.
-    h: u32,
+    pub(super) h: u32,
     /// Gap between the views.
-    gap: i32,
+    pub(super) gap: i32,
     /// Ambient share of the lighting (higher keeps colours truer).
-    ambient: f64,
+    pub(super) ambient: f64,
 }
 
 /// Renders `mesh` with per-vertex `colors` (0-255) from `view` into a
 /// panel-sized canvas (drawn at twice the size and averaged down), with
 /// `px_per_mm` and the view's centre from [`layout`].
-fn render(
+pub(super) fn render(
     mesh: &Mesh,
     colors: &[[f64; 3]],
     view: View,
@@ -296,7 +313,7 @@ fn scale_bar(c: &mut Canvas, x: i32, y: i32, mm: f64, px_per_mm: f64) {
     );
 }
 
-const SKIN: [f64; 3] = [214.0, 196.0, 178.0];
+pub(super) const SKIN: [f64; 3] = [214.0, 196.0, 178.0];
 const NO_DATA: [f64; 3] = [175.0, 175.0, 175.0];
 
 /// The front and side views of `mesh` side by side, labelled, each with a

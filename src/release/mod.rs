@@ -38,6 +38,7 @@ pub mod card;
 pub mod changelog;
 pub mod figures;
 pub mod meta;
+pub mod model_figures;
 pub mod plot;
 pub mod read;
 pub mod stats;
@@ -722,6 +723,7 @@ fn assemble(
     let mut splits = write_splits(&cdir, dir, &corpus.faces)?;
     std::fs::create_dir_all(dir.join("figures")).map_err(|e| Error::io(dir, e))?;
     let figures = figures::write_all(&corpus, dir)?;
+    let model = crate::corpus::shape::read(&cdir)?;
     let baselines = match baseline_work {
         Some(w) => {
             let b = baselines::run(plan, &cdir, w)?;
@@ -792,6 +794,7 @@ fn assemble(
         release_dir: dir,
         withheld: withheld.as_ref(),
         baselines: baselines.as_ref(),
+        model: model.as_ref(),
     };
     let (text, warnings) = card::render(&template, &template_name, &input)?;
     crate::io::write_atomic(&dir.join("README.md"), text.as_bytes())?;
