@@ -882,7 +882,7 @@ fn main() -> ExitCode {
                 }
             };
             print_summary(&s, quiet);
-            match facecorpus::corpus::shape::read(&plan.output) {
+            match facecorpus::release::read::model(&plan.output) {
                 Ok(Some((info, rows))) => {
                     println!(
                         "# Shape model of {} {}\n\n{} components from {} train faces over {} vertices ({} alignment); generalisation: {}.\n\n{}",

@@ -146,7 +146,7 @@ fn the_shape_model_is_that_of_the_published_train_faces(out: &Path) {
             .unwrap()
             .into_iter()
             .collect();
-    let (info, rows) = facecorpus::corpus::shape::read(out).unwrap().unwrap();
+    let (info, rows) = facecorpus::release::read::model(out).unwrap().unwrap();
     let (nv, k) = (info.vertices, info.components);
     assert_eq!(arrays["mean"].shape, vec![nv, 3]);
     assert_eq!(arrays["components"].shape, vec![k, nv, 3]);

@@ -158,7 +158,7 @@ pub fn write_all(corpus: &Corpus, release_dir: &Path) -> Result<Vec<Figure>> {
         });
     }
 
-    if let Some((info, rows)) = crate::corpus::shape::read(&corpus.dir)? {
+    if let Some((info, rows)) = super::read::model(&corpus.dir)? {
         use super::model_figures::{self as mf, MODEL_MODES, MODEL_QUALITY};
         mf::modes(&corpus.dir, &info)?.save(&release_dir.join(MODEL_MODES.file))?;
         out.push(Figure {

@@ -723,7 +723,7 @@ fn assemble(
     let mut splits = write_splits(&cdir, dir, &corpus.faces)?;
     std::fs::create_dir_all(dir.join("figures")).map_err(|e| Error::io(dir, e))?;
     let figures = figures::write_all(&corpus, dir)?;
-    let model = crate::corpus::shape::read(&cdir)?;
+    let model = read::model(&cdir)?;
     let baselines = match baseline_work {
         Some(w) => {
             let b = baselines::run(plan, &cdir, w)?;

@@ -4,9 +4,11 @@
 //! `schemas/tables.md`; a missing table or column is an error that names
 //! the file and the column.
 
+use crate::corpus::shape::ModelInfo;
 use crate::corpus::Manifest;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+use crate::shape_model::quality::Row;
 use arrow::array::{Array, ArrayRef, Float64Array, RecordBatch, StringArray, UInt32Array};
 use arrow::datatypes::DataType;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
@@ -470,4 +472,45 @@ pub fn regions(dir: &Path, n_vertices: usize) -> Result<Option<Vec<u8>>> {
         labels[v as usize] = k as u8;
     }
     Ok(Some(labels))
+}
+
+/// Reads `model/model.json` and `model/quality.parquet` of the corpus (or
+/// frozen corpus) folder `dir`; `None` when it has no model.
+pub fn model(dir: &Path) -> Result<Option<(ModelInfo, Vec<Row>)>> {
+    use crate::corpus::shape::FILES;
+    let info_path = dir.join(FILES[2]);
+    if !info_path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&info_path).map_err(|e| Error::io(&info_path, e))?;
+    let info: ModelInfo = serde_json::from_str(&text).map_err(|e| {
+        Error::invalid(
+            info_path.display().to_string(),
+            format!("not a shape model description ({e}); rebuild the corpus"),
+        )
+    })?;
+    let q = dir.join(FILES[1]);
+    let t = Columns::read(&q, &[])?;
+    let k = t.u32("components")?;
+    let col = |n: &str| t.f64(n);
+    let (var, exp, gm, gs, sm, ss) = (
+        col("variance_mm2")?,
+        col("explained")?,
+        col("generalisation_mean_mm")?,
+        col("generalisation_std_mm")?,
+        col("specificity_mean_mm")?,
+        col("specificity_std_mm")?,
+    );
+    let rows = (0..t.len())
+        .map(|i| Row {
+            components: k[i].unwrap_or(0) as usize,
+            variance_mm2: var[i],
+            explained: exp[i].unwrap_or(f64::NAN),
+            generalisation_mean_mm: gm[i],
+            generalisation_std_mm: gs[i],
+            specificity_mean_mm: sm[i],
+            specificity_std_mm: ss[i],
+        })
+        .collect();
+    Ok(Some((info, rows)))
 }
