@@ -6,7 +6,8 @@
 //! topology and sampling. Registering the reference onto the re-scan and
 //! comparing vertex i with the face's own vertex i measures the
 //! correspondence error in mm, over the vertices the scan covers. The
-//! bounds were measured (docs/registration.md) with margin.
+//! bounds were measured (docs/registration.md) with margin. The shape
+//! model is checked here too, on faces drawn from the Surrey model.
 
 mod common;
 
@@ -265,4 +266,115 @@ fn the_real_references_get_face_regions_in_their_anatomical_order() {
             "{name}: nose centre x {nose_x:.1}, nose tip {prn_x:.1}"
         );
     }
+}
+
+/// The shape model (`facecorpus::shape_model`) of faces drawn from the
+/// Surrey Face Model, a real PCA model of real faces: 16 faces, a full
+/// two-level design (every sign combination of ±1 standard deviation) on
+/// its first four components, each face turned and moved. The rigid
+/// Procrustes alignment takes out of each Surrey direction what it shares
+/// with rotations and translations of the mean (its first direction has
+/// about 12 % of its energy there); what is left, `d_j`, is what the model
+/// must find: four components spanning the `d_j` (each captured to 99.99 %)
+/// with total variance `16/15 sum |d_j|^2` (the sample variance of ±1 over
+/// 16 faces) to within 0.1 % (measured: 0.012 %). A new face of the first four Surrey
+/// components, turned, is rebuilt by four components.
+#[test]
+fn the_shape_model_of_surrey_faces_finds_the_surrey_components() {
+    use facecorpus::mesh::{add, cross, scale, sub};
+    use facecorpus::register::tps::Alignment;
+    use facecorpus::shape_model::{dot, fit};
+    let sfm = SurreyModel::load(&common::samples().join("sfm")).unwrap();
+    let mean = sfm.mean_face().positions;
+    let turned = |m: &Mesh, i: usize| -> Vec<[f64; 3]> {
+        let a = (i as f64 * 2.3 - 18.0).to_radians();
+        let (s, c) = a.sin_cos();
+        m.positions
+            .iter()
+            .map(|p| {
+                [
+                    c * p[0] + s * p[1] + i as f64,
+                    -s * p[0] + c * p[1],
+                    p[2] - 2.0 * i as f64,
+                ]
+            })
+            .collect()
+    };
+    let faces: Vec<Vec<[f64; 3]>> = (0..16)
+        .map(|i| {
+            let c: Vec<f64> = (0..4)
+                .map(|j| if i >> j & 1 == 1 { 1.0 } else { -1.0 })
+                .collect();
+            turned(&sfm.face(&c, &[]), i)
+        })
+        .collect();
+    let f = fit(&faces, &mean, Alignment::Rigid, 50).unwrap();
+    let m = &f.model;
+    assert!(m.explained(4) > 0.999, "{}", m.explained(4));
+    // The rigid motions of the mean, orthonormalised: three translations
+    // and three small rotations about its centroid.
+    let n = mean.len() as f64;
+    let c = scale(mean.iter().fold([0.0; 3], |a, p| add(a, *p)), 1.0 / n);
+    let mut rigid: Vec<Vec<[f64; 3]>> = Vec::new();
+    for a in 0..3 {
+        let mut e = [0.0; 3];
+        e[a] = 1.0;
+        rigid.push(mean.iter().map(|_| e).collect());
+        rigid.push(mean.iter().map(|p| cross(e, sub(*p, c))).collect());
+    }
+    let mut basis: Vec<Vec<[f64; 3]>> = Vec::new();
+    for mut v in rigid {
+        for b in &basis {
+            let k = dot(&v, b);
+            v.iter_mut()
+                .zip(b)
+                .for_each(|(x, y)| *x = sub(*x, scale(*y, k)));
+        }
+        let l = dot(&v, &v).sqrt();
+        basis.push(v.iter().map(|x| scale(*x, 1.0 / l)).collect());
+    }
+    let mut want = 0.0;
+    for j in 0..4 {
+        let mut cj = vec![0.0; 4];
+        cj[j] = 1.0;
+        let mut d: Vec<[f64; 3]> = sfm
+            .face(&cj, &[])
+            .positions
+            .iter()
+            .zip(&mean)
+            .map(|(p, q)| sub(*p, *q))
+            .collect();
+        let whole = dot(&d, &d);
+        for b in &basis {
+            let k = dot(&d, b);
+            d.iter_mut()
+                .zip(b)
+                .for_each(|(x, y)| *x = sub(*x, scale(*y, k)));
+        }
+        let left = dot(&d, &d);
+        want += 16.0 / 15.0 * left;
+        // The share of d_j in the model's first four components.
+        let captured: f64 = m.components[..4]
+            .iter()
+            .map(|u| dot(&d, u).powi(2))
+            .sum::<f64>()
+            / left;
+        println!(
+            "Surrey direction {j}: {:.1} % of it rigid, {:.4} of the rest in the model's first four components",
+            100.0 * (1.0 - left / whole),
+            captured
+        );
+        assert!(captured > 0.9999, "direction {j}: {captured}");
+    }
+    let got: f64 = m.variances[..4].iter().sum();
+    println!("variance of the four components {got:.1} mm², the design's {want:.1} mm²");
+    assert!((got - want).abs() < 0.001 * want, "{got} against {want}");
+    // A new face of the first four components, turned: rebuilt by four.
+    let new = turned(&sfm.face(&[0.5, -1.5, 0.8, 0.3], &[]), 7);
+    let e = m.errors(&m.align(&new).unwrap());
+    println!(
+        "new Surrey face: error {:.3} mm with the mean, {:.4} mm with 4 components",
+        e[0], e[4]
+    );
+    assert!(e[0] > 1.0 && e[4] < 0.02 * e[0], "{e:?}");
 }
