@@ -378,3 +378,118 @@ fn the_shape_model_of_surrey_faces_finds_the_surrey_components() {
     );
     assert!(e[0] > 1.0 && e[4] < 0.02 * e[0], "{e:?}");
 }
+
+/// Measures the shape model of a built corpus with dense truth (the
+/// Surrey corpus of `recipes/sfm.toml` at `sfm-corpus/` in the checkout,
+/// or `$FACECORPUS_MODEL_CORPUS`, such as `synth150-corpus`) against the
+/// dense truth (`<corpus>/sfm/<id>.truth.off` or `<corpus>/synth/...`): the corpus's model (built from the registered train
+/// faces) and a model of the train faces' true shapes (the same faces and
+/// vertices, perfect correspondence), each describing the test faces'
+/// true shapes. What separates the two is the registration's error.
+/// Prints a table (docs/model.md); asserts only that it could measure.
+#[test]
+#[ignore = "needs a built corpus with truth: cargo run --release -- recipes/sfm.toml first"]
+fn measure_model_against_truth() {
+    use facecorpus::shape_model::{fit, ModelParams};
+    let dir = std::env::var_os("FACECORPUS_MODEL_CORPUS").map_or_else(
+        || std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("sfm-corpus"),
+        std::path::PathBuf::from,
+    );
+    let (info, rows) = facecorpus::release::read::model(&dir)
+        .unwrap()
+        .expect("the corpus has a shape model");
+    let arrays: std::collections::BTreeMap<String, facecorpus::io::npy::NpyArray> =
+        io::npz::read(&dir.join("model/shape-model.npz"))
+            .unwrap()
+            .into_iter()
+            .collect();
+    let vertices: Vec<usize> = arrays["vertices"]
+        .data
+        .iter()
+        .map(|&v| v as usize)
+        .collect();
+    let t = facecorpus::release::read::Columns::read(
+        &dir.join("faces.parquet"),
+        &["face", "split", "status"],
+    )
+    .unwrap();
+    let (ids, splits, status) = (
+        t.text("face").unwrap(),
+        t.text("split").unwrap(),
+        t.text("status").unwrap(),
+    );
+    let at = |m: &Mesh| -> Vec<[f64; 3]> { vertices.iter().map(|&v| m.positions[v]).collect() };
+    let read =
+        |p: std::path::PathBuf| io::read_mesh(&p, None, &io::ReadOptions::default()).unwrap();
+    let truth_dir = ["sfm", "synth"]
+        .iter()
+        .map(|d| dir.join(d))
+        .find(|d| d.is_dir())
+        .expect("the corpus's generated scans (sfm/ or synth/) with their truth");
+    let (mut train_truth, mut test_truth, mut test_reg) = (vec![], vec![], vec![]);
+    for i in 0..ids.len() {
+        if status[i] != "ok" {
+            continue;
+        }
+        let truth = at(&read(truth_dir.join(format!("{}.truth.off", ids[i]))));
+        if splits[i] == "train" {
+            train_truth.push(truth);
+        } else {
+            test_truth.push(truth);
+            test_reg.push(at(&read(dir.join(format!("meshes/{}.off", ids[i])))));
+        }
+    }
+    let reference = read(dir.join("reference.off"));
+    let anchor = at(&reference);
+    let p = ModelParams::default();
+    let truth_model = fit(&train_truth, &anchor, p.alignment, p.max_components)
+        .unwrap()
+        .model;
+    // The corpus's model, refitted from its published train meshes (the
+    // same as model/shape-model.npz: tests/build.rs checks that).
+    let train_reg: Vec<Vec<[f64; 3]>> = info
+        .train_faces
+        .iter()
+        .map(|id| at(&read(dir.join(format!("meshes/{id}.off")))))
+        .collect();
+    let corpus_model = fit(&train_reg, &anchor, p.alignment, p.max_components)
+        .unwrap()
+        .model;
+    let gen = |m: &facecorpus::shape_model::ShapeModel, faces: &[Vec<[f64; 3]>]| {
+        let e = facecorpus::shape_model::quality::generalisation(m, faces).unwrap();
+        let k = e.iter().map(Vec::len).min().unwrap();
+        (0..k)
+            .map(|j| e.iter().map(|f| f[j]).sum::<f64>() / e.len() as f64)
+            .collect::<Vec<f64>>()
+    };
+    let truth_by_truth = gen(&truth_model, &test_truth);
+    let truth_by_corpus = gen(&corpus_model, &test_truth);
+    println!(
+        "{}: {} train, {} test faces, {} vertices; components for 90/95/99 %: corpus {:?}/{:?}/{:?}, truth {:?}/{:?}/{:?}",
+        dir.display(),
+        train_truth.len(),
+        test_truth.len(),
+        vertices.len(),
+        corpus_model.components_for(0.90),
+        corpus_model.components_for(0.95),
+        corpus_model.components_for(0.99),
+        truth_model.components_for(0.90),
+        truth_model.components_for(0.95),
+        truth_model.components_for(0.99),
+    );
+    println!("| components | corpus model: registered test faces | corpus model: true test shapes | truth model: true test shapes |\n|---:|---:|---:|---:|");
+    for k in [0usize, 1, 2, 5, 10, 20, 30, 50, 80, 100, 150] {
+        let (Some(a), Some(b), Some(r)) = (
+            truth_by_corpus.get(k),
+            truth_by_truth.get(k),
+            rows.iter().find(|r| r.components == k),
+        ) else {
+            continue;
+        };
+        println!(
+            "| {k} | {:.2} | {a:.2} | {b:.2} |",
+            r.generalisation_mean_mm.unwrap_or(f64::NAN)
+        );
+    }
+    assert!(!test_truth.is_empty());
+}
