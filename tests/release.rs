@@ -138,6 +138,8 @@ fn releasing_the_demo_corpus_gives_card_figures_and_a_manifest_verify_accepts() 
         ("figures/icp_distance.png", 1000, 620),
         ("figures/icp_truth_error.png", 1000, 620),
         ("figures/timings.png", 1400, 640),
+        ("figures/model_modes.png", 1320, 900),
+        ("figures/model_quality.png", 1320, 470),
     ];
     let mut listed = s.figures.clone();
     listed.sort();
@@ -234,6 +236,20 @@ fn releasing_the_demo_corpus_gives_card_figures_and_a_manifest_verify_accepts() 
             lm.as_str()
         );
     }
+    // The shape model: its section with a quality table, and its files
+    // in the frozen corpus.
+    let (info, _) = release::read::model(&rel.join("corpus")).unwrap().unwrap();
+    assert!(
+        card.contains("## Shape model")
+            && card.contains(&format!(
+                "principal-component shape model of the {} registered train faces",
+                info.train_faces.len()
+            ))
+            && card.contains(
+                "| components | variance explained | generalisation (mm) | specificity (mm) |"
+            ),
+        "no shape model section"
+    );
     for name in release::card::PLACEHOLDERS {
         assert!(
             !card.contains(&format!("{{{{{name}}}}}")),

@@ -210,58 +210,23 @@ pub fn write(
         .map(|&v| reference.positions[v as usize])
         .collect();
     let shapes: Vec<Vec<[f64; 3]>> = train.iter().map(|f| f.positions.clone()).collect();
-    let f = fit(&shapes, &anchor, params.alignment, params.max_components)?;
-    let model = &f.model;
-    let (errors, method) = if !test.is_empty() {
-        let held: Vec<Vec<[f64; 3]>> = test.iter().map(|f| f.positions.clone()).collect();
-        (
-            quality::generalisation(model, &held)?,
-            GeneralisationMethod {
-                method: "test split".into(),
-                faces: test.iter().map(|f| f.id.clone()).collect(),
-            },
-        )
-    } else {
-        match quality::cross_validated(
-            &shapes,
-            &anchor,
-            params.alignment,
-            params.max_components,
-            quality::FOLDS,
-        )? {
-            Some(e) => (
-                e,
-                GeneralisationMethod {
-                    method: format!(
-                        "{}-fold cross-validation over the train split",
-                        quality::FOLDS
-                    ),
-                    faces: train.iter().map(|f| f.id.clone()).collect(),
-                },
-            ),
-            None => (
-                Vec::new(),
-                GeneralisationMethod {
-                    method: "none".into(),
-                    faces: Vec::new(),
-                },
-            ),
-        }
+    // A model that cannot be fitted (faces the gates let through with a
+    // degenerate vertex set) leaves the corpus without one, not unbuilt.
+    let f = match fit(&shapes, &anchor, params.alignment, params.max_components) {
+        Ok(f) => f,
+        Err(e) => return Ok(Outcome::Skipped(e.to_string())),
     };
-    // Specificity at its usual counts and at those of the shares.
-    let components_for: BTreeMap<String, Option<usize>> = SHARES
-        .iter()
-        .map(|&s| (format!("{s:.2}"), model.components_for(s)))
-        .collect();
-    let mut at: Vec<usize> = quality::SPECIFICITY_AT.to_vec();
-    at.extend(components_for.values().flatten());
-    let spec = quality::specificity(
-        model,
-        &f.aligned,
-        params.specificity_samples,
-        params.seed,
-        &at,
-    );
+    let model = &f.model;
+    let train_ids: Vec<String> = train.iter().map(|f| f.id.clone()).collect();
+    let (errors, method, spec, components_for) =
+        match measure(params, &f, &shapes, &anchor, &test, &train_ids) {
+            Ok(m) => m,
+            Err(e) => {
+                return Ok(Outcome::Skipped(format!(
+                    "its quality could not be measured: {e}"
+                )))
+            }
+        };
     let rows = quality::rows(model, &errors, &spec);
 
     // The model's mesh: reference triangles with every corner modelled.
@@ -382,4 +347,138 @@ pub fn markdown(rows: &[Row], at: &[usize]) -> String {
         ));
     }
     t
+}
+
+/// Generalisation errors, their method, the specificity points and the
+/// component counts of [`SHARES`] for the model `f` of `shapes`.
+type Measured = (
+    Vec<Vec<f64>>,
+    GeneralisationMethod,
+    Vec<(usize, f64, f64)>,
+    BTreeMap<String, Option<usize>>,
+);
+
+fn measure(
+    params: &ModelParams,
+    f: &crate::shape_model::Fit,
+    shapes: &[Vec<[f64; 3]>],
+    anchor: &[[f64; 3]],
+    test: &[&ModelFace],
+    train_ids: &[String],
+) -> Result<Measured> {
+    let model = &f.model;
+    let (errors, method) = if !test.is_empty() {
+        let held: Vec<Vec<[f64; 3]>> = test.iter().map(|f| f.positions.clone()).collect();
+        (
+            quality::generalisation(model, &held)?,
+            GeneralisationMethod {
+                method: "test split".into(),
+                faces: test.iter().map(|f| f.id.clone()).collect(),
+            },
+        )
+    } else {
+        match quality::cross_validated(
+            shapes,
+            anchor,
+            params.alignment,
+            params.max_components,
+            quality::FOLDS,
+        )? {
+            Some(e) => (
+                e,
+                GeneralisationMethod {
+                    method: format!(
+                        "{}-fold cross-validation over the train split",
+                        quality::FOLDS
+                    ),
+                    faces: train_ids.to_vec(),
+                },
+            ),
+            None => (
+                Vec::new(),
+                GeneralisationMethod {
+                    method: "none".into(),
+                    faces: Vec::new(),
+                },
+            ),
+        }
+    };
+    // Specificity at its usual counts and at those of the shares.
+    let components_for: BTreeMap<String, Option<usize>> = SHARES
+        .iter()
+        .map(|&s| (format!("{s:.2}"), model.components_for(s)))
+        .collect();
+    let mut at: Vec<usize> = quality::SPECIFICITY_AT.to_vec();
+    at.extend(components_for.values().flatten());
+    let spec = quality::specificity(
+        model,
+        &f.aligned,
+        params.specificity_samples,
+        params.seed,
+        &at,
+    );
+    Ok((errors, method, spec, components_for))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shape_model::testdata::symmetric_base;
+
+    fn faces(n: usize, base: &[[f64; 3]]) -> Vec<ModelFace> {
+        (0..n)
+            .map(|i| ModelFace {
+                id: format!("f{i}"),
+                split: if i % 4 == 3 { "test" } else { "train" },
+                positions: base
+                    .iter()
+                    .map(|p| [p[0], p[1], p[2] * (1.0 + 0.01 * i as f64)])
+                    .collect(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_model_is_written_with_enough_train_faces_and_skipped_with_the_reason_otherwise() {
+        let base = symmetric_base(40);
+        let mesh = Mesh::new(base.clone(), vec![[0, 1, 2], [3, 4, 5]]);
+        let vertices: Vec<u32> = (0..base.len() as u32).collect();
+        let dir = std::env::temp_dir().join(format!("fc-shape-{}", std::process::id()));
+        let p = ModelParams::default();
+        // 3 faces, one of them test: 2 train faces.
+        match write(&dir, &p, &mesh, &vertices, false, &faces(4, &base)[1..]).unwrap() {
+            Outcome::Skipped(why) => assert!(why.contains("2 registered train face(s)"), "{why}"),
+            o => panic!("{o:?}"),
+        }
+        assert!(!dir.join(FILES[0]).exists());
+        let off = ModelParams {
+            enabled: false,
+            ..p
+        };
+        assert!(matches!(
+            write(&dir, &off, &mesh, &vertices, false, &faces(8, &base)).unwrap(),
+            Outcome::Off
+        ));
+        let Outcome::Built(info) =
+            write(&dir, &p, &mesh, &vertices, false, &faces(8, &base)).unwrap()
+        else {
+            panic!("not built")
+        };
+        assert_eq!(info.train_faces, ["f0", "f1", "f2", "f4", "f5", "f6"]);
+        assert_eq!(info.generalisation.faces, ["f3", "f7"]);
+        assert_eq!(
+            (info.components, info.triangles, info.vertex_set.as_str()),
+            (1, 2, "all")
+        );
+        for f in FILES {
+            assert!(dir.join(f).is_file(), "{f}");
+        }
+        assert!(
+            info.line()
+                .starts_with("shape model: 1 components from 6 train faces over 40 vertices"),
+            "{}",
+            info.line()
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

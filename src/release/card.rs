@@ -295,6 +295,9 @@ fn contents_section(i: &CardInput) -> String {
     for (p, w) in rows {
         let _ = writeln!(s, "| `{p}` | {w} |");
     }
+    if i.model.is_some() {
+        s.push_str("| `corpus/model/` | the shape model of the train split: `shape-model.npz` (mean, components, variances; `numpy.load`), `quality.parquet`, `model.json` (see Shape model) |\n");
+    }
     if i.meta_path.is_some() {
         s.push_str("| `release.toml` | the release metadata this card was made with |\n");
     }
