@@ -891,10 +891,7 @@ fn main() -> ExitCode {
                         info.components,
                         info.train_faces.len(),
                         info.vertices,
-                        serde_json::to_value(info.params.alignment)
-                            .ok()
-                            .and_then(|v| v.as_str().map(String::from))
-                            .unwrap_or_default(),
+                        info.params.alignment.as_str(),
                         info.generalisation.method,
                         facecorpus::corpus::shape::markdown(
                             &rows,

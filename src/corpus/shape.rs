@@ -136,8 +136,9 @@ impl ModelInfo {
         let row = self.summary.iter().find(|r| r.components == at);
         let mm = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2} mm"));
         format!(
-            "shape model: {} components from {} train faces over {} vertices; 90/95/99 % of the variance in {}/{}/{}; with {at}: generalisation {} ({}), specificity {}",
+            "shape model: {} component{} from {} train faces over {} vertices; 90/95/99 % of the variance in {}/{}/{}; with {at}: generalisation {} ({}), specificity {}",
             self.components,
+            if self.components == 1 { "" } else { "s" },
             self.train_faces.len(),
             self.vertices,
             k("0.90"),
@@ -475,7 +476,7 @@ mod tests {
         }
         assert!(
             info.line()
-                .starts_with("shape model: 1 components from 6 train faces over 40 vertices"),
+                .starts_with("shape model: 1 component from 6 train faces over 40 vertices"),
             "{}",
             info.line()
         );

@@ -235,6 +235,16 @@ pub enum Alignment {
     Rigid,
 }
 
+impl Alignment {
+    /// `similarity` or `rigid`, as in recipes and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Alignment::Similarity => "similarity",
+            Alignment::Rigid => "rigid",
+        }
+    }
+}
+
 impl std::str::FromStr for Alignment {
     type Err = String;
     fn from_str(s: &str) -> std::result::Result<Self, String> {

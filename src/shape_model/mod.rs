@@ -99,7 +99,7 @@ impl ModelParams {
 pub const MIN_FACES: usize = 3;
 
 /// Procrustes rounds at most; each brings every face onto the current
-/// mean. The demo's faces settle in 3 to 4.
+/// mean; it stops earlier once no face moves by more than the tolerance.
 const PROCRUSTES_ROUNDS: usize = 30;
 
 /// Procrustes stops when no face moved more than this (mm, mean per vertex).
@@ -133,7 +133,7 @@ pub struct ShapeModel {
     pub alignment: Alignment,
 }
 
-/// The squared distance-free inner product of two point lists read as
+/// The inner product of two point lists read as
 /// `3 V` vectors.
 pub fn dot(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
     a.iter().zip(b).map(|(p, q)| mesh::dot(*p, *q)).sum()
