@@ -348,6 +348,14 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
     eprintln!("done in {:.1} s", s.seconds);
 }
 
+/// Loads a recipe, or prints why not and gives the exit code (1).
+fn load_plan(recipe: &Path) -> Result<Plan, ExitCode> {
+    Plan::load(recipe).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(1)
+    })
+}
+
 /// Parses `--threads`: a whole number from 1 to
 /// [`pipeline::MAX_THREADS`] (more threads than that only exhaust the
 /// system's thread limit, after minutes of trying).
@@ -780,12 +788,9 @@ fn main() -> ExitCode {
             threads,
             quiet,
         }) => {
-            let plan = match Plan::load(&recipe) {
+            let plan = match load_plan(&recipe) {
                 Ok(p) => p,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(1);
-                }
+                Err(code) => return code,
             };
             let opts = BuildOptions {
                 threads,
@@ -812,12 +817,9 @@ fn main() -> ExitCode {
             threads,
             quiet,
         }) => {
-            let plan = match Plan::load(&recipe) {
+            let plan = match load_plan(&recipe) {
                 Ok(p) => p,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(1);
-                }
+                Err(code) => return code,
             };
             if !pipeline::detects(&plan) {
                 eprintln!("error: {}: eval compares detected landmarks with the landmark files; set [landmarks] source = \"detect\"", recipe.display());
@@ -855,12 +857,9 @@ fn main() -> ExitCode {
             threads,
             quiet,
         }) => {
-            let plan = match Plan::load(&recipe) {
+            let plan = match load_plan(&recipe) {
                 Ok(p) => p,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(1);
-                }
+                Err(code) => return code,
             };
             if !plan.shape_model.enabled {
                 eprintln!(
@@ -957,12 +956,9 @@ fn main() -> ExitCode {
             withhold_test,
             no_baselines,
         }) => {
-            let plan = match Plan::load(&recipe) {
+            let plan = match load_plan(&recipe) {
                 Ok(p) => p,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(1);
-                }
+                Err(code) => return code,
             };
             let opts = facecorpus::release::ReleaseOptions {
                 version,
@@ -1154,12 +1150,9 @@ fn main() -> ExitCode {
                 eprintln!("error: give a recipe (build-corpus recipes/demo.toml) or a subcommand; see --help");
                 return ExitCode::from(2);
             };
-            let plan = match Plan::load(&recipe) {
+            let plan = match load_plan(&recipe) {
                 Ok(p) => p,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(1);
-                }
+                Err(code) => return code,
             };
             let opts = BuildOptions {
                 threads: cli.build.threads,
