@@ -169,19 +169,11 @@ fn the_shape_model_is_that_of_the_published_train_faces(out: &Path) {
         }
     }
     // The train faces of faces.parquet, read from their meshes.
-    let t = facecorpus::release::read::Columns::read(
-        &out.join("faces.parquet"),
-        &["face", "split", "status"],
-    )
-    .unwrap();
-    let (ids, splits, status) = (
-        t.text("face").unwrap(),
-        t.text("split").unwrap(),
-        t.text("status").unwrap(),
-    );
-    let train: Vec<&String> = (0..ids.len())
-        .filter(|&i| splits[i] == "train" && status[i] == "ok")
-        .map(|i| &ids[i])
+    let corpus = facecorpus::release::read::Corpus::read(out).unwrap();
+    let train: Vec<&String> = corpus
+        .ok_faces()
+        .filter(|f| f.split == "train")
+        .map(|f| &f.face)
         .collect();
     assert_eq!(info.train_faces.iter().collect::<Vec<_>>(), train);
     assert_eq!(info.components, train.len() - 1);

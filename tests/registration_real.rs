@@ -408,16 +408,7 @@ fn measure_model_against_truth() {
         .iter()
         .map(|&v| v as usize)
         .collect();
-    let t = facecorpus::release::read::Columns::read(
-        &dir.join("faces.parquet"),
-        &["face", "split", "status"],
-    )
-    .unwrap();
-    let (ids, splits, status) = (
-        t.text("face").unwrap(),
-        t.text("split").unwrap(),
-        t.text("status").unwrap(),
-    );
+    let corpus = facecorpus::release::read::Corpus::read(&dir).unwrap();
     let at = |m: &Mesh| -> Vec<[f64; 3]> { vertices.iter().map(|&v| m.positions[v]).collect() };
     let read =
         |p: std::path::PathBuf| io::read_mesh(&p, None, &io::ReadOptions::default()).unwrap();
@@ -426,17 +417,13 @@ fn measure_model_against_truth() {
         .map(|d| dir.join(d))
         .find(|d| d.is_dir())
         .expect("the corpus's generated scans (sfm/ or synth/) with their truth");
-    let (mut train_truth, mut test_truth, mut test_reg) = (vec![], vec![], vec![]);
-    for i in 0..ids.len() {
-        if status[i] != "ok" {
-            continue;
-        }
-        let truth = at(&read(truth_dir.join(format!("{}.truth.off", ids[i]))));
-        if splits[i] == "train" {
+    let (mut train_truth, mut test_truth) = (vec![], vec![]);
+    for f in corpus.ok_faces() {
+        let truth = at(&read(truth_dir.join(format!("{}.truth.off", f.face))));
+        if f.split == "train" {
             train_truth.push(truth);
         } else {
             test_truth.push(truth);
-            test_reg.push(at(&read(dir.join(format!("meshes/{}.off", ids[i])))));
         }
     }
     let reference = read(dir.join("reference.off"));
