@@ -257,19 +257,25 @@ fn facecorpus_faces_truth(out: &Path) -> Vec<f64> {
 
 #[test]
 fn same_bytes_whatever_the_thread_count() {
-    let mut hashes = Vec::new();
-    for threads in [1, 2] {
-        let dir = common::tempdir(&format!("threads{threads}"));
-        synth::write_dataset(&dir.join("scans"), &small()).unwrap();
-        // Every face in the train split: a shape model of 4 faces.
-        let r = folder_recipe(&dir, "\n[split]\ntest_fraction = 0.0\n");
-        let s = build(&r, Some(threads));
-        assert_eq!(s.faces_ok, 4);
-        let h = corpus_bytes(&dir.join("out"));
-        assert!(h.contains_key("model/shape-model.npz"), "{h:?}");
-        hashes.push(h);
+    // The default split, and every face in the train split (a shape model
+    // of 4 faces; with the default split 4 faces have too few train faces).
+    for (name, extra, model) in [
+        ("split", "", false),
+        ("model", "\n[split]\ntest_fraction = 0.0\n", true),
+    ] {
+        let mut hashes = Vec::new();
+        for threads in [1, 2] {
+            let dir = common::tempdir(&format!("threads{threads}-{name}"));
+            synth::write_dataset(&dir.join("scans"), &small()).unwrap();
+            let r = folder_recipe(&dir, extra);
+            let s = build(&r, Some(threads));
+            assert_eq!(s.faces_ok, 4);
+            let h = corpus_bytes(&dir.join("out"));
+            assert_eq!(h.contains_key("model/shape-model.npz"), model, "{h:?}");
+            hashes.push(h);
+        }
+        assert_eq!(hashes[0], hashes[1], "{name}");
     }
-    assert_eq!(hashes[0], hashes[1]);
 }
 
 #[test]
