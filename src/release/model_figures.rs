@@ -10,7 +10,7 @@ use super::canvas::{Canvas, FontSize, HAlign, VAlign, BLACK, PALETTE, WHITE};
 use super::figures::{layout, render, FigureSpec, Panels, View, SKIN};
 use super::plot::{self, Rect, Scale};
 use crate::corpus::shape::ModelInfo;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::mesh::Mesh;
 use crate::shape_model::quality::Row;
 use std::path::Path;
@@ -37,53 +37,16 @@ const SD: f64 = 3.0;
 type Modes = (Mesh, Vec<(f64, Vec<[f64; 3]>)>);
 
 fn read_modes(corpus_dir: &Path, n: usize) -> Result<Modes> {
-    let path = corpus_dir.join(crate::corpus::shape::FILES[0]);
-    let arrays = crate::io::npz::read(&path)?;
-    let get = |name: &str| {
-        arrays
-            .iter()
-            .find(|(k, _)| k == name)
-            .map(|(_, a)| a)
-            .ok_or_else(|| {
-                Error::invalid(
-                    path.display().to_string(),
-                    format!("no array `{name}` (schemas/tables.md); rebuild the corpus"),
-                )
-            })
-    };
-    let (mean, comps, vars, tris) = (
-        get("mean")?,
-        get("components")?,
-        get("variances")?,
-        get("triangles")?,
-    );
-    let nv = mean.data.len() / 3;
-    let points = |d: &[f64]| {
-        d.chunks_exact(3)
-            .map(|c| [c[0], c[1], c[2]])
-            .collect::<Vec<_>>()
-    };
-    let triangles = tris
-        .data
-        .chunks_exact(3)
-        .map(|t| [t[0] as u32, t[1] as u32, t[2] as u32])
+    let f = crate::shape_model::file::read(&corpus_dir.join("model"))?;
+    let m = f.model;
+    let modes = m
+        .variances
+        .iter()
+        .zip(m.components)
+        .take(n)
+        .map(|(v, u)| (v.sqrt(), u))
         .collect();
-    let k = vars.data.len().min(n);
-    if comps.data.len() < k * 3 * nv {
-        return Err(Error::invalid(
-            path.display().to_string(),
-            "fewer component values than its variances say; rebuild the corpus".to_string(),
-        ));
-    }
-    let modes = (0..k)
-        .map(|i| {
-            (
-                vars.data[i].max(0.0).sqrt(),
-                points(&comps.data[i * 3 * nv..(i + 1) * 3 * nv]),
-            )
-        })
-        .collect();
-    Ok((Mesh::new(points(&mean.data), triangles), modes))
+    Ok((Mesh::new(m.mean, f.triangles), modes))
 }
 
 fn offset(mean: &Mesh, u: &[[f64; 3]], c: f64) -> Mesh {

@@ -19,6 +19,7 @@
 //! sequential or an ordered parallel map, so the same faces give the same
 //! bits on any thread count.
 
+pub mod file;
 pub mod quality;
 
 use crate::error::{Error, Result};
