@@ -80,7 +80,7 @@ fn main() {
             let r = register(&reference, &idx, &face.landmarks, &p).unwrap();
             a.push(r.ms[0]);
             b.push(r.ms[1]);
-            c.push(r.ms[2]);
+            c.push(r.ms[3]);
             let t = Instant::now();
             let cov = measure::covered(&face.truth.positions, &idx, 2.0);
             for s in &r.snapshots {

@@ -52,6 +52,9 @@ pub const REFIT_SAMPLES: u64 = 2000;
 /// ICP iterations: thesis 5; each casts a ray per reference vertex.
 pub const ICP_ITERATIONS: u64 = 1000;
 
+/// Most model-fit rounds (`register.prior.iterations`).
+pub const PRIOR_ITERATIONS: u64 = 1000;
+
 /// Displacement smoothing passes per ICP iteration: default 3.
 pub const ICP_SMOOTH_PASSES: u64 = 1000;
 

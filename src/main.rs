@@ -68,6 +68,12 @@ enum Command {
         /// corners and nostrils (without it, the expert rules' 10 only).
         #[arg(long)]
         model: Option<PathBuf>,
+        /// A shape model of faces registered on this same reference (a
+        /// corpus folder, its model/ or its shape-model.npz): it is fitted
+        /// to the scan after the spline and before the ICP
+        /// (docs/registration.md#model-guided-registration).
+        #[arg(long)]
+        model_prior: Option<PathBuf>,
         /// The registered face (.off, .obj, .ply).
         #[arg(long)]
         out: PathBuf,
@@ -595,6 +601,7 @@ fn register_command(
     reference_landmarks: Option<PathBuf>,
     landmarks: Option<PathBuf>,
     model: Option<PathBuf>,
+    model_prior: Option<PathBuf>,
     out: PathBuf,
     preset: &str,
     report: Option<PathBuf>,
@@ -622,6 +629,7 @@ fn register_command(
     ];
     inputs.extend(landmarks.as_deref().map(|l| ("--landmarks", l)));
     inputs.extend(model.as_deref().map(|m| ("--model", m)));
+    inputs.extend(model_prior.as_deref().map(|m| ("--model-prior", m)));
     check_outputs(&outputs, &inputs)?;
     let params = facecorpus::register::RegisterParams::preset(preset)
         .ok_or_else(|| format!("--preset must be thesis or default, not {preset}"))?;
@@ -645,6 +653,7 @@ fn register_command(
         scan,
         landmarks,
         model,
+        model_prior,
         features: Default::default(),
         expert: facecorpus::landmarks::expert::ExpertParams {
             frame_check: face_check,
@@ -707,6 +716,7 @@ fn main() -> ExitCode {
             reference_landmarks,
             landmarks,
             model,
+            model_prior,
             out,
             preset,
             report,
@@ -727,6 +737,7 @@ fn main() -> ExitCode {
                     reference_landmarks,
                     landmarks,
                     model,
+                    model_prior,
                     out,
                     &preset,
                     report,

@@ -88,7 +88,7 @@ pub mod versions {
 
 /// The stages of a face, in order (`features` runs only when used,
 /// `landmarks` only with `landmarks.source = "detect"`).
-pub const STAGES: [&str; 11] = [
+pub const STAGES: [&str; 12] = [
     "ingest",
     "clean",
     "normalise",
@@ -98,6 +98,7 @@ pub const STAGES: [&str; 11] = [
     "landmarks",
     "tps",
     "refit",
+    "prior",
     "icp",
     "measure",
 ];
@@ -186,7 +187,7 @@ pub struct PreparedScan {
 /// Statistics of one registration step.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct StepStats {
-    /// "tps", "refit" or "icp".
+    /// "tps", "refit", "prior" or "icp".
     pub phase: String,
     /// ICP iteration (1-based) for "icp", else 0.
     pub iteration: u32,
@@ -497,6 +498,20 @@ pub fn load_reference(plan: &Plan) -> Result<(Reference, StageKey)> {
             e.to_string(),
         )
     })?;
+    let reference = match &plan.register_prior {
+        None => reference,
+        Some(m) => {
+            let file = crate::shape_model::file::read(&m.path)?;
+            let prior = register::prior::ModelPrior::new(
+                file,
+                &reference.mesh,
+                &reference.landmarks,
+                plan.register.prior.components,
+            )
+            .map_err(|e| Error::invalid("register.prior.model", e.to_string()))?;
+            reference.with_prior(prior)
+        }
+    };
     Ok((reference, key))
 }
 
@@ -587,15 +602,26 @@ fn stage_keys(
     if let Some(l) = &landmarks {
         up.push(l);
     }
-    let register = if landmarks.is_some() {
-        StageKey::new(
+    // A guided registration's key holds its model's hashes; without one
+    // the key is what it always was.
+    let prior = plan.register_prior.as_ref().map(|m| &m.blake3);
+    let register = match (landmarks.is_some(), prior) {
+        (true, None) => StageKey::new(
             &up,
             "register",
             versions::REGISTER,
             &(&plan.register, &plan.registration_landmarks),
-        )
-    } else {
-        StageKey::new(&up, "register", versions::REGISTER, &plan.register)
+        ),
+        (false, None) => StageKey::new(&up, "register", versions::REGISTER, &plan.register),
+        (true, Some(h)) => StageKey::new(
+            &up,
+            "register",
+            versions::REGISTER,
+            &(&plan.register, &plan.registration_landmarks, h),
+        ),
+        (false, Some(h)) => {
+            StageKey::new(&up, "register", versions::REGISTER, &(&plan.register, h))
+        }
     };
     Keys {
         smooth,
@@ -903,17 +929,13 @@ pub fn register_and_measure(
         .as_ref()
         .map(|t| measure::covered(t, &index, 2.0));
     let mut steps = Vec::new();
-    let has_refit = !reg.refit_matches.is_empty();
+    let phases = reg.phases();
     // The last snapshot is the registered face: its distances are the
     // final ones too, computed once.
     let mut final_distance = Vec::new();
     for (k, snap) in reg.snapshots.iter().enumerate() {
-        let (phase, iteration, rays) = match (k, has_refit) {
-            (0, _) => ("tps", 0, None),
-            (1, true) => ("refit", 0, None),
-            (k, true) => ("icp", (k - 1) as u32, Some(reg.rays[k - 2])),
-            (k, false) => ("icp", k as u32, Some(reg.rays[k - 1])),
-        };
+        let (phase, iteration) = phases[k];
+        let rays = (iteration > 0).then(|| reg.rays[iteration as usize - 1]);
         let d = measure::vertex_distances(snap, &index);
         let surface = Stats::of(&d.iter().flatten().copied().collect::<Vec<f64>>());
         if k + 1 == reg.snapshots.len() {
@@ -969,12 +991,16 @@ pub fn register_and_measure(
             clean: scan.clean,
             mm_per_unit: scan.mm_per_unit,
             despike: scan.despike.clone(),
-            ms: vec![
-                stage_time("tps", reg.ms[0]),
-                stage_time("refit", reg.ms[1]),
-                stage_time("icp", reg.ms[2]),
-                stage_time("measure", ms_measure),
-            ],
+            ms: [
+                Some(stage_time("tps", reg.ms[0])),
+                Some(stage_time("refit", reg.ms[1])),
+                reg.prior.is_some().then(|| stage_time("prior", reg.ms[2])),
+                Some(stage_time("icp", reg.ms[3])),
+                Some(stage_time("measure", ms_measure)),
+            ]
+            .into_iter()
+            .flatten()
+            .collect(),
             gates: GateMetrics {
                 landmarks: landmark_gates,
                 shape: Some(shape_gates),
@@ -1374,6 +1400,9 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
             }
         };
         rec.computed.extend(["tps", "refit", "icp", "measure"]);
+        if ctx.reference.prior.is_some() {
+            rec.computed.push("prior");
+        }
         cache
             .put("register", &keys.register, &result.shape)
             .and_then(|_| cache.put("summary", &keys.register, &result.summary))

@@ -301,6 +301,20 @@ pub struct RawRegister {
     pub refit: Option<toml::Table>,
     /// Overrides of `register.icp`.
     pub icp: Option<toml::Table>,
+    /// `register.prior`: the shape model that guides the registration
+    /// (`model`, required) and overrides of its fit.
+    pub prior: Option<toml::Table>,
+}
+
+/// The shape model a recipe's registration is guided by
+/// (`[register.prior] model`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PriorModel {
+    /// Its `.npz` (absolute).
+    pub path: PathBuf,
+    /// The blake3 of the `.npz` and of the `model.json` beside it (empty
+    /// without one), as the registration's cache key holds them.
+    pub blake3: (String, String),
 }
 
 /// `[split]`: the seeded train/test split (thesis: 100 train, 50 test).
@@ -396,6 +410,8 @@ pub struct Plan {
     pub preset: String,
     /// Registration parameters (preset merged with overrides).
     pub register: RegisterParams,
+    /// The shape model that guides the registration, if any.
+    pub register_prior: Option<PriorModel>,
     /// Split parameters.
     pub split: SplitParams,
     /// The quality gates' thresholds.
@@ -488,7 +504,7 @@ impl Plan {
             stress["model"] = file_name(&plan.stress.model).into();
             input["stress"] = stress;
         }
-        Ok(serde_json::json!({
+        let mut out = serde_json::json!({
             "input": input,
             "reference": {
                 "mesh": file_name(&plan.reference_mesh),
@@ -529,7 +545,18 @@ impl Plan {
                 "landmarks": crate::pipeline::versions::LANDMARKS,
                 "register": crate::pipeline::versions::REGISTER,
             },
-        }))
+        });
+        // Only a guided build names its model: the parameters of every
+        // other build stay as they were.
+        if let Some(m) = &plan.register_prior {
+            out["register"]["prior"] = serde_json::json!({
+                "model": file_name(&m.path),
+                "model_blake3": m.blake3.0,
+                "description_blake3": m.blake3.1,
+                "fit": to(serde_json::to_value(&plan.register.prior))?,
+            });
+        }
+        Ok(out)
     }
 
     fn resolve(path: &Path, raw: RawRecipe, recipe_hash: String) -> Result<Plan> {
@@ -769,10 +796,27 @@ impl Plan {
         })?;
         let mut table = toml::Table::try_from(&base_params)
             .map_err(|e| Error::invalid("recipe", format!("internal: {e}")))?;
+        let mut prior_over = raw.register.prior.clone();
+        let prior_model = match prior_over.as_mut().map(|t| t.remove("model")) {
+            None => None,
+            Some(Some(toml::Value::String(m))) => Some(abs(Path::new(&m))),
+            Some(_) => {
+                return Err(key_err(
+                    "register.prior.model",
+                    "the shape model that guides the registration: a corpus folder built on this reference, its model/ or its shape-model.npz (a string)".into(),
+                ))
+            }
+        };
+        if prior_over.is_some() {
+            table
+                .entry("prior")
+                .or_insert_with(|| toml::Value::Table(Default::default()));
+        }
         for (name, over) in [
             ("tps", &raw.register.tps),
             ("refit", &raw.register.refit),
             ("icp", &raw.register.icp),
+            ("prior", &prior_over),
         ] {
             if let (Some(over), Some(toml::Value::Table(t))) = (over, table.get_mut(name)) {
                 merge(t, over);
@@ -791,6 +835,12 @@ impl Plan {
                     )
                 })?;
         register.validate().map_err(|m| key_err("register", m))?;
+        let register_prior = match prior_model {
+            None => None,
+            Some(m) => Some(
+                prior_model_of(&m, &output).map_err(|msg| key_err("register.prior.model", msg))?,
+            ),
+        };
         crate::limits::register(&register).map_err(|m| key_err("register", m))?;
         raw.gates.validate().map_err(|m| key_err("gates", m))?;
         raw.model.validate().map_err(|m| key_err("model", m))?;
@@ -857,6 +907,7 @@ impl Plan {
             features: raw.features,
             preset,
             register,
+            register_prior,
             split: raw.split,
             gates: raw.gates,
             shape_model: raw.model,
@@ -900,6 +951,47 @@ fn canonical_lenient(path: &Path) -> PathBuf {
 /// writes its own `reference.off` there). The synth and sfm modes generate
 /// their input inside the output on purpose. Whether the folder is one the
 /// build made is checked when a build starts ([`crate::corpus::own::claim`]).
+/// The model that `[register.prior] model` names (see
+/// [`crate::shape_model::file::npz_path`]) with its hashes; refused when it
+/// lies inside the recipe's own output, since a corpus guided by its own
+/// model would change with every build.
+fn prior_model_of(m: &Path, output: &Path) -> std::result::Result<PriorModel, String> {
+    let npz = crate::shape_model::file::npz_path(m);
+    if !npz.is_file() {
+        return Err(format!(
+            "{}: no shape model there (looked for {}); give a corpus folder built on this reference, its model/ or its shape-model.npz",
+            m.display(),
+            npz.display()
+        ));
+    }
+    let real = std::fs::canonicalize(&npz).map_err(|e| format!("{}: {e}", npz.display()))?;
+    if let Ok(out) = std::fs::canonicalize(output) {
+        if real.starts_with(&out) {
+            return Err(format!(
+                "{} lies inside this recipe's output {}: a corpus guided by its own model would change with every build; copy the model elsewhere (or use a release's) and name that",
+                npz.display(),
+                output.display()
+            ));
+        }
+    }
+    let hash = |p: &Path| -> std::result::Result<String, String> {
+        let b = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        Ok(blake3::hash(&b).to_hex().to_string())
+    };
+    let json = npz.with_file_name("model.json");
+    Ok(PriorModel {
+        blake3: (
+            hash(&npz)?,
+            if json.is_file() {
+                hash(&json)?
+            } else {
+                String::new()
+            },
+        ),
+        path: npz,
+    })
+}
+
 fn check_output(
     recipe: &Path,
     written: &Path,

@@ -46,6 +46,10 @@ pub struct RegisterRequest {
     pub landmarks: Option<PathBuf>,
     /// The trained landmark model (for detection).
     pub model: Option<PathBuf>,
+    /// A shape model of corpus faces registered on this reference (a
+    /// corpus folder, its `model/` or its `.npz`) that guides the
+    /// registration ([`crate::register::prior`]).
+    pub model_prior: Option<PathBuf>,
     /// Feature parameters (for detection).
     pub features: FeatureParams,
     /// Expert-rule thresholds (for detection).
@@ -166,6 +170,19 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
                 e.to_string(),
             )
         })?;
+    let reference = match &req.model_prior {
+        None => reference,
+        Some(path) => {
+            let file = crate::shape_model::file::read(path)?;
+            let prior = crate::register::prior::ModelPrior::new(
+                file,
+                &reference.mesh,
+                &reference.landmarks,
+                req.params.prior.components,
+            )?;
+            reference.with_prior(prior)
+        }
+    };
     let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
     let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &req.scan)?;
     prepared.ms[0].ms = ms_ingest;

@@ -346,6 +346,87 @@ fn changing_an_icp_parameter_reruns_only_registration() {
 }
 
 #[test]
+fn a_build_guided_by_another_corpus_s_model_reruns_only_registration() {
+    // Corpus A (four train faces) gives the model; corpus B, over the same
+    // scans, is registered with it.
+    let dir = common::tempdir("guided");
+    synth::write_dataset(&dir.join("scans"), &small()).unwrap();
+    let all_train = "\n[split]\ntest_fraction = 0.0\n";
+    // (Every recipe is written to the same file: write it before each build.)
+    build(&folder_recipe(&dir, all_train), None);
+    let model_dir = dir.join("model-a");
+    std::fs::create_dir_all(&model_dir).unwrap();
+    for f in ["shape-model.npz", "model.json"] {
+        std::fs::copy(dir.join("out/model").join(f), model_dir.join(f)).unwrap();
+    }
+    let plain = corpus_bytes(&dir.join("out"));
+    let guided = format!("{all_train}\n[register.prior]\nmodel = \"model-a\"\n");
+    let s = build(&folder_recipe(&dir, &guided), None);
+    let ran: Vec<&str> = s.stage_runs.keys().map(|k| k.as_str()).collect();
+    assert_eq!(ran, vec!["icp", "measure", "prior", "refit", "tps"]);
+    let out = dir.join("out");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let prior = &m["parameters"]["register"]["prior"];
+    assert_eq!(prior["model"], "shape-model.npz", "{m}");
+    assert_eq!(
+        prior["model_blake3"].as_str().unwrap(),
+        blake3::hash(&std::fs::read(model_dir.join("shape-model.npz")).unwrap())
+            .to_hex()
+            .as_str()
+    );
+    let guided_bytes = corpus_bytes(&out);
+    assert_ne!(
+        guided_bytes["meshes/face_000.off"],
+        plain["meshes/face_000.off"]
+    );
+    // The steps name the model's fit.
+    let t = facecorpus::release::read::Columns::read(&out.join("iterations.parquet"), &[]).unwrap();
+    let phases = t.str("phase").unwrap();
+    assert!(phases.iter().any(|p| p.as_deref() == Some("prior")));
+    // Rebuilt: nothing computed, the same bytes.
+    let s = build(&folder_recipe(&dir, &guided), None);
+    assert_eq!(s.computed, 0);
+    assert_eq!(corpus_bytes(&out), guided_bytes);
+    // Other fit settings, or another model: the registrations run again.
+    let one_fewer = format!("{guided}components = 1\n");
+    let s = build(&folder_recipe(&dir, &one_fewer), None);
+    assert_eq!(s.computed, 4);
+    std::fs::copy(
+        dir.join("out/model/shape-model.npz"),
+        model_dir.join("shape-model.npz"),
+    )
+    .unwrap();
+    let s = build(&folder_recipe(&dir, &guided), None);
+    assert_eq!(s.computed, 4, "a changed model must rerun the registration");
+    // Without the section the plain corpus comes back byte for byte, from
+    // the cache.
+    let s = build(&folder_recipe(&dir, all_train), None);
+    assert_eq!(s.computed, 0);
+    assert_eq!(corpus_bytes(&out), plain);
+
+    // A model inside the recipe's own output, and none at all, are refused
+    // by name.
+    for (model, needle) in [
+        ("out", "inside this recipe's output"),
+        ("nowhere", "no shape model there"),
+    ] {
+        let r = folder_recipe(
+            &dir,
+            &format!("{all_train}\n[register.prior]\nmodel = \"{model}\"\n"),
+        );
+        let e = Plan::load(&r).err().unwrap().to_string();
+        assert!(
+            e.contains("register.prior.model") && e.contains(needle),
+            "{e}"
+        );
+    }
+    let r = folder_recipe(&dir, "\n[register.prior]\nnoise_mm = 1.0\n");
+    let e = Plan::load(&r).err().unwrap().to_string();
+    assert!(e.contains("register.prior.model"), "{e}");
+}
+
+#[test]
 fn despike_and_features_are_cached_stages_and_features_export_to_parquet() {
     let dir = common::tempdir("despike-features");
     synth::write_dataset(&dir.join("scans"), &small()).unwrap();

@@ -179,3 +179,110 @@ fn register_writes_the_build_s_registered_face_byte_for_byte_and_the_same_errors
         "{used:?}"
     );
 }
+
+#[test]
+fn a_corpus_s_shape_model_guides_register_and_a_foreign_one_is_refused() {
+    let dir = common::tempdir("model-prior");
+    let scans = dir.join("scans");
+    let opts = SynthOptions {
+        faces: 5,
+        scan_vertices: 6_000,
+        reference_vertices: 2_500,
+        seed: 9,
+        ..Default::default()
+    };
+    synth::write_dataset(&scans, &opts).unwrap();
+    let recipe = dir.join("recipe.toml");
+    std::fs::write(
+        &recipe,
+        "[corpus]\nname = \"t\"\noutput = \"out\"\n[input]\nfolder = \"scans\"\nglob = \"face_*.txt\"\n[reference]\nmesh = \"scans/reference.off\"\n[landmarks]\nsource = \"file\"\n[split]\ntest_fraction = 0.0\n",
+    )
+    .unwrap();
+    let plan = Plan::load(&recipe).unwrap();
+    let opts = BuildOptions {
+        quiet: true,
+        ..Default::default()
+    };
+    assert_eq!(pipeline::build(&plan, &opts).unwrap().faces_ok, 5);
+    let corpus = dir.join("out");
+    assert!(corpus.join("model/shape-model.npz").is_file());
+    let register = |prior: &Path, out: &Path, report: &Path| {
+        exe(&[
+            "register",
+            s(&scans.join("face_000.txt")),
+            "--reference",
+            s(&scans.join("reference.off")),
+            "--landmarks",
+            s(&scans.join("face_000.landmarks.json")),
+            "--model-prior",
+            s(prior),
+            "--out",
+            s(out),
+            "--report",
+            s(report),
+        ])
+    };
+    let (out, report) = (dir.join("guided.off"), dir.join("guided.json"));
+    // The corpus folder, its model/ and the .npz name the same model.
+    for prior in [
+        corpus.clone(),
+        corpus.join("model"),
+        corpus.join("model/shape-model.npz"),
+    ] {
+        let o = register(&prior, &out, &report);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let phases: Vec<&str> = r["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["phase"].as_str().unwrap())
+        .collect();
+    assert_eq!(&phases[..3], ["tps", "refit", "prior"], "{phases:?}");
+    assert!(r["ms"]["prior"].as_f64().is_some());
+    let guided = facecorpus::io::read_mesh(&out, None, &Default::default()).unwrap();
+    let plain = facecorpus::io::read_mesh(
+        &corpus.join("meshes/face_000.off"),
+        None,
+        &Default::default(),
+    )
+    .unwrap();
+    assert_eq!(guided.n_vertices(), plain.n_vertices());
+    assert_eq!(guided.triangles, plain.triangles);
+    // The guided face is another registration of the same scan: it moved,
+    // but stays on the scan (the report's final distance).
+    assert!(guided.positions != plain.positions);
+    assert!(
+        r["distance"]["mean"].as_f64().unwrap() < 0.5,
+        "{}",
+        r["distance"]
+    );
+
+    // A folder without a model, and a model of another reference.
+    let o = register(&scans, &out, &report);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("no shape model here"), "{e}");
+    let mm = common::samples().join("meshmonk");
+    let o = exe(&[
+        "register",
+        s(&mm.join("Template.obj")),
+        "--reference",
+        s(&mm.join("Template.obj")),
+        "--landmarks",
+        s(&mm.join("Template.landmarks.json")),
+        "--up",
+        "+y",
+        "--front",
+        "+z",
+        "--model-prior",
+        s(&corpus),
+        "--out",
+        s(&dir.join("foreign.off")),
+    ]);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("another reference"), "{e}");
+}

@@ -3,8 +3,9 @@
 //! [`register`] runs, in order: a thin-plate spline through the landmarks
 //! the reference and the scan share ([`tps`], thesis 5.2 and eq. 4.1); an
 //! optional coarse-to-fine refit of that spline on gated closest-point
-//! matches ([`icp::refit_tps`]); then the normal-ray ICP ([`icp`], thesis
-//! 5.2). The result has the reference's vertex count, order and triangles,
+//! matches ([`icp::refit_tps`]); with a shape model, its fit to the scan
+//! ([`prior`]: the model as a prior on where every vertex belongs); then
+//! the normal-ray ICP ([`icp`], thesis 5.2). The result has the reference's vertex count, order and triangles,
 //! with every vertex moved onto the scan. Two presets are named:
 //! [`RegisterParams::thesis`] (the thesis's settings) and
 //! [`RegisterParams::default`] (chosen by measurement; see docs/registration.md).
@@ -15,6 +16,7 @@
 
 pub mod gates;
 pub mod icp;
+pub mod prior;
 pub mod tps;
 
 use crate::error::{Error, Result};
@@ -22,6 +24,7 @@ use crate::geometry::spatial::SurfaceIndex;
 use crate::landmarks::Landmarks;
 use crate::mesh::{self, Mesh};
 use icp::{Fallback, IcpParams, RayCounts, RefitParams};
+use prior::{ModelPrior, PriorFit, PriorParams};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use tps::{PolyPart, Tps};
@@ -46,6 +49,13 @@ pub struct RegisterParams {
     pub refit: RefitParams,
     /// The normal-ray ICP.
     pub icp: IcpParams,
+    /// The shape model's fit, when the reference has a model
+    /// ([`Reference::with_prior`]; `build-corpus register --model-prior`).
+    /// Left out of the serialised form while it has its defaults, so the
+    /// build's cache keys, which hash these parameters, are those of the
+    /// versions before it.
+    #[serde(default, skip_serializing_if = "PriorParams::is_default")]
+    pub prior: PriorParams,
 }
 
 impl RegisterParams {
@@ -71,6 +81,7 @@ impl RegisterParams {
                 fallback: Fallback::Nearest,
                 smooth_passes: 0,
             },
+            prior: PriorParams::default(),
         }
     }
 
@@ -128,7 +139,7 @@ impl RegisterParams {
                 return Err("register.refit.max_distance_mm must be > 0".into());
             }
         }
-        Ok(())
+        self.prior.validate()
     }
 }
 
@@ -158,6 +169,7 @@ impl Default for RegisterParams {
                 fallback: Fallback::Stay,
                 smooth_passes: 3,
             },
+            prior: PriorParams::default(),
         }
     }
 }
@@ -172,6 +184,8 @@ pub struct Reference {
     pub adjacency: crate::mesh::Adjacency,
     /// Farthest-point samples for the refit.
     pub samples: Vec<u32>,
+    /// The shape model that guides the registration, if any.
+    pub prior: Option<ModelPrior>,
 }
 
 /// Fewest vertices a reference may have (its vertices are the corpus's).
@@ -317,7 +331,14 @@ impl Reference {
             landmarks,
             adjacency,
             samples,
+            prior: None,
         })
+    }
+
+    /// The reference with `prior` guiding every registration.
+    pub fn with_prior(mut self, prior: ModelPrior) -> Self {
+        self.prior = Some(prior);
+        self
     }
 }
 
@@ -331,8 +352,10 @@ pub struct Registration {
     pub rays: Vec<RayCounts>,
     /// Accepted matches per refit round.
     pub refit_matches: Vec<u32>,
-    /// Wall time (ms): landmark spline, refit, ICP.
-    pub ms: [f64; 3],
+    /// The shape model's fit, when the reference has a model.
+    pub prior: Option<PriorFit>,
+    /// Wall time (ms): landmark spline, refit, model fit, ICP.
+    pub ms: [f64; 4],
     /// The landmark names used.
     pub landmarks_used: Vec<crate::landmarks::LandmarkName>,
 }
@@ -341,6 +364,20 @@ impl Registration {
     /// The registered positions.
     pub fn positions(&self) -> &[[f64; 3]] {
         self.snapshots.last().map(|v| &v[..]).unwrap_or(&[])
+    }
+
+    /// The step of each snapshot: (phase, ICP iteration from 1, or 0),
+    /// with phases "tps", "refit", "prior" and "icp".
+    pub fn phases(&self) -> Vec<(&'static str, u32)> {
+        let mut out = vec![("tps", 0)];
+        if !self.refit_matches.is_empty() {
+            out.push(("refit", 0));
+        }
+        if self.prior.is_some() {
+            out.push(("prior", 0));
+        }
+        out.extend((1..=self.rays.len() as u32).map(|i| ("icp", i)));
+        out
     }
 }
 
@@ -398,6 +435,25 @@ pub fn register(
     }
     let ms_refit = t1.elapsed().as_secs_f64() * 1e3;
 
+    let t_prior = Instant::now();
+    let prior = match &reference.prior {
+        Some(model) => {
+            let f = prior::fit(
+                model,
+                &mut x,
+                &reference.adjacency,
+                scan,
+                scan_landmarks,
+                &names,
+                &p.prior,
+            )?;
+            snapshots.push(x.clone());
+            Some(f)
+        }
+        None => None,
+    };
+    let ms_prior = t_prior.elapsed().as_secs_f64() * 1e3;
+
     let t2 = Instant::now();
     let mut rays = Vec::new();
     for _ in 0..p.icp.iterations {
@@ -415,7 +471,8 @@ pub fn register(
         snapshots,
         rays,
         refit_matches,
-        ms: [ms_tps, ms_refit, ms_icp],
+        prior,
+        ms: [ms_tps, ms_refit, ms_prior, ms_icp],
         landmarks_used: names,
     })
 }
