@@ -690,6 +690,9 @@ fn register_command(
     for f in &rep.gates_failed {
         eprintln!("warning: --no-gates: the face fails a quality gate: {f}");
     }
+    for w in &rep.warnings {
+        eprintln!("warning: {w}");
+    }
     facecorpus::io::write_mesh(&out, &mesh).map_err(|e| e.to_string())?;
     if let Some(r) = report {
         facecorpus::single::write_report(&r, &rep).map_err(|e| e.to_string())?;

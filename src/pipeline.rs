@@ -1966,6 +1966,9 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
     say("writing the corpus".into());
     summary.model = crate::corpus::write_corpus(plan, &cache, &reference, &records)?.line();
     summary.warnings = cache.warnings();
+    summary
+        .warnings
+        .extend(reference.prior.as_ref().and_then(|p| p.warning()));
     summary.seconds = start.elapsed().as_secs_f64();
     Ok(summary)
 }

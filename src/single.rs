@@ -111,6 +111,8 @@ pub struct RegisterReport {
     /// The gates the registration failed (empty: it passed; listed but not
     /// enforced when the gates are off).
     pub gates_failed: Vec<String>,
+    /// Things to know that did not stop it (a small guiding model).
+    pub warnings: Vec<String>,
 }
 
 /// Registers the reference onto one scan; returns the registered face in
@@ -270,6 +272,12 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         read,
         gates: s.gates,
         gates_failed,
+        warnings: reference
+            .prior
+            .as_ref()
+            .and_then(|p| p.warning())
+            .into_iter()
+            .collect(),
     };
     Ok((out, report))
 }

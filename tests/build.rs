@@ -364,6 +364,11 @@ fn a_build_guided_by_another_corpus_s_model_reruns_only_registration() {
     let s = build(&folder_recipe(&dir, &guided), None);
     let ran: Vec<&str> = s.stage_runs.keys().map(|k| k.as_str()).collect();
     assert_eq!(ran, vec!["icp", "measure", "prior", "refit", "tps"]);
+    assert!(
+        s.warnings.iter().any(|w| w.contains("3 components")),
+        "{:?}",
+        s.warnings
+    );
     let out = dir.join("out");
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();

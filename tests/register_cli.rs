@@ -231,6 +231,9 @@ fn a_corpus_s_shape_model_guides_register_and_a_foreign_one_is_refused() {
     ] {
         let o = register(&prior, &out, &report);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        // Four components: too few to guide well, and it says so.
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains("has 4 components (from at most 5 faces)"), "{e}");
     }
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();

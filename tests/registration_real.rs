@@ -141,6 +141,7 @@ const BOUND_SIMPOP_DEFAULT_P95: f64 = 5.2;
 const BOUND_SFM_DEFAULT: f64 = 2.3;
 const BOUND_DEMOFACE_MEDIAN: f64 = 0.1;
 const BOUND_DEMOFACE_P95: f64 = 0.5;
+const BOUND_PRIOR_TRUTH: f64 = 1.5;
 
 #[test]
 fn sfm_mean_onto_rescanned_random_faces() {
@@ -163,6 +164,130 @@ fn sfm_mean_onto_rescanned_random_faces() {
         reference.landmarks.len()
     );
     assert!(m < BOUND_SFM_DEFAULT, "SFM mean error {m:.2} mm");
+}
+
+/// A Surrey model prior guides registrations with five landmarks
+/// (docs/registration.md#model-guided-registration). Two models of 60
+/// other Surrey faces (seed 101) over the face regions: one of their true
+/// shapes (no registration error: the method's reach), one of their
+/// registrations with all 12 landmarks (what a corpus learns). Four test
+/// faces (seed 11), re-scanned, registered with five landmarks. (With 20
+/// faces neither model helps: docs/registration.md.) Measured: no model
+/// 2.77 mm, the registered faces' model 2.11 mm, the true shapes' 1.06 mm.
+#[test]
+fn a_shape_model_guides_registrations_with_five_landmarks() {
+    use facecorpus::landmarks::LandmarkName as L;
+    use facecorpus::register::prior::ModelPrior;
+    use facecorpus::shape_model::{self, file::ModelFile};
+    let sfm = SurreyModel::load(&common::samples().join("sfm")).unwrap();
+    let mean = sfm.mean_face();
+    let mean_lm = sfm.landmarks(&mean);
+    let p = RegisterParams::default();
+    let base = || Reference::new(mean.clone(), mean_lm.clone(), p.refit.samples).unwrap();
+    let labels = facecorpus::corpus::regions::label(&mean.positions, &mean_lm).unwrap();
+    let other = facecorpus::corpus::regions::index("other").unwrap() as u8;
+    let vertices: Vec<u32> = (0..mean.n_vertices() as u32)
+        .filter(|&v| labels[v as usize] != other)
+        .collect();
+    let mut index = vec![u32::MAX; mean.n_vertices()];
+    for (i, &v) in vertices.iter().enumerate() {
+        index[v as usize] = i as u32;
+    }
+    let triangles: Vec<[u32; 3]> = mean
+        .triangles
+        .iter()
+        .map(|t| t.map(|v| index[v as usize]))
+        .filter(|t| t.iter().all(|&v| v != u32::MAX))
+        .collect();
+    let at =
+        |x: &[[f64; 3]]| -> Vec<[f64; 3]> { vertices.iter().map(|&v| x[v as usize]).collect() };
+    let prior_of = |shapes: &[Vec<[f64; 3]>]| {
+        let model = shape_model::fit(
+            shapes,
+            &at(&mean.positions),
+            facecorpus::score::Alignment::Rigid,
+            200,
+        )
+        .unwrap()
+        .model;
+        let file = ModelFile {
+            path: "test".into(),
+            model,
+            vertices: vertices.clone(),
+            triangles: triangles.clone(),
+        };
+        base().with_prior(ModelPrior::new(file, &mean, &mean_lm, 0).unwrap())
+    };
+    let rescan = |face: &Mesh| {
+        let s = scan(
+            face,
+            &ScanOptions {
+                target_vertices: 30_000,
+                seed: 7,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mut m = s.mesh;
+        facecorpus::geometry::smooth::taubin(&mut m, &Default::default());
+        m
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(101);
+    let train: Vec<Mesh> = (0..60).map(|_| sfm.random_face(&mut rng)).collect();
+    let truth_prior = prior_of(&train.iter().map(|f| at(&f.positions)).collect::<Vec<_>>());
+    let plain = base();
+    let registered: Vec<Vec<[f64; 3]>> = train
+        .iter()
+        .map(|f| {
+            let idx = SurfaceIndex::new(&rescan(f)).unwrap();
+            at(register(&plain, &idx, &sfm.landmarks(f), &p)
+                .unwrap()
+                .positions())
+        })
+        .collect();
+    let corpus_prior = prior_of(&registered);
+    let five = [
+        L::EndocanthionRight,
+        L::EndocanthionLeft,
+        L::Pronasal,
+        L::CheilionRight,
+        L::CheilionLeft,
+    ];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let (mut e_plain, mut e_corpus, mut e_truth) = (0.0, 0.0, 0.0);
+    for _ in 0..4 {
+        let face = sfm.random_face(&mut rng);
+        let mut lm = sfm.landmarks(&face);
+        lm.0.retain(|n, _| five.contains(n));
+        let m = rescan(&face);
+        let idx = SurfaceIndex::new(&m).unwrap();
+        let covered = measure::covered(&face.positions, &idx, 2.0);
+        let err = |r: &Reference| {
+            let x = register(r, &idx, &lm, &p).unwrap();
+            Stats::of(&measure::correspondence_errors(
+                x.positions(),
+                &face.positions,
+                &covered,
+            ))
+            .mean
+                / 4.0
+        };
+        e_plain += err(&plain);
+        e_corpus += err(&corpus_prior);
+        e_truth += err(&truth_prior);
+    }
+    println!(
+        "five landmarks: no model {e_plain:.2} mm, a model of 60 registered faces {e_corpus:.2} mm, of their true shapes {e_truth:.2} mm"
+    );
+    assert!(e_truth < BOUND_PRIOR_TRUTH, "{e_truth:.2} mm");
+    assert!(
+        e_truth < 0.6 * e_plain,
+        "{e_truth:.2} against {e_plain:.2} mm"
+    );
+    assert!(
+        e_corpus < 0.9 * e_plain,
+        "{e_corpus:.2} against {e_plain:.2} mm"
+    );
 }
 
 #[test]

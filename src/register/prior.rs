@@ -147,6 +147,12 @@ impl PriorParams {
 /// vertex count, by the size of the face.
 pub const MAX_MEAN_OFFSET: f64 = 0.05;
 
+/// Fewest components a guiding model should have: with models of 20
+/// Surrey faces (19 components) the guided registration was no better than
+/// without one, even with a model of the faces' true shapes; with 40 it
+/// gained a fifth, with 60 a quarter (docs/registration.md).
+pub const FEW_COMPONENTS: usize = 30;
+
 /// A shape model prepared as the prior of one reference.
 pub struct ModelPrior {
     /// Where the model was read from (for reports).
@@ -247,6 +253,19 @@ impl ModelPrior {
     /// Components used.
     pub fn n_components(&self) -> usize {
         self.variances.len()
+    }
+
+    /// A warning when the model is too small to guide well
+    /// ([`FEW_COMPONENTS`]).
+    pub fn warning(&self) -> Option<String> {
+        (self.n_components() < FEW_COMPONENTS).then(|| {
+            format!(
+                "the registration's shape model {} has {} components (from at most {} faces): with models of 20 faces the guided registration was no better than without one (docs/registration.md#model-guided-registration)",
+                self.source,
+                self.n_components(),
+                self.n_components() + 1
+            )
+        })
     }
 
     /// Model vertices.
