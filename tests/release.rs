@@ -1326,3 +1326,45 @@ fn a_release_whose_test_scans_moved_leaves_their_baselines_out_with_the_reason()
     );
     assert!(release::verify(&s.dir).unwrap().ok());
 }
+
+#[test]
+fn a_guided_corpus_s_card_names_its_model_fit_between_refit_and_icp() {
+    let dir = common::tempdir("release-guided");
+    synth::write_dataset(&dir.join("scans"), &small()).unwrap();
+    let recipe = folder_recipe(&dir);
+    let base = std::fs::read_to_string(&recipe).unwrap();
+    let all_train = format!("{base}\n[split]\ntest_fraction = 0.0\n");
+    std::fs::write(&recipe, &all_train).unwrap();
+    build(&recipe);
+    let models = dir.join("model-a");
+    std::fs::create_dir_all(&models).unwrap();
+    for f in ["shape-model.npz", "model.json"] {
+        std::fs::copy(dir.join("out/model").join(f), models.join(f)).unwrap();
+    }
+    std::fs::write(
+        &recipe,
+        format!("{all_train}\n[register.prior]\nmodel = \"model-a\"\n"),
+    )
+    .unwrap();
+    let plan = build(&recipe);
+    let s = release::release(&plan, None).unwrap();
+    let card = std::fs::read_to_string(s.dir.join("README.md")).unwrap();
+    // The methods table comes first (the step and timing tables list the
+    // stages too, with numbers).
+    let rows: Vec<&str> = card
+        .lines()
+        .filter(|l| {
+            ["| refit |", "| prior |", "| icp |"]
+                .iter()
+                .any(|p| l.starts_with(p))
+        })
+        .take(3)
+        .collect();
+    assert!(rows[0].starts_with("| refit |") && rows[2].starts_with("| icp |"));
+    assert!(
+        rows[1].contains("model-a/shape-model.npz") && rows[1].contains("noise_mm"),
+        "{}",
+        rows[1]
+    );
+    assert!(!rows[1].contains(dir.to_str().unwrap()), "{}", rows[1]);
+}

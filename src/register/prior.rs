@@ -8,18 +8,22 @@
 //! `x = T(mean + U b)` with a pose `T` and coefficients `b` whose
 //! components are independent with variances `lambda`. [`fit`] runs after
 //! the spline and its refit and before the normal-ray ICP. Round 0 takes
-//! the current vertices as targets; every later round takes each model
-//! vertex's closest scan point (refused beyond `max_distance_mm`, across
-//! a normal disagreement over `max_normal_angle_deg` or on the scan's
-//! border), and each round:
-//!
-//! 1. fits the pose `T` (the model's own alignment, rigid or similarity)
-//!    from the current instance onto the targets and landmarks, weighted;
-//! 2. solves for `b` with the pose fixed, the maximum a posteriori fit
-//!    under a Gaussian prior (the Gaussian-process posterior mean of
-//!    Lüthi et al. 2018 with a PCA kernel):
-//!    `(sum_j w_j U_jᵀ U_j + sigma² Λ⁻¹) b = sum_j w_j U_jᵀ (T⁻¹ y_j - mean_j)`,
-//!    with `sigma = noise_mm` and the landmarks as heavily weighted rows.
+//! the current vertices as targets (whole offsets); every later round takes
+//! each model vertex's closest scan point (refused beyond
+//! `max_distance_mm`, across a normal disagreement over
+//! `max_normal_angle_deg` or on the scan's border) and, by default, only
+//! the distance along the scan's normal there. Each round is one
+//! Gauss-Newton step for the pose (a small rotation and translation about
+//! the instance's centroid, and a scale step with a similarity model) and
+//! the coefficients together, minimising
+//! `sum_j (e_j . (s_j - y_j))² + w_l sum_l |s_l - y_l|² + sigma² sum_i b_i² / lambda_i`
+//! over the matches `j` (direction `e_j`), the landmarks `l` and the
+//! coefficients, with `sigma = noise_mm`: the maximum a posteriori fit
+//! under a Gaussian prior, the posterior mean of a Gaussian process with a
+//! PCA kernel (Lüthi et al. 2018). Alternating a point-to-point pose with
+//! the coefficients was tried first and converged slowly (2.31 mm after
+//! 10 rounds, 2.19 after 60, against 2.14 after 3 joint steps with the
+//! same noise, on the development faces; docs/registration.md).
 //!
 //! A vertex the scan does not reach takes its place from the model
 //! instead of staying where the spline left it. The model's vertices take

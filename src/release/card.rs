@@ -402,7 +402,35 @@ fn how_made_section(i: &CardInput) -> Result<String> {
         ("average", "mean of the registered faces after aligning each to the reference by a least-squares similarity (Umeyama)".into()),
     ];
     s.push_str("| stage | what and parameters |\n|---|---|\n");
+    // A guided build's model fit comes between the refit and the ICP.
+    let prior = p.register_prior.as_ref().map(|m| {
+        (
+            "prior",
+            format!(
+                "the shape model `{}` (blake3 `{}`) fitted to the scan after the refit, pose and coefficients together under a Gaussian prior (docs/registration.md#model-guided-registration): {}",
+                {
+                    // The model's last three path parts: no builder's
+                    // absolute path in a card.
+                    let parts: Vec<String> = m
+                        .path
+                        .iter()
+                        .rev()
+                        .take(3)
+                        .map(|c| c.to_string_lossy().into_owned())
+                        .collect();
+                    parts.into_iter().rev().collect::<Vec<_>>().join("/")
+                },
+                m.blake3.0,
+                j(serde_json::to_value(&reg.prior))
+            ),
+        )
+    });
     for (n, w) in stages {
+        if n == "icp" {
+            if let Some((pn, pw)) = &prior {
+                let _ = writeln!(s, "| {pn} | {} |", cell(pw));
+            }
+        }
         let _ = writeln!(s, "| {n} | {} |", cell(&w));
     }
     let _ = writeln!(
