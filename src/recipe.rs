@@ -944,13 +944,6 @@ fn canonical_lenient(path: &Path) -> PathBuf {
     }
 }
 
-/// Refuses an output folder the build must not write into: an empty path
-/// (it would be the recipe's own folder), the file system root, the home
-/// folder, and with `mode = "folder"` the scan folder, a folder inside it
-/// or one that holds it, and a folder holding the reference (the build
-/// writes its own `reference.off` there). The synth and sfm modes generate
-/// their input inside the output on purpose. Whether the folder is one the
-/// build made is checked when a build starts ([`crate::corpus::own::claim`]).
 /// The model that `[register.prior] model` names (see
 /// [`crate::shape_model::file::npz_path`]) with its hashes; refused when it
 /// lies inside the recipe's own output, since a corpus guided by its own
@@ -968,7 +961,7 @@ fn prior_model_of(m: &Path, output: &Path) -> std::result::Result<PriorModel, St
     if let Ok(out) = std::fs::canonicalize(output) {
         if real.starts_with(&out) {
             return Err(format!(
-                "{} lies inside this recipe's output {}: a corpus guided by its own model would change with every build; copy the model elsewhere (or use a release's) and name that",
+                "{} lies inside this recipe's output {}: a corpus guided by its own model would change with every build; copy the model out of it (a frozen copy) and name that",
                 npz.display(),
                 output.display()
             ));
@@ -992,6 +985,13 @@ fn prior_model_of(m: &Path, output: &Path) -> std::result::Result<PriorModel, St
     })
 }
 
+/// Refuses an output folder the build must not write into: an empty path
+/// (it would be the recipe's own folder), the file system root, the home
+/// folder, and with `mode = "folder"` the scan folder, a folder inside it
+/// or one that holds it, and a folder holding the reference (the build
+/// writes its own `reference.off` there). The synth and sfm modes generate
+/// their input inside the output on purpose. Whether the folder is one the
+/// build made is checked when a build starts ([`crate::corpus::own::claim`]).
 fn check_output(
     recipe: &Path,
     written: &Path,
