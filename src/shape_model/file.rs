@@ -58,6 +58,19 @@ pub fn read(path: &Path) -> Result<ModelFile> {
         ));
     }
     let arrays = npz::read(&file)?;
+    let (alignment, total) = description(&file)?;
+    from_arrays(file, &arrays, alignment, total)
+}
+
+/// The model held by `arrays` (as [`npz::parse`] returns them) of the
+/// `.npz` at `file` (named in errors), aligned by `alignment`, with the
+/// faces' total variance `total` (the variances' sum when `None`).
+pub fn from_arrays(
+    file: PathBuf,
+    arrays: &[(String, crate::io::npy::NpyArray)],
+    alignment: Alignment,
+    total: Option<f64>,
+) -> Result<ModelFile> {
     let name = file.display().to_string();
     let bad = |m: String| Error::invalid(name.clone(), format!("{m}; rebuild the corpus"));
     let get = |key: &str| {
@@ -149,7 +162,6 @@ pub fn read(path: &Path) -> Result<ModelFile> {
             .collect::<Vec<_>>()
     };
     let components = comps.data.chunks_exact(3 * nv).map(points).collect();
-    let (alignment, total) = description(&file)?;
     let variances = vars.data.clone();
     let total_variance = total.unwrap_or_else(|| variances.iter().sum());
     Ok(ModelFile {
