@@ -534,21 +534,10 @@ fn rounds_of(
     use facecorpus::register::prior::ModelPrior;
     use facecorpus::shape_model::file::ModelFile;
     let base = || Reference::new(rm.clone(), rlm.clone(), p.refit.samples).unwrap();
+    use facecorpus::corpus::shape::{model_triangles, model_vertices};
     let regions = facecorpus::corpus::regions::label(&rm.positions, rlm).unwrap();
-    let other = facecorpus::corpus::regions::index("other").unwrap() as u8;
-    let vertices: Vec<u32> = (0..rm.n_vertices() as u32)
-        .filter(|&v| regions[v as usize] != other)
-        .collect();
-    let mut new_index = vec![u32::MAX; rm.n_vertices()];
-    for (i, &v) in vertices.iter().enumerate() {
-        new_index[v as usize] = i as u32;
-    }
-    let triangles: Vec<[u32; 3]> = rm
-        .triangles
-        .iter()
-        .map(|t| t.map(|v| new_index[v as usize]))
-        .filter(|t| t.iter().all(|&v| v != u32::MAX))
-        .collect();
+    let vertices = model_vertices(&Default::default(), Some(&regions), rm.n_vertices());
+    let triangles = model_triangles(rm, &vertices);
     let mut reference = base();
     for round in 0..=rounds {
         let mut acc = Acc::new();

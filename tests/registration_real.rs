@@ -184,21 +184,10 @@ fn a_shape_model_guides_registrations_with_five_landmarks() {
     let mean_lm = sfm.landmarks(&mean);
     let p = RegisterParams::default();
     let base = || Reference::new(mean.clone(), mean_lm.clone(), p.refit.samples).unwrap();
+    use facecorpus::corpus::shape::{model_triangles, model_vertices};
     let labels = facecorpus::corpus::regions::label(&mean.positions, &mean_lm).unwrap();
-    let other = facecorpus::corpus::regions::index("other").unwrap() as u8;
-    let vertices: Vec<u32> = (0..mean.n_vertices() as u32)
-        .filter(|&v| labels[v as usize] != other)
-        .collect();
-    let mut index = vec![u32::MAX; mean.n_vertices()];
-    for (i, &v) in vertices.iter().enumerate() {
-        index[v as usize] = i as u32;
-    }
-    let triangles: Vec<[u32; 3]> = mean
-        .triangles
-        .iter()
-        .map(|t| t.map(|v| index[v as usize]))
-        .filter(|t| t.iter().all(|&v| v != u32::MAX))
-        .collect();
+    let vertices = model_vertices(&Default::default(), Some(&labels), mean.n_vertices());
+    let triangles = model_triangles(&mean, &vertices);
     let at =
         |x: &[[f64; 3]]| -> Vec<[f64; 3]> { vertices.iter().map(|&v| x[v as usize]).collect() };
     let prior_of = |shapes: &[Vec<[f64; 3]>]| {

@@ -57,6 +57,21 @@ pub fn model_vertices(params: &ModelParams, labels: Option<&[u8]>, n: usize) -> 
     }
 }
 
+/// The model's mesh: the triangles of `reference` with every corner among
+/// `vertices` (increasing reference indices), renumbered over them.
+pub fn model_triangles(reference: &Mesh, vertices: &[u32]) -> Vec<[u32; 3]> {
+    let mut new_index = vec![u32::MAX; reference.n_vertices()];
+    for (i, &v) in vertices.iter().enumerate() {
+        new_index[v as usize] = i as u32;
+    }
+    reference
+        .triangles
+        .iter()
+        .map(|t| t.map(|v| new_index[v as usize]))
+        .filter(|t| t.iter().all(|&v| v != u32::MAX))
+        .collect()
+}
+
 /// `model.json`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ModelInfo {
@@ -230,18 +245,8 @@ pub fn write(
         };
     let rows = quality::rows(model, &errors, &spec);
 
-    // The model's mesh: reference triangles with every corner modelled.
-    let mut new_index = vec![u32::MAX; reference.n_vertices()];
-    for (i, &v) in vertices.iter().enumerate() {
-        new_index[v as usize] = i as u32;
-    }
-    let triangles: Vec<u32> = reference
-        .triangles
-        .iter()
-        .filter_map(|t| {
-            let m = t.map(|v| new_index[v as usize]);
-            m.iter().all(|&v| v != u32::MAX).then_some(m)
-        })
+    let triangles: Vec<u32> = model_triangles(reference, vertices)
+        .into_iter()
         .flatten()
         .collect();
     let (nv, k) = (model.n_vertices(), model.n_components());
