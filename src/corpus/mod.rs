@@ -48,7 +48,8 @@ use crate::mesh::{self, Mesh};
 use crate::pipeline::{FaceRecord, FaceSummary, STAGES};
 use crate::recipe::Plan;
 use crate::register::{tps, Reference};
-use cache::Cache;
+use cache::{Cache, StageKey};
+use rayon::prelude::*;
 use serde::Serialize;
 use std::path::Path;
 use tables::{Column, ParquetStream, Table};
@@ -135,6 +136,102 @@ fn variation(plan: &Plan, id: &str) -> &'static str {
     crate::synth::stress::variation_of(id).map_or("", |v| v.as_str())
 }
 
+/// One registered face as [`write_corpus`] publishes it.
+struct PublishedFace {
+    /// Its mesh file (written), relative to the corpus.
+    mesh_file: String,
+    /// Its rows of `shapes.parquet`.
+    rows: arrow::record_batch::RecordBatch,
+    /// Its shape-model face, when the model is built.
+    model: Option<shape::ModelFace>,
+    /// Its positions aligned onto the reference (for the average).
+    aligned: Vec<[f64; 3]>,
+}
+
+/// What every face's publishing shares ([`publish_face`]).
+struct Publisher<'a> {
+    plan: &'a Plan,
+    cache: &'a Cache,
+    reference: &'a Reference,
+    /// The shape model's vertices.
+    model_vertices: &'a [u32],
+    /// The staging folder.
+    out: &'a Path,
+    /// The reference's OFF triangle lines.
+    triangles: Vec<u8>,
+}
+
+/// Reads face `r`'s registered shape (cache key `key`), writes its mesh
+/// (an OFF file with the reference's triangles) and makes its rows, model
+/// face and aligned positions.
+fn publish_face(p: &Publisher, r: &FaceRecord, key: &StageKey) -> Result<PublishedFace> {
+    let (plan, cache, reference) = (p.plan, p.cache, p.reference);
+    let (model_vertices, out, triangles) = (p.model_vertices, p.out, &p.triangles);
+    let nv = reference.mesh.n_vertices();
+    let shape: crate::pipeline::FaceShape = cache.get("register", key).ok_or_else(|| {
+        Error::invalid(
+            "cache",
+            format!(
+                "the registered face {} vanished from the cache; run the build again",
+                r.input.id
+            ),
+        )
+    })?;
+    let positions = &shape.positions;
+    let name = format!("meshes/{}.off", r.input.id);
+    let rounded: Vec<[f64; 3]> = positions
+        .iter()
+        .map(|p| p.map(|c| c as f32 as f64))
+        .collect();
+    let bytes = io::off::to_bytes_with_triangles(&rounded, reference.mesh.n_triangles(), triangles);
+    io::write_atomic(&out.join(&name), &bytes)?;
+    let rows = Table::new()
+        .col("face", Column::Str(vec![r.input.id.clone(); nv]))
+        .col("vertex", Column::U32((0..nv as u32).collect()))
+        .col(
+            "x",
+            Column::F32(positions.iter().map(|p| p[0] as f32).collect()),
+        )
+        .col(
+            "y",
+            Column::F32(positions.iter().map(|p| p[1] as f32).collect()),
+        )
+        .col(
+            "z",
+            Column::F32(positions.iter().map(|p| p[2] as f32).collect()),
+        )
+        .col(
+            "distance_mm",
+            Column::OptF32(
+                shape
+                    .distance
+                    .iter()
+                    .map(|d| (!d.is_nan()).then_some(*d))
+                    .collect(),
+            ),
+        )
+        .batch()?;
+    let model = plan.shape_model.enabled.then(|| shape::ModelFace {
+        id: r.input.id.clone(),
+        split: r.split,
+        positions: model_vertices
+            .iter()
+            .map(|&v| positions[v as usize].map(|c| c as f32 as f64))
+            .collect(),
+    });
+    let t = tps::umeyama(positions, &reference.mesh.positions, None)?;
+    let aligned = positions
+        .iter()
+        .map(|p| tps::apply_linear(&t, *p))
+        .collect();
+    Ok(PublishedFace {
+        mesh_file: name,
+        rows,
+        model,
+        aligned,
+    })
+}
+
 /// Writes the corpus of `records` (in id order) to the plan's output
 /// folder; says what became of the shape model.
 pub fn write_corpus(
@@ -160,75 +257,44 @@ pub fn write_corpus(
     let model_vertices = shape::model_vertices(&plan.shape_model, labels.as_deref(), nv);
     let mut model_faces: Vec<shape::ModelFace> = Vec::new();
 
-    // Meshes, shapes and the average, one face at a time.
+    // Meshes, shapes and the average. The faces go in chunks: each face's
+    // mesh file is written and its rows and aligned positions made in
+    // parallel, then the rows are streamed and the average summed in face
+    // order (so the bytes do not depend on the thread count), with no more
+    // than a chunk's shapes in memory.
     let mut shapes = ParquetStream::new(&out.join("shapes.parquet"));
     let mut sum = vec![[0.0f64; 3]; nv];
     let mut n_ok = 0usize;
-    for r in records {
-        let Ok((key, _)) = &r.outcome else { continue };
-        let shape: crate::pipeline::FaceShape = cache.get("register", key).ok_or_else(|| {
-            Error::invalid(
-                "cache",
-                format!(
-                    "the registered face {} vanished from the cache; run the build again",
-                    r.input.id
-                ),
-            )
-        })?;
-        let positions = &shape.positions;
-        let name = format!("meshes/{}.off", r.input.id);
-        let m = Mesh {
-            positions: positions
-                .iter()
-                .map(|p| p.map(|c| c as f32 as f64))
-                .collect(),
-            triangles: reference.mesh.triangles.clone(),
-            colors: None,
-        };
-        io::write_mesh(&out.join(&name), &m)?;
-        files.push(name);
-        let b = Table::new()
-            .col("face", Column::Str(vec![r.input.id.clone(); nv]))
-            .col("vertex", Column::U32((0..nv as u32).collect()))
-            .col(
-                "x",
-                Column::F32(positions.iter().map(|p| p[0] as f32).collect()),
-            )
-            .col(
-                "y",
-                Column::F32(positions.iter().map(|p| p[1] as f32).collect()),
-            )
-            .col(
-                "z",
-                Column::F32(positions.iter().map(|p| p[2] as f32).collect()),
-            )
-            .col(
-                "distance_mm",
-                Column::OptF32(
-                    shape
-                        .distance
-                        .iter()
-                        .map(|d| (!d.is_nan()).then_some(*d))
-                        .collect(),
-                ),
-            )
-            .batch()?;
-        shapes.write(b)?;
-        if plan.shape_model.enabled {
-            model_faces.push(shape::ModelFace {
-                id: r.input.id.clone(),
-                split: r.split,
-                positions: model_vertices
-                    .iter()
-                    .map(|&v| positions[v as usize].map(|c| c as f32 as f64))
-                    .collect(),
-            });
+    let ok: Vec<(&FaceRecord, &StageKey)> = records
+        .iter()
+        .filter_map(|r| r.outcome.as_ref().ok().map(|(k, _)| (r, k)))
+        .collect();
+    const CHUNK: usize = 16;
+    let publisher = Publisher {
+        plan,
+        cache,
+        reference,
+        model_vertices: &model_vertices,
+        out,
+        triangles: io::off::triangle_lines(&reference.mesh.triangles),
+    };
+    for chunk in ok.chunks(CHUNK) {
+        let done: Vec<Result<PublishedFace>> = chunk
+            .par_iter()
+            .map(|(r, key)| publish_face(&publisher, r, key))
+            .collect();
+        for face in done {
+            let face = face?;
+            files.push(face.mesh_file);
+            shapes.write(face.rows)?;
+            if let Some(m) = face.model {
+                model_faces.push(m);
+            }
+            for (s, p) in sum.iter_mut().zip(&face.aligned) {
+                *s = mesh::add(*s, *p);
+            }
+            n_ok += 1;
         }
-        let t = tps::umeyama(positions, &reference.mesh.positions, None)?;
-        for (s, p) in sum.iter_mut().zip(positions) {
-            *s = mesh::add(*s, tps::apply_linear(&t, *p));
-        }
-        n_ok += 1;
     }
     if shapes.finish()? {
         files.push("shapes.parquet".into());
@@ -808,31 +874,36 @@ pub fn write_corpus(
     }
 
     // Manifest, last.
-    let mut inputs = Vec::new();
     let rel = |p: &Path| {
         p.strip_prefix(&plan.folder)
             .unwrap_or(p)
             .to_string_lossy()
             .replace('\\', "/")
     };
-    for r in records {
-        inputs.push(FileEntry {
-            path: r.input.rel.clone(),
-            blake3: r.source_blake3.clone(),
-            size: std::fs::metadata(&r.input.path)
-                .map(|m| m.len())
-                .unwrap_or(0),
-        });
-        for extra in std::iter::once(&r.input.landmarks).chain(r.input.truth.as_ref()) {
-            if let Ok(bytes) = std::fs::read(extra) {
-                inputs.push(FileEntry {
-                    path: rel(extra),
-                    blake3: blake3::hash(&bytes).to_hex().to_string(),
-                    size: bytes.len() as u64,
-                });
+    // Every face's inputs hashed in parallel, listed in face order.
+    let per_face: Vec<Vec<FileEntry>> = records
+        .par_iter()
+        .map(|r| {
+            let mut v = vec![FileEntry {
+                path: r.input.rel.clone(),
+                blake3: r.source_blake3.clone(),
+                size: std::fs::metadata(&r.input.path)
+                    .map(|m| m.len())
+                    .unwrap_or(0),
+            }];
+            for extra in std::iter::once(&r.input.landmarks).chain(r.input.truth.as_ref()) {
+                if let Ok(bytes) = std::fs::read(extra) {
+                    v.push(FileEntry {
+                        path: rel(extra),
+                        blake3: blake3::hash(&bytes).to_hex().to_string(),
+                        size: bytes.len() as u64,
+                    });
+                }
             }
-        }
-    }
+            v
+        })
+        .collect();
+    let mut inputs: Vec<FileEntry> = per_face.into_iter().flatten().collect();
     if crate::pipeline::detects(plan) && plan.trained && plan.model.is_file() {
         let bytes = std::fs::read(&plan.model).map_err(|e| Error::io(&plan.model, e))?;
         inputs.push(FileEntry {
@@ -873,7 +944,10 @@ pub fn write_corpus(
         reference_vertices: nv,
         parameters: plan.parameters()?,
         inputs,
-        files: files.iter().map(|f| entry(out, f)).collect::<Result<_>>()?,
+        files: files
+            .par_iter()
+            .map(|f| entry(out, f))
+            .collect::<Result<_>>()?,
     };
     let text = serde_json::to_string_pretty(&manifest)
         .map_err(|e| Error::invalid("manifest", e.to_string()))?;

@@ -549,12 +549,15 @@ fn truncated(
 /// 255) when it has colours. Faces are written as `3 i j k`. Positions use
 /// shortest round-trip formatting, so they read back bit for bit.
 pub fn to_bytes(mesh: &Mesh) -> Vec<u8> {
+    if mesh.colors.is_none() {
+        return to_bytes_with_triangles(
+            &mesh.positions,
+            mesh.triangles.len(),
+            &triangle_lines(&mesh.triangles),
+        );
+    }
     let mut s = String::with_capacity(32 * mesh.positions.len() + 24 * mesh.triangles.len() + 32);
-    s.push_str(if mesh.colors.is_some() {
-        "COFF\n"
-    } else {
-        "OFF\n"
-    });
+    s.push_str("COFF\n");
     let _ = writeln!(s, "{} {} 0", mesh.positions.len(), mesh.triangles.len());
     for (i, p) in mesh.positions.iter().enumerate() {
         let _ = write!(s, "{} {} {}", p[0], p[1], p[2]);
@@ -564,16 +567,59 @@ pub fn to_bytes(mesh: &Mesh) -> Vec<u8> {
         }
         s.push('\n');
     }
-    for t in &mesh.triangles {
+    s.push_str(&String::from_utf8_lossy(&triangle_lines(&mesh.triangles)));
+    s.into_bytes()
+}
+
+/// The triangle lines of an OFF file (`3 a b c`, one per triangle), made
+/// once for many meshes of one topology ([`to_bytes_with_triangles`]).
+pub fn triangle_lines(triangles: &[[u32; 3]]) -> Vec<u8> {
+    let mut s = String::with_capacity(24 * triangles.len());
+    for t in triangles {
         let _ = writeln!(s, "3 {} {} {}", t[0], t[1], t[2]);
     }
     s.into_bytes()
+}
+
+/// The bytes [`to_bytes`] gives for a mesh without colours of these
+/// `positions` and `n_triangles` triangles whose lines are `lines` (from
+/// [`triangle_lines`]).
+pub fn to_bytes_with_triangles(
+    positions: &[[f64; 3]],
+    n_triangles: usize,
+    lines: &[u8],
+) -> Vec<u8> {
+    let mut s = String::with_capacity(32 * positions.len() + 32);
+    s.push_str("OFF\n");
+    let _ = writeln!(s, "{} {} 0", positions.len(), n_triangles);
+    for p in positions {
+        let _ = writeln!(s, "{} {} {}", p[0], p[1], p[2]);
+    }
+    let mut out = s.into_bytes();
+    out.extend_from_slice(lines);
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::path::PathBuf;
+
+    #[test]
+    fn triangle_lines_made_once_give_the_same_bytes() {
+        let mesh = Mesh {
+            positions: vec![[0.0, 1.5, -2.25], [1e-7, 3.0, 1e9], [0.1, 0.2, 0.3]],
+            triangles: vec![[0, 1, 2], [2, 1, 0]],
+            colors: None,
+        };
+        let lines = triangle_lines(&mesh.triangles);
+        let fast = to_bytes_with_triangles(&mesh.positions, 2, &lines);
+        assert_eq!(fast, to_bytes(&mesh));
+        assert_eq!(
+            String::from_utf8(fast).unwrap(),
+            "OFF\n3 2 0\n0 1.5 -2.25\n0.0000001 3 1000000000\n0.1 0.2 0.3\n3 0 1 2\n3 2 1 0\n"
+        );
+    }
 
     fn p() -> PathBuf {
         PathBuf::from("/scans/m.off")

@@ -17,7 +17,7 @@
 //!
 //! Lower is better for the last two; both are in millimetres.
 
-use super::{fit, mean_distance, Fit, ShapeModel, MIN_FACES};
+use super::{fit, Fit, ShapeModel, MIN_FACES};
 use crate::error::Result;
 use crate::register::tps::Alignment;
 use rand::SeedableRng;
@@ -123,6 +123,7 @@ pub fn specificity(
         .map(|z| {
             let mut x = model.mean.clone();
             let mut done = 0;
+            let mut best = 0;
             ks.iter()
                 .map(|&k| {
                     let new = z[done..k]
@@ -136,10 +137,7 @@ pub fn specificity(
                         }
                     }
                     done = k;
-                    training
-                        .iter()
-                        .map(|t| mean_distance(&x, t))
-                        .fold(f64::INFINITY, f64::min)
+                    nearest_mean_distance(&x, training, &mut best)
                 })
                 .collect()
         })
@@ -152,6 +150,45 @@ pub fn specificity(
             (k, m, s)
         })
         .collect()
+}
+
+/// The least [`mean_distance`] from `x` to a face of `training` (the same
+/// value, to the bit, as the minimum over every face), found faster: the
+/// face at `*first` is measured first, and every other face is dropped as
+/// soon as its running sum of distances exceeds the best whole sum (the
+/// distances are not negative, so the sum only grows). `*first` becomes
+/// the nearest face (the next, slightly different instance starts there).
+fn nearest_mean_distance(x: &[[f64; 3]], training: &[Vec<[f64; 3]>], first: &mut usize) -> f64 {
+    if x.is_empty() || training.is_empty() {
+        return if training.is_empty() {
+            f64::INFINITY
+        } else {
+            0.0
+        };
+    }
+    let start = (*first).min(training.len() - 1);
+    let order = std::iter::once(start).chain((0..training.len()).filter(move |&t| t != start));
+    let mut best_sum = f64::INFINITY;
+    for t in order {
+        let face = &training[t];
+        // The same additions in the same order as mean_distance's sum.
+        let mut sum = 0.0f64;
+        let mut dropped = false;
+        for (block_x, block_t) in x.chunks(256).zip(face.chunks(256)) {
+            for (p, q) in block_x.iter().zip(block_t) {
+                sum += crate::mesh::dist(*p, *q);
+            }
+            if sum > best_sum {
+                dropped = true;
+                break;
+            }
+        }
+        if !dropped && sum < best_sum {
+            best_sum = sum;
+            *first = t;
+        }
+    }
+    best_sum / x.len() as f64
 }
 
 /// How the generalisation was measured.
@@ -220,6 +257,36 @@ pub fn rows(
 mod tests {
     use super::*;
     use crate::mesh;
+    use crate::shape_model::mean_distance;
+
+    #[test]
+    fn the_pruned_nearest_distance_is_the_brute_force_minimum_to_the_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut point = || -> [f64; 3] {
+            [
+                StandardNormal.sample(&mut rng),
+                StandardNormal.sample(&mut rng),
+                StandardNormal.sample(&mut rng),
+            ]
+        };
+        // 1,000 vertices (several blocks of 256), 12 faces, 20 instances.
+        let faces: Vec<Vec<[f64; 3]>> = (0..12)
+            .map(|_| (0..1000).map(|_| point()).collect())
+            .collect();
+        let mut first = 5;
+        for _ in 0..20 {
+            let x: Vec<[f64; 3]> = (0..1000).map(|_| point()).collect();
+            let brute = faces
+                .iter()
+                .map(|t| mean_distance(&x, t))
+                .fold(f64::INFINITY, f64::min);
+            let before = first;
+            let fast = nearest_mean_distance(&x, &faces, &mut first);
+            assert_eq!(fast.to_bits(), brute.to_bits(), "started at {before}");
+            assert_eq!(mean_distance(&x, &faces[first]).to_bits(), brute.to_bits());
+        }
+        assert_eq!(nearest_mean_distance(&[], &faces, &mut first), 0.0);
+    }
 
     /// Faces `base + a_f * mode`, the mode a stretch along z that no
     /// rigid motion takes away ([`super::super::testdata`]): a model of
