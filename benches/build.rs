@@ -93,8 +93,8 @@ fn main() {
     std::fs::create_dir_all(&dir).expect("create the benchmark folder");
     let opts = BuildOptions {
         threads: Some(threads),
-        strict: false,
         quiet: true,
+        ..Default::default()
     };
 
     reset_peak();

@@ -11,6 +11,7 @@
 // Parameter checks are written `!(x > 0.0)` on purpose: a NaN must fail them.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod cluster;
 pub mod corpus;
 pub mod error;
 pub mod frame;

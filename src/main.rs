@@ -9,6 +9,7 @@
 //! with a data card, and `build-corpus verify` checks one; `build-corpus
 //! info` says what the readers make of one scan. See the README.
 
+mod cluster_cli;
 mod info;
 
 use clap::{Args, Parser, Subcommand};
@@ -44,6 +45,19 @@ struct BuildArgs {
     /// No progress output, only errors and the summary's last line.
     #[arg(long)]
     quiet: bool,
+    /// Compute only shard I of N (counted from 0) into the stage cache and
+    /// write no corpus; the plain build after all shards merges them
+    /// (docs/scaling.md).
+    #[arg(long, value_name = "I/N")]
+    shard: Option<pipeline::Shard>,
+    /// This build merges N shards: also report the faces each shard left
+    /// for it to compute.
+    #[arg(long, value_name = "N", conflicts_with = "shard")]
+    merge: Option<u32>,
+    /// The stage cache folder (default: the recipe's corpus.cache, else
+    /// <output>/.cache); it may be shared by every machine of a cluster.
+    #[arg(long, value_name = "DIR")]
+    cache: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -173,6 +187,14 @@ enum Command {
     Train {
         /// The recipe.
         recipe: PathBuf,
+        /// Train only when the recipe detects with a model that is not
+        /// there yet (and generate a generated input first); else do
+        /// nothing. The first job of a sharded build.
+        #[arg(long)]
+        if_missing: bool,
+        /// The stage cache folder (as for the build).
+        #[arg(long, value_name = "DIR")]
+        cache: Option<PathBuf>,
         /// Worker threads, 1 to 1024 (default: all cores).
         #[arg(long, value_parser = threads_arg)]
         threads: Option<usize>,
@@ -294,6 +316,46 @@ enum Command {
         #[arg(long)]
         markdown: Option<PathBuf>,
     },
+    /// Remove the stage cache's entries that no current face of the
+    /// recipes uses (give every recipe that shares the cache), and say how
+    /// many bytes that freed.
+    Gc {
+        /// The recipes whose faces' entries are kept.
+        #[arg(required = true)]
+        recipes: Vec<PathBuf>,
+        /// The stage cache folder (as for the build).
+        #[arg(long, value_name = "DIR")]
+        cache: Option<PathBuf>,
+        /// Only say what would be removed.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Build the corpus on a Slurm cluster: submit a training job, an
+    /// array of N shard builds after it and the merge after them
+    /// (`sbatch --dependency=afterok`); scripts and logs in
+    /// <output>/.slurm (docs/scaling.md).
+    Slurm {
+        /// The recipe.
+        recipe: PathBuf,
+        /// Shards (array tasks).
+        #[arg(long)]
+        shards: u32,
+        /// The partition to run in (default: the cluster's).
+        #[arg(long)]
+        partition: Option<String>,
+        /// Each job's time limit, as Slurm writes it (30, 2:00:00, 1-00:00:00).
+        #[arg(long)]
+        time: Option<String>,
+        /// Cores per job; the build runs that many threads.
+        #[arg(long, default_value_t = 1)]
+        cpus: u32,
+        /// The stage cache folder every job uses (on a file system all nodes share).
+        #[arg(long, value_name = "DIR")]
+        cache: Option<PathBuf>,
+        /// Print the scripts; write and submit nothing.
+        #[arg(long)]
+        dry_run: bool,
+    },
     /// Read one scan and say what was read: format and variant, counts,
     /// colours, texture, normals, bounding box, what was dropped and why;
     /// non-zero exit when the reader refuses the file.
@@ -315,8 +377,13 @@ enum Command {
 
 fn print_summary(s: &BuildSummary, quiet: bool) {
     if !quiet {
+        let kept = if s.shard.is_some() {
+            "accepted (in the cache)"
+        } else {
+            "in the corpus"
+        };
         eprintln!(
-            "faces: {} computed, {} reused, {} rejected; {} in the corpus",
+            "faces: {} computed, {} reused, {} rejected; {} {kept}",
             s.computed,
             s.reused,
             s.rejected.len(),
@@ -348,6 +415,27 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
     if let (Some(m), false) = (&s.model, quiet) {
         eprintln!("{m}");
     }
+    let faces = s.computed + s.reused;
+    if !quiet && faces > 0 {
+        eprintln!(
+            "cache: {:.1} MB for these {faces} faces ({:.1} MB per face)",
+            s.cache_bytes as f64 / 1e6,
+            s.cache_bytes as f64 / 1e6 / faces as f64
+        );
+    }
+    if let Some(sh) = s.shard {
+        eprintln!("shard {sh}: its faces are in the cache; no corpus was written (the plain build merges the shards)");
+    }
+    for (k, ids) in &s.missing {
+        let mut named = ids.iter().take(10).cloned().collect::<Vec<_>>().join(", ");
+        if ids.len() > 10 {
+            named.push_str(", ...");
+        }
+        eprintln!(
+            "merge: shard {k} left {} face(s) to compute here (it failed or did not run): {named}",
+            ids.len()
+        );
+    }
     for w in &s.warnings {
         eprintln!("warning: {w}");
     }
@@ -356,10 +444,23 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
 
 /// Loads a recipe, or prints why not and gives the exit code (1).
 fn load_plan(recipe: &Path) -> Result<Plan, ExitCode> {
-    Plan::load(recipe).map_err(|e| {
+    load_plan_with(recipe, None)
+}
+
+/// Loads a recipe and puts its stage cache in `cache` (`--cache`) when
+/// given, or prints why not and gives the exit code (1).
+fn load_plan_with(recipe: &Path, cache: Option<&Path>) -> Result<Plan, ExitCode> {
+    let mut plan = Plan::load(recipe).map_err(|e| {
         eprintln!("error: {e}");
         ExitCode::from(1)
-    })
+    })?;
+    if let Some(c) = cache {
+        plan.set_cache(c).map_err(|e| {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        })?;
+    }
+    Ok(plan)
 }
 
 /// Parses `--threads`: a whole number from 1 to
@@ -799,20 +900,43 @@ fn main() -> ExitCode {
         }
         Some(Command::Train {
             recipe,
+            if_missing,
+            cache,
             threads,
             quiet,
         }) => {
-            let plan = match load_plan(&recipe) {
+            let plan = match load_plan_with(&recipe, cache.as_deref()) {
                 Ok(p) => p,
                 Err(code) => return code,
             };
             let opts = BuildOptions {
                 threads,
-                strict: false,
                 quiet,
+                ..Default::default()
             };
-            match pipeline::train(&plan, &opts) {
-                Ok(t) => {
+            let trained = if if_missing {
+                pipeline::train_if_missing(&plan, &opts).map(|(generated, t)| {
+                    if let Some(g) = generated {
+                        eprintln!("{g}");
+                    }
+                    if t.is_none() {
+                        eprintln!(
+                            "nothing to train: {}",
+                            if pipeline::detects(&plan) && plan.trained {
+                                format!("the landmark model {} is there", plan.model.display())
+                            } else {
+                                "the recipe detects with no trained model".to_string()
+                            }
+                        );
+                    }
+                    t
+                })
+            } else {
+                pipeline::train(&plan, &opts).map(Some)
+            };
+            match trained {
+                Ok(None) => ExitCode::SUCCESS,
+                Ok(Some(t)) => {
                     for (id, why) in &t.skipped {
                         eprintln!("  skipped {id}: {why}");
                     }
@@ -841,8 +965,8 @@ fn main() -> ExitCode {
             }
             let opts = BuildOptions {
                 threads,
-                strict: false,
                 quiet,
+                ..Default::default()
             };
             match pipeline::build(&plan, &opts) {
                 Ok(s) => {
@@ -884,8 +1008,8 @@ fn main() -> ExitCode {
             }
             let opts = BuildOptions {
                 threads,
-                strict: false,
                 quiet,
+                ..Default::default()
             };
             let s = match pipeline::build(&plan, &opts) {
                 Ok(s) => s,
@@ -1117,6 +1241,35 @@ fn main() -> ExitCode {
                 ExitCode::from(1)
             }
         },
+        Some(Command::Gc {
+            recipes,
+            cache,
+            dry_run,
+        }) => match cluster_cli::plans(&recipes, cache.as_deref()) {
+            Ok(plans) => cluster_cli::gc(&plans, dry_run),
+            Err(code) => code,
+        },
+        Some(Command::Slurm {
+            recipe,
+            shards,
+            partition,
+            time,
+            cpus,
+            cache,
+            dry_run,
+        }) => match load_plan_with(&recipe, cache.as_deref()) {
+            Ok(plan) => {
+                let o = facecorpus::cluster::SlurmOptions {
+                    shards,
+                    partition,
+                    time,
+                    cpus,
+                    cache: cache.map(|_| plan.cache.clone()),
+                };
+                cluster_cli::slurm(&plan, &o, dry_run)
+            }
+            Err(code) => code,
+        },
         Some(Command::Info {
             scan,
             json,
@@ -1164,7 +1317,7 @@ fn main() -> ExitCode {
                 eprintln!("error: give a recipe (build-corpus recipes/demo.toml) or a subcommand; see --help");
                 return ExitCode::from(2);
             };
-            let plan = match load_plan(&recipe) {
+            let plan = match load_plan_with(&recipe, cli.build.cache.as_deref()) {
                 Ok(p) => p,
                 Err(code) => return code,
             };
@@ -1172,6 +1325,8 @@ fn main() -> ExitCode {
                 threads: cli.build.threads,
                 strict: cli.build.strict,
                 quiet: cli.build.quiet,
+                shard: cli.build.shard,
+                merge: cli.build.merge,
             };
             match pipeline::build(&plan, &opts) {
                 Ok(s) => {

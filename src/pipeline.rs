@@ -58,7 +58,7 @@ use crate::register::{self, Reference};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -81,6 +81,8 @@ pub mod versions {
     /// landmarks (detection; 4: the frame check; 5: the pose search; 6:
     /// its scale fit and share rule; 7: the parts' verdict on the frame)
     pub const LANDMARKS: u32 = 7;
+    /// the face check's verdict (1: cached since the shards of issue 19)
+    pub const FACE_CHECK: u32 = 1;
     /// register and measure (4: the summary carries the quality gates'
     /// metrics, and an empty sample's distance statistics are NaN, not 0)
     pub const REGISTER: u32 = 4;
@@ -88,12 +90,13 @@ pub mod versions {
 
 /// The stages of a face, in order (`features` runs only when used,
 /// `landmarks` only with `landmarks.source = "detect"`).
-pub const STAGES: [&str; 12] = [
+pub const STAGES: [&str; 13] = [
     "ingest",
     "clean",
     "normalise",
     "despike",
     "smooth",
+    "face_check",
     "features",
     "landmarks",
     "tps",
@@ -137,6 +140,12 @@ pub struct BuildOptions {
     pub strict: bool,
     /// No progress output.
     pub quiet: bool,
+    /// Compute only this shard's faces into the cache, and write no
+    /// corpus ([`build_shard`]).
+    pub shard: Option<Shard>,
+    /// This build merges `N` shards: report, per shard, the faces it had
+    /// to compute ([`BuildSummary::missing`]).
+    pub merge: Option<u32>,
 }
 
 /// One scan found in the input folder.
@@ -289,6 +298,8 @@ pub struct FaceRecord {
     /// The quality gates' metrics, when the face got as far as them (also
     /// for a face they rejected), and the gates it failed.
     pub gates: Option<(GateMetrics, Vec<String>)>,
+    /// Bytes of the face's cache entries (those its keys name that exist).
+    pub cache_bytes: u64,
 }
 
 /// What a build did.
@@ -319,6 +330,13 @@ pub struct BuildSummary {
     /// One line on the shape model (built, or why not); none when the
     /// recipe turns it off.
     pub model: Option<String>,
+    /// The shard this build computed (no corpus written), if it was one.
+    pub shard: Option<Shard>,
+    /// Bytes of the cache entries of the build's faces.
+    pub cache_bytes: u64,
+    /// With [`BuildOptions::merge`]: the faces the merge had to compute
+    /// (not in the cache), by the shard that should have computed them.
+    pub missing: Vec<(u32, Vec<String>)>,
 }
 
 /// Hex blake3 of a file, or an I/O error naming it.
@@ -518,9 +536,26 @@ pub fn load_reference(plan: &Plan) -> Result<(Reference, StageKey)> {
 struct Keys {
     smooth: StageKey,
     despike: StageKey,
+    face_check: Option<StageKey>,
     features: Option<StageKey>,
     landmarks: Option<StageKey>,
     register: StageKey,
+}
+
+impl Keys {
+    /// Every cache entry of the face: (stage folder, key).
+    fn entries(&self) -> Vec<(&'static str, StageKey)> {
+        let mut v = vec![
+            ("despike", self.despike.clone()),
+            ("smooth", self.smooth.clone()),
+        ];
+        v.extend(self.face_check.clone().map(|k| ("face_check", k)));
+        v.extend(self.features.clone().map(|k| ("features", k)));
+        v.extend(self.landmarks.clone().map(|k| ("landmarks", k)));
+        v.push(("register", self.register.clone()));
+        v.push(("summary", self.register.clone()));
+        v
+    }
 }
 
 /// Whether the build detects landmarks.
@@ -581,6 +616,14 @@ fn stage_keys(
     );
     let despike = StageKey::new(&[&norm], "despike", versions::DESPIKE, &plan.despike);
     let smooth = StageKey::new(&[&despike], "smooth", versions::SMOOTH, &plan.smooth);
+    let face_check = plan.face_check.enabled.then(|| {
+        StageKey::new(
+            &[&smooth],
+            "face_check",
+            versions::FACE_CHECK,
+            &plan.face_check,
+        )
+    });
     let features = features_used(plan).then(|| {
         StageKey::new(
             &[&smooth],
@@ -626,6 +669,7 @@ fn stage_keys(
     Keys {
         smooth,
         despike,
+        face_check,
         features,
         landmarks,
         register,
@@ -811,21 +855,45 @@ pub fn face_check_stage(
     if !params.enabled {
         return Ok(());
     }
+    match face_check_verdict(scan, params).reason {
+        None => Ok(()),
+        Some(why) => Err(Error::invalid(path.display().to_string(), why)),
+    }
+}
+
+/// The face check's verdict on one prepared scan, as the cache keeps it
+/// (the reason holds no path: the scan's file may move).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaceCheckVerdict {
+    /// Why the mesh is not taken for a face; none when it passed.
+    pub reason: Option<String>,
+    /// Wall time of the check (ms).
+    pub ms: f64,
+}
+
+/// Runs the face check (whatever `params.enabled` says) and gives its
+/// verdict.
+pub fn face_check_verdict(
+    scan: &PreparedScan,
+    params: &crate::landmarks::face_check::FaceCheckParams,
+) -> FaceCheckVerdict {
+    let t = Instant::now();
     let c = crate::landmarks::face_check::check_face_with(&scan.mesh, params.parts);
-    if c.passed() {
-        Ok(())
+    let reason = if c.passed() {
+        None
     } else if let Some(f) = &scan.frame {
-        Err(Error::invalid(
-            path.display().to_string(),
-            format!(
-                "not a face (face check, in the frame up {}, front {} the frame search found for input.up = \"auto\"): {}; if it is a face, give its axes (input.up/input.front, --up/--front) and check the units, or turn the check off (face_check.enabled = false, --no-face-check)",
-                f.up,
-                f.front,
-                c.problems.join("; ")
-            ),
+        Some(format!(
+            "not a face (face check, in the frame up {}, front {} the frame search found for input.up = \"auto\"): {}; if it is a face, give its axes (input.up/input.front, --up/--front) and check the units, or turn the check off (face_check.enabled = false, --no-face-check)",
+            f.up,
+            f.front,
+            c.problems.join("; ")
         ))
     } else {
-        Err(Error::invalid(path.display().to_string(), c.reason()))
+        Some(c.reason())
+    };
+    FaceCheckVerdict {
+        reason,
+        ms: t.elapsed().as_secs_f64() * 1e3,
     }
 }
 
@@ -1021,18 +1089,30 @@ fn generate_once(
     settings: &impl Serialize,
     generate: impl FnOnce() -> Result<()>,
 ) -> Result<bool> {
-    let stamp_path = plan.folder.join(format!("{name}.stamp"));
-    let stamp = format!(
-        "{}\n{}\n",
-        env!("CARGO_PKG_VERSION"),
-        serde_json::to_string(settings).unwrap_or_default()
-    );
-    if std::fs::read_to_string(&stamp_path).ok().as_deref() == Some(stamp.as_str()) {
+    if stamp_current(plan, name, settings) {
         return Ok(false);
     }
     generate()?;
-    io::write_atomic(&stamp_path, stamp.as_bytes())?;
+    io::write_atomic(&stamp_path(plan, name), stamp_text(settings).as_bytes())?;
     Ok(true)
+}
+
+fn stamp_path(plan: &Plan, name: &str) -> PathBuf {
+    plan.folder.join(format!("{name}.stamp"))
+}
+
+fn stamp_text(settings: &impl Serialize) -> String {
+    format!(
+        "{}\n{}\n",
+        env!("CARGO_PKG_VERSION"),
+        serde_json::to_string(settings).unwrap_or_default()
+    )
+}
+
+/// True when `<folder>/<name>.stamp` records this tool version and these
+/// `settings`: the generated input is there.
+fn stamp_current(plan: &Plan, name: &str, settings: &impl Serialize) -> bool {
+    std::fs::read_to_string(stamp_path(plan, name)).ok() == Some(stamp_text(settings))
 }
 
 /// Generates the synthetic input of a `mode = "synth"` recipe unless it is already there.
@@ -1188,6 +1268,8 @@ struct Ctx<'a> {
 struct Front {
     keys: Keys,
     scan: PreparedScan,
+    /// The face check's wall time, when it ran (in this build or an earlier one).
+    face_check_ms: Option<f64>,
     features: Option<FeatureArtefact>,
 }
 
@@ -1217,7 +1299,11 @@ fn front(
                     ctx.progress
                         .stage(&face.id, "ingest, clean, normalise, despike");
                     let n_ref = ctx.reference.mesh.n_vertices();
-                    let p = prepare(plan, face, scan_bytes, lm_ok, n_ref)?;
+                    // A scan that fails here was read (and refused) in
+                    // this build: it counts as computed.
+                    let p = prepare(plan, face, scan_bytes, lm_ok, n_ref).inspect_err(|_| {
+                        computed.push("ingest");
+                    })?;
                     let p = despike_stage(p, &plan.despike);
                     computed.extend(["ingest", "clean", "normalise", "despike"]);
                     cache.put("despike", &keys.despike, &p)?;
@@ -1231,19 +1317,34 @@ fn front(
             p
         }
     };
-    face_check_stage(&scan, &plan.face_check, &face.path)?;
+    let verdict = match &keys.face_check {
+        Some(k) => Some(match cache.get::<FaceCheckVerdict>("face_check", k) {
+            Some(v) => v,
+            None => {
+                ctx.progress.stage(&face.id, "face check");
+                let v = face_check_verdict(&scan, &plan.face_check);
+                computed.push("face_check");
+                cache.put("face_check", k, &v)?;
+                v
+            }
+        }),
+        None => None,
+    };
+    if let Some(why) = verdict.as_ref().and_then(|v| v.reason.clone()) {
+        return Err(Error::invalid(face.path.display().to_string(), why));
+    }
     let features = match &keys.features {
         Some(fk) => Some(match cache.get::<FeatureArtefact>("features", fk) {
             Some(a) => a,
             None => {
                 ctx.progress.stage(&face.id, "features");
+                computed.push("features");
                 let a = features_stage(
                     &scan,
                     &plan.features.params(),
                     &ctx.model.hks_steps,
                     &face.path,
                 )?;
-                computed.push("features");
                 cache.put("features", fk, &a)?;
                 a
             }
@@ -1253,6 +1354,7 @@ fn front(
     Ok(Front {
         keys,
         scan,
+        face_check_ms: verdict.map(|v| v.ms),
         features,
     })
 }
@@ -1297,11 +1399,16 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
         read_warnings: Vec::new(),
         frame: None,
         gates: None,
+        cache_bytes: 0,
     };
+    let mut entries: Vec<(&'static str, StageKey)> = Vec::new();
     ctx.progress.stage(&face.id, "hashing inputs");
     let outcome = (|| -> std::result::Result<(StageKey, FaceSummary), String> {
         let (src_hash, scan_bytes, lm_hash, lm_ok, truth_hash) =
-            hash_inputs(face).map_err(|e| e.to_string())?;
+            hash_inputs(face).map_err(|e| {
+                rec.computed.push("ingest");
+                e.to_string()
+            })?;
         rec.source_blake3 = src_hash.clone();
         rec.landmarks_blake3 = lm_hash.clone();
         let fr = front(
@@ -1313,7 +1420,10 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
             &mut rec.computed,
         )
         .map_err(|e| e.to_string())?;
+        entries = fr.keys.entries();
         rec.ms.extend(fr.scan.ms.iter().cloned());
+        rec.ms
+            .extend(fr.face_check_ms.map(|ms| stage_time("face_check", ms)));
         rec.file_landmarks = fr.scan.landmarks.clone();
         rec.read_warnings = fr.scan.read_warnings.clone();
         rec.frame = fr.scan.frame;
@@ -1326,6 +1436,7 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
                 Some(f) => f,
                 None => {
                     ctx.progress.stage(&face.id, "landmarks");
+                    rec.computed.push("landmarks");
                     let feats = a.features.expand();
                     let model = ctx
                         .model
@@ -1341,7 +1452,6 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
                         Some((&ctx.reference.landmarks, plan.max_residual_mm)),
                     )
                     .map_err(|e| format!("{}: landmarks: {e}", face.path.display()))?;
-                    rec.computed.push("landmarks");
                     cache.put("landmarks", lk, &f).map_err(|e| e.to_string())?;
                     f
                 }
@@ -1379,6 +1489,7 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
             }
         }
         ctx.progress.stage(&face.id, "register, measure");
+        rec.computed.push("tps");
         let measured = register_and_measure(
             &plan.register,
             &plan.gates,
@@ -1399,7 +1510,7 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
                 return Err(gate_reason(&face.path, &failures));
             }
         };
-        rec.computed.extend(["tps", "refit", "icp", "measure"]);
+        rec.computed.extend(["refit", "icp", "measure"]);
         if ctx.reference.prior.is_some() {
             rec.computed.push("prior");
         }
@@ -1411,6 +1522,7 @@ fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
         judge(result.summary, &mut rec.gates)
     })();
     rec.outcome = outcome;
+    rec.cache_bytes = entries.iter().map(|(st, k)| cache.size(st, k)).sum();
     rec
 }
 
@@ -1607,7 +1719,7 @@ pub fn train(plan: &Plan, opts: &BuildOptions) -> Result<TrainOutcome> {
         ));
     }
     let pool = thread_pool(opts.threads)?;
-    let (_lock, notes) = crate::corpus::own::hold(&plan.output, "train")?;
+    let (_lock, notes) = crate::corpus::own::hold(&plan.output, &plan.cache, "train")?;
     for n in notes.iter().filter(|_| !opts.quiet) {
         eprintln!("note: {n}");
     }
@@ -1619,9 +1731,29 @@ pub fn train(plan: &Plan, opts: &BuildOptions) -> Result<TrainOutcome> {
         }
         let faces = discover(plan)?;
         let (reference, reference_key) = load_reference(plan)?;
-        let cache = Cache::new(&plan.output);
+        let cache = Cache::at(&plan.cache);
         train_in_pool(plan, opts, &faces, &reference, &reference_key, &cache)
     })
+}
+
+/// What `build-corpus train --if-missing` did: the input generated when the
+/// recipe generates it (and it was not there), then the landmark model
+/// trained when the recipe detects with one and it is not there; `None`
+/// for the model when none was needed or it was there. The first job of a
+/// sharded build (`docs/scaling.md`), since a shard does neither.
+pub fn train_if_missing(
+    plan: &Plan,
+    opts: &BuildOptions,
+) -> Result<(Option<String>, Option<TrainOutcome>)> {
+    if detects(plan) && plan.trained && !plan.model.is_file() {
+        // Training generates the input first (and says so); a stress
+        // benchmark's is refused there, with what to do instead.
+        return Ok((None, Some(train(plan, opts)?)));
+    }
+    let pool = thread_pool(opts.threads)?;
+    let (_lock, _) = crate::corpus::own::hold(&plan.output, &plan.cache, "train")?;
+    let generated = pool.install(|| ensure_input(plan))?;
+    Ok((generated, None))
 }
 
 /// A training face's scan, features and (with detected control) expert
@@ -1788,19 +1920,190 @@ fn train_in_pool(
     })
 }
 
-/// Builds (or updates) the corpus that `plan` describes.
+/// Builds (or updates) the corpus that `plan` describes; with
+/// `opts.shard`, computes one shard's faces into the cache instead
+/// ([`build_shard`]).
 ///
 /// The build holds the output folder's lock throughout, writes only into a
 /// folder it made, and publishes all or nothing; when no face is accepted
 /// (or, with `strict`, any face is rejected) it fails and keeps the
 /// previous corpus.
 pub fn build(plan: &Plan, opts: &BuildOptions) -> Result<BuildSummary> {
+    if let Some(shard) = opts.shard {
+        return build_shard(plan, opts, shard);
+    }
     let start = Instant::now();
     let pool = thread_pool(opts.threads)?;
-    let (_lock, notes) = crate::corpus::own::hold(&plan.output, "build")?;
+    let (_lock, notes) = crate::corpus::own::hold(&plan.output, &plan.cache, "build")?;
     let mut s = pool.install(|| build_in_pool(plan, opts, start))?;
     s.warnings.splice(0..0, notes);
     Ok(s)
+}
+
+/// One shard of a build split over machines: shard `index` of `count`
+/// (`--shard I/N`, counted from 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// Which shard, `0..count`.
+    pub index: u32,
+    /// How many shards.
+    pub count: u32,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let bad = || {
+            format!(
+                "`{s}` is not a shard: give I/N, shard I of N counted from 0 (0/3, 1/3, 2/3), with N from 1 to {}",
+                crate::limits::MAX_SHARDS
+            )
+        };
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let index: u32 = i.trim().parse().map_err(|_| bad())?;
+        let count: u32 = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || count > crate::limits::MAX_SHARDS || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// The shard of `count` that face `id` belongs to: the first eight bytes
+/// of blake3(`id`) as a little-endian number, modulo `count`. It depends on
+/// the face's id alone, so adding scans (or editing one) moves no other
+/// face to another shard.
+pub fn shard_of(id: &str, count: u32) -> u32 {
+    let h = blake3::hash(id.as_bytes());
+    let mut b = [0u8; 8];
+    b.copy_from_slice(&h.as_bytes()[..8]);
+    (u64::from_le_bytes(b) % u64::from(count.max(1))) as u32
+}
+
+/// Computes the faces of one shard into the stage cache and writes no
+/// corpus (the plain build after every shard, the merge, publishes it).
+///
+/// Shards run at once on many machines: a shard takes no lock (its cache
+/// writes are content-addressed and atomic), never generates input and
+/// never trains (its siblings would each do it): a generated input or a
+/// landmark model that is not there yet is an error that says to run
+/// `build-corpus train RECIPE --if-missing` first.
+pub fn build_shard(plan: &Plan, opts: &BuildOptions, shard: Shard) -> Result<BuildSummary> {
+    let start = Instant::now();
+    let pool = thread_pool(opts.threads)?;
+    if plan.cache.starts_with(&plan.output) {
+        crate::corpus::own::claim(&plan.output, "corpus.output")?;
+    } else {
+        crate::corpus::own::claim_cache(&plan.cache)?;
+    }
+    pool.install(|| {
+        if !input_ready(plan) {
+            return Err(Error::invalid(
+                plan.folder.display().to_string(),
+                format!(
+                    "the recipe's {:?} input is not generated yet, and a shard never generates it \
+                     (its siblings would each do so): run `build-corpus train {} --if-missing` \
+                     once first (the first job `build-corpus slurm` submits)",
+                    plan.mode,
+                    plan.recipe_path.display()
+                ),
+            ));
+        }
+        let all = discover(plan)?;
+        let faces: Vec<FaceInput> = all
+            .into_iter()
+            .filter(|f| shard_of(&f.id, shard.count) == shard.index)
+            .collect();
+        let (reference, reference_key) = load_reference(plan)?;
+        let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
+        let cache = Cache::at(&plan.cache);
+        let model = build_model(plan, opts, &[], &reference, &reference_key, &cache, false)?;
+        if !opts.quiet {
+            eprintln!(
+                "shard {shard}: {} of the scans in {} ({} threads), into the cache {}",
+                faces.len(),
+                plan.folder.display(),
+                rayon::current_num_threads(),
+                plan.cache.display()
+            );
+        }
+        let ctx = Ctx {
+            plan,
+            cache: &cache,
+            reference: &reference,
+            reference_key: &reference_key,
+            anchors: &anchors,
+            model: &model,
+            progress: &Progress::new(faces.len(), opts.quiet),
+        };
+        let records = run_faces(&ctx, &faces, opts.quiet);
+        let mut summary = tally(&records);
+        summary.shard = Some(shard);
+        summary.warnings = cache.warnings();
+        summary.seconds = start.elapsed().as_secs_f64();
+        Ok(summary)
+    })
+}
+
+/// True when the recipe's input needs no generating: a folder of scans,
+/// or generated input whose stamp is current.
+pub fn input_ready(plan: &Plan) -> bool {
+    match plan.mode {
+        InputMode::Folder => true,
+        InputMode::Synth => stamp_current(plan, "synth", &plan.synth),
+        InputMode::Sfm => stamp_current(plan, "sfm", &plan.sfm),
+        InputMode::Stress => stamp_current(plan, "stress", &plan.stress),
+    }
+}
+
+/// The cache entries (stage folder and key) that the current faces of
+/// `plan` use: every stage of every face as the build keys it, and, when
+/// the build trains its landmark model, the training run's (whose features
+/// are keyed without the model). Reads every scan (to hash it); with
+/// generated input that is not there yet, an error (nothing would be kept).
+pub fn cache_entries(plan: &Plan) -> Result<(BTreeSet<(String, StageKey)>, usize)> {
+    if !input_ready(plan) {
+        return Err(Error::invalid(
+            plan.folder.display().to_string(),
+            "the recipe's input is not generated, so its faces' cache entries cannot be told: \
+             build it (or `build-corpus train RECIPE --if-missing`) first",
+        ));
+    }
+    let faces = discover(plan)?;
+    let (_, reference_key) = load_reference(plan)?;
+    let none = ModelInfo::none(plan);
+    let trains = detects(plan) && plan.trained;
+    let model = if trains && plan.model.is_file() {
+        ModelInfo::load(plan, &plan.model)?
+    } else {
+        ModelInfo::none(plan)
+    };
+    let per_face: Vec<Result<Vec<(&'static str, StageKey)>>> = faces
+        .par_iter()
+        .map(|f| {
+            let (src, _, lm, _, truth) = hash_inputs(f)?;
+            let (src, lm, truth) = (StageKey(src), StageKey(lm), StageKey(truth));
+            let mut e = stage_keys(plan, &src, &lm, &truth, &reference_key, &model).entries();
+            if trains && split_of(&f.id, plan.split.seed, plan.split.test_fraction) == "train" {
+                e.extend(stage_keys(plan, &src, &lm, &truth, &reference_key, &none).entries());
+            }
+            Ok(e)
+        })
+        .collect();
+    let mut keep = BTreeSet::new();
+    for e in per_face {
+        // A scan that cannot be read has no entries.
+        for (stage, key) in e.unwrap_or_default() {
+            keep.insert((stage.to_string(), key));
+        }
+    }
+    Ok((keep, faces.len()))
 }
 
 /// The error of a build that publishes nothing: `why`, then the rejected
@@ -1815,6 +2118,142 @@ fn kept(plan: &Plan, why: String, rejected: &[(String, String)]) -> Error {
     }
     m.push_str("\nnothing was published: the previous corpus (if any) was kept");
     Error::invalid(plan.output.display().to_string(), m)
+}
+
+/// The landmark model a build detects with (none when it does not): the
+/// recipe's model file, trained first from the train split when it is not
+/// there and `may_train` (a shard may not), and checked against the
+/// reference and the recipe's expert rules.
+fn build_model(
+    plan: &Plan,
+    opts: &BuildOptions,
+    faces: &[FaceInput],
+    reference: &Reference,
+    reference_key: &StageKey,
+    cache: &Cache,
+    may_train: bool,
+) -> Result<ModelInfo> {
+    let say = |s: String| {
+        if !opts.quiet {
+            eprintln!("{s}");
+        }
+    };
+    if !(detects(plan) && plan.trained) {
+        return Ok(ModelInfo::none(plan));
+    }
+    if !plan.model.is_file() && plan.mode == InputMode::Stress {
+        // Its faces are test faces: a benchmark never trains on them.
+        return Err(Error::invalid(
+            plan.model.display().to_string(),
+            "the stress benchmark evaluates a trained model and never trains one: train it \
+             first (for recipes/stress.toml: `build-corpus train recipes/sfm.toml`), or set \
+             [landmarks] model to an existing model, or trained = false for the expert rules alone",
+        ));
+    }
+    if !plan.model.is_file() {
+        if !may_train {
+            return Err(Error::invalid(
+                plan.model.display().to_string(),
+                format!(
+                    "no landmark model here, and a shard never trains one (its siblings would each \
+                     train it): train it once first with `build-corpus train {} --if-missing` (the \
+                     first job `build-corpus slurm` submits)",
+                    plan.recipe_path.display()
+                ),
+            ));
+        }
+        say(format!(
+            "no landmark model at {}: training one from the train split",
+            plan.model.display()
+        ));
+        let t = train_in_pool(plan, opts, faces, reference, reference_key, cache)?;
+        say(t.summary());
+    }
+    let m = ModelInfo::load(plan, &plan.model)?;
+    check_model_reference(m.model.as_ref(), &reference.landmarks, &plan.model)?;
+    check_model_expert(m.model.as_ref(), &plan.expert, &plan.model)?;
+    if let Some(tm) = &m.model {
+        // The cross-validation folds may have been capped at the faces.
+        let mut trained_with = tm.params.clone();
+        trained_with.cv_folds = plan.train.cv_folds;
+        if trained_with != plan.train {
+            say(format!(
+                "warning: the landmark model {} was trained with other [train] settings than \
+                 the recipe's; it is used as it is: retrain it with `build-corpus train` (or \
+                 delete it) to apply the recipe's",
+                plan.model.display()
+            ));
+        }
+    }
+    Ok(m)
+}
+
+/// Every face through [`run_face`], in parallel, with the progress display
+/// (or, when stderr is not a terminal, one plain line per face).
+fn run_faces(ctx: &Ctx, faces: &[FaceInput], quiet: bool) -> Vec<FaceRecord> {
+    let pb = ctx.progress;
+    let plain = !quiet && !std::io::stderr().is_terminal();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let records: Vec<FaceRecord> = faces
+        .par_iter()
+        .map(|f| {
+            let r = run_face(ctx, f);
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            let what = match (&r.outcome, r.computed.is_empty()) {
+                (Err(_), _) => "rejected",
+                (Ok(_), true) => "reused",
+                (Ok(_), false) => "computed",
+            };
+            if plain {
+                eprintln!("[{k}/{}] {} {what}", faces.len(), f.id);
+            }
+            pb.faces.set_message(format!("{} {what}", f.id));
+            pb.faces.inc(1);
+            pb.stage("", "idle");
+            r
+        })
+        .collect();
+    pb.finish();
+    records
+}
+
+/// The counts, stage times, warnings and frames of a build's faces.
+fn tally(records: &[FaceRecord]) -> BuildSummary {
+    let mut summary = BuildSummary::default();
+    for r in records {
+        if !r.read_warnings.is_empty() {
+            summary
+                .read_warnings
+                .push((r.input.id.clone(), r.read_warnings.clone()));
+        }
+        if let Some(f) = &r.frame {
+            summary
+                .frames
+                .entry(f.axes())
+                .or_default()
+                .push(r.input.id.clone());
+        }
+        // A face counts as computed when any of its stages ran here
+        // (accepted or rejected), else as reused.
+        if r.computed.is_empty() {
+            summary.reused += 1;
+        } else {
+            summary.computed += 1;
+        }
+        summary.cache_bytes += r.cache_bytes;
+        match &r.outcome {
+            Ok(_) => {
+                summary.faces_ok += 1;
+            }
+            Err(e) => summary.rejected.push((r.input.id.clone(), e.clone())),
+        }
+        for st in &r.computed {
+            let t = r.ms.iter().find(|t| t.stage == *st).map_or(0.0, |t| t.ms);
+            *summary.stage_ms.entry(st.to_string()).or_insert(0.0) += t;
+            *summary.stage_runs.entry(st.to_string()).or_insert(0) += 1;
+        }
+    }
+    summary
 }
 
 fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<BuildSummary> {
@@ -1835,45 +2274,8 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
     }
     let (reference, reference_key) = load_reference(plan)?;
     let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
-    let cache = Cache::new(&plan.output);
-    let model = if detects(plan) && plan.trained {
-        if !plan.model.is_file() && plan.mode == InputMode::Stress {
-            // Its faces are test faces: a benchmark never trains on them.
-            return Err(Error::invalid(
-                plan.model.display().to_string(),
-                "the stress benchmark evaluates a trained model and never trains one: train it \
-                 first (for recipes/stress.toml: `build-corpus train recipes/sfm.toml`), or set \
-                 [landmarks] model to an existing model, or trained = false for the expert rules alone",
-            ));
-        }
-        if !plan.model.is_file() {
-            say(format!(
-                "no landmark model at {}: training one from the train split",
-                plan.model.display()
-            ));
-            let t = train_in_pool(plan, opts, &faces, &reference, &reference_key, &cache)?;
-            say(t.summary());
-        }
-        let m = ModelInfo::load(plan, &plan.model)?;
-        check_model_reference(m.model.as_ref(), &reference.landmarks, &plan.model)?;
-        check_model_expert(m.model.as_ref(), &plan.expert, &plan.model)?;
-        if let Some(tm) = &m.model {
-            // The cross-validation folds may have been capped at the faces.
-            let mut trained_with = tm.params.clone();
-            trained_with.cv_folds = plan.train.cv_folds;
-            if trained_with != plan.train {
-                say(format!(
-                    "warning: the landmark model {} was trained with other [train] settings than \
-                     the recipe's; it is used as it is: retrain it with `build-corpus train` (or \
-                     delete it) to apply the recipe's",
-                    plan.model.display()
-                ));
-            }
-        }
-        m
-    } else {
-        ModelInfo::none(plan)
-    };
+    let cache = Cache::at(&plan.cache);
+    let model = build_model(plan, opts, &faces, &reference, &reference_key, &cache, true)?;
     say(format!(
         "building {} {} from {} scans in {} ({} threads)",
         plan.name,
@@ -1882,7 +2284,6 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         plan.folder.display(),
         rayon::current_num_threads()
     ));
-    let pb = Progress::new(faces.len(), opts.quiet);
     let ctx = Ctx {
         plan,
         cache: &cache,
@@ -1890,64 +2291,12 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         reference_key: &reference_key,
         anchors: &anchors,
         model: &model,
-        progress: &pb,
+        progress: &Progress::new(faces.len(), opts.quiet),
     };
-    let plain = !opts.quiet && !std::io::stderr().is_terminal();
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let records: Vec<FaceRecord> = faces
-        .par_iter()
-        .map(|f| {
-            let r = run_face(&ctx, f);
-            let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
-            let what = match (&r.outcome, r.computed.is_empty()) {
-                (Err(_), _) => "rejected",
-                (Ok(_), true) => "reused",
-                (Ok(_), false) => "computed",
-            };
-            if plain {
-                eprintln!("[{k}/{}] {} {what}", faces.len(), f.id);
-            }
-            pb.faces.set_message(format!("{} {what}", f.id));
-            pb.faces.inc(1);
-            pb.stage("", "idle");
-            r
-        })
-        .collect();
-    pb.finish();
-
-    let mut summary = BuildSummary::default();
-    for r in &records {
-        if !r.read_warnings.is_empty() {
-            summary
-                .read_warnings
-                .push((r.input.id.clone(), r.read_warnings.clone()));
-        }
-        if let Some(f) = &r.frame {
-            summary
-                .frames
-                .entry(f.axes())
-                .or_default()
-                .push(r.input.id.clone());
-        }
-        match &r.outcome {
-            Ok(_) => {
-                summary.faces_ok += 1;
-                if r.computed.is_empty() {
-                    summary.reused += 1;
-                } else {
-                    summary.computed += 1;
-                }
-                for st in &r.computed {
-                    let t = r.ms.iter().find(|t| t.stage == *st).map_or(0.0, |t| t.ms);
-                    *summary.stage_ms.entry(st.to_string()).or_insert(0.0) += t;
-                    *summary.stage_runs.entry(st.to_string()).or_insert(0) += 1;
-                }
-            }
-            Err(e) => {
-                summary.computed += 1;
-                summary.rejected.push((r.input.id.clone(), e.clone()));
-            }
-        }
+    let records = run_faces(&ctx, &faces, opts.quiet);
+    let mut summary = tally(&records);
+    if let Some(n) = opts.merge {
+        summary.missing = missing_by_shard(&records, n);
     }
     if summary.faces_ok == 0 {
         let why = format!(
@@ -1971,4 +2320,16 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         .extend(reference.prior.as_ref().and_then(|p| p.warning()));
     summary.seconds = start.elapsed().as_secs_f64();
     Ok(summary)
+}
+
+/// For the merge of `count` shards: the faces this build had to compute,
+/// by the shard that should have computed them (shards with none left out).
+fn missing_by_shard(records: &[FaceRecord], count: u32) -> Vec<(u32, Vec<String>)> {
+    let mut by: BTreeMap<u32, Vec<String>> = BTreeMap::new();
+    for r in records.iter().filter(|r| !r.computed.is_empty()) {
+        by.entry(shard_of(&r.input.id, count))
+            .or_default()
+            .push(r.input.id.clone());
+    }
+    by.into_iter().collect()
 }

@@ -88,6 +88,9 @@ pub struct RawCorpus {
     pub output: PathBuf,
     /// Where releases are frozen (default: `<output>/releases`).
     pub releases: Option<PathBuf>,
+    /// The stage cache (default: `<output>/.cache`); a folder of its own,
+    /// which can be shared by several machines (`docs/scaling.md`).
+    pub cache: Option<PathBuf>,
 }
 
 fn default_version() -> String {
@@ -351,6 +354,9 @@ pub struct Plan {
     pub output: PathBuf,
     /// Absolute releases folder.
     pub releases: PathBuf,
+    /// Absolute stage-cache folder (`<output>/.cache` unless the recipe's
+    /// `corpus.cache` or `--cache` names another).
+    pub cache: PathBuf,
     /// Input mode.
     pub mode: InputMode,
     /// The scan folder (for synth: `<output>/synth`).
@@ -859,7 +865,25 @@ impl Plan {
             .model
             .as_ref()
             .map_or_else(|| output.join("landmark-model.json"), |m| abs(m));
+        let cache = match &raw.corpus.cache {
+            Some(c) => {
+                let dir = abs(c);
+                let scans = (raw.input.mode == InputMode::Folder).then_some(folder.as_path());
+                if let Err(why) = check_cache(&dir, scans) {
+                    return Err(Error::format(
+                        path,
+                        Location::Key("corpus.cache".into()),
+                        "a folder of its own for the stage cache",
+                        format!("`{}`", c.display()),
+                        why,
+                    ));
+                }
+                dir
+            }
+            None => output.join(".cache"),
+        };
         Ok(Plan {
+            cache,
             recipe_path: path.to_path_buf(),
             recipe_hash,
             name: raw.corpus.name,
@@ -1065,6 +1089,57 @@ fn check_output(
         }
     }
     Ok(())
+}
+
+/// Why `cache` cannot hold the stage cache, if it cannot: the file system
+/// root, the home folder, or (with `scans`, the scan folder) the scan
+/// folder, a folder inside it or one holding it. Whether the folder is one
+/// the build made is checked when a build starts
+/// ([`crate::corpus::own::claim_cache`]).
+pub fn check_cache(cache: &Path, scans: Option<&Path>) -> std::result::Result<(), String> {
+    let c = canonical_lenient(cache);
+    if c.parent().is_none() {
+        return Err("the file system root cannot be a cache: name a new folder".into());
+    }
+    let home = std::env::var_os("HOME")
+        .filter(|h| !h.is_empty())
+        .map(|h| canonical_lenient(Path::new(&h)));
+    if home.as_deref() == Some(c.as_path()) {
+        return Err(
+            "your home folder cannot be a cache: name a new folder, such as ~/facecorpus-cache"
+                .into(),
+        );
+    }
+    if let Some(scans) = scans {
+        let s = canonical_lenient(scans);
+        if c.starts_with(&s) || s.starts_with(&c) {
+            return Err(format!(
+                "{} is, holds or lies inside the scan folder {}: the build never writes into its \
+                 inputs; choose a cache folder outside input.folder",
+                c.display(),
+                s.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl Plan {
+    /// Puts the stage cache in `dir` (the command line's `--cache`),
+    /// refused as the recipe's `corpus.cache` would be.
+    pub fn set_cache(&mut self, dir: &Path) -> Result<()> {
+        let dir = std::path::absolute(dir).map_err(|e| Error::io(dir, e))?;
+        let scans = (self.mode == InputMode::Folder).then_some(self.folder.as_path());
+        check_cache(&dir, scans)
+            .map_err(|why| Error::invalid(format!("--cache {}", dir.display()), why))?;
+        self.cache = dir;
+        Ok(())
+    }
+
+    /// True when the cache is the default one inside the output folder.
+    pub fn cache_in_output(&self) -> bool {
+        self.cache == self.output.join(".cache")
+    }
 }
 
 /// True for `X.Y.Z` with decimal numbers without leading zeros (`0` itself

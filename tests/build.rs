@@ -335,7 +335,11 @@ fn changing_an_icp_parameter_reruns_only_registration() {
     );
     let s = build(&r, None);
     let ran: Vec<&str> = s.stage_runs.keys().map(|k| k.as_str()).collect();
-    assert_eq!(ran, vec!["icp", "measure", "refit", "smooth", "tps"]);
+    // (The face check's verdict is cached after the smoothing it judges.)
+    assert_eq!(
+        ran,
+        vec!["face_check", "icp", "measure", "refit", "smooth", "tps"]
+    );
     // And a cleaning change reruns everything from ingest on.
     let r = folder_recipe(
         &dir,
@@ -451,6 +455,7 @@ fn despike_and_features_are_cached_stages_and_features_export_to_parquet() {
         vec![
             "clean",
             "despike",
+            "face_check",
             "icp",
             "ingest",
             "measure",
@@ -924,4 +929,426 @@ print(json.dumps({
         let py_x = v["instance_first"][c].as_f64().unwrap();
         assert!((x - py_x).abs() < 1e-3, "{c}: {x} against {py_x}");
     }
+}
+
+// ---------------------------------------------------------------------------
+// A build split over machines (issue 19, docs/scaling.md): shards into a
+// shared cache, then the merge.
+
+/// Runs the binary with `args`; (success, stderr).
+fn run_cli(args: &[&str]) -> (bool, String) {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// A synth-mode recipe of six small faces in `dir` (`extra` appended).
+fn shard_recipe(dir: &Path, extra: &str) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let r = dir.join("recipe.toml");
+    std::fs::write(
+        &r,
+        format!(
+            "[corpus]\nname = \"sharded\"\noutput = \"out\"\n\n[input]\nmode = \"synth\"\nglob = \"face_*.txt\"\ntruth = \"{{stem}}.truth.off\"\n\n[input.synth]\nfaces = 6\nscan_vertices = 6000\nreference_vertices = 2500\nseed = 5\n\n[landmarks]\nsource = \"file\"\n{extra}"
+        ),
+    )
+    .unwrap();
+    r
+}
+
+#[test]
+fn shards_run_at_once_then_the_merge_computes_nothing_and_publishes_the_single_machine_bytes() {
+    let dir = common::tempdir("shards");
+    // The same recipe bytes in two folders: one built on one machine, one
+    // in three shards that share a cache outside its output.
+    let single = shard_recipe(&dir.join("single"), "");
+    let sharded = shard_recipe(&dir.join("sharded"), "");
+    let (ok, err) = run_cli(&[single.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let cache = dir.join("shared-cache");
+    let c = cache.to_str().unwrap();
+    let r = sharded.to_str().unwrap();
+
+    // A shard never generates the input (its siblings would each do it).
+    let (ok, err) = run_cli(&[r, "--shard", "0/3", "--cache", c]);
+    assert!(!ok && err.contains("--if-missing"), "{err}");
+    let (ok, err) = run_cli(&["train", r, "--if-missing", "--cache", c]);
+    assert!(ok && err.contains("nothing to train"), "{err}");
+
+    // The three shards at once, as an array job runs them.
+    let kids: Vec<_> = (0..3)
+        .map(|i| {
+            std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+                .args([
+                    r,
+                    "--shard",
+                    &format!("{i}/3"),
+                    "--cache",
+                    c,
+                    "--threads",
+                    "1",
+                ])
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut computed = 0;
+    for k in kids {
+        let o = k.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(err.contains("no corpus was written"), "{err}");
+        let line = err.lines().find(|l| l.starts_with("faces: ")).unwrap();
+        computed += line["faces: ".len()..]
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse::<usize>()
+            .unwrap();
+    }
+    // Every face in exactly one shard, no corpus yet.
+    assert_eq!(computed, 6);
+    assert!(!dir.join("sharded/out/manifest.json").exists());
+    assert!(cache.join(facecorpus::corpus::own::CACHE_MARKER).is_file());
+
+    let (ok, err) = run_cli(&[r, "--merge", "3", "--cache", c]);
+    assert!(ok, "{err}");
+    assert!(err.contains("faces: 0 computed, 6 reused"), "{err}");
+    assert!(!err.contains("merge: shard"), "{err}");
+    assert_eq!(
+        corpus_bytes(&dir.join("sharded/out")),
+        corpus_bytes(&dir.join("single/out"))
+    );
+    // The shards' cache is outside the output: none was made there.
+    assert!(!dir.join("sharded/out/.cache").exists());
+}
+
+#[test]
+fn the_merge_names_the_faces_of_a_shard_that_did_not_run() {
+    let dir = common::tempdir("shards-missing");
+    let r = shard_recipe(&dir, "");
+    let r = r.to_str().unwrap();
+    let (ok, err) = run_cli(&["train", r, "--if-missing"]);
+    assert!(ok, "{err}");
+    for i in [0, 1] {
+        let (ok, err) = run_cli(&[r, "--shard", &format!("{i}/3"), "--quiet"]);
+        assert!(ok, "{err}");
+    }
+    let plan = Plan::load(Path::new(r)).unwrap();
+    let mut left: Vec<String> = pipeline::discover(&plan)
+        .unwrap()
+        .into_iter()
+        .map(|f| f.id)
+        .filter(|id| pipeline::shard_of(id, 3) == 2)
+        .collect();
+    left.sort();
+    // Six faces give shard 2 of 3 some (the assignment is fixed by the ids).
+    assert!(!left.is_empty());
+    let (ok, err) = run_cli(&[r, "--merge", "3"]);
+    assert!(ok, "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("merge: shard 2 left"))
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!(
+        line.contains(&format!("left {} face(s)", left.len())),
+        "{line}"
+    );
+    for id in &left {
+        assert!(line.contains(id.as_str()), "{line}");
+    }
+    assert!(
+        err.contains(&format!("faces: {} computed", left.len())),
+        "{err}"
+    );
+    assert!(
+        !err.contains("merge: shard 0") && !err.contains("merge: shard 1"),
+        "{err}"
+    );
+}
+
+#[test]
+fn shards_are_stable_when_scans_are_added_and_refuse_bad_counts() {
+    let ids: Vec<String> = (0..200).map(|k| format!("face_{k:03}")).collect();
+    let before: Vec<u32> = ids.iter().map(|id| pipeline::shard_of(id, 7)).collect();
+    // The assignment depends on the id alone: adding faces moves none.
+    let mut more = ids.clone();
+    more.extend((0..50).map(|k| format!("new_{k}")));
+    let after: Vec<u32> = more.iter().map(|id| pipeline::shard_of(id, 7)).collect();
+    assert_eq!(&after[..200], &before[..]);
+    // Every shard gets faces (200 faces over 7: 28.6 each on average).
+    for s in 0..7 {
+        let n = before.iter().filter(|&&x| x == s).count();
+        assert!((10..=50).contains(&n), "shard {s}: {n}");
+    }
+    for bad in ["3/3", "0/0", "1", "-1/2", "a/b", "0/10001"] {
+        assert!(bad.parse::<pipeline::Shard>().is_err(), "{bad}");
+    }
+    assert_eq!(
+        "2/5".parse::<pipeline::Shard>().unwrap(),
+        pipeline::Shard { index: 2, count: 5 }
+    );
+}
+
+#[test]
+fn gc_removes_only_the_entries_no_face_uses() {
+    let dir = common::tempdir("gc");
+    let r = shard_recipe(&dir, "");
+    let rs = r.to_str().unwrap();
+    let (ok, err) = run_cli(&[rs, "--quiet"]);
+    assert!(ok, "{err}");
+    // Another smoothing: new smooth, face-check and register entries; the
+    // old ones are used by no face now.
+    std::fs::write(
+        &r,
+        std::fs::read_to_string(&r).unwrap() + "\n[smooth]\niterations = 5\n",
+    )
+    .unwrap();
+    let (ok, err) = run_cli(&[rs, "--quiet"]);
+    assert!(ok, "{err}");
+    let cache = dir.join("out/.cache");
+    let foreign = cache.join("smooth/notes.txt");
+    std::fs::write(&foreign, "mine").unwrap();
+    let count = |stage: &str| std::fs::read_dir(cache.join(stage)).unwrap().count();
+    assert_eq!(count("smooth"), 13);
+
+    let gc = |extra: &[&str]| {
+        let mut args = vec!["gc", rs];
+        args.extend(extra);
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let dry = gc(&["--dry-run"]);
+    assert!(dry.contains("would remove 24 "), "{dry}");
+    assert_eq!(count("smooth"), 13);
+    let done = gc(&[]);
+    assert!(
+        done.contains("removed 24 ") && done.contains("of 6 faces"),
+        "{done}"
+    );
+    assert!(done.contains("left alone: 1 "), "{done}");
+    // despike (shared) stays; smooth, face_check, register and summary
+    // lose their old six each; the user's file stays.
+    assert_eq!(count("smooth"), 7);
+    assert_eq!(count("despike"), 6);
+    assert!(foreign.is_file());
+    let (ok, err) = run_cli(&[rs]);
+    assert!(ok && err.contains("faces: 0 computed, 6 reused"), "{err}");
+
+    // A cache folder a build did not make is refused, by the build and by gc.
+    let theirs = dir.join("theirs");
+    std::fs::create_dir_all(&theirs).unwrap();
+    std::fs::write(theirs.join("thesis.pdf"), "x").unwrap();
+    let t = theirs.to_str().unwrap();
+    let (ok, err) = run_cli(&[rs, "--cache", t]);
+    assert!(!ok && err.contains("not a facecorpus cache"), "{err}");
+    let (ok, err) = run_cli(&["gc", rs, "--cache", t]);
+    assert!(!ok && err.contains("marker"), "{err}");
+    assert!(theirs.join("thesis.pdf").is_file());
+}
+
+#[test]
+fn slurm_dry_run_prints_three_chained_scripts_and_writes_nothing() {
+    let dir = common::tempdir("slurm-dry");
+    let r = shard_recipe(&dir, "");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+        .args([
+            "slurm",
+            r.to_str().unwrap(),
+            "--shards",
+            "4",
+            "--partition",
+            "short",
+        ])
+        .args(["--time", "2:00:00", "--cpus", "2", "--dry-run"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for want in [
+        "train.sbatch",
+        "train '",
+        "--if-missing",
+        "#SBATCH --array=0-3",
+        "--shard \"${SLURM_ARRAY_TASK_ID}/4\"",
+        "shard-%a.out",
+        "--merge 4",
+        "#SBATCH --partition=short",
+        "#SBATCH --time=2:00:00",
+        "#SBATCH --cpus-per-task=2",
+        "--threads \"${SLURM_CPUS_PER_TASK:-1}\"",
+        "#SBATCH --kill-on-invalid-dep=yes",
+    ] {
+        assert!(text.contains(want), "no `{want}` in\n{text}");
+    }
+    assert!(!dir.join("out").exists(), "a dry run wrote into the output");
+    let (ok, err) = run_cli(&[
+        "slurm",
+        r.to_str().unwrap(),
+        "--shards",
+        "2",
+        "--time",
+        "2h",
+    ]);
+    assert!(!ok && err.contains("--time"), "{err}");
+}
+
+#[test]
+fn slurm_submits_train_then_the_shards_after_it_then_the_merge_after_them() {
+    let dir = common::tempdir("slurm-fake");
+    let r = shard_recipe(&dir, "");
+    // A stand-in for sbatch: logs its arguments, prints job ids 101, 102, ...
+    let log = dir.join("sbatch.log");
+    let fake = dir.join("sbatch");
+    std::fs::write(
+        &fake,
+        format!(
+            "#!/bin/sh\necho \"$@\" >> '{}'\nn=$(wc -l < '{}')\necho $((100 + n))\n",
+            log.display(),
+            log.display()
+        ),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+        .args(["slurm", r.to_str().unwrap(), "--shards", "3"])
+        .env("FACECORPUS_SBATCH", &fake)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let calls = std::fs::read_to_string(&log).unwrap();
+    let calls: Vec<&str> = calls.lines().collect();
+    assert_eq!(calls.len(), 3, "{calls:?}");
+    assert!(calls[0].starts_with("--parsable ") && calls[0].ends_with("train.sbatch"));
+    assert!(calls[1].contains("--dependency=afterok:101") && calls[1].ends_with("shards.sbatch"));
+    assert!(calls[2].contains("--dependency=afterok:102") && calls[2].ends_with("merge.sbatch"));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("merge  103"), "{stdout}");
+    let scripts = dir.join("out/.slurm");
+    let shards = std::fs::read_to_string(scripts.join("shards.sbatch")).unwrap();
+    assert!(
+        shards.contains("--shard \"${SLURM_ARRAY_TASK_ID}/3\""),
+        "{shards}"
+    );
+    assert!(scripts.join("logs").is_dir());
+}
+
+/// The demo recipe through a real Slurm: `build-corpus slurm` submits the
+/// training job, three shards and the merge; the merged corpus has the
+/// bytes of a build on one machine and the merge computed nothing. Run by
+/// `.ci/run` after `scripts/slurm-local.sh start` (a one-node cluster),
+/// with SLURM_CONF set.
+#[test]
+#[ignore = "needs a Slurm cluster: .ci/run starts one (scripts/slurm-local.sh) and runs this with --ignored"]
+fn the_demo_recipe_through_slurm_in_three_shards_has_the_single_machine_bytes() {
+    let squeue = |args: &[&str]| {
+        std::process::Command::new("squeue")
+            .args(args)
+            .output()
+            .unwrap_or_else(|e| {
+                panic!("squeue cannot run ({e}): start a cluster with scripts/slurm-local.sh")
+            })
+    };
+    let o = squeue(&["--noheader"]);
+    assert!(
+        o.status.success(),
+        "squeue fails ({}): start a cluster with scripts/slurm-local.sh and set SLURM_CONF",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let dir = common::tempdir("slurm-demo");
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes/demo.toml");
+    let recipe = |side: &str| {
+        let r = dir.join(side).join("recipes/demo.toml");
+        std::fs::create_dir_all(r.parent().unwrap()).unwrap();
+        std::fs::copy(&demo, &r).unwrap();
+        r
+    };
+    let (single, sharded) = (recipe("single"), recipe("sharded"));
+    let (ok, err) = run_cli(&[single.to_str().unwrap(), "--quiet"]);
+    assert!(ok, "{err}");
+
+    let cache = dir.join("shared-cache");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+        .args(["slurm", sharded.to_str().unwrap(), "--shards", "3"])
+        .args(["--cache", cache.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let id = |what: &str| -> String {
+        stdout
+            .lines()
+            .find_map(|l| l.strip_prefix(what))
+            .and_then(|l| l.split_whitespace().next())
+            .unwrap_or_else(|| panic!("no {what} job in {stdout}"))
+            .to_string()
+    };
+    let (train, shards, merge) = (id("train "), id("shards "), id("merge "));
+    let jobs = format!("{train},{shards},{merge}");
+    let logs = dir.join("sharded/demo-corpus/.slurm/logs");
+    let t = std::time::Instant::now();
+    loop {
+        let o = squeue(&["--noheader", "--jobs", &jobs]);
+        let q = String::from_utf8_lossy(&o.stdout).into_owned();
+        // squeue refuses ids that have left the queue on some versions.
+        if q.trim().is_empty() || !o.status.success() {
+            break;
+        }
+        assert!(
+            !q.contains("DependencyNeverSatisfied"),
+            "a job failed: {q}\n{}",
+            read_logs(&logs)
+        );
+        assert!(
+            t.elapsed().as_secs() < 1500,
+            "the jobs did not finish in 25 minutes: {q}\n{}",
+            read_logs(&logs)
+        );
+        std::thread::sleep(std::time::Duration::from_secs(2));
+    }
+    let merged = std::fs::read_to_string(logs.join(format!("merge-{merge}.out")))
+        .unwrap_or_else(|e| panic!("no merge log ({e}):\n{}", read_logs(&logs)));
+    assert!(
+        merged.contains("faces: 0 computed, 24 reused"),
+        "{merged}\n{}",
+        read_logs(&logs)
+    );
+    for i in 0..3 {
+        let s = std::fs::read_to_string(logs.join(format!("shard-{i}.out"))).unwrap();
+        assert!(s.contains("no corpus was written"), "{s}");
+    }
+    assert_eq!(
+        corpus_bytes(&dir.join("sharded/demo-corpus")),
+        corpus_bytes(&dir.join("single/demo-corpus"))
+    );
+}
+
+/// Every log in `dir`, for a failure's message.
+fn read_logs(dir: &Path) -> String {
+    let mut out = String::new();
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .map(|rd| rd.flatten().map(|e| e.path()).collect())
+        .unwrap_or_default();
+    files.sort();
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap_or_default();
+        let tail: Vec<&str> = text.lines().rev().take(30).collect();
+        out.push_str(&format!("==> {} <==\n", f.display()));
+        for l in tail.iter().rev() {
+            out.push_str(l);
+            out.push('\n');
+        }
+    }
+    out
 }

@@ -4,8 +4,15 @@
 //! stage name, the stage's canonical parameters (serialised to JSON with
 //! sorted fields) and a stage version that is bumped when the stage's code
 //! changes its output ([`StageKey`]). Artefacts live in
-//! `<output>/.cache/<stage>/<key>.bin`, serialised with postcard (a
-//! stable, little-endian binary encoding) and written atomically.
+//! `<cache>/<stage>/<key>.bin` (`<cache>` is `<output>/.cache` unless the
+//! recipe's `corpus.cache` names another folder), serialised with postcard
+//! (a stable, little-endian binary encoding) and written atomically.
+//!
+//! Many writers may share one cache (the shards of a cluster build,
+//! `docs/scaling.md`): an entry's name is its content key, so two writers
+//! of one entry write the same bytes, each through its own temporary file
+//! renamed into place; a reader sees a whole entry or none.
+//! [`Cache::collect`] removes the entries no current face uses.
 //!
 //! An entry is checked on every read: it starts with a magic tag and the
 //! blake3 of the payload that follows ([`encode`]), so a flipped bit, a
@@ -107,12 +114,22 @@ pub fn decode(bytes: &[u8]) -> std::result::Result<&[u8], Damage> {
 }
 
 impl Cache {
-    /// The cache under `output/.cache`.
-    pub fn new(output: &Path) -> Self {
+    /// The cache in the folder `root` (a plan's `cache`).
+    pub fn at(root: &Path) -> Self {
         Cache {
-            root: output.join(".cache"),
+            root: root.to_path_buf(),
             damaged: Arc::default(),
         }
+    }
+
+    /// The cache's folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The size in bytes of the entry of `stage` under `key` (0 when absent).
+    pub fn size(&self, stage: &str, key: &StageKey) -> u64 {
+        std::fs::metadata(self.path(stage, key)).map_or(0, |m| m.len())
     }
 
     fn path(&self, stage: &str, key: &StageKey) -> PathBuf {
@@ -176,10 +193,115 @@ impl Cache {
         crate::io::write_atomic(&self.path(stage, key), &encode(&bytes))
     }
 
+    /// Removes every entry that `keep` does not name (stage and key), and
+    /// only entries: a file is removed when it lies in a stage folder, is
+    /// named `<64 hex digits>.bin` and starts with [`MAGIC`] (or is a
+    /// temporary file of an unfinished write older than `stale_before`);
+    /// anything else in the folder is left alone and counted. With
+    /// `dry_run`, nothing is removed and the same counts are returned.
+    pub fn collect(
+        &self,
+        keep: &std::collections::BTreeSet<(String, StageKey)>,
+        stale_before: std::time::SystemTime,
+        dry_run: bool,
+    ) -> Result<Collected> {
+        let mut c = Collected::default();
+        let stages = match std::fs::read_dir(&self.root) {
+            Ok(rd) => rd,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(c),
+            Err(e) => return Err(Error::io(&self.root, e)),
+        };
+        let mut stage_dirs: Vec<PathBuf> = stages
+            .flatten()
+            .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+            .map(|e| e.path())
+            .collect();
+        stage_dirs.sort();
+        for dir in stage_dirs {
+            let stage = dir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let mut files: Vec<_> = std::fs::read_dir(&dir)
+                .map_err(|e| Error::io(&dir, e))?
+                .flatten()
+                .collect();
+            files.sort_by_key(|e| e.file_name());
+            for e in files {
+                let name = e.file_name().to_string_lossy().into_owned();
+                let Ok(meta) = e.metadata() else { continue };
+                if !meta.is_file() {
+                    c.foreign += 1;
+                    continue;
+                }
+                let len = meta.len();
+                let entry_key = name
+                    .strip_suffix(".bin")
+                    .filter(|k| k.len() == 64 && k.bytes().all(|b| b.is_ascii_hexdigit()));
+                let remove = match entry_key {
+                    Some(k) => {
+                        if keep.contains(&(stage.clone(), StageKey(k.to_string()))) {
+                            c.kept += 1;
+                            c.kept_bytes += len;
+                            false
+                        } else if starts_with_magic(&e.path()) {
+                            true
+                        } else {
+                            c.foreign += 1;
+                            false
+                        }
+                    }
+                    None => {
+                        let stale = name.starts_with('.')
+                            && name.contains(".tmp")
+                            && meta.modified().is_ok_and(|t| t < stale_before);
+                        if !stale {
+                            c.foreign += 1;
+                        }
+                        stale
+                    }
+                };
+                if remove {
+                    if !dry_run {
+                        std::fs::remove_file(e.path()).map_err(|er| Error::io(&e.path(), er))?;
+                    }
+                    c.removed += 1;
+                    c.removed_bytes += len;
+                }
+            }
+        }
+        Ok(c)
+    }
+
     /// The damaged entries met so far (each once per read), as messages.
     pub fn warnings(&self) -> Vec<String> {
         self.damaged.lock().map(|w| w.clone()).unwrap_or_default()
     }
+}
+
+/// What [`Cache::collect`] did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Collected {
+    /// Entries kept (a current face uses them).
+    pub kept: usize,
+    /// Their bytes.
+    pub kept_bytes: u64,
+    /// Entries (and stale temporary files) removed.
+    pub removed: usize,
+    /// Their bytes.
+    pub removed_bytes: u64,
+    /// Files and folders in the cache that are not entries (left alone).
+    pub foreign: usize,
+}
+
+/// True when the file at `path` starts with [`MAGIC`].
+fn starts_with_magic(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok()
+        && &head == MAGIC
 }
 
 #[cfg(test)]
@@ -201,7 +323,7 @@ mod tests {
     #[test]
     fn put_then_get_round_trips() {
         let dir = std::env::temp_dir().join(format!("fc-cache-{}", std::process::id()));
-        let c = Cache::new(&dir);
+        let c = Cache::at(&dir.join(".cache"));
         let k = StageKey::of_bytes("x", b"1");
         c.put("s", &k, &vec![1.5f64, -2.0]).unwrap();
         assert_eq!(c.get::<Vec<f64>>("s", &k), Some(vec![1.5, -2.0]));
@@ -213,7 +335,7 @@ mod tests {
     #[test]
     fn damaged_entries_read_as_absent_and_are_reported() {
         let dir = std::env::temp_dir().join(format!("fc-cache-damage-{}", std::process::id()));
-        let c = Cache::new(&dir);
+        let c = Cache::at(&dir.join(".cache"));
         let k = StageKey::of_bytes("x", b"1");
         let value = vec![3.25f64; 8];
         c.put("s", &k, &value).unwrap();

@@ -26,6 +26,12 @@ use std::path::{Path, PathBuf};
 /// The file that marks a folder as a facecorpus output folder.
 pub const MARKER: &str = ".facecorpus";
 
+/// The file that marks a folder as a facecorpus stage cache.
+pub const CACHE_MARKER: &str = ".facecorpus-cache";
+
+const CACHE_MARKER_TEXT: &str = "This folder is a stage cache of build-corpus (facecorpus).\n\
+`build-corpus gc` deletes only its entries (<stage>/<key>.bin); your other files are left alone.\n";
+
 /// The lock file of a folder.
 pub const LOCK_FILE: &str = ".facecorpus.lock";
 
@@ -273,38 +279,99 @@ impl Drop for Lock {
 }
 
 /// Removes, under `dir` (recursively), the temporary files
-/// `.<name>.tmp<pid>` of atomic writes that never finished: those whose
-/// process is no longer running, or that are older than `since` (the start
-/// of the current build, which holds the folder's lock). Returns how many
-/// were removed.
+/// `.<name>.<n>.<host>.tmp<pid>` of atomic writes that never finished
+/// (`crate::io::write_atomic`): this machine's whose process is no longer
+/// running or that are older than an hour (its pid taken by another
+/// process since); another machine's (a cache on a shared file system)
+/// only when older than a day, since its process cannot be looked up from
+/// here. No write takes that long, and a shard writing into a shared
+/// cache while this build runs keeps its files. The names of older
+/// versions (no host) go when their process is gone or they are older
+/// than `since` (the start of the current build, which holds the folder's
+/// lock). Returns how many were removed.
 pub fn remove_stale_tmp(dir: &Path, since: std::time::SystemTime) -> usize {
     let me = std::process::id();
+    let now = std::time::SystemTime::now();
+    let hour_ago = now - std::time::Duration::from_secs(3_600);
+    let day_ago = now - std::time::Duration::from_secs(86_400);
     let mut n = 0;
     for e in walkdir::WalkDir::new(dir).into_iter().flatten() {
         if !e.file_type().is_file() {
             continue;
         }
         let name = e.file_name().to_string_lossy();
-        let Some(pid) = tmp_pid(&name) else { continue };
-        let old = e
-            .metadata()
-            .ok()
-            .and_then(|m| m.modified().ok())
-            .is_some_and(|t| t < since);
-        if ((pid != me && !pid_alive(pid)) || old) && std::fs::remove_file(e.path()).is_ok() {
+        let Some((host, pid)) = tmp_host_pid(&name) else {
+            continue;
+        };
+        let older = |t: std::time::SystemTime| {
+            e.metadata()
+                .ok()
+                .and_then(|m| m.modified().ok())
+                .is_some_and(|m| m < t)
+        };
+        let gone = pid != me && !pid_alive(pid);
+        let stale = match host {
+            None => gone || older(since),
+            Some(h) if h == crate::io::host_tag() => gone || older(hour_ago),
+            Some(_) => older(day_ago),
+        };
+        if stale && std::fs::remove_file(e.path()).is_ok() {
             n += 1;
         }
     }
     n
 }
 
+/// Claims `dir` as a stage cache of its own (a recipe's `corpus.cache`
+/// outside the output folder): a new or empty folder (then marked with
+/// [`CACHE_MARKER`]) or one that holds the marker. Any other non-empty
+/// folder is refused, so that `build-corpus gc` never deletes a user's
+/// files. Several builds may claim one cache at once (the marker is
+/// written atomically, with the same bytes).
+pub fn claim_cache(dir: &Path) -> Result<()> {
+    let marker = dir.join(CACHE_MARKER);
+    if marker.is_file() {
+        return Ok(());
+    }
+    let empty = match std::fs::read_dir(dir) {
+        Ok(mut rd) => rd.all(|e| {
+            // Another build claiming it at the same moment.
+            e.is_ok_and(|e| {
+                let n = e.file_name().to_string_lossy().into_owned();
+                n.starts_with(&format!(".{CACHE_MARKER}.")) || n == CACHE_MARKER
+            })
+        }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+            true
+        }
+        Err(e) => return Err(Error::io(dir, e)),
+    };
+    if !empty {
+        return Err(Error::invalid(
+            dir.display().to_string(),
+            format!(
+                "this folder is not empty and is not a facecorpus cache (it has no {CACHE_MARKER} \
+                 marker), so the build will not write into it: set corpus.cache (or --cache) to a \
+                 new or empty folder"
+            ),
+        ));
+    }
+    crate::io::write_atomic(&marker, CACHE_MARKER_TEXT.as_bytes())
+}
+
 /// Makes the output folder `dir` ready for `command` (`build`, `train`):
-/// claims it ([`claim`]), takes its lock ([`Lock`]), undoes a publish that a
-/// dead process left unfinished (`publish::recover`) and removes the
-/// temporary files of unfinished cache writes ([`remove_stale_tmp`]).
-/// Returns the lock (hold it until the command ends) and notes for the user.
-pub fn hold(dir: &Path, command: &str) -> Result<(Lock, Vec<String>)> {
+/// claims it ([`claim`]) and the stage cache `cache` when that lies
+/// elsewhere ([`claim_cache`]), takes the output's lock ([`Lock`]), undoes a
+/// publish that a dead process left unfinished (`publish::recover`) and
+/// removes the temporary files of unfinished cache writes
+/// ([`remove_stale_tmp`]). Returns the lock (hold it until the command
+/// ends) and notes for the user.
+pub fn hold(dir: &Path, cache: &Path, command: &str) -> Result<(Lock, Vec<String>)> {
     claim(dir, "corpus.output")?;
+    if !cache.starts_with(dir) {
+        claim_cache(cache)?;
+    }
     let since = std::time::SystemTime::now();
     let lock = Lock::acquire(dir, command)?;
     let mut notes: Vec<String> = lock.note.iter().cloned().collect();
@@ -314,24 +381,36 @@ pub fn hold(dir: &Path, command: &str) -> Result<(Lock, Vec<String>)> {
             dir.display()
         ));
     }
-    let n = remove_stale_tmp(&dir.join(".cache"), since);
+    let n = remove_stale_tmp(cache, since);
     if n > 0 {
         notes.push(format!(
             "removed {n} temporary file(s) that unfinished writes left in {}",
-            dir.join(".cache").display()
+            cache.display()
         ));
     }
     Ok((lock, notes))
 }
 
-/// The pid of a temporary file name `.<name>.tmp<pid>`.
-fn tmp_pid(name: &str) -> Option<u32> {
+/// The host tag (`None` in the names written before it was added) and
+/// pid of a temporary file name `.<name>.<n>.<host>.tmp<pid>`.
+fn tmp_host_pid(name: &str) -> Option<(Option<&str>, u32)> {
     let rest = name.strip_prefix('.')?;
-    let (_, pid) = rest.rsplit_once(".tmp")?;
+    let (before, pid) = rest.rsplit_once(".tmp")?;
     if pid.is_empty() || !pid.bytes().all(|b| b.is_ascii_digit()) {
         return None;
     }
-    pid.parse().ok()
+    let pid = pid.parse().ok()?;
+    // The tag follows the write counter (digits); without both, the name
+    // is one of the older forms `.<name>.tmp<pid>` or `.<name>.<n>.tmp<pid>`.
+    let host = before.rsplit_once('.').and_then(|(prefix, h)| {
+        let counter = prefix.rsplit_once('.').map_or(prefix, |(_, n)| n);
+        let tagged = !h.is_empty()
+            && !h.bytes().all(|b| b.is_ascii_digit())
+            && !counter.is_empty()
+            && counter.bytes().all(|b| b.is_ascii_digit());
+        tagged.then_some(h)
+    });
+    Some((host, pid))
 }
 
 #[cfg(test)]
@@ -348,9 +427,17 @@ mod tests {
 
     #[test]
     fn temporary_names_carry_their_pid() {
-        assert_eq!(tmp_pid(".abc.bin.tmp123"), Some(123));
-        assert_eq!(tmp_pid(".abc.bin.tmp"), None);
-        assert_eq!(tmp_pid("abc.bin.tmp12"), None);
-        assert_eq!(tmp_pid(".abc.tmp12x"), None);
+        assert_eq!(tmp_host_pid(".abc.bin.tmp123"), Some((None, 123)));
+        assert_eq!(tmp_host_pid(".abc.bin.7.tmp123"), Some((None, 123)));
+        assert_eq!(
+            tmp_host_pid(".abc.bin.7.node-3.tmp123"),
+            Some((Some("node-3"), 123))
+        );
+        assert_eq!(tmp_host_pid(".abc.bin.tmp"), None);
+        assert_eq!(tmp_host_pid("abc.bin.tmp12"), None);
+        assert_eq!(tmp_host_pid(".abc.tmp12x"), None);
+        // The names write_atomic gives carry this machine's tag.
+        let ours = format!(".a.bin.0.{}.tmp9", crate::io::host_tag());
+        assert_eq!(tmp_host_pid(&ours), Some((Some(crate::io::host_tag()), 9)));
     }
 }

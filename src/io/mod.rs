@@ -275,6 +275,34 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<()> {
     write_atomic(path, &bytes)
 }
 
+/// This machine's name as it appears in temporary file names: its host
+/// name reduced to ASCII letters, digits and `-` (`host` when it has none;
+/// a name of digits alone gets an `h` in front, so that it is never taken
+/// for a write counter).
+pub fn host_tag() -> &'static str {
+    static TAG: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    TAG.get_or_init(|| {
+        let raw = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .or_else(|_| std::fs::read_to_string("/etc/hostname"))
+            .ok()
+            .or_else(|| std::env::var("HOSTNAME").ok())
+            .unwrap_or_default();
+        let t: String = raw
+            .trim()
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
+            .take(64)
+            .collect();
+        if t.is_empty() {
+            "host".into()
+        } else if t.bytes().all(|b| b.is_ascii_digit()) {
+            format!("h{t}")
+        } else {
+            t
+        }
+    })
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same folder and
 /// a rename, so that readers never see a half-written file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -291,7 +319,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     // writing the same content-addressed cache entry must not share it.
     static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let n = WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let tmp = path.with_file_name(format!(".{name}.{n}.tmp{}", std::process::id()));
+    // The host too: on a shared file system two machines' processes may
+    // have the same pid (`corpus::own::remove_stale_tmp` reads both).
+    let tmp = path.with_file_name(format!(
+        ".{name}.{n}.{}.tmp{}",
+        host_tag(),
+        std::process::id()
+    ));
     {
         let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
         f.write_all(bytes).map_err(|e| Error::io(&tmp, e))?;
