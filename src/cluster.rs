@@ -116,6 +116,24 @@ pub fn scripts(plan: &Plan, exe: &Path, o: &SlurmOptions) -> Result<Scripts> {
         .map(|c| format!(" --cache {}", text(c)))
         .unwrap_or_default();
     let logs = dir.join("logs");
+    let shown = logs.display().to_string();
+    if shown
+        .chars()
+        .any(|c| c.is_whitespace() || c.is_control() || c == '"' || c == '\'')
+    {
+        return Err(Error::invalid(
+            plan.output.display().to_string(),
+            "the logs' folder goes on an #SBATCH line, which cannot carry spaces or quotes: \
+             choose an output folder (corpus.output) whose path has none",
+        ));
+    }
+    // The recipe's name and version go into a comment: no line break (or
+    // other control character) may start a directive of its own.
+    let printable = |t: &str| -> String {
+        t.chars()
+            .map(|c| if c.is_control() { ' ' } else { c })
+            .collect()
+    };
     let head = |job: &str, log: &str, extra: &str| {
         let mut h = format!(
             "#!/bin/bash\n\
@@ -123,8 +141,8 @@ pub fn scripts(plan: &Plan, exe: &Path, o: &SlurmOptions) -> Result<Scripts> {
              #SBATCH --job-name=facecorpus-{job}\n\
              #SBATCH --output={log}\n\
              #SBATCH --cpus-per-task={cpus}\n",
-            name = plan.name,
-            version = plan.version,
+            name = printable(&plan.name),
+            version = printable(&plan.version),
             log = logs.join(log).display(),
             cpus = o.cpus,
         );

@@ -1201,6 +1201,46 @@ fn slurm_dry_run_prints_three_chained_scripts_and_writes_nothing() {
         "2h",
     ]);
     assert!(!ok && err.contains("--time"), "{err}");
+    // A name cannot smuggle in a directive; a path with a space cannot be
+    // put on an #SBATCH line, and is refused.
+    let text = std::fs::read_to_string(&r).unwrap();
+    let sneaky = dir.join("sneaky.toml");
+    std::fs::write(
+        &sneaky,
+        text.replace("name = \"sharded\"", "name = \"x\\n#SBATCH --mem=1\""),
+    )
+    .unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_build-corpus"))
+        .args([
+            "slurm",
+            sneaky.to_str().unwrap(),
+            "--shards",
+            "2",
+            "--dry-run",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let printed = String::from_utf8_lossy(&o.stdout);
+    assert!(printed.contains("x #SBATCH --mem=1"), "{printed}");
+    assert!(
+        !printed.lines().any(|l| l.starts_with("#SBATCH --mem")),
+        "{printed}"
+    );
+    let spaced = dir.join("spaced.toml");
+    std::fs::write(
+        &spaced,
+        text.replace("output = \"out\"", "output = \"out dir\""),
+    )
+    .unwrap();
+    let (ok, err) = run_cli(&[
+        "slurm",
+        spaced.to_str().unwrap(),
+        "--shards",
+        "2",
+        "--dry-run",
+    ]);
+    assert!(!ok && err.contains("spaces"), "{err}");
 }
 
 #[test]
