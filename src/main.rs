@@ -7,7 +7,9 @@
 //! train` trains the landmark detector and `build-corpus eval` reports its
 //! accuracy; `build-corpus release` freezes a corpus into a versioned release
 //! with a data card, and `build-corpus verify` checks one; `build-corpus
-//! info` says what the readers make of one scan. See the README.
+//! info` says what the readers make of one scan; `build-corpus slurm`
+//! builds on a Slurm cluster (shards, then the merge) and `build-corpus
+//! gc` trims the stage cache. See the README.
 
 mod cluster_cli;
 mod info;
@@ -52,7 +54,8 @@ struct BuildArgs {
     shard: Option<pipeline::Shard>,
     /// This build merges N shards: also report the faces each shard left
     /// for it to compute.
-    #[arg(long, value_name = "N", conflicts_with = "shard")]
+    #[arg(long, value_name = "N", conflicts_with = "shard",
+          value_parser = clap::value_parser!(u32).range(1..=i64::from(facecorpus::limits::MAX_SHARDS)))]
     merge: Option<u32>,
     /// The stage cache folder (default: the recipe's corpus.cache, else
     /// <output>/.cache); it may be shared by every machine of a cluster.
