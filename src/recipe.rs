@@ -869,7 +869,7 @@ impl Plan {
             Some(c) => {
                 let dir = abs(c);
                 let scans = (raw.input.mode == InputMode::Folder).then_some(folder.as_path());
-                if let Err(why) = check_cache(&dir, scans) {
+                if let Err(why) = check_cache(&dir, &output, scans) {
                     return Err(Error::format(
                         path,
                         Location::Key("corpus.cache".into()),
@@ -1091,13 +1091,27 @@ fn check_output(
     Ok(())
 }
 
-/// Why `cache` cannot hold the stage cache, if it cannot: the file system
-/// root, the home folder, or (with `scans`, the scan folder) the scan
-/// folder, a folder inside it or one holding it. Whether the folder is one
+/// Why `cache` cannot hold the stage cache, if it cannot: the output
+/// folder or one holding it, the file system root, the home folder, or
+/// (with `scans`, the scan folder) the scan folder, a folder inside it or
+/// one holding it. Whether the folder is one
 /// the build made is checked when a build starts
 /// ([`crate::corpus::own::claim_cache`]).
-pub fn check_cache(cache: &Path, scans: Option<&Path>) -> std::result::Result<(), String> {
+pub fn check_cache(
+    cache: &Path,
+    output: &Path,
+    scans: Option<&Path>,
+) -> std::result::Result<(), String> {
     let c = canonical_lenient(cache);
+    let out = canonical_lenient(output);
+    if out.starts_with(&c) {
+        return Err(format!(
+            "{} is or holds the output folder {}: the cache's stage folders would mix with \
+             the corpus; name a folder of its own (the default is <output>/.cache)",
+            c.display(),
+            out.display()
+        ));
+    }
     if c.parent().is_none() {
         return Err("the file system root cannot be a cache: name a new folder".into());
     }
@@ -1130,7 +1144,7 @@ impl Plan {
     pub fn set_cache(&mut self, dir: &Path) -> Result<()> {
         let dir = std::path::absolute(dir).map_err(|e| Error::io(dir, e))?;
         let scans = (self.mode == InputMode::Folder).then_some(self.folder.as_path());
-        check_cache(&dir, scans)
+        check_cache(&dir, &self.output, scans)
             .map_err(|why| Error::invalid(format!("--cache {}", dir.display()), why))?;
         self.cache = dir;
         Ok(())

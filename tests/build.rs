@@ -1155,6 +1155,11 @@ fn gc_removes_only_the_entries_no_face_uses() {
     let (ok, err) = run_cli(&["gc", rs, "--cache", t]);
     assert!(!ok && err.contains("marker"), "{err}");
     assert!(theirs.join("thesis.pdf").is_file());
+    // Nor can the cache be the output folder, or hold it.
+    for c in [dir.join("out"), dir.to_path_buf()] {
+        let (ok, err) = run_cli(&[rs, "--cache", c.to_str().unwrap()]);
+        assert!(!ok && err.contains("holds the output folder"), "{err}");
+    }
 }
 
 #[test]
