@@ -2020,10 +2020,7 @@ pub fn build_shard(plan: &Plan, opts: &BuildOptions, shard: Shard) -> Result<Bui
             .into_iter()
             .filter(|f| shard_of(&f.id, shard.count) == shard.index)
             .collect();
-        let (reference, reference_key) = load_reference(plan)?;
-        let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
-        let cache = Cache::at(&plan.cache);
-        let model = build_model(plan, opts, &[], &reference, &reference_key, &cache, false)?;
+        let shared = Shared::load(plan, opts, &[], false)?;
         if !opts.quiet {
             eprintln!(
                 "shard {shard}: {} of the scans in {} ({} threads), into the cache {}",
@@ -2033,19 +2030,10 @@ pub fn build_shard(plan: &Plan, opts: &BuildOptions, shard: Shard) -> Result<Bui
                 plan.cache.display()
             );
         }
-        let ctx = Ctx {
-            plan,
-            cache: &cache,
-            reference: &reference,
-            reference_key: &reference_key,
-            anchors: &anchors,
-            model: &model,
-            progress: &Progress::new(faces.len(), opts.quiet),
-        };
-        let records = run_faces(&ctx, &faces, opts.quiet);
+        let records = shared.run(plan, &faces, opts.quiet);
         let mut summary = tally(&records);
         summary.shard = Some(shard);
-        summary.warnings = cache.warnings();
+        summary.warnings = shared.cache.warnings();
         summary.seconds = start.elapsed().as_secs_f64();
         Ok(summary)
     })
@@ -2188,6 +2176,61 @@ fn build_model(
     Ok(m)
 }
 
+/// What every face of a build (or a shard) shares, loaded once.
+struct Shared {
+    reference: Reference,
+    reference_key: StageKey,
+    anchors: Vec<Anchor>,
+    cache: Cache,
+    model: ModelInfo,
+}
+
+impl Shared {
+    /// The reference, its landmark anchors, the cache and the landmark
+    /// model ([`build_model`]: trained from `faces` when missing and
+    /// `may_train`).
+    fn load(
+        plan: &Plan,
+        opts: &BuildOptions,
+        faces: &[FaceInput],
+        may_train: bool,
+    ) -> Result<Self> {
+        let (reference, reference_key) = load_reference(plan)?;
+        let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
+        let cache = Cache::at(&plan.cache);
+        let model = build_model(
+            plan,
+            opts,
+            faces,
+            &reference,
+            &reference_key,
+            &cache,
+            may_train,
+        )?;
+        Ok(Shared {
+            reference,
+            reference_key,
+            anchors,
+            cache,
+            model,
+        })
+    }
+
+    /// `faces` through every stage ([`run_faces`]).
+    fn run(&self, plan: &Plan, faces: &[FaceInput], quiet: bool) -> Vec<FaceRecord> {
+        let ctx = Ctx {
+            plan,
+            cache: &self.cache,
+            reference: &self.reference,
+            reference_key: &self.reference_key,
+            anchors: &self.anchors,
+            model: &self.model,
+            progress: &Progress::new(faces.len(), quiet),
+        };
+        run_faces(&ctx, faces, quiet)
+    }
+}
+
 /// Every face through [`run_face`], in parallel, with the progress display
 /// (or, when stderr is not a terminal, one plain line per face).
 fn run_faces(ctx: &Ctx, faces: &[FaceInput], quiet: bool) -> Vec<FaceRecord> {
@@ -2272,10 +2315,7 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
             format!("no file matches input.glob = \"{}\"", plan.glob),
         ));
     }
-    let (reference, reference_key) = load_reference(plan)?;
-    let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
-    let cache = Cache::at(&plan.cache);
-    let model = build_model(plan, opts, &faces, &reference, &reference_key, &cache, true)?;
+    let shared = Shared::load(plan, opts, &faces, true)?;
     say(format!(
         "building {} {} from {} scans in {} ({} threads)",
         plan.name,
@@ -2284,16 +2324,7 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         plan.folder.display(),
         rayon::current_num_threads()
     ));
-    let ctx = Ctx {
-        plan,
-        cache: &cache,
-        reference: &reference,
-        reference_key: &reference_key,
-        anchors: &anchors,
-        model: &model,
-        progress: &Progress::new(faces.len(), opts.quiet),
-    };
-    let records = run_faces(&ctx, &faces, opts.quiet);
+    let records = shared.run(plan, &faces, opts.quiet);
     let mut summary = tally(&records);
     if let Some(n) = opts.merge {
         summary.missing = missing_by_shard(&records, n);
@@ -2313,11 +2344,12 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         return Err(kept(plan, why, &summary.rejected));
     }
     say("writing the corpus".into());
-    summary.model = crate::corpus::write_corpus(plan, &cache, &reference, &records)?.line();
-    summary.warnings = cache.warnings();
+    summary.model =
+        crate::corpus::write_corpus(plan, &shared.cache, &shared.reference, &records)?.line();
+    summary.warnings = shared.cache.warnings();
     summary
         .warnings
-        .extend(reference.prior.as_ref().and_then(|p| p.warning()));
+        .extend(shared.reference.prior.as_ref().and_then(|p| p.warning()));
     summary.seconds = start.elapsed().as_secs_f64();
     Ok(summary)
 }
