@@ -125,6 +125,25 @@ pub enum Orientation {
 }
 
 impl Orientation {
+    /// The canonical frame's axes: +z up, +y front (the command line's
+    /// and the recipe's default).
+    pub fn canonical() -> Orientation {
+        Orientation::Declared(
+            SignedAxis { axis: 2, sign: 1.0 },
+            SignedAxis { axis: 1, sign: 1.0 },
+        )
+    }
+
+    /// The orientation the strings `up` and `front` give, as `--up` and
+    /// `--front` take them (`front` None: not given); errors name them.
+    pub fn parse(up: &str, front: Option<&str>) -> Result<Self, String> {
+        let up: AxisChoice = up.parse().map_err(|e| format!("--up: {e}"))?;
+        let front: Option<AxisChoice> = front
+            .map(|f| f.parse().map_err(|e| format!("--front: {e}")))
+            .transpose()?;
+        Orientation::new(up, front).map_err(|e| format!("--up/--front: {e}"))
+    }
+
     /// The orientation `up` and `front` give (`front` None: not given,
     /// +y unless `up` is `auto`). `auto` goes with `auto` or no front: the
     /// search finds both axes, so a given front with `up = "auto"` (or a
@@ -249,6 +268,18 @@ pub enum Units {
     M,
 }
 
+impl FromStr for Units {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "mm" => Ok(Units::Mm),
+            "cm" => Ok(Units::Cm),
+            "m" => Ok(Units::M),
+            _ => Err(format!("units must be mm, cm or m, not {s}")),
+        }
+    }
+}
+
 impl Units {
     /// Millimetres per unit.
     pub fn mm(self) -> f64 {
@@ -263,6 +294,20 @@ impl Units {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn units_and_orientations_parse_from_the_command_line_s_words() {
+        assert_eq!("cm".parse::<Units>().unwrap().mm(), 10.0);
+        assert_eq!(
+            "inch".parse::<Units>().unwrap_err(),
+            "units must be mm, cm or m, not inch"
+        );
+        assert_eq!(Orientation::parse("auto", None).unwrap(), Orientation::Auto);
+        let e = Orientation::parse("+y", Some("+y")).unwrap_err();
+        assert!(e.starts_with("--up/--front: "), "{e}");
+        let e = Orientation::parse("up", None).unwrap_err();
+        assert!(e.starts_with("--up: `up` is not an axis"), "{e}");
+    }
 
     #[test]
     fn sfm_frame_maps_to_canonical_by_a_rotation() {

@@ -600,12 +600,7 @@ where
 
 /// The orientation `--up` and `--front` give.
 fn orientation(up: &str, front: Option<&str>) -> Result<facecorpus::frame::Orientation, String> {
-    use facecorpus::frame::{AxisChoice, Orientation};
-    let up: AxisChoice = up.parse().map_err(|e| format!("--up: {e}"))?;
-    let front: Option<AxisChoice> = front
-        .map(|f| f.parse().map_err(|e| format!("--front: {e}")))
-        .transpose()?;
-    Orientation::new(up, front).map_err(|e| format!("--up/--front: {e}"))
+    facecorpus::frame::Orientation::parse(up, front)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -625,26 +620,14 @@ fn detect_command(
     let mut inputs = vec![("the scan", scan.as_path())];
     inputs.extend(model.as_deref().map(|m| ("--model", m)));
     check_outputs(&outputs, &inputs)?;
-    let units: facecorpus::frame::Units =
-        serde_json::from_value(serde_json::Value::String(units.into()))
-            .map_err(|_| format!("--units must be mm, cm or m, not {units}"))?;
+    let units: facecorpus::frame::Units = units.parse().map_err(|e| format!("--{e}"))?;
     let req = facecorpus::single::DetectRequest {
         scan,
-        model,
-        orientation: orientation(up, front)?,
-        units,
-        clean: Default::default(),
-        smooth: Default::default(),
-        despike: Default::default(),
-        features: Default::default(),
-        expert: facecorpus::landmarks::expert::ExpertParams {
-            frame_check: face_check,
-            ..Default::default()
-        },
-        max_residual_mm: 20.0,
-        face_check: facecorpus::landmarks::face_check::FaceCheckParams {
-            enabled: face_check,
-            parts: !no_face_parts,
+        settings: facecorpus::single::DetectSettings {
+            model,
+            orientation: orientation(up, front)?,
+            units,
+            ..facecorpus::single::DetectSettings::command_line(face_check, !no_face_parts)
         },
     };
     let facecorpus::single::Detected {
@@ -664,16 +647,7 @@ fn detect_command(
     }
     facecorpus::io::landmarks::write(&out, units, &lm).map_err(|e| e.to_string())?;
     if let Some(r) = report {
-        /// The detection report and what the reader read.
-        #[derive(serde::Serialize)]
-        struct DetectReport<'a> {
-            #[serde(flatten)]
-            found: &'a facecorpus::landmarks::detect::FaceLandmarks,
-            read: &'a facecorpus::io::ReadReport,
-            #[serde(skip_serializing_if = "Option::is_none")]
-            frame: Option<facecorpus::landmarks::pose::FrameFound>,
-        }
-        let text = serde_json::to_string_pretty(&DetectReport {
+        let text = serde_json::to_string_pretty(&facecorpus::single::DetectReport {
             found: &found,
             read: &read,
             frame,
@@ -750,41 +724,25 @@ fn register_command(
         0,
         limits::DESPIKE_ITERATIONS,
     )?;
-    let units: facecorpus::frame::Units =
-        serde_json::from_value(serde_json::Value::String(units.into()))
-            .map_err(|_| format!("--units must be mm, cm or m, not {units}"))?;
+    let units: facecorpus::frame::Units = units.parse().map_err(|e| format!("--{e}"))?;
     let req = facecorpus::single::RegisterRequest {
         scan,
         landmarks,
-        model,
-        model_prior,
-        features: Default::default(),
-        expert: facecorpus::landmarks::expert::ExpertParams {
-            frame_check: face_check,
-            ..Default::default()
-        },
-        max_residual_mm: 20.0,
         reference,
         reference_landmarks,
-        orientation: orientation(up, front)?,
-        units,
-        params,
-        clean: Default::default(),
-        smooth: facecorpus::geometry::smooth::TaubinParams {
-            iterations: smooth_iterations,
-            ..Default::default()
-        },
-        despike: facecorpus::geometry::spikes::DespikeParams {
-            iterations: despike_iterations,
-            ..Default::default()
-        },
-        face_check: facecorpus::landmarks::face_check::FaceCheckParams {
-            enabled: face_check,
-            parts: !no_face_parts,
-        },
-        gates: facecorpus::register::gates::GateParams {
-            enabled: !no_gates,
-            ..Default::default()
+        settings: facecorpus::single::RegisterSettings {
+            model,
+            model_prior,
+            orientation: orientation(up, front)?,
+            units,
+            params,
+            ..facecorpus::single::RegisterSettings::command_line(
+                smooth_iterations,
+                despike_iterations,
+                face_check,
+                !no_face_parts,
+                !no_gates,
+            )
         },
     };
     let (mesh, rep) = facecorpus::single::register_scan(&req).map_err(|e| e.to_string())?;
@@ -1281,10 +1239,8 @@ fn main() -> ExitCode {
         }) => {
             let units = match units
                 .map(|u| {
-                    serde_json::from_value::<facecorpus::frame::Units>(serde_json::Value::String(
-                        u.clone(),
-                    ))
-                    .map_err(|_| format!("--units must be mm, cm or m, not {u}"))
+                    u.parse::<facecorpus::frame::Units>()
+                        .map_err(|e| format!("--{e}"))
                 })
                 .transpose()
             {
@@ -1330,6 +1286,7 @@ fn main() -> ExitCode {
                 quiet: cli.build.quiet,
                 shard: cli.build.shard,
                 merge: cli.build.merge,
+                progress: None,
             };
             match pipeline::build(&plan, &opts) {
                 Ok(s) => {

@@ -146,6 +146,25 @@ pub struct BuildOptions {
     /// This build merges `N` shards: report, per shard, the faces it had
     /// to compute ([`BuildSummary::missing`]).
     pub merge: Option<u32>,
+    /// Called after every face, whatever `quiet` says (the Python
+    /// package's progress bar).
+    pub progress: Option<ProgressHook>,
+}
+
+/// A function the build calls after every face it finishes, from the
+/// worker thread that finished it: the phase (`train`: the training
+/// faces' features, before a model is trained; `faces`: the build's
+/// faces), the faces done in that phase and the faces in it.
+#[derive(Clone)]
+pub struct ProgressHook(pub std::sync::Arc<ProgressFn>);
+
+/// The function a [`ProgressHook`] holds: `(phase, done, total)`.
+pub type ProgressFn = dyn Fn(&str, u64, u64) + Send + Sync;
+
+impl std::fmt::Debug for ProgressHook {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ProgressHook")
+    }
 }
 
 /// One scan found in the input folder.
@@ -303,7 +322,7 @@ pub struct FaceRecord {
 }
 
 /// What a build did.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct BuildSummary {
     /// Faces with at least one stage computed.
     pub computed: usize,
@@ -1174,10 +1193,14 @@ pub fn ensure_input(plan: &Plan) -> Result<Option<String>> {
 struct Progress {
     faces: ProgressBar,
     workers: Vec<ProgressBar>,
+    /// The caller's hook, its phase, and the faces done.
+    hook: Option<(ProgressHook, &'static str, std::sync::atomic::AtomicU64)>,
+    total: u64,
 }
 
 impl Progress {
-    fn new(n: usize, quiet: bool) -> Progress {
+    fn new(n: usize, opts: &BuildOptions, phase: &'static str) -> Progress {
+        let quiet = opts.quiet;
         let shown = !quiet && std::io::stderr().is_terminal();
         let multi = MultiProgress::with_draw_target(if shown {
             ProgressDrawTarget::stderr()
@@ -1200,7 +1223,24 @@ impl Progress {
                 w
             })
             .collect();
-        Progress { faces, workers }
+        Progress {
+            faces,
+            workers,
+            hook: opts
+                .progress
+                .clone()
+                .map(|h| (h, phase, std::sync::atomic::AtomicU64::new(0))),
+            total: n as u64,
+        }
+    }
+
+    /// Counts one face done, on the bar and to the hook.
+    fn face_done(&self) {
+        self.faces.inc(1);
+        if let Some((hook, phase, done)) = &self.hook {
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            (hook.0)(phase, k, self.total);
+        }
     }
 
     /// Reports that the current worker runs `stage` on `face`.
@@ -1780,7 +1820,7 @@ fn train_in_pool(
         .iter()
         .filter(|f| split_of(&f.id, plan.split.seed, plan.split.test_fraction) == "train")
         .collect();
-    let pb = Progress::new(chosen.len(), opts.quiet);
+    let pb = Progress::new(chosen.len(), opts, "train");
     let ctx = Ctx {
         plan,
         cache,
@@ -1836,7 +1876,7 @@ fn train_in_pool(
                 feats.dir2 = Vec::new();
                 Ok((fr.scan, feats, control))
             })();
-            pb.faces.inc(1);
+            pb.face_done();
             pb.stage("", "idle");
             (f.id.clone(), r)
         })
@@ -1942,7 +1982,7 @@ pub fn build(plan: &Plan, opts: &BuildOptions) -> Result<BuildSummary> {
 
 /// One shard of a build split over machines: shard `index` of `count`
 /// (`--shard I/N`, counted from 0).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Shard {
     /// Which shard, `0..count`.
     pub index: u32,
@@ -2030,7 +2070,7 @@ pub fn build_shard(plan: &Plan, opts: &BuildOptions, shard: Shard) -> Result<Bui
                 plan.cache.display()
             );
         }
-        let records = shared.run(plan, &faces, opts.quiet);
+        let records = shared.run(plan, &faces, opts);
         let mut summary = tally(&records);
         summary.shard = Some(shard);
         summary.warnings = shared.cache.warnings();
@@ -2217,7 +2257,7 @@ impl Shared {
     }
 
     /// `faces` through every stage ([`run_faces`]).
-    fn run(&self, plan: &Plan, faces: &[FaceInput], quiet: bool) -> Vec<FaceRecord> {
+    fn run(&self, plan: &Plan, faces: &[FaceInput], opts: &BuildOptions) -> Vec<FaceRecord> {
         let ctx = Ctx {
             plan,
             cache: &self.cache,
@@ -2225,9 +2265,9 @@ impl Shared {
             reference_key: &self.reference_key,
             anchors: &self.anchors,
             model: &self.model,
-            progress: &Progress::new(faces.len(), quiet),
+            progress: &Progress::new(faces.len(), opts, "faces"),
         };
-        run_faces(&ctx, faces, quiet)
+        run_faces(&ctx, faces, opts.quiet)
     }
 }
 
@@ -2251,7 +2291,7 @@ fn run_faces(ctx: &Ctx, faces: &[FaceInput], quiet: bool) -> Vec<FaceRecord> {
                 eprintln!("[{k}/{}] {} {what}", faces.len(), f.id);
             }
             pb.faces.set_message(format!("{} {what}", f.id));
-            pb.faces.inc(1);
+            pb.face_done();
             pb.stage("", "idle");
             r
         })
@@ -2324,7 +2364,7 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
         plan.folder.display(),
         rayon::current_num_threads()
     ));
-    let records = shared.run(plan, &faces, opts.quiet);
+    let records = shared.run(plan, &faces, opts);
     let mut summary = tally(&records);
     if let Some(n) = opts.merge {
         summary.missing = missing_by_shard(&records, n);

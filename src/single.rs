@@ -36,14 +36,26 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// What to register and how.
+/// What to register and how: the files, and the settings.
 #[derive(Debug, Clone)]
 pub struct RegisterRequest {
     /// The scan (any supported format).
     pub scan: PathBuf,
     /// The scan's landmark file; `None` detects them (expert rules, and the
-    /// trained detector when `model` is given).
+    /// trained detector when `settings.model` is given).
     pub landmarks: Option<PathBuf>,
+    /// The reference mesh.
+    pub reference: PathBuf,
+    /// The reference's landmark file (default: `<reference>.landmarks.json` beside it).
+    pub reference_landmarks: Option<PathBuf>,
+    /// How to register.
+    pub settings: RegisterSettings,
+}
+
+/// How to register a scan: everything of a [`RegisterRequest`] but the
+/// meshes and landmarks ([`register_meshes`] takes those already read).
+#[derive(Debug, Clone)]
+pub struct RegisterSettings {
     /// The trained landmark model (for detection).
     pub model: Option<PathBuf>,
     /// A shape model of corpus faces registered on this reference (a
@@ -56,10 +68,6 @@ pub struct RegisterRequest {
     pub expert: ExpertParams,
     /// The shape check's largest residual (mm, for detection).
     pub max_residual_mm: f64,
-    /// The reference mesh.
-    pub reference: PathBuf,
-    /// The reference's landmark file (default: `<reference>.landmarks.json` beside it).
-    pub reference_landmarks: Option<PathBuf>,
     /// The axes of both meshes ([`Orientation::Auto`]: each mesh's found
     /// by the frame search).
     pub orientation: Orientation,
@@ -78,6 +86,113 @@ pub struct RegisterRequest {
     /// The quality gates (with `enabled = false` they are measured and
     /// reported, and reject nothing).
     pub gates: GateParams,
+}
+
+impl RegisterSettings {
+    /// The settings `build-corpus register` runs with (and the Python
+    /// package's `register`), before its `--model`, `--model-prior`,
+    /// `--up/--front`, `--units` and `--preset`: the default preset, the
+    /// canonical frame in mm, default features, expert rules, cleaning
+    /// and face check, a 20 mm shape-check residual; `smooth_iterations`
+    /// Taubin rounds, `despike_iterations` spike-removal rounds, the face
+    /// and frame checks when `face_check` (its parts and mirror when
+    /// `face_parts`) and the quality gates enforced when `gates`.
+    pub fn command_line(
+        smooth_iterations: u32,
+        despike_iterations: usize,
+        face_check: bool,
+        face_parts: bool,
+        gates: bool,
+    ) -> RegisterSettings {
+        RegisterSettings {
+            model: None,
+            model_prior: None,
+            features: Default::default(),
+            expert: ExpertParams {
+                frame_check: face_check,
+                ..Default::default()
+            },
+            max_residual_mm: 20.0,
+            orientation: Orientation::canonical(),
+            units: Units::Mm,
+            params: RegisterParams::default(),
+            clean: Default::default(),
+            smooth: TaubinParams {
+                iterations: smooth_iterations,
+                ..Default::default()
+            },
+            despike: DespikeParams {
+                iterations: despike_iterations,
+                ..Default::default()
+            },
+            face_check: FaceCheckParams {
+                enabled: face_check,
+                parts: face_parts,
+            },
+            gates: GateParams {
+                enabled: gates,
+                ..Default::default()
+            },
+        }
+    }
+}
+
+/// A mesh already read (from a file, or handed over in memory), with the
+/// name messages give it.
+#[derive(Debug, Clone)]
+pub struct MeshInput {
+    /// The mesh, in its own frame and units.
+    pub mesh: Mesh,
+    /// What the reader read (default for a mesh handed over in memory).
+    pub read: io::ReadReport,
+    /// The name errors and reports give it: its path, or a name the caller chose.
+    pub name: PathBuf,
+}
+
+impl MeshInput {
+    /// Reads `path`.
+    pub fn read(path: &Path) -> Result<MeshInput> {
+        let (mesh, read) = io::read_mesh_with_report(path, None, &io::ReadOptions::default())?;
+        Ok(MeshInput {
+            mesh,
+            read,
+            name: path.to_path_buf(),
+        })
+    }
+}
+
+/// Landmarks already read, in the frame of their mesh and in `units`, with
+/// the name messages give them.
+#[derive(Debug, Clone)]
+pub struct LandmarkInput {
+    /// The points.
+    pub landmarks: Landmarks,
+    /// Their unit.
+    pub units: Units,
+    /// The name errors give them: their file, or a name the caller chose.
+    pub name: PathBuf,
+}
+
+impl LandmarkInput {
+    /// Reads the landmark file `path` (schemas/landmarks.md).
+    pub fn read(path: &Path) -> Result<LandmarkInput> {
+        let f = io::landmarks::read(path)?;
+        Ok(LandmarkInput {
+            landmarks: f.landmarks,
+            units: f.units,
+            name: path.to_path_buf(),
+        })
+    }
+
+    /// The points in the canonical frame and mm, turned by `frame`'s axes
+    /// (as [`pipeline::read_landmarks`] does with a file).
+    fn canonical(&self, frame: &FrameTransform) -> Landmarks {
+        let t = FrameTransform {
+            rows: frame.rows,
+            mm_per_unit: self.units.mm(),
+        };
+        self.landmarks.map(|p| t.apply(p))
+    }
 }
 
 /// The `--report` of a registration.
@@ -118,21 +233,68 @@ pub struct RegisterReport {
 /// Registers the reference onto one scan; returns the registered face in
 /// the scan's frame and units, and the report.
 pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
+    let t = Instant::now();
+    let scan = MeshInput::read(&req.scan)?;
+    let landmarks = req
+        .landmarks
+        .as_deref()
+        .map(LandmarkInput::read)
+        .transpose()?;
+    let ms_ingest = t.elapsed().as_secs_f64() * 1e3;
+    let reference = MeshInput::read(&req.reference)?;
+    let ref_lm_path = req
+        .reference_landmarks
+        .clone()
+        .unwrap_or_else(|| req.reference.with_extension("landmarks.json"));
+    let reference_landmarks = LandmarkInput::read(&ref_lm_path)?;
+    register_meshes(
+        scan,
+        landmarks,
+        reference,
+        reference_landmarks,
+        &req.settings,
+        ms_ingest,
+    )
+}
+
+/// [`register_scan`] on meshes and landmarks already read: the same
+/// stages, the same result for the same values. `ms_ingest` is the time
+/// the caller took to read the scan (the report's `ingest`).
+pub fn register_meshes(
+    scan: MeshInput,
+    landmarks: Option<LandmarkInput>,
+    reference: MeshInput,
+    reference_landmarks: LandmarkInput,
+    settings: &RegisterSettings,
+    ms_ingest: f64,
+) -> Result<(Mesh, RegisterReport)> {
+    let req = settings;
     let frame = req
         .orientation
         .transform(req.units.mm())
         .map_err(|m| Error::invalid("--up/--front", m))?;
     let t = Instant::now();
-    let (mut scan, read) = io::read_mesh_with_report(&req.scan, None, &io::ReadOptions::default())?;
+    let MeshInput {
+        mesh: mut scan,
+        read,
+        name: scan_name,
+    } = scan;
+    scan.validate(&scan_name.display().to_string())?;
     for p in &mut scan.positions {
         *p = frame.apply(*p);
     }
-    let landmarks = match &req.landmarks {
-        Some(p) => pipeline::read_landmarks(p, &frame)?,
+    let given = landmarks.is_some();
+    let landmarks = match &landmarks {
+        Some(l) => l.canonical(&frame),
         None => Landmarks::new(),
     };
-    let ms_ingest = t.elapsed().as_secs_f64() * 1e3;
-    let mut reference_mesh = io::read_mesh(&req.reference, None, &io::ReadOptions::default())?;
+    let ms_ingest = ms_ingest + t.elapsed().as_secs_f64() * 1e3;
+    let MeshInput {
+        mesh: mut reference_mesh,
+        name: reference_name,
+        ..
+    } = reference;
+    reference_mesh.validate(&reference_name.display().to_string())?;
     for p in &mut reference_mesh.positions {
         *p = frame.apply(*p);
     }
@@ -141,33 +303,29 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         let found = pose::estimate_frame(&reference_mesh, &reference_mesh.vertex_normals())
             .ok_or_else(|| {
                 Error::invalid(
-                    req.reference.display().to_string(),
+                    reference_name.display().to_string(),
                     "the frame search (--up auto) needs at least 100 vertices; give --up and --front",
                 )
             })?;
         let turn = FrameTransform::new(found.up, found.front, 1.0)
-            .map_err(|m| Error::invalid(req.reference.display().to_string(), m))?;
+            .map_err(|m| Error::invalid(reference_name.display().to_string(), m))?;
         for p in &mut reference_mesh.positions {
             *p = turn.apply(*p);
         }
         let f = FrameTransform::new(found.up, found.front, req.units.mm())
-            .map_err(|m| Error::invalid(req.reference.display().to_string(), m))?;
+            .map_err(|m| Error::invalid(reference_name.display().to_string(), m))?;
         (f, Some(found))
     } else {
         (frame, None)
     };
-    let ref_lm_path = req
-        .reference_landmarks
-        .clone()
-        .unwrap_or_else(|| req.reference.with_extension("landmarks.json"));
-    let ref_lm = pipeline::read_landmarks(&ref_lm_path, &ref_frame)?;
+    let ref_lm = reference_landmarks.canonical(&ref_frame);
     let reference =
         Reference::new(reference_mesh, ref_lm, req.params.refit.samples).map_err(|e| {
             Error::invalid(
                 format!(
                     "{} (landmarks {})",
-                    req.reference.display(),
-                    ref_lm_path.display()
+                    reference_name.display(),
+                    reference_landmarks.name.display()
                 ),
                 e.to_string(),
             )
@@ -186,40 +344,39 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         }
     };
     let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
-    let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &req.scan)?;
+    let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &scan_name)?;
     prepared.ms[0].ms = ms_ingest;
     if req.orientation.is_auto() {
-        prepared = pipeline::orient_stage(prepared, &req.scan)?;
+        prepared = pipeline::orient_stage(prepared, &scan_name)?;
     }
     // The frame the registered face is written back in: the scan's.
     let frame = scan_frame(&prepared, frame, req.units)?;
     let prepared = pipeline::despike_stage(prepared, &req.despike);
     let mut prepared = pipeline::smooth_stage(prepared, &req.smooth);
-    pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
-    let detected = match &req.landmarks {
-        Some(_) => None,
-        None => {
-            let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
-            let expert = model_expert(&req.expert, model.as_ref());
-            let found = detect_prepared(
-                &mut prepared,
-                &req.features,
-                &expert,
-                model.as_ref().map(|m| (m, &reference.landmarks)),
-                Some((&reference.landmarks, req.max_residual_mm)),
-                &req.scan,
-            )?;
-            if !found.problems.is_empty() {
-                return Err(Error::invalid(
-                    req.scan.display().to_string(),
-                    format!(
-                        "the detected landmarks fail the sanity check: {}; give --landmarks instead",
-                        found.problems.join("; ")
-                    ),
-                ));
-            }
-            Some(found)
+    pipeline::face_check_stage(&prepared, &req.face_check, &scan_name)?;
+    let detected = if given {
+        None
+    } else {
+        let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
+        let expert = model_expert(&req.expert, model.as_ref());
+        let found = detect_prepared(
+            &mut prepared,
+            &req.features,
+            &expert,
+            model.as_ref().map(|m| (m, &reference.landmarks)),
+            Some((&reference.landmarks, req.max_residual_mm)),
+            &scan_name,
+        )?;
+        if !found.problems.is_empty() {
+            return Err(Error::invalid(
+                scan_name.display().to_string(),
+                format!(
+                    "the detected landmarks fail the sanity check: {}; give --landmarks instead",
+                    found.problems.join("; ")
+                ),
+            ));
         }
+        Some(found)
     };
     let measured = pipeline::register_and_measure(
         &req.params,
@@ -229,15 +386,15 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         &prepared,
         detected.as_ref(),
         Some(&crate::landmarks::default_registration_landmarks()),
-        &req.scan,
+        &scan_name,
     )?;
     let result = match measured {
         pipeline::Measured::Face(r) => r,
-        pipeline::Measured::Refused(_, failures) => return Err(gate_error(&req.scan, &failures)),
+        pipeline::Measured::Refused(_, failures) => return Err(gate_error(&scan_name, &failures)),
     };
     let gates_failed = gates::check(&result.summary.gates, &req.gates);
     if !gates_failed.is_empty() && req.gates.enabled {
-        return Err(gate_error(&req.scan, &gates_failed));
+        return Err(gate_error(&scan_name, &gates_failed));
     }
     let gates_failed = gates::check(
         &result.summary.gates,
@@ -259,8 +416,8 @@ pub fn register_scan(req: &RegisterRequest) -> Result<(Mesh, RegisterReport)> {
         ms.insert(t.stage.clone(), t.ms);
     }
     let report = RegisterReport {
-        scan: req.scan.display().to_string(),
-        reference: req.reference.display().to_string(),
+        scan: scan_name.display().to_string(),
+        reference: reference_name.display().to_string(),
         frame: prepared.frame,
         reference_frame: reference_found,
         landmarks_used: s.landmarks_used.clone(),
@@ -353,6 +510,14 @@ pub fn model_expert(requested: &ExpertParams, model: Option<&TrainedModel>) -> E
 pub struct DetectRequest {
     /// The scan.
     pub scan: PathBuf,
+    /// How to detect.
+    pub settings: DetectSettings,
+}
+
+/// How to detect the landmarks of a scan: everything of a
+/// [`DetectRequest`] but the scan ([`detect_mesh`] takes it already read).
+#[derive(Debug, Clone)]
+pub struct DetectSettings {
     /// The trained model (None: the expert rules' 10 landmarks only).
     pub model: Option<PathBuf>,
     /// The scan's axes ([`Orientation::Auto`]: found by the frame search).
@@ -375,6 +540,35 @@ pub struct DetectRequest {
     pub face_check: FaceCheckParams,
 }
 
+impl DetectSettings {
+    /// The settings `build-corpus detect` runs with (and the Python
+    /// package's `detect`), before its `--model`, `--up/--front` and
+    /// `--units`: the canonical frame in mm, default cleaning, smoothing,
+    /// spike removal, features and expert rules, a 20 mm shape-check
+    /// residual; the face and frame checks when `face_check` (its parts and
+    /// mirror when `face_parts`).
+    pub fn command_line(face_check: bool, face_parts: bool) -> DetectSettings {
+        DetectSettings {
+            model: None,
+            orientation: Orientation::canonical(),
+            units: Units::Mm,
+            clean: Default::default(),
+            smooth: Default::default(),
+            despike: Default::default(),
+            features: Default::default(),
+            expert: ExpertParams {
+                frame_check: face_check,
+                ..Default::default()
+            },
+            max_residual_mm: 20.0,
+            face_check: FaceCheckParams {
+                enabled: face_check,
+                parts: face_parts,
+            },
+        }
+    }
+}
+
 /// Detects the landmarks of one scan; returns them in the scan's frame
 /// and units, and what detection found (canonical frame, mm).
 pub fn detect_scan(req: &DetectRequest) -> Result<(Landmarks, FaceLandmarks)> {
@@ -384,23 +578,34 @@ pub fn detect_scan(req: &DetectRequest) -> Result<(Landmarks, FaceLandmarks)> {
 /// [`detect_scan`], also saying what the reader read from the scan, kept
 /// and dropped.
 pub fn detect_scan_with_report(req: &DetectRequest) -> Result<Detected> {
+    detect_mesh(MeshInput::read(&req.scan)?, &req.settings)
+}
+
+/// [`detect_scan_with_report`] on a mesh already read: the same stages,
+/// the same landmarks for the same values.
+pub fn detect_mesh(scan: MeshInput, req: &DetectSettings) -> Result<Detected> {
     let frame = req
         .orientation
         .transform(req.units.mm())
         .map_err(|m| Error::invalid("--up/--front", m))?;
-    let (mut scan, read) = io::read_mesh_with_report(&req.scan, None, &io::ReadOptions::default())?;
+    let MeshInput {
+        mesh: mut scan,
+        read,
+        name,
+    } = scan;
+    scan.validate(&name.display().to_string())?;
     for p in &mut scan.positions {
         *p = frame.apply(*p);
     }
-    let mut prepared = pipeline::prepare_mesh(scan, Landmarks::new(), &req.clean, &req.scan)?;
+    let mut prepared = pipeline::prepare_mesh(scan, Landmarks::new(), &req.clean, &name)?;
     if req.orientation.is_auto() {
-        prepared = pipeline::orient_stage(prepared, &req.scan)?;
+        prepared = pipeline::orient_stage(prepared, &name)?;
     }
     let frame = scan_frame(&prepared, frame, req.units)?;
     let found_frame = prepared.frame;
     let prepared = pipeline::despike_stage(prepared, &req.despike);
     let mut prepared = pipeline::smooth_stage(prepared, &req.smooth);
-    pipeline::face_check_stage(&prepared, &req.face_check, &req.scan)?;
+    pipeline::face_check_stage(&prepared, &req.face_check, &name)?;
     let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
     let expert = model_expert(&req.expert, model.as_ref());
     let found = detect_prepared(
@@ -411,10 +616,10 @@ pub fn detect_scan_with_report(req: &DetectRequest) -> Result<Detected> {
         model
             .as_ref()
             .map(|m| (&m.reference_landmarks, req.max_residual_mm)),
-        &req.scan,
+        &name,
     )?;
     if let Some(f) = &found.frame {
-        return Err(Error::invalid(req.scan.display().to_string(), f.clone()));
+        return Err(Error::invalid(name.display().to_string(), f.clone()));
     }
     let out = found.landmarks.map(|p| frame.invert(p));
     Ok(Detected {
@@ -451,6 +656,31 @@ pub struct Detected {
     pub read: io::ReadReport,
     /// The frame the search found (`--up auto`).
     pub frame: Option<FrameFound>,
+}
+
+/// The `--report` of a detection: what detection found (canonical frame,
+/// mm), what the reader read, and the frame the search found.
+#[derive(Debug, Serialize)]
+pub struct DetectReport<'a> {
+    /// What detection found.
+    #[serde(flatten)]
+    pub found: &'a FaceLandmarks,
+    /// What the reader read from the scan, kept and dropped.
+    pub read: &'a io::ReadReport,
+    /// The frame the search found (`--up auto`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame: Option<FrameFound>,
+}
+
+impl Detected {
+    /// Its `--report`.
+    pub fn report(&self) -> DetectReport<'_> {
+        DetectReport {
+            found: &self.found,
+            read: &self.read,
+            frame: self.frame,
+        }
+    }
 }
 
 /// Writes a report as pretty JSON.

@@ -534,20 +534,22 @@ pub fn score_real_scan(
     let truth = crate::io::landmarks::read(&samples.join(scan.landmarks))?;
     let req = crate::single::DetectRequest {
         scan: mesh.clone(),
-        model: model.map(|m| m.to_path_buf()),
-        orientation: crate::frame::Orientation::Declared(
-            crate::frame::SignedAxis { axis: 1, sign: 1.0 },
-            crate::frame::SignedAxis { axis: 2, sign: 1.0 },
-        ),
-        units: truth.units,
-        clean: Default::default(),
-        smooth: Default::default(),
-        despike: Default::default(),
-        features: Default::default(),
-        expert: *expert,
-        max_residual_mm: 20.0,
-        // As `detect` runs it: a scan that is no face is refused.
-        face_check: Default::default(),
+        settings: crate::single::DetectSettings {
+            model: model.map(|m| m.to_path_buf()),
+            orientation: crate::frame::Orientation::Declared(
+                crate::frame::SignedAxis { axis: 1, sign: 1.0 },
+                crate::frame::SignedAxis { axis: 2, sign: 1.0 },
+            ),
+            units: truth.units,
+            clean: Default::default(),
+            smooth: Default::default(),
+            despike: Default::default(),
+            features: Default::default(),
+            expert: *expert,
+            max_residual_mm: 20.0,
+            // As `detect` runs it: a scan that is no face is refused.
+            face_check: Default::default(),
+        },
     };
     let raw = crate::io::read_mesh(&mesh, None, &Default::default())?;
     let (found, report) = crate::single::detect_scan(&req)?;
