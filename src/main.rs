@@ -63,128 +63,138 @@ struct BuildArgs {
     cache: Option<PathBuf>,
 }
 
+/// The options `register` and `detect` share: the scan's frame and
+/// units, the face checks, the worker threads.
+#[derive(clap::Args, Clone)]
+struct ScanArgs {
+    /// The input axis that points up (as in the recipe), or `auto`: the
+    /// frame is found by fitting an average face from every side
+    /// (docs/pose.md); for `register`, the scan's and the reference's each.
+    #[arg(long, default_value = "+z", allow_hyphen_values = true)]
+    up: String,
+    /// The input axis that points toward the viewer (default +y; not
+    /// with --up auto, which finds it).
+    #[arg(long, allow_hyphen_values = true)]
+    front: Option<String>,
+    /// Units of the scan (for `register`, of the reference too): mm, cm or m.
+    #[arg(long, default_value = "mm")]
+    units: String,
+    /// Skip the face check and the frame checks (docs/face-check.md,
+    /// docs/pose.md) that reject a mesh that does not look like a
+    /// face, or looks upside down or on its side, in the given
+    /// --up/--front (a tilted face is still turned upright).
+    #[arg(long)]
+    no_face_check: bool,
+    /// Skip the face parts and the mirror test of the face check
+    /// (docs/face-check.md#the-face-parts), which refuse a mesh on
+    /// which an average face's nose, eyes or mouth, fitted one by one,
+    /// do not fit, or which is not mirror-symmetric about the fitted
+    /// face's middle (a sphere or a blob of a head's size); they
+    /// refuse about 1 % of the held-out faces measured here.
+    #[arg(long)]
+    no_face_parts: bool,
+    /// Worker threads, 1 to 1024 (default: all cores).
+    #[arg(long, value_parser = threads_arg)]
+    threads: Option<usize>,
+}
+
+impl ScanArgs {
+    /// The frame and units `--up`, `--front` and `--units` give.
+    fn frame(&self) -> Result<(facecorpus::frame::Orientation, facecorpus::frame::Units), String> {
+        let units = self.units.parse().map_err(|e| format!("--{e}"))?;
+        let orientation = facecorpus::frame::Orientation::parse(&self.up, self.front.as_deref())?;
+        Ok((orientation, units))
+    }
+
+    /// Runs `f` on `--threads` worker threads and prints its error.
+    fn run(&self, f: impl FnOnce() -> Result<(), String> + Send) -> ExitCode {
+        match in_pool(self.threads, f).and_then(|r| r) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
+/// The arguments of `build-corpus register`.
+#[derive(clap::Args)]
+struct RegisterArgs {
+    /// The scan (BJUT text .txt, .off, .obj, .ply, .stl).
+    scan: PathBuf,
+    /// The reference mesh.
+    #[arg(long)]
+    reference: PathBuf,
+    /// The reference's landmarks (default: REF with extension .landmarks.json).
+    #[arg(long)]
+    reference_landmarks: Option<PathBuf>,
+    /// The scan's landmarks (schemas/landmarks.md); without it they are detected.
+    #[arg(long)]
+    landmarks: Option<PathBuf>,
+    /// Without --landmarks: the trained landmark model for the eye
+    /// corners and nostrils (without it, the expert rules' 10 only).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// A shape model of faces registered on this same reference (a
+    /// corpus folder, its model/ or its shape-model.npz): it is fitted
+    /// to the scan after the spline and before the ICP
+    /// (docs/registration.md#model-guided-registration).
+    #[arg(long)]
+    model_prior: Option<PathBuf>,
+    /// The registered face (.off, .obj, .ply).
+    #[arg(long)]
+    out: PathBuf,
+    /// Registration preset: thesis or default.
+    #[arg(long, default_value = "default")]
+    preset: String,
+    /// Write a JSON report (distances per step, ray fallbacks, time per stage).
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Taubin smoothing iterations applied to the scan (thesis: 10; 0 disables).
+    #[arg(long, default_value_t = 10)]
+    smooth_iterations: u32,
+    /// Spike-removal rounds applied to the scan before smoothing (thesis: 5; 0 disables).
+    #[arg(long, default_value_t = 5)]
+    despike_iterations: usize,
+    /// Write the face even when it fails the quality gates (their
+    /// failures are printed as warnings); by default such a face is an
+    /// error and nothing is written.
+    #[arg(long)]
+    no_gates: bool,
+    #[command(flatten)]
+    scan_args: ScanArgs,
+}
+
+/// The arguments of `build-corpus detect`.
+#[derive(clap::Args)]
+struct DetectArgs {
+    /// The scan (BJUT text .txt, .off, .obj, .ply, .stl).
+    scan: PathBuf,
+    /// The trained landmark model (`build-corpus train`); without it,
+    /// the expert rules' 10 landmarks only.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// The landmark file to write (schemas/landmarks.md), in the scan's frame and units.
+    #[arg(long)]
+    out: PathBuf,
+    /// Write a JSON report (rules used, landmarks left out and why, sanity problems).
+    #[arg(long)]
+    report: Option<PathBuf>,
+    #[command(flatten)]
+    scan_args: ScanArgs,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Register a reference face onto one scan (no recipe, no cache).
     ///
     /// OUT has exactly the reference's vertex count and order, in the
     /// scan's frame and units; its extension picks the format.
-    Register {
-        /// The scan (BJUT text .txt, .off, .obj, .ply, .stl).
-        scan: PathBuf,
-        /// The reference mesh.
-        #[arg(long)]
-        reference: PathBuf,
-        /// The reference's landmarks (default: REF with extension .landmarks.json).
-        #[arg(long)]
-        reference_landmarks: Option<PathBuf>,
-        /// The scan's landmarks (schemas/landmarks.md); without it they are detected.
-        #[arg(long)]
-        landmarks: Option<PathBuf>,
-        /// Without --landmarks: the trained landmark model for the eye
-        /// corners and nostrils (without it, the expert rules' 10 only).
-        #[arg(long)]
-        model: Option<PathBuf>,
-        /// A shape model of faces registered on this same reference (a
-        /// corpus folder, its model/ or its shape-model.npz): it is fitted
-        /// to the scan after the spline and before the ICP
-        /// (docs/registration.md#model-guided-registration).
-        #[arg(long)]
-        model_prior: Option<PathBuf>,
-        /// The registered face (.off, .obj, .ply).
-        #[arg(long)]
-        out: PathBuf,
-        /// Registration preset: thesis or default.
-        #[arg(long, default_value = "default")]
-        preset: String,
-        /// Write a JSON report (distances per step, ray fallbacks, time per stage).
-        #[arg(long)]
-        report: Option<PathBuf>,
-        /// The input axis that points up (as in the recipe), or `auto`:
-        /// the scan's and the reference's frames are each found by
-        /// fitting an average face (docs/pose.md).
-        #[arg(long, default_value = "+z", allow_hyphen_values = true)]
-        up: String,
-        /// The input axis that points toward the viewer (default +y; not
-        /// with --up auto, which finds it).
-        #[arg(long, allow_hyphen_values = true)]
-        front: Option<String>,
-        /// Units of the scan and the reference: mm, cm or m.
-        #[arg(long, default_value = "mm")]
-        units: String,
-        /// Taubin smoothing iterations applied to the scan (thesis: 10; 0 disables).
-        #[arg(long, default_value_t = 10)]
-        smooth_iterations: u32,
-        /// Spike-removal rounds applied to the scan before smoothing (thesis: 5; 0 disables).
-        #[arg(long, default_value_t = 5)]
-        despike_iterations: usize,
-        /// Write the face even when it fails the quality gates (their
-        /// failures are printed as warnings); by default such a face is an
-        /// error and nothing is written.
-        #[arg(long)]
-        no_gates: bool,
-        /// Skip the face check and the frame checks (docs/face-check.md,
-        /// docs/pose.md) that reject a mesh that does not look like a
-        /// face, or looks upside down or on its side, in the given
-        /// --up/--front (a tilted face is still turned upright).
-        #[arg(long)]
-        no_face_check: bool,
-        /// Skip the face parts and the mirror test of the face check
-        /// (docs/face-check.md#the-face-parts), which refuse a mesh on
-        /// which an average face's nose, eyes or mouth, fitted one by one,
-        /// do not fit, or which is not mirror-symmetric about the fitted
-        /// face's middle (a sphere or a blob of a head's size); they
-        /// refuse about 1 % of the held-out faces measured here.
-        #[arg(long)]
-        no_face_parts: bool,
-        /// Worker threads, 1 to 1024 (default: all cores).
-        #[arg(long, value_parser = threads_arg)]
-        threads: Option<usize>,
-    },
+    Register(RegisterArgs),
     /// Find the 16 landmarks of one scan (expert rules, and the trained
     /// detector with --model) and write them as a landmark file.
-    Detect {
-        /// The scan (BJUT text .txt, .off, .obj, .ply, .stl).
-        scan: PathBuf,
-        /// The trained landmark model (`build-corpus train`); without it,
-        /// the expert rules' 10 landmarks only.
-        #[arg(long)]
-        model: Option<PathBuf>,
-        /// The landmark file to write (schemas/landmarks.md), in the scan's frame and units.
-        #[arg(long)]
-        out: PathBuf,
-        /// Write a JSON report (rules used, landmarks left out and why, sanity problems).
-        #[arg(long)]
-        report: Option<PathBuf>,
-        /// The input axis that points up, or `auto`: the frame is found
-        /// by fitting an average face from every side (docs/pose.md).
-        #[arg(long, default_value = "+z", allow_hyphen_values = true)]
-        up: String,
-        /// The input axis that points toward the viewer (default +y; not
-        /// with --up auto, which finds it).
-        #[arg(long, allow_hyphen_values = true)]
-        front: Option<String>,
-        /// Units of the scan: mm, cm or m.
-        #[arg(long, default_value = "mm")]
-        units: String,
-        /// Skip the face check and the frame checks (docs/face-check.md,
-        /// docs/pose.md) that reject a mesh that does not look like a
-        /// face, or looks upside down or on its side, in the given
-        /// --up/--front (a tilted face is still turned upright).
-        #[arg(long)]
-        no_face_check: bool,
-        /// Skip the face parts and the mirror test of the face check
-        /// (docs/face-check.md#the-face-parts), which refuse a mesh on
-        /// which an average face's nose, eyes or mouth, fitted one by one,
-        /// do not fit, or which is not mirror-symmetric about the fitted
-        /// face's middle (a sphere or a blob of a head's size); they
-        /// refuse about 1 % of the held-out faces measured here.
-        #[arg(long)]
-        no_face_parts: bool,
-        /// Worker threads, 1 to 1024 (default: all cores).
-        #[arg(long, value_parser = threads_arg)]
-        threads: Option<usize>,
-    },
+    Detect(DetectArgs),
     /// Train the landmark detector (eye corners, nostrils) on the recipe's
     /// train split and write it to landmarks.model, with its report.
     Train {
@@ -598,36 +608,30 @@ where
     }
 }
 
-/// The orientation `--up` and `--front` give.
-fn orientation(up: &str, front: Option<&str>) -> Result<facecorpus::frame::Orientation, String> {
-    facecorpus::frame::Orientation::parse(up, front)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn detect_command(
-    scan: PathBuf,
-    model: Option<PathBuf>,
-    out: PathBuf,
-    report: Option<PathBuf>,
-    up: &str,
-    front: Option<&str>,
-    units: &str,
-    face_check: bool,
-    no_face_parts: bool,
-) -> Result<(), String> {
+fn detect_command(args: DetectArgs) -> Result<(), String> {
+    let DetectArgs {
+        scan,
+        model,
+        out,
+        report,
+        scan_args,
+    } = args;
     let mut outputs = vec![("--out", out.as_path())];
     outputs.extend(report.as_deref().map(|r| ("--report", r)));
     let mut inputs = vec![("the scan", scan.as_path())];
     inputs.extend(model.as_deref().map(|m| ("--model", m)));
     check_outputs(&outputs, &inputs)?;
-    let units: facecorpus::frame::Units = units.parse().map_err(|e| format!("--{e}"))?;
+    let (orientation, units) = scan_args.frame()?;
     let req = facecorpus::single::DetectRequest {
         scan,
         settings: facecorpus::single::DetectSettings {
             model,
-            orientation: orientation(up, front)?,
+            orientation,
             units,
-            ..facecorpus::single::DetectSettings::command_line(face_check, !no_face_parts)
+            ..facecorpus::single::DetectSettings::command_line(
+                !scan_args.no_face_check,
+                !scan_args.no_face_parts,
+            )
         },
     };
     let facecorpus::single::Detected {
@@ -672,26 +676,23 @@ fn detect_command(
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn register_command(
-    scan: PathBuf,
-    reference: PathBuf,
-    reference_landmarks: Option<PathBuf>,
-    landmarks: Option<PathBuf>,
-    model: Option<PathBuf>,
-    model_prior: Option<PathBuf>,
-    out: PathBuf,
-    preset: &str,
-    report: Option<PathBuf>,
-    up: &str,
-    front: Option<&str>,
-    units: &str,
-    smooth_iterations: u32,
-    despike_iterations: usize,
-    face_check: bool,
-    no_face_parts: bool,
-    no_gates: bool,
-) -> Result<(), String> {
+fn register_command(args: RegisterArgs) -> Result<(), String> {
+    let RegisterArgs {
+        scan,
+        reference,
+        reference_landmarks,
+        landmarks,
+        model,
+        model_prior,
+        out,
+        preset,
+        report,
+        smooth_iterations,
+        despike_iterations,
+        no_gates,
+        scan_args,
+    } = args;
+    let preset = preset.as_str();
     let default_ref_lm = reference.with_extension("landmarks.json");
     let mut outputs = vec![("--out", out.as_path())];
     outputs.extend(report.as_deref().map(|r| ("--report", r)));
@@ -724,7 +725,7 @@ fn register_command(
         0,
         limits::DESPIKE_ITERATIONS,
     )?;
-    let units: facecorpus::frame::Units = units.parse().map_err(|e| format!("--{e}"))?;
+    let (orientation, units) = scan_args.frame()?;
     let req = facecorpus::single::RegisterRequest {
         scan,
         landmarks,
@@ -733,14 +734,14 @@ fn register_command(
         settings: facecorpus::single::RegisterSettings {
             model,
             model_prior,
-            orientation: orientation(up, front)?,
+            orientation,
             units,
             params,
             ..facecorpus::single::RegisterSettings::command_line(
                 smooth_iterations,
                 despike_iterations,
-                face_check,
-                !no_face_parts,
+                !scan_args.no_face_check,
+                !scan_args.no_face_parts,
                 !no_gates,
             )
         },
@@ -775,89 +776,14 @@ fn register_command(
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Some(Command::Register {
-            scan,
-            reference,
-            reference_landmarks,
-            landmarks,
-            model,
-            model_prior,
-            out,
-            preset,
-            report,
-            up,
-            front,
-            units,
-            smooth_iterations,
-            despike_iterations,
-            no_face_check,
-            no_face_parts,
-            no_gates,
-            threads,
-        }) => {
-            let res = in_pool(threads, || {
-                register_command(
-                    scan,
-                    reference,
-                    reference_landmarks,
-                    landmarks,
-                    model,
-                    model_prior,
-                    out,
-                    &preset,
-                    report,
-                    &up,
-                    front.as_deref(),
-                    &units,
-                    smooth_iterations,
-                    despike_iterations,
-                    !no_face_check,
-                    no_face_parts,
-                    no_gates,
-                )
-            })
-            .and_then(|r| r);
-            match res {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
-            }
+        Some(Command::Register(args)) => {
+            // Cloned for the pool: the command takes its arguments by value.
+            let scan_args = args.scan_args.clone();
+            scan_args.run(|| register_command(args))
         }
-        Some(Command::Detect {
-            scan,
-            model,
-            out,
-            report,
-            up,
-            front,
-            units,
-            no_face_check,
-            no_face_parts,
-            threads,
-        }) => {
-            let res = in_pool(threads, || {
-                detect_command(
-                    scan,
-                    model,
-                    out,
-                    report,
-                    &up,
-                    front.as_deref(),
-                    &units,
-                    !no_face_check,
-                    no_face_parts,
-                )
-            })
-            .and_then(|r| r);
-            match res {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
-            }
+        Some(Command::Detect(args)) => {
+            let scan_args = args.scan_args.clone();
+            scan_args.run(|| detect_command(args))
         }
         Some(Command::Train {
             recipe,
