@@ -304,9 +304,12 @@ def _progress_callback(progress: Any) -> Optional[Callable[[str, int, int], None
         if bar is None:
             label = "training faces" if phase == "train" else "faces"
             bar = bars[phase] = tqdm(total=total, desc=label, unit="face")
-        bar.update(done - bar.n)
-        if done == total:
-            bar.close()
+        # Calls from two workers may arrive out of order: the bar only
+        # moves forward, and closes once, at the total.
+        if done > bar.n:
+            bar.update(done - bar.n)
+            if bar.n >= total:
+                bar.close()
 
     return tick
 
