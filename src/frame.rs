@@ -202,6 +202,15 @@ pub struct FrameTransform {
 }
 
 impl FrameTransform {
+    /// The same axes, for coordinates in `units` (a landmark file's own
+    /// units, beside a mesh in others).
+    pub fn in_units(&self, units: Units) -> FrameTransform {
+        FrameTransform {
+            rows: self.rows,
+            mm_per_unit: units.mm(),
+        }
+    }
+
     /// The transform for an input whose `up` and `front` axes are given,
     /// in units of `mm_per_unit` millimetres. Fails when up and front are
     /// the same axis.

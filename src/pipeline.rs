@@ -499,10 +499,7 @@ pub fn discover(plan: &Plan) -> Result<Vec<FaceInput>> {
 /// Reads a landmark file and converts it with the axes of `frame`, in the file's units.
 pub fn read_landmarks(path: &Path, frame: &FrameTransform) -> Result<Landmarks> {
     let f = lmio::read(path)?;
-    let t = FrameTransform {
-        rows: frame.rows,
-        mm_per_unit: f.units.mm(),
-    };
+    let t = frame.in_units(f.units);
     Ok(f.landmarks.map(|p| t.apply(p)))
 }
 
@@ -1731,7 +1728,7 @@ pub const MAX_THREADS: usize = 1024;
 
 /// A pool of `threads` workers (default: one per core) for a build or a
 /// training run; from 1 to [`MAX_THREADS`].
-fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(n) = threads {
         if !(1..=MAX_THREADS).contains(&n) {

@@ -187,10 +187,7 @@ impl LandmarkInput {
     /// The points in the canonical frame and mm, turned by `frame`'s axes
     /// (as [`pipeline::read_landmarks`] does with a file).
     fn canonical(&self, frame: &FrameTransform) -> Landmarks {
-        let t = FrameTransform {
-            rows: frame.rows,
-            mm_per_unit: self.units.mm(),
-        };
+        let t = frame.in_units(self.units);
         self.landmarks.map(|p| t.apply(p))
     }
 }

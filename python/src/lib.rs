@@ -51,20 +51,15 @@ fn invalid(message: impl Into<String>) -> PyErr {
     FacecorpusError::new_err(message.into())
 }
 
-/// Runs `f` on `threads` worker threads (None: one per core), as the
-/// command line's `--threads` does.
+/// Runs `f` on `threads` worker threads (None: the global pool, one per
+/// core), as the command line's `--threads` does; a count out of range is
+/// refused by the build's own check ([`pipeline::thread_pool`]).
 fn in_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> PyResult<T> {
     match threads {
         None => Ok(f()),
-        Some(n) if (1..=pipeline::MAX_THREADS).contains(&n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
+        Some(_) => pipeline::thread_pool(threads)
             .map(|pool| pool.install(f))
-            .map_err(|e| invalid(format!("threads: {e}"))),
-        Some(n) => Err(invalid(format!(
-            "threads = {n}: give a whole number from 1 to {} (None: one per core)",
-            pipeline::MAX_THREADS
-        ))),
+            .map_err(py_err),
     }
 }
 
@@ -382,14 +377,7 @@ fn build(
     cache: Option<PathBuf>,
     strict: bool,
 ) -> PyResult<String> {
-    if let Some(n) = threads {
-        if !(1..=pipeline::MAX_THREADS).contains(&n) {
-            return Err(invalid(format!(
-                "threads = {n}: give a whole number from 1 to {} (None: one per core)",
-                pipeline::MAX_THREADS
-            )));
-        }
-    }
+    // `threads` is checked by the build itself (pipeline::thread_pool).
     let mut plan = facecorpus::recipe::Plan::load(&recipe).map_err(py_err)?;
     if let Some(c) = &cache {
         plan.set_cache(c).map_err(py_err)?;

@@ -267,6 +267,8 @@ def test_bad_input_raises_with_the_place_and_what_was_expected(tmp_path):
         fc.detect(v, [[0, 1, 2]], units="inch")
     with pytest.raises(fc.FacecorpusError, match="--up"):
         fc.detect(v, [[0, 1, 2]], up="sideways")
+    with pytest.raises(fc.FacecorpusError, match="0 worker threads: give 1 to 1024"):
+        fc.detect(v, [[0, 1, 2]], threads=0)
 
 
 def test_the_gil_is_released_while_a_registration_runs(scans):
