@@ -25,7 +25,8 @@
 
 mod common;
 
-use facecorpus::pipeline::{self, BuildOptions, STAGES};
+use facecorpus::corpus::record::STAGES;
+use facecorpus::pipeline::{self, BuildOptions};
 use facecorpus::recipe::Plan;
 use facecorpus::synth::{self, SynthOptions};
 use std::path::{Path, PathBuf};

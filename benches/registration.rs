@@ -39,9 +39,10 @@ mod common;
 use facecorpus::frame::FrameTransform;
 use facecorpus::geometry::spatial::SurfaceIndex;
 use facecorpus::landmarks::Landmarks;
-use facecorpus::measure::{self, Stats};
+use facecorpus::measure;
 use facecorpus::mesh::Mesh;
 use facecorpus::register::{register, Reference, RegisterParams};
+use facecorpus::stats::Stats;
 use facecorpus::synth::scanner::{scan, ScanOptions};
 use facecorpus::synth::sfm::SurreyModel;
 use facecorpus::{io, pipeline};
@@ -188,12 +189,12 @@ fn measure_case(
             .filter_map(|n| reference.landmarks.get(*n))
             .collect();
         let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| lm.get(*n)).collect();
-        let t = facecorpus::register::tps::umeyama(&src, &dst, None).unwrap();
+        let t = facecorpus::geometry::tps::umeyama(&src, &dst, None).unwrap();
         let aligned: Vec<[f64; 3]> = reference
             .mesh
             .positions
             .iter()
-            .map(|q| facecorpus::register::tps::apply_linear(&t, *q))
+            .map(|q| facecorpus::geometry::tps::apply_linear(&t, *q))
             .collect();
         let n = &dump.name;
         let set = n.split('_').next().unwrap_or("case");
@@ -585,7 +586,7 @@ fn rounds_of(
         let model = facecorpus::shape_model::fit(
             &shapes,
             &anchor,
-            facecorpus::register::tps::Alignment::Rigid,
+            facecorpus::geometry::tps::Alignment::Rigid,
             200,
         )
         .unwrap()

@@ -11,9 +11,10 @@ mod common;
 
 use facecorpus::geometry::{smooth, spatial::SurfaceIndex};
 use facecorpus::io;
-use facecorpus::measure::{self, Stats};
+use facecorpus::measure;
 use facecorpus::mesh::clean;
 use facecorpus::register::{register, Reference, RegisterParams};
+use facecorpus::stats::Stats;
 use facecorpus::synth::{self, SynthOptions};
 use std::time::Instant;
 

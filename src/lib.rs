@@ -29,6 +29,7 @@ pub mod release;
 pub mod score;
 pub mod shape_model;
 pub mod single;
+pub mod stats;
 pub mod synth;
 
 pub use error::{Error, Location, Result};

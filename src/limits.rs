@@ -9,16 +9,12 @@
 //! largest value measured useful, whichever is larger) but each keeps a
 //! face's stage within minutes and a generated data set within a few
 //! gigabytes. [`count`] is the one check, and its message names the key,
-//! the value and the allowed range. The check functions here are called
-//! by [`crate::recipe::Plan`] (recipe keys), by `build-corpus` (flags)
-//! and by [`crate::landmarks::trained::TrainParams::validate`] (recipes'
-//! `[train]` and model files alike).
-
-use crate::geometry::features::FeatureParams;
-use crate::geometry::smooth::TaubinParams;
-use crate::geometry::spikes::DespikeParams;
-use crate::landmarks::expert::ExpertParams;
-use crate::register::RegisterParams;
+//! the value and the allowed range. The parameter structs check their
+//! own keys against these bounds (`check_bounds` of
+//! [`crate::geometry::smooth::TaubinParams`] and the others, called by
+//! [`crate::recipe::Plan`]); `build-corpus` checks its flags and
+//! [`crate::landmarks::trained::TrainParams::validate`] recipes' `[train]`
+//! and model files alike. This module imports nothing of the crate.
 
 /// `value` within `lo..=hi`, else a message naming `key` and the range.
 pub fn count(key: &str, value: u64, lo: u64, hi: u64) -> Result<(), String> {
@@ -144,60 +140,6 @@ pub const RECENTRE: u64 = 100;
 /// Shape-model modes (`[train.shape]`): default 8.
 pub const SHAPE_MODES: u64 = 1000;
 
-/// `[smooth]`.
-pub fn smooth(p: &TaubinParams) -> Result<(), String> {
-    count(
-        "smooth.iterations",
-        p.iterations.into(),
-        0,
-        SMOOTH_ITERATIONS,
-    )
-}
-
-/// `[despike]`.
-pub fn despike(p: &DespikeParams) -> Result<(), String> {
-    count(
-        "despike.iterations",
-        p.iterations as u64,
-        0,
-        DESPIKE_ITERATIONS,
-    )?;
-    count(
-        "despike.min_candidates",
-        p.min_candidates as u64,
-        0,
-        DESPIKE_MIN_CANDIDATES,
-    )
-}
-
-/// `[register.refit]` and `[register.icp]`.
-pub fn register(p: &RegisterParams) -> Result<(), String> {
-    count(
-        "register.refit.rounds",
-        p.refit.rounds.into(),
-        0,
-        REFIT_ROUNDS,
-    )?;
-    count(
-        "register.refit.samples",
-        p.refit.samples as u64,
-        if p.refit.rounds > 0 { 10 } else { 0 },
-        REFIT_SAMPLES,
-    )?;
-    count(
-        "register.icp.iterations",
-        p.icp.iterations.into(),
-        0,
-        ICP_ITERATIONS,
-    )?;
-    count(
-        "register.icp.smooth_passes",
-        p.icp.smooth_passes.into(),
-        0,
-        ICP_SMOOTH_PASSES,
-    )
-}
-
 /// A generated data set of `faces` scans of `scan_vertices` vertices (and
 /// `reference_vertices`, when the generator makes the reference); `key`
 /// is the table (`input.synth`, `input.sfm`, `synth`).
@@ -271,50 +213,5 @@ pub fn read(max_vertices: usize, max_triangles: usize) -> Result<(), String> {
         max_triangles as u64,
         1,
         READ_MAX_TRIANGLES,
-    )
-}
-
-/// `[features]` (the eigensolver's sizes; `hks` and `block_size` are
-/// bounded by their own checks).
-pub fn features(p: &FeatureParams) -> Result<(), String> {
-    count(
-        "features.eigen.subspace",
-        p.eigen.subspace as u64,
-        0,
-        EIGEN_SUBSPACE,
-    )?;
-    count(
-        "features.eigen.max_restarts",
-        p.eigen.max_restarts as u64,
-        1,
-        EIGEN_RESTARTS,
-    )
-}
-
-/// `[landmarks.expert]`'s counts (`rotation_step` is a percentage of the
-/// heat-kernel steps).
-pub fn expert(p: &ExpertParams) -> Result<(), String> {
-    for (k, v) in [
-        ("tip_vertices", p.tip_vertices),
-        ("nasion_vertices", p.nasion_vertices),
-        ("forehead_vertices", p.forehead_vertices),
-        ("subnasal_vertices", p.subnasal_vertices),
-        ("lip_min_vertices", p.lip_min_vertices),
-        ("chin_vertices", p.chin_vertices),
-        ("neck_vertices", p.neck_vertices),
-        ("neck_min_vertices", p.neck_min_vertices),
-    ] {
-        count(
-            &format!("landmarks.expert.{k}"),
-            v as u64,
-            1,
-            EXPERT_VERTICES,
-        )?;
-    }
-    count(
-        "landmarks.expert.rotation_step",
-        p.rotation_step as u64,
-        1,
-        100,
     )
 }

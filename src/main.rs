@@ -409,7 +409,7 @@ fn print_summary(s: &BuildSummary, quiet: bool) {
         print_frames(s);
         if !s.stage_ms.is_empty() {
             eprintln!("stage time computed in this build (sum over faces):");
-            for st in pipeline::STAGES {
+            for st in facecorpus::corpus::record::STAGES {
                 if let Some(ms) = s.stage_ms.get(st) {
                     let n = s.stage_runs.get(st).copied().unwrap_or(0);
                     eprintln!(
@@ -809,7 +809,7 @@ fn main() -> ExitCode {
                     if t.is_none() {
                         eprintln!(
                             "nothing to train: {}",
-                            if pipeline::detects(&plan) && plan.trained {
+                            if plan.detects() && plan.trained {
                                 format!("the landmark model {} is there", plan.model.display())
                             } else {
                                 "the recipe detects with no trained model".to_string()
@@ -846,7 +846,7 @@ fn main() -> ExitCode {
                 Ok(p) => p,
                 Err(code) => return code,
             };
-            if !pipeline::detects(&plan) {
+            if !plan.detects() {
                 eprintln!("error: {}: eval compares detected landmarks with the landmark files; set [landmarks] source = \"detect\"", recipe.display());
                 return ExitCode::from(1);
             }

@@ -38,6 +38,10 @@
 //! ([`crate::corpus`]).
 
 use crate::corpus::cache::{Cache, StageKey};
+use crate::corpus::record::{
+    stage_time, versions, FaceInput, FaceRecord, FaceResult, FaceShape, FaceSummary,
+    FeatureArtefact, StageTime, StepStats,
+};
 use crate::error::{Error, Result};
 use crate::frame::FrameTransform;
 use crate::geometry::features::{self, CompactFeatures, FeatureParams};
@@ -48,13 +52,14 @@ use crate::landmarks::detect::{self, FaceLandmarks};
 use crate::landmarks::pose::{self, FrameFound};
 use crate::landmarks::trained::{ControlSource, TrainReport, TrainedModel, TrainingFace};
 use crate::landmarks::{Anchor, LandmarkName, Landmarks};
-use crate::measure::{self, Stats};
+use crate::measure;
 use crate::mesh::clean::{self, CleanReport};
 use crate::mesh::Mesh;
-use crate::recipe::{InputMode, LandmarkSource, Plan};
+use crate::recipe::{InputMode, Plan, DEFAULT_GLOB};
 use crate::register::gates::{self, GateMetrics, GateParams};
 use crate::register::icp::RayCounts;
 use crate::register::{self, Reference};
+use crate::stats::Stats;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -62,74 +67,6 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-/// Versions of the stages: bump one when its code changes its output.
-pub mod versions {
-    /// ingest (2: the prepared scan keeps the reader's warnings)
-    pub const INGEST: u32 = 2;
-    /// clean
-    pub const CLEAN: u32 = 1;
-    /// normalise (2: the prepared scan carries the frame found with
-    /// `input.up = "auto"`)
-    pub const NORMALISE: u32 = 2;
-    /// smooth (2: runs after despike)
-    pub const SMOOTH: u32 = 2;
-    /// despike (2: before smoothing, and the local rule by default)
-    pub const DESPIKE: u32 = 2;
-    /// features
-    pub const FEATURES: u32 = 2;
-    /// landmarks (detection; 4: the frame check; 5: the pose search; 6:
-    /// its scale fit and share rule; 7: the parts' verdict on the frame)
-    pub const LANDMARKS: u32 = 7;
-    /// the face check's verdict (1: cached since the shards of issue 19)
-    pub const FACE_CHECK: u32 = 1;
-    /// register and measure (4: the summary carries the quality gates'
-    /// metrics, and an empty sample's distance statistics are NaN, not 0)
-    pub const REGISTER: u32 = 4;
-}
-
-/// The stages of a face, in order (`features` runs only when used,
-/// `landmarks` only with `landmarks.source = "detect"`).
-pub const STAGES: [&str; 13] = [
-    "ingest",
-    "clean",
-    "normalise",
-    "despike",
-    "smooth",
-    "face_check",
-    "features",
-    "landmarks",
-    "tps",
-    "refit",
-    "prior",
-    "icp",
-    "measure",
-];
-
-/// The wall time of one stage of one face.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StageTime {
-    /// The stage, one of [`STAGES`].
-    pub stage: String,
-    /// Milliseconds.
-    pub ms: f64,
-}
-
-fn stage_time(stage: &str, ms: f64) -> StageTime {
-    StageTime {
-        stage: stage.into(),
-        ms,
-    }
-}
-
-/// The `features` artefact: the compact features and the stage's time.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct FeatureArtefact {
-    /// The features.
-    pub features: CompactFeatures,
-    /// ms of the stage.
-    pub ms: f64,
-}
 
 /// How the build runs.
 #[derive(Debug, Clone, Default)]
@@ -167,21 +104,6 @@ impl std::fmt::Debug for ProgressHook {
     }
 }
 
-/// One scan found in the input folder.
-#[derive(Debug, Clone)]
-pub struct FaceInput {
-    /// The face id: the path relative to the folder, without extension, `/` as `__`.
-    pub id: String,
-    /// Relative path (with `/`).
-    pub rel: String,
-    /// Absolute path of the scan.
-    pub path: PathBuf,
-    /// Its landmark file.
-    pub landmarks: PathBuf,
-    /// Its dense ground truth, if the recipe names one and it exists.
-    pub truth: Option<PathBuf>,
-}
-
 /// A scan after ingest, clean, normalise and spike removal (the `despike`
 /// artefact), and after smoothing (the `smooth` artefact).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -210,115 +132,6 @@ pub struct PreparedScan {
     /// The frame the search found (`input.up = "auto"`, [`orient_stage`]);
     /// None for a declared frame.
     pub frame: Option<FrameFound>,
-}
-
-/// Statistics of one registration step.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct StepStats {
-    /// "tps", "refit", "prior" or "icp".
-    pub phase: String,
-    /// ICP iteration (1-based) for "icp", else 0.
-    pub iteration: u32,
-    /// Distance from the registered vertices to the scan surface.
-    pub surface: Stats,
-    /// Correspondence error against dense ground truth, where available.
-    pub truth: Option<Stats>,
-    /// Ray counts (ICP steps only).
-    pub rays: Option<RayCounts>,
-}
-
-/// Everything about a registered face except its vertex positions.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct FaceSummary {
-    /// Per-step statistics; the last is the final result.
-    pub steps: Vec<StepStats>,
-    /// The landmark names the spline used.
-    pub landmarks_used: Vec<LandmarkName>,
-    /// The scan's landmark file (canonical, mm; empty without one).
-    pub scan_landmarks: Landmarks,
-    /// What automatic detection found, when it ran.
-    pub detected: Option<FaceLandmarks>,
-    /// The reference landmarks carried by the registered face.
-    pub registered_landmarks: Landmarks,
-    /// Ray counts summed over the ICP iterations.
-    pub rays: RayCounts,
-    /// Accepted matches per refit round.
-    pub refit_matches: Vec<u32>,
-    /// Vertices and triangles after cleaning.
-    pub clean_vertices: u32,
-    /// Triangles after cleaning.
-    pub clean_triangles: u32,
-    /// Input counts.
-    pub input_vertices: u32,
-    /// Input triangles.
-    pub input_triangles: u32,
-    /// What cleaning removed.
-    pub clean: CleanReport,
-    /// mm per unit height.
-    pub mm_per_unit: f64,
-    /// What spike removal did.
-    pub despike: Option<DespikeReport>,
-    /// Wall time of tps, refit, icp and measure.
-    pub ms: Vec<StageTime>,
-    /// The quality gates' metrics ([`gates`]), judged against the recipe's
-    /// `[gates]` each build.
-    pub gates: GateMetrics,
-}
-
-/// The registered shape of a face (the `register` cache entry).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct FaceShape {
-    /// Registered positions (reference topology), canonical, mm.
-    pub positions: Vec<[f64; 3]>,
-    /// Per vertex, the final distance to the scan surface (mm); NaN for a
-    /// vertex that does not lie over the scan (see [`measure`]).
-    pub distance: Vec<f32>,
-}
-
-/// The result of registering and measuring one face.
-#[derive(Debug, Clone)]
-pub struct FaceResult {
-    /// Summary (the `summary` cache entry).
-    pub summary: FaceSummary,
-    /// The shape (the `register` cache entry).
-    pub shape: FaceShape,
-}
-
-/// The outcome of one face in this build.
-#[derive(Debug, Clone)]
-pub struct FaceRecord {
-    /// The input.
-    pub input: FaceInput,
-    /// blake3 of the scan file.
-    pub source_blake3: String,
-    /// blake3 of the landmark file ("" when unreadable).
-    pub landmarks_blake3: String,
-    /// "train" or "test".
-    pub split: &'static str,
-    /// The result key and summary, or the rejection reason.
-    pub outcome: std::result::Result<(StageKey, FaceSummary), String>,
-    /// Stages computed in this build (empty = all reused).
-    pub computed: Vec<&'static str>,
-    /// The key of the face's `features` entry, when the stage ran.
-    pub features_key: Option<StageKey>,
-    /// What detection found (also for a face its sanity check rejected).
-    pub detected: Option<FaceLandmarks>,
-    /// The scan's landmark file (empty without one), the ground truth of
-    /// detection.
-    pub file_landmarks: Landmarks,
-    /// Wall time of every stage of the face (when it was computed, in this
-    /// build or an earlier one), in [`STAGES`] order.
-    pub ms: Vec<StageTime>,
-    /// What the reader dropped from the scan, and why (empty when it was
-    /// read whole, or not read).
-    pub read_warnings: Vec<String>,
-    /// The frame the search found for the scan (`input.up = "auto"`).
-    pub frame: Option<FrameFound>,
-    /// The quality gates' metrics, when the face got as far as them (also
-    /// for a face they rejected), and the gates it failed.
-    pub gates: Option<(GateMetrics, Vec<String>)>,
-    /// Bytes of the face's cache entries (those its keys name that exist).
-    pub cache_bytes: u64,
 }
 
 /// What a build did.
@@ -379,10 +192,6 @@ pub fn split_of(id: &str, seed: u64, test_fraction: f64) -> &'static str {
         "train"
     }
 }
-
-/// The glob a recipe gets when it names none: every file with a scan
-/// extension, except the companions of scans ([`discover`]).
-pub const DEFAULT_GLOB: &str = "*";
 
 /// Lists the scans the plan's folder and glob select, sorted by path.
 ///
@@ -574,11 +383,6 @@ impl Keys {
     }
 }
 
-/// Whether the build detects landmarks.
-pub fn detects(plan: &Plan) -> bool {
-    plan.landmark_source == LandmarkSource::Detect
-}
-
 /// The heat-kernel steps the later stages use: all of them when the
 /// features are exported, else those detection reads (the expert rules',
 /// the recipe's `[train]` and the loaded model's).
@@ -591,7 +395,7 @@ pub fn hks_steps_used(plan: &Plan, model: Option<&TrainedModel>) -> Vec<usize> {
     if plan.features.export {
         return (0..steps).collect();
     }
-    if !detects(plan) {
+    if !plan.detects() {
         return Vec::new();
     }
     let mut s = detect::hks_steps_used(&plan.expert, model, steps);
@@ -605,7 +409,7 @@ pub fn hks_steps_used(plan: &Plan, model: Option<&TrainedModel>) -> Vec<usize> {
 
 /// Whether the build runs the `features` stage.
 pub fn features_used(plan: &Plan) -> bool {
-    plan.features.export || detects(plan)
+    plan.features.export || plan.detects()
 }
 
 fn stage_keys(
@@ -648,7 +452,7 @@ fn stage_keys(
             &(plan.features.params(), &model.hks_steps),
         )
     });
-    let landmarks = match (&features, detects(plan)) {
+    let landmarks = match (&features, plan.detects()) {
         (Some(f), true) => Some(StageKey::new(
             &[f, reference, &model.key],
             "landmarks",
@@ -706,7 +510,7 @@ pub fn prepare(
         io::parse_mesh_with_report(scan_bytes, &face.path, plan.format, &plan.read)?;
     let landmarks = if lm_bytes_ok {
         read_landmarks(&face.landmarks, &plan.frame)?
-    } else if detects(plan) {
+    } else if plan.detects() {
         Landmarks::new()
     } else {
         return Err(Error::invalid(
@@ -1782,7 +1586,7 @@ pub fn train_if_missing(
     plan: &Plan,
     opts: &BuildOptions,
 ) -> Result<(Option<String>, Option<TrainOutcome>)> {
-    if detects(plan) && plan.trained && !plan.model.is_file() {
+    if plan.detects() && plan.trained && !plan.model.is_file() {
         // Training generates the input first (and says so); a stress
         // benchmark's is refused there, with what to do instead.
         return Ok((None, Some(train(plan, opts)?)));
@@ -2103,7 +1907,7 @@ pub fn cache_entries(plan: &Plan) -> Result<(BTreeSet<(String, StageKey)>, usize
     let faces = discover(plan)?;
     let (_, reference_key) = load_reference(plan)?;
     let none = ModelInfo::none(plan);
-    let trains = detects(plan) && plan.trained;
+    let trains = plan.detects() && plan.trained;
     let model = if trains && plan.model.is_file() {
         ModelInfo::load(plan, &plan.model)?
     } else {
@@ -2163,7 +1967,7 @@ fn build_model(
             eprintln!("{s}");
         }
     };
-    if !(detects(plan) && plan.trained) {
+    if !(plan.detects() && plan.trained) {
         return Ok(ModelInfo::none(plan));
     }
     if !plan.model.is_file() && plan.mode == InputMode::Stress {

@@ -161,8 +161,13 @@ pub struct RawInput {
     pub stress: StressOptions,
 }
 
+/// The glob a recipe gets when it names none: every file with a scan
+/// extension, except the companions of scans
+/// ([`crate::pipeline::discover`]).
+pub const DEFAULT_GLOB: &str = "*";
+
 fn default_glob() -> String {
-    crate::pipeline::DEFAULT_GLOB.into()
+    DEFAULT_GLOB.into()
 }
 fn default_units() -> Units {
     Units::Mm
@@ -469,100 +474,9 @@ impl Plan {
         Plan::resolve(path, raw, blake3::hash(bytes).to_hex().to_string())
     }
 
-    /// The resolved parameters of every stage and the stage versions: what
-    /// the corpus manifest records, so that a release can tell whether the
-    /// corpus was built the way the recipe and this tool would build it now.
-    pub fn parameters(&self) -> Result<serde_json::Value> {
-        let plan = self;
-        let to = |v: serde_json::Result<serde_json::Value>| {
-            v.map_err(|e| Error::invalid("parameters", e.to_string()))
-        };
-        let file_name = |p: &Path| {
-            p.file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default()
-        };
-        let mut input = serde_json::json!({
-            "mode": to(serde_json::to_value(plan.mode))?,
-            "glob": plan.glob,
-            "format": to(serde_json::to_value(plan.format))?,
-            "landmarks": plan.landmarks,
-            "truth": plan.truth,
-            "index_base": to(serde_json::to_value(plan.read.index_base))?,
-            "max_vertices": plan.read.max_vertices,
-            "max_triangles": plan.read.max_triangles,
-            "frame_rows": plan.frame.rows,
-            "mm_per_unit": plan.frame.mm_per_unit,
-        });
-        if plan.frame_auto {
-            input["frame"] = "auto".into();
-        }
-        if plan.mode == crate::recipe::InputMode::Synth {
-            input["synth"] = to(serde_json::to_value(&plan.synth))?;
-        }
-        if plan.mode == crate::recipe::InputMode::Sfm {
-            let mut sfm = to(serde_json::to_value(&plan.sfm))?;
-            sfm["model"] = file_name(&plan.sfm.model).into();
-            input["sfm"] = sfm;
-        }
-        if plan.mode == crate::recipe::InputMode::Stress {
-            let mut stress = to(serde_json::to_value(&plan.stress))?;
-            stress["model"] = file_name(&plan.stress.model).into();
-            input["stress"] = stress;
-        }
-        let mut out = serde_json::json!({
-            "input": input,
-            "reference": {
-                "mesh": file_name(&plan.reference_mesh),
-                "landmarks": file_name(&plan.reference_landmarks),
-                "frame_rows": plan.reference_frame.rows,
-                "mm_per_unit": plan.reference_frame.mm_per_unit,
-            },
-            "clean": to(serde_json::to_value(&plan.clean))?,
-            "smooth": to(serde_json::to_value(plan.smooth))?,
-            "despike": to(serde_json::to_value(plan.despike))?,
-            "face_check": to(serde_json::to_value(plan.face_check))?,
-            "landmarks": {
-                "source": to(serde_json::to_value(plan.landmark_source))?,
-                "trained": plan.trained,
-                "model": file_name(&plan.model),
-                "registration": to(serde_json::to_value(&plan.registration_landmarks))?,
-                "max_residual_mm": plan.max_residual_mm,
-                "expert": to(serde_json::to_value(plan.expert))?,
-            },
-            "train": to(serde_json::to_value(&plan.train))?,
-            "features": to(serde_json::to_value(plan.features))?,
-            "register": {
-                "preset": plan.preset,
-                "tps": to(serde_json::to_value(&plan.register.tps))?,
-                "refit": to(serde_json::to_value(&plan.register.refit))?,
-                "icp": to(serde_json::to_value(&plan.register.icp))?,
-            },
-            "split": to(serde_json::to_value(&plan.split))?,
-            "gates": to(serde_json::to_value(&plan.gates))?,
-            "model": to(serde_json::to_value(plan.shape_model))?,
-            "stage_versions": {
-                "ingest": crate::pipeline::versions::INGEST,
-                "clean": crate::pipeline::versions::CLEAN,
-                "normalise": crate::pipeline::versions::NORMALISE,
-                "smooth": crate::pipeline::versions::SMOOTH,
-                "despike": crate::pipeline::versions::DESPIKE,
-                "features": crate::pipeline::versions::FEATURES,
-                "landmarks": crate::pipeline::versions::LANDMARKS,
-                "register": crate::pipeline::versions::REGISTER,
-            },
-        });
-        // Only a guided build names its model: the parameters of every
-        // other build stay as they were.
-        if let Some(m) = &plan.register_prior {
-            out["register"]["prior"] = serde_json::json!({
-                "model": file_name(&m.path),
-                "model_blake3": m.blake3.0,
-                "description_blake3": m.blake3.1,
-                "fit": to(serde_json::to_value(&plan.register.prior))?,
-            });
-        }
-        Ok(out)
+    /// Whether the build detects landmarks (`landmarks.source = "detect"`).
+    pub fn detects(&self) -> bool {
+        self.landmark_source == LandmarkSource::Detect
     }
 
     fn resolve(path: &Path, raw: RawRecipe, recipe_hash: String) -> Result<Plan> {
@@ -759,10 +673,17 @@ impl Plan {
         crate::limits::read(raw.input.max_vertices, raw.input.max_triangles)
             .map_err(|m| key_err("input", m))?;
         raw.smooth.validate().map_err(|m| key_err("smooth", m))?;
-        crate::limits::smooth(&raw.smooth).map_err(|m| key_err("smooth", m))?;
+        raw.smooth
+            .check_bounds()
+            .map_err(|m| key_err("smooth", m))?;
         raw.despike.validate().map_err(|m| key_err("despike", m))?;
-        crate::limits::despike(&raw.despike).map_err(|m| key_err("despike", m))?;
-        crate::limits::expert(&raw.landmarks.expert).map_err(|m| key_err("landmarks.expert", m))?;
+        raw.despike
+            .check_bounds()
+            .map_err(|m| key_err("despike", m))?;
+        raw.landmarks
+            .expert
+            .check_bounds()
+            .map_err(|m| key_err("landmarks.expert", m))?;
         raw.landmarks
             .expert
             .validate()
@@ -782,7 +703,10 @@ impl Plan {
             .params()
             .validate()
             .map_err(|m| key_err("features", m))?;
-        crate::limits::features(&raw.features.params()).map_err(|m| key_err("features", m))?;
+        raw.features
+            .params()
+            .check_bounds()
+            .map_err(|m| key_err("features", m))?;
         if !(0.0..=1.0).contains(&raw.split.test_fraction) {
             return Err(key_err(
                 "split.test_fraction",
@@ -847,7 +771,9 @@ impl Plan {
                 prior_model_of(&m, &output).map_err(|msg| key_err("register.prior.model", msg))?,
             ),
         };
-        crate::limits::register(&register).map_err(|m| key_err("register", m))?;
+        register
+            .check_bounds()
+            .map_err(|m| key_err("register", m))?;
         raw.gates.validate().map_err(|m| key_err("gates", m))?;
         raw.model.validate().map_err(|m| key_err("model", m))?;
         check_output(

@@ -254,8 +254,7 @@ fn pearson(a: &[f64], b: &[f64]) -> f64 {
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    facecorpus::stats::upper_median(&mut v)
 }
 
 /// Agreement with libigl's `principal_curvature` (quadric fitting on the

@@ -4,9 +4,9 @@
 mod common;
 
 use arrow::array::{Array, BooleanArray, Float32Array, Float64Array, UInt32Array};
-use facecorpus::corpus::tables::write_parquet;
 use facecorpus::geometry::features::{compute_features, feature_table, FeatureParams};
 use facecorpus::io;
+use facecorpus::io::parquet::write_parquet;
 use facecorpus::mesh::Mesh;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 

@@ -14,9 +14,10 @@ mod common;
 use facecorpus::frame::FrameTransform;
 use facecorpus::geometry::spatial::SurfaceIndex;
 use facecorpus::landmarks::Landmarks;
-use facecorpus::measure::{self, Stats};
+use facecorpus::measure;
 use facecorpus::mesh::Mesh;
 use facecorpus::register::{register, Reference, RegisterParams};
+use facecorpus::stats::Stats;
 use facecorpus::synth::scanner::{scan, ScanOptions};
 use facecorpus::synth::sfm::SurreyModel;
 use facecorpus::{io, pipeline};
@@ -395,8 +396,8 @@ fn the_real_references_get_face_regions_in_their_anatomical_order() {
 /// components, turned, is rebuilt by four components.
 #[test]
 fn the_shape_model_of_surrey_faces_finds_the_surrey_components() {
+    use facecorpus::geometry::tps::Alignment;
     use facecorpus::mesh::{add, cross, scale, sub};
-    use facecorpus::register::tps::Alignment;
     use facecorpus::shape_model::{dot, fit};
     let sfm = SurreyModel::load(&common::samples().join("sfm")).unwrap();
     let mean = sfm.mean_face().positions;

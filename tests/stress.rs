@@ -7,11 +7,11 @@
 
 mod common;
 
-use facecorpus::landmarks::eval::{score_real_scan, RealScore, REAL_SCANS};
 use facecorpus::landmarks::expert::ExpertParams;
 use facecorpus::landmarks::{LandmarkName, LandmarkName::*};
 use facecorpus::mesh::{dist, Mesh};
 use facecorpus::recipe::Plan;
+use facecorpus::single::{score_real_scan, RealScore, REAL_SCANS};
 use facecorpus::synth::sfm::{self, SfmDatasetOptions, SurreyModel};
 use facecorpus::synth::stress::{self, StressFace, StressOptions, StressSource, Variation};
 use std::collections::BTreeSet;

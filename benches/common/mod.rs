@@ -35,6 +35,5 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    facecorpus::stats::upper_median(&mut v)
 }

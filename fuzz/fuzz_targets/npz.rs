@@ -14,7 +14,7 @@ use std::path::Path;
 fuzz_target!(|data: &[u8]| {
     let path = Path::new("/nonexistent-facecorpus-fuzz/model.npz");
     if let Ok(arrays) = npz::parse(data, path) {
-        let rigid = facecorpus::register::tps::Alignment::Rigid;
+        let rigid = facecorpus::geometry::tps::Alignment::Rigid;
         if let Ok(m) = facecorpus::shape_model::file::from_arrays(path.into(), &arrays, rigid, None)
         {
             let nv = m.model.mean.len();

@@ -36,75 +36,29 @@
 //! with the corpus.
 
 pub mod cache;
+pub mod manifest;
 pub mod own;
 pub mod publish;
+pub mod record;
 pub mod regions;
 pub mod shape;
-pub mod tables;
 
 use crate::error::{Error, Result};
+use crate::geometry::tps;
 use crate::io;
+use crate::io::parquet::{Column, ParquetStream, Table};
 use crate::mesh::{self, Mesh};
-use crate::pipeline::{FaceRecord, FaceSummary, STAGES};
 use crate::recipe::Plan;
-use crate::register::{tps, Reference};
+use crate::register::Reference;
 use cache::{Cache, StageKey};
 use rayon::prelude::*;
-use serde::Serialize;
+use record::{FaceRecord, FaceSummary, STAGES};
 use std::path::Path;
-use tables::{Column, ParquetStream, Table};
 
-/// One file in a manifest.
-#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
-pub struct FileEntry {
-    /// Path relative to the corpus folder (for inputs: as given).
-    pub path: String,
-    /// Hex blake3.
-    pub blake3: String,
-    /// Size in bytes.
-    pub size: u64,
-}
+use manifest::entry;
+pub use manifest::{FileEntry, Manifest};
 
-/// The corpus manifest (`manifest.json`).
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
-pub struct Manifest {
-    /// Always "facecorpus".
-    pub tool: String,
-    /// The tool version that wrote the corpus.
-    pub tool_version: String,
-    /// Corpus name.
-    pub name: String,
-    /// Corpus version.
-    pub version: String,
-    /// blake3 of the recipe file.
-    pub recipe_blake3: String,
-    /// The registration preset and the resolved parameters.
-    pub register_preset: String,
-    /// Faces registered.
-    pub faces_ok: usize,
-    /// Faces rejected.
-    pub faces_rejected: usize,
-    /// Vertices of the reference.
-    pub reference_vertices: usize,
-    /// The resolved parameters of every stage and the stage versions ([`Plan::parameters`]).
-    pub parameters: serde_json::Value,
-    /// Every input: scans, landmark files, truth files, the reference.
-    pub inputs: Vec<FileEntry>,
-    /// Every output file.
-    pub files: Vec<FileEntry>,
-}
-
-fn entry(root: &Path, rel: &str) -> Result<FileEntry> {
-    let p = root.join(rel);
-    let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-    Ok(FileEntry {
-        path: rel.to_string(),
-        blake3: blake3::hash(&bytes).to_hex().to_string(),
-        size: bytes.len() as u64,
-    })
-}
-
-fn opt(s: Option<crate::measure::Stats>, f: impl Fn(&crate::measure::Stats) -> f64) -> Option<f64> {
+fn opt(s: Option<crate::stats::Stats>, f: impl Fn(&crate::stats::Stats) -> f64) -> Option<f64> {
     s.as_ref().and_then(|s| s.get(f))
 }
 
@@ -168,7 +122,7 @@ fn publish_face(p: &Publisher, r: &FaceRecord, key: &StageKey) -> Result<Publish
     let (plan, cache, reference) = (p.plan, p.cache, p.reference);
     let (model_vertices, out, triangles) = (p.model_vertices, p.out, &p.triangles);
     let nv = reference.mesh.n_vertices();
-    let shape: crate::pipeline::FaceShape = cache.get("register", key).ok_or_else(|| {
+    let shape: record::FaceShape = cache.get("register", key).ok_or_else(|| {
         Error::invalid(
             "cache",
             format!(
@@ -307,19 +261,18 @@ pub fn write_corpus(
             let (Ok(_), Some(key)) = (&r.outcome, &r.features_key) else {
                 continue;
             };
-            let art: crate::pipeline::FeatureArtefact =
-                cache.get("features", key).ok_or_else(|| {
-                    Error::invalid(
-                        "cache",
-                        format!(
-                            "the features of {} vanished from the cache; run the build again",
-                            r.input.id
-                        ),
-                    )
-                })?;
+            let art: record::FeatureArtefact = cache.get("features", key).ok_or_else(|| {
+                Error::invalid(
+                    "cache",
+                    format!(
+                        "the features of {} vanished from the cache; run the build again",
+                        r.input.id
+                    ),
+                )
+            })?;
             let name = format!("features/{}.parquet", r.input.id);
             let table = crate::geometry::features::feature_table(&art.features.expand()).batch();
-            tables::write_parquet(&out.join(&name), [table])?;
+            crate::io::parquet::write_parquet(&out.join(&name), [table])?;
             files.push(name);
         }
     }
@@ -348,7 +301,7 @@ pub fn write_corpus(
                         .collect(),
                 ),
             );
-        tables::write_parquet(&out.join("regions.parquet"), [t.batch()])?;
+        crate::io::parquet::write_parquet(&out.join("regions.parquet"), [t.batch()])?;
         files.push("regions.parquet".into());
     }
     if n_ok > 0 {
@@ -383,7 +336,7 @@ pub fn write_corpus(
         Column::OptU32(sums.iter().map(|s| s.as_ref().map(f)).collect())
     };
     // Null when nothing was measured (no vertex over the scan), never 0.
-    let fsurf = |f: &dyn Fn(&crate::measure::Stats) -> f64| {
+    let fsurf = |f: &dyn Fn(&crate::stats::Stats) -> f64| {
         Column::OptF64(
             sums.iter()
                 .map(|s| last(s).and_then(|st| st.surface.get(f)))
@@ -402,7 +355,7 @@ pub fn write_corpus(
     let shape = |f: &dyn Fn(&crate::register::gates::ShapeGates) -> Option<f64>| {
         gate(&|m| m.shape.as_ref().and_then(f))
     };
-    let ftruth = |f: &dyn Fn(&crate::measure::Stats) -> f64| {
+    let ftruth = |f: &dyn Fn(&crate::stats::Stats) -> f64| {
         Column::OptF64(
             sums.iter()
                 .map(|s| last(s).and_then(|st| opt(st.truth, f)))
@@ -685,7 +638,7 @@ pub fn write_corpus(
             ),
         )
         .batch();
-    tables::write_parquet(&out.join("faces.parquet"), [faces])?;
+    crate::io::parquet::write_parquet(&out.join("faces.parquet"), [faces])?;
     files.push("faces.parquet".into());
 
     // landmarks.parquet and iterations.parquet
@@ -759,7 +712,7 @@ pub fn write_corpus(
             .col("z", Column::F64(lz))
             .col("error_mm", Column::OptF64(le))
             .batch();
-        tables::write_parquet(&out.join("landmarks.parquet"), [t])?;
+        crate::io::parquet::write_parquet(&out.join("landmarks.parquet"), [t])?;
         files.push("landmarks.parquet".into());
         let [s0, s1, s2, s3] = i_s;
         let [t0, t1, t2, t3] = i_t;
@@ -784,7 +737,7 @@ pub fn write_corpus(
             .col("ray_nearest_fallbacks", Column::OptU32(r3))
             .col("ray_stayed", Column::OptU32(r4))
             .batch();
-        tables::write_parquet(&out.join("iterations.parquet"), [t])?;
+        crate::io::parquet::write_parquet(&out.join("iterations.parquet"), [t])?;
         files.push("iterations.parquet".into());
     }
 
@@ -812,7 +765,7 @@ pub fn write_corpus(
             .col("stage", Column::Str(ts))
             .col("ms", Column::F64(tm))
             .batch();
-        tables::write_parquet(&out.join("timings.parquet"), [t])?;
+        crate::io::parquet::write_parquet(&out.join("timings.parquet"), [t])?;
         build_json["timings"] = serde_json::to_value(entry(out, "timings.parquet")?)
             .map_err(|e| Error::invalid("build.json", e.to_string()))?;
     }
@@ -822,7 +775,7 @@ pub fn write_corpus(
     let errors = landmark_errors(plan, records);
     if !errors.is_empty() {
         let rows = crate::landmarks::eval::accuracy(&errors);
-        tables::write_parquet(
+        crate::io::parquet::write_parquet(
             &out.join("landmark_accuracy.parquet"),
             [crate::landmarks::eval::accuracy_table(&rows).batch()],
         )?;
@@ -846,7 +799,7 @@ pub fn write_corpus(
                 })
                 .collect();
             let summary = crate::landmarks::eval::variation_summary(&errors, &outcomes);
-            tables::write_parquet(
+            crate::io::parquet::write_parquet(
                 &out.join("variation_summary.parquet"),
                 [crate::landmarks::eval::variation_table(&summary).batch()],
             )?;
@@ -904,7 +857,7 @@ pub fn write_corpus(
         })
         .collect();
     let mut inputs: Vec<FileEntry> = per_face.into_iter().flatten().collect();
-    if crate::pipeline::detects(plan) && plan.trained && plan.model.is_file() {
+    if plan.detects() && plan.trained && plan.model.is_file() {
         let bytes = std::fs::read(&plan.model).map_err(|e| Error::io(&plan.model, e))?;
         inputs.push(FileEntry {
             path: format!(
@@ -942,7 +895,7 @@ pub fn write_corpus(
         faces_ok: n_ok,
         faces_rejected: records.len() - n_ok,
         reference_vertices: nv,
-        parameters: plan.parameters()?,
+        parameters: manifest::parameters(plan)?,
         inputs,
         files: files
             .par_iter()

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::tables::{self, Column, Table};
+use crate::io::parquet::{self, Column, Table};
 
 /// The model's files, relative to the corpus folder.
 pub const FILES: [&str; 3] = [
@@ -282,7 +282,7 @@ pub fn write(
             },
         ],
     )?;
-    tables::write_parquet(&out.join(FILES[1]), [quality_table(&rows).batch()])?;
+    parquet::write_parquet(&out.join(FILES[1]), [quality_table(&rows).batch()])?;
     let mut at: Vec<usize> = components_for.values().flatten().copied().collect();
     at.push(k);
     at.sort_unstable();

@@ -25,8 +25,9 @@ use super::laplacian::{cotan_laplacian, LaplacianParams};
 use super::normals::{orient, vertex_normals, NormalParams, OrientReport};
 use super::spectral::{laplace_beltrami_eigen, EigenInfo, EigenParams};
 use super::topology::EdgeTopology;
-use crate::corpus::tables::{Column, Table};
 use crate::error::{Error, Result};
+use crate::io::parquet::{Column, Table};
+use crate::limits;
 use crate::mesh::Mesh;
 use serde::{Deserialize, Serialize};
 
@@ -45,6 +46,23 @@ pub struct FeatureParams {
 }
 
 impl FeatureParams {
+    /// The bounds of `[features]`: the eigensolver's sizes (`hks` and
+    /// `block_size` are bounded by their own checks; [`crate::limits`]).
+    pub fn check_bounds(&self) -> Result<(), String> {
+        limits::count(
+            "features.eigen.subspace",
+            self.eigen.subspace as u64,
+            0,
+            limits::EIGEN_SUBSPACE,
+        )?;
+        limits::count(
+            "features.eigen.max_restarts",
+            self.eigen.max_restarts as u64,
+            1,
+            limits::EIGEN_RESTARTS,
+        )
+    }
+
     /// Checks every part; the message names the recipe key.
     pub fn validate(&self) -> Result<(), String> {
         self.laplacian.validate()?;

@@ -21,6 +21,8 @@
 //! - [`spikes`]: the thesis's spike removal along the front axis (5.2.1;
 //!   the `despike` stage).
 //! - [`primitives`]: icospheres, cylinders, height fields, subdivision.
+//! - [`tps`]: thin-plate splines and Umeyama's similarity (the
+//!   registration's warp, the landmark shape checks).
 
 pub mod coarse;
 pub mod color;
@@ -38,3 +40,4 @@ pub mod spatial;
 pub mod spectral;
 pub mod spikes;
 pub mod topology;
+pub mod tps;

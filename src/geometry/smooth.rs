@@ -8,6 +8,7 @@
 //! mu -0.51. Boundary vertices are smoothed like the others (the thesis
 //! does not say otherwise). Vertex order and topology are unchanged.
 
+use crate::limits;
 use crate::mesh::{Adjacency, Mesh};
 use serde::{Deserialize, Serialize};
 
@@ -34,6 +35,16 @@ impl Default for TaubinParams {
 }
 
 impl TaubinParams {
+    /// The bounds of `[smooth]` ([`crate::limits`]).
+    pub fn check_bounds(&self) -> Result<(), String> {
+        limits::count(
+            "smooth.iterations",
+            self.iterations.into(),
+            0,
+            limits::SMOOTH_ITERATIONS,
+        )
+    }
+
     /// Checks the parameters; the message names the offending key.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.lambda > 0.0 && self.lambda < 1.0) {

@@ -87,6 +87,7 @@
 use super::curvature::principal_curvatures;
 use super::normals::{orient, vertex_normals, NormalParams, NormalWeighting, Orientation};
 use super::topology::EdgeTopology;
+use crate::limits;
 use crate::mesh::Mesh;
 use serde::{Deserialize, Serialize};
 
@@ -174,6 +175,22 @@ impl Default for DespikeParams {
 }
 
 impl DespikeParams {
+    /// The bounds of `[despike]` ([`crate::limits`]).
+    pub fn check_bounds(&self) -> Result<(), String> {
+        limits::count(
+            "despike.iterations",
+            self.iterations as u64,
+            0,
+            limits::DESPIKE_ITERATIONS,
+        )?;
+        limits::count(
+            "despike.min_candidates",
+            self.min_candidates as u64,
+            0,
+            limits::DESPIKE_MIN_CANDIDATES,
+        )
+    }
+
     /// Checks the parameters; the message names the recipe key.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.sigmas > 0.0 && self.sigmas.is_finite()) {
@@ -450,7 +467,7 @@ fn plane_prediction(positions: &[[f64; 3]], nb: &[u32], p: [f64; 3]) -> Option<f
 fn front_median(positions: &[[f64; 3]], nb: &[u32], scratch: &mut Vec<f64>) -> f64 {
     scratch.clear();
     scratch.extend(nb.iter().map(|&u| positions[u as usize][FRONT_AXIS]));
-    crate::measure::median(scratch)
+    crate::stats::median(scratch)
 }
 
 /// The local rule's candidates: the count, each candidate's new front
@@ -482,7 +499,7 @@ fn local_candidates(
             if scratch.is_empty() {
                 0.0
             } else {
-                crate::measure::median(scratch)
+                crate::stats::median(scratch)
             }
         })
         .collect();
@@ -514,7 +531,7 @@ fn local_candidates(
         }
         scratch.clear();
         scratch.extend(nb.iter().map(|&u| spacing[u as usize]));
-        let side = crate::measure::median(scratch);
+        let side = crate::stats::median(scratch);
         let threshold = params.min_height_mm.max(params.edge_factor * side);
         if d.abs() > threshold {
             band[0] = band[0].min(threshold);

@@ -7,8 +7,9 @@
 //! sampled at the UVs), [`ply`] (ASCII, binary little- and big-endian, any
 //! element layout), [`stl`] (ASCII and binary), [`landmarks`] (the JSON
 //! landmark files, `schemas/landmarks.md`), [`npy`] (NumPy arrays, for
-//! shape models) and [`npz`] (NumPy archives, the corpus's shape model,
-//! written and read). Readers keep the vertex order of the file and return
+//! shape models), [`npz`] (NumPy archives, the corpus's shape model,
+//! written and read) and [`parquet`] (the corpus's tables: columns, a
+//! streaming writer). Readers keep the vertex order of the file and return
 //! positions exactly as written (no frame or unit conversion; see
 //! [`crate::frame`]; STL, which repeats every corner, merges equal corners
 //! into the first one). Every reader checks header counts against
@@ -28,6 +29,7 @@ pub mod npy;
 pub mod npz;
 pub mod obj;
 pub mod off;
+pub mod parquet;
 pub mod ply;
 pub mod stl;
 

@@ -110,14 +110,14 @@ pub fn shape_outliers(
     while names.len() > 4 {
         let src: Vec<[f64; 3]> = names.iter().filter_map(|n| reference.get(*n)).collect();
         let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| found.get(*n)).collect();
-        let Ok(t) = crate::register::tps::umeyama(&src, &dst, None) else {
+        let Ok(t) = crate::geometry::tps::umeyama(&src, &dst, None) else {
             break;
         };
         let (worst, res) = names
             .iter()
             .zip(src.iter().zip(&dst))
             .map(|(n, (p, q))| {
-                let m = crate::register::tps::apply_linear(&t, *p);
+                let m = crate::geometry::tps::apply_linear(&t, *p);
                 (*n, crate::mesh::dist(m, *q))
             })
             .fold((names[0], -1.0), |a, b| if b.1 > a.1 { b } else { a });

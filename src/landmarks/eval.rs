@@ -15,15 +15,11 @@
 //! For the stress benchmark, [`variation_summary`] gives per variation the
 //! faces, how many were registered, how many had a side swapped and the
 //! dense correspondence error; [`stress_markdown`] writes it with a matrix
-//! of landmark means per variation.
-//!
-//! [`score_real_scan`] scores one of the real scans with landmark files
-//! ([`REAL_SCANS`]: menpo3d's james and MeshMonk's DemoFace_10K) through
-//! the one-scan detection the `detect` command runs; the landmark
-//! benchmark and the tests share it.
+//! of landmark means per variation. The real scans are scored by
+//! [`crate::single::score_real_scan`], through the one-scan detection.
 
 use super::{LandmarkName, Landmarks};
-use crate::corpus::tables::{Column, Table};
+use crate::io::parquet::{Column, Table};
 use crate::mesh::dist;
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -467,111 +463,6 @@ pub fn stress_markdown(summary: &[VariationRow], rows: &[AccuracyRow]) -> String
         s.push('\n');
     }
     s
-}
-
-/// A real scan of the shared sample data with a landmark file (+y up,
-/// +z front, mm, as both are stored).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RealScan {
-    /// A short name.
-    pub name: &'static str,
-    /// The mesh, relative to the sample data folder.
-    pub mesh: &'static str,
-    /// Its landmark file, relative to the sample data folder.
-    pub landmarks: &'static str,
-}
-
-/// The real scans with landmark files: menpo3d's `james.obj` (12
-/// landmarks) and MeshMonk's `DemoFace_10K.obj` (5).
-pub const REAL_SCANS: [RealScan; 2] = [
-    RealScan {
-        name: "james",
-        mesh: "menpo3d/james.obj",
-        landmarks: "menpo3d/james.landmarks.json",
-    },
-    RealScan {
-        name: "DemoFace_10K",
-        mesh: "meshmonk/DemoFace_10K.obj",
-        landmarks: "meshmonk/DemoFace.landmarks.json",
-    },
-];
-
-/// What detection found on a real scan, against its landmark file.
-#[derive(Debug, Clone)]
-pub struct RealScore {
-    /// The scan's vertices.
-    pub vertices: usize,
-    /// Whether it has colour.
-    pub colour: bool,
-    /// Per landmark of the file (in [`LandmarkName::ALL`] order), the
-    /// detected point minus the truth (mm, the scan's frame), or `None`
-    /// when it was not detected.
-    pub offsets: Vec<(LandmarkName, Option<[f64; 3]>)>,
-    /// What detection reported (canonical frame).
-    pub found: super::detect::FaceLandmarks,
-}
-
-impl RealScore {
-    /// The error of `name` (mm), if it has a truth and was detected.
-    pub fn error(&self, name: LandmarkName) -> Option<f64> {
-        self.offsets
-            .iter()
-            .find(|(n, _)| *n == name)
-            .and_then(|(_, d)| d.map(crate::mesh::norm))
-    }
-}
-
-/// Detects the landmarks of `scan` (in the sample data folder `samples`)
-/// as `build-corpus detect` does, with the expert thresholds `expert` and,
-/// when given, the trained `model`, and measures them against its file.
-pub fn score_real_scan(
-    samples: &std::path::Path,
-    scan: &RealScan,
-    model: Option<&std::path::Path>,
-    expert: &super::expert::ExpertParams,
-) -> crate::Result<RealScore> {
-    let mesh = samples.join(scan.mesh);
-    let truth = crate::io::landmarks::read(&samples.join(scan.landmarks))?;
-    let req = crate::single::DetectRequest {
-        scan: mesh.clone(),
-        settings: crate::single::DetectSettings {
-            model: model.map(|m| m.to_path_buf()),
-            orientation: crate::frame::Orientation::Declared(
-                crate::frame::SignedAxis { axis: 1, sign: 1.0 },
-                crate::frame::SignedAxis { axis: 2, sign: 1.0 },
-            ),
-            units: truth.units,
-            clean: Default::default(),
-            smooth: Default::default(),
-            despike: Default::default(),
-            features: Default::default(),
-            expert: *expert,
-            max_residual_mm: 20.0,
-            // As `detect` runs it: a scan that is no face is refused.
-            face_check: Default::default(),
-        },
-    };
-    let raw = crate::io::read_mesh(&mesh, None, &Default::default())?;
-    let (found, report) = crate::single::detect_scan(&req)?;
-    let mm = truth.units.mm();
-    let offsets = LandmarkName::ALL
-        .into_iter()
-        .filter_map(|n| {
-            let t = truth.landmarks.get(n)?;
-            Some((
-                n,
-                found
-                    .get(n)
-                    .map(|p| crate::mesh::scale(crate::mesh::sub(p, t), mm)),
-            ))
-        })
-        .collect();
-    Ok(RealScore {
-        vertices: raw.n_vertices(),
-        colour: raw.colors.is_some(),
-        offsets,
-        found: report,
-    })
 }
 
 #[cfg(test)]

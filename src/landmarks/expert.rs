@@ -172,6 +172,7 @@ use crate::error::{Error, Result};
 use crate::geometry::features::VertexFeatures;
 use crate::geometry::spatial::SurfaceScan;
 use crate::landmarks::{LandmarkName, Landmarks};
+use crate::limits;
 use crate::mesh::Mesh;
 use serde::{Deserialize, Serialize};
 
@@ -360,6 +361,34 @@ pub struct ExpertParams {
 }
 
 impl ExpertParams {
+    /// The bounds of `[landmarks.expert]`'s counts (`rotation_step` is a
+    /// percentage of the heat-kernel steps; [`crate::limits`]).
+    pub fn check_bounds(&self) -> Result<(), String> {
+        for (k, v) in [
+            ("tip_vertices", self.tip_vertices),
+            ("nasion_vertices", self.nasion_vertices),
+            ("forehead_vertices", self.forehead_vertices),
+            ("subnasal_vertices", self.subnasal_vertices),
+            ("lip_min_vertices", self.lip_min_vertices),
+            ("chin_vertices", self.chin_vertices),
+            ("neck_vertices", self.neck_vertices),
+            ("neck_min_vertices", self.neck_min_vertices),
+        ] {
+            limits::count(
+                &format!("landmarks.expert.{k}"),
+                v as u64,
+                1,
+                limits::EXPERT_VERTICES,
+            )?;
+        }
+        limits::count(
+            "landmarks.expert.rotation_step",
+            self.rotation_step as u64,
+            1,
+            100,
+        )
+    }
+
     /// The keys that only detection reads (the frame checks and the pose
     /// search): a model trained with other values still applies. Keep in
     /// step with [`crate::single::model_expert`], which takes these from

@@ -590,8 +590,7 @@ fn median_edge(mesh: &Mesh) -> f64 {
     if e.is_empty() {
         return 0.0;
     }
-    let k = e.len() / 2;
-    *e.select_nth_unstable_by(k, f64::total_cmp).1
+    crate::stats::upper_median(&mut e)
 }
 
 /// Checks that `mesh` (canonical frame: +x the subject's right, +y toward

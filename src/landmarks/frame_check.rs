@@ -151,7 +151,7 @@ pub fn misfit(found: &Landmarks, template: &Landmarks) -> Option<f64> {
     }
     let src: Vec<[f64; 3]> = names.iter().filter_map(|n| template.get(*n)).collect();
     let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| found.get(*n)).collect();
-    let t = crate::register::tps::umeyama(&src, &dst, None).ok()?;
+    let t = crate::geometry::tps::umeyama(&src, &dst, None).ok()?;
     let n = dst.len() as f64;
     let mut c = [0.0; 3];
     for q in &dst {
@@ -163,7 +163,7 @@ pub fn misfit(found: &Landmarks, template: &Landmarks) -> Option<f64> {
     let res = (src
         .iter()
         .zip(&dst)
-        .map(|(p, q)| mesh::dist(crate::register::tps::apply_linear(&t, *p), *q).powi(2))
+        .map(|(p, q)| mesh::dist(crate::geometry::tps::apply_linear(&t, *p), *q).powi(2))
         .sum::<f64>()
         / n)
         .sqrt();

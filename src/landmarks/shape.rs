@@ -14,8 +14,8 @@
 
 use super::{LandmarkName, Landmarks};
 use crate::error::{Error, Result};
+use crate::geometry::tps::{apply_linear, umeyama};
 use crate::mesh;
-use crate::register::tps::{apply_linear, umeyama};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 

@@ -39,6 +39,7 @@ use crate::geometry::depthmap::DepthMap;
 use crate::geometry::features::VertexFeatures;
 use crate::geometry::spatial::SurfaceIndex;
 use crate::geometry::topology::{hole_vertices, VertexTriangles};
+use crate::geometry::tps::{PolyPart, Tps};
 use crate::landmarks::shape::{ShapeModel, ShapeParams};
 use crate::landmarks::{LandmarkName, Landmarks};
 use crate::learn::{
@@ -46,7 +47,6 @@ use crate::learn::{
     Standardiser,
 };
 use crate::mesh::{self, Mesh};
-use crate::register::tps::{PolyPart, Tps};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::cell::OnceCell;
@@ -650,7 +650,7 @@ fn expert_offsets(faces: &[TrainingFace]) -> Result<Vec<ExpertOffset>> {
         let mut offset_mm = [0.0; 3];
         for (k, o) in offset_mm.iter_mut().enumerate() {
             let mut axis: Vec<f64> = d.iter().map(|v| v[k]).collect();
-            *o = crate::measure::median(&mut axis);
+            *o = crate::stats::median(&mut axis);
         }
         out.push(ExpertOffset {
             name,

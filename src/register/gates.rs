@@ -366,7 +366,7 @@ pub fn shape_gates(i: &ShapeInput) -> ShapeGates {
     // The similarity from the reference onto the face (guarded: the
     // fit's SVD is not given non-finite input).
     let sim = if finite {
-        crate::register::tps::umeyama(i.reference, i.registered, None).ok()
+        crate::geometry::tps::umeyama(i.reference, i.registered, None).ok()
     } else {
         None
     };

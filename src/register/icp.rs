@@ -21,9 +21,9 @@
 //! gated closest-point matches of a few hundred well-spread reference
 //! samples.
 
-use super::tps::{PolyPart, Tps};
 use crate::error::Result;
 use crate::geometry::spatial::{SurfaceHit, SurfaceIndex};
+use crate::geometry::tps::{PolyPart, Tps};
 use crate::mesh::{self, Adjacency};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

@@ -17,17 +17,17 @@
 pub mod gates;
 pub mod icp;
 pub mod prior;
-pub mod tps;
 
 use crate::error::{Error, Result};
 use crate::geometry::spatial::SurfaceIndex;
+use crate::geometry::tps::{PolyPart, Tps};
 use crate::landmarks::Landmarks;
+use crate::limits;
 use crate::mesh::{self, Mesh};
 use icp::{Fallback, IcpParams, RayCounts, RefitParams};
 use prior::{ModelPrior, PriorFit, PriorParams};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
-use tps::{PolyPart, Tps};
 
 /// Parameters of the landmark spline.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,6 +59,34 @@ pub struct RegisterParams {
 }
 
 impl RegisterParams {
+    /// The bounds of `[register.refit]` and `[register.icp]` ([`crate::limits`]).
+    pub fn check_bounds(&self) -> Result<(), String> {
+        limits::count(
+            "register.refit.rounds",
+            self.refit.rounds.into(),
+            0,
+            limits::REFIT_ROUNDS,
+        )?;
+        limits::count(
+            "register.refit.samples",
+            self.refit.samples as u64,
+            if self.refit.rounds > 0 { 10 } else { 0 },
+            limits::REFIT_SAMPLES,
+        )?;
+        limits::count(
+            "register.icp.iterations",
+            self.icp.iterations.into(),
+            0,
+            limits::ICP_ITERATIONS,
+        )?;
+        limits::count(
+            "register.icp.smooth_passes",
+            self.icp.smooth_passes.into(),
+            0,
+            limits::ICP_SMOOTH_PASSES,
+        )
+    }
+
     /// The thesis's settings (5.2): an affine TPS through the landmarks,
     /// then 5 ray iterations with alpha 0.2, no gates, closest-point
     /// fallback, no smoothing and no refit.

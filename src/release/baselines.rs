@@ -81,7 +81,7 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
         (lm_of("file")?, lm_of("detected")?, lm_of("registered")?);
     // The landmarks each face was registered from.
     let used = |id: &str| -> Option<Landmarks> {
-        if crate::pipeline::detects(plan) {
+        if plan.detects() {
             detected_lm.get(id).map(|l| {
                 Landmarks(
                     l.0.iter()
@@ -138,11 +138,11 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
         let names = avg_lm.shared_names(&target);
         let src: Vec<[f64; 3]> = names.iter().filter_map(|n| avg_lm.get(*n)).collect();
         let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| target.get(*n)).collect();
-        let Ok(t) = crate::register::tps::umeyama(&src, &dst, None) else {
+        let Ok(t) = crate::geometry::tps::umeyama(&src, &dst, None) else {
             placed = false;
             break;
         };
-        let moved = |p: [f64; 3]| crate::register::tps::apply_linear(&t, p);
+        let moved = |p: [f64; 3]| crate::geometry::tps::apply_linear(&t, p);
         let m = Mesh::new(
             avg.positions.iter().map(|p| moved(*p)).collect(),
             avg.triangles.clone(),
@@ -334,7 +334,7 @@ fn peer_python() -> String {
 /// version, or `None` when the peer Python cannot import it.
 fn meshmonk(
     reference: &crate::register::Reference,
-    faces: &[&crate::pipeline::FaceInput],
+    faces: &[&crate::corpus::record::FaceInput],
     prepared: &[crate::pipeline::PreparedScan],
     work: &Path,
 ) -> Result<Option<String>> {
@@ -354,7 +354,7 @@ fn meshmonk(
             .filter_map(|n| reference.landmarks.get(*n))
             .collect();
         let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| p.landmarks.get(*n)).collect();
-        let t = crate::register::tps::umeyama(&src, &dst, None).map_err(|e| {
+        let t = crate::geometry::tps::umeyama(&src, &dst, None).map_err(|e| {
             Error::invalid(
                 f.path.display().to_string(),
                 format!("cannot align the reference on its landmarks ({e})"),
@@ -365,7 +365,7 @@ fn meshmonk(
                 .mesh
                 .positions
                 .iter()
-                .map(|q| crate::register::tps::apply_linear(&t, *q))
+                .map(|q| crate::geometry::tps::apply_linear(&t, *q))
                 .collect(),
             reference.mesh.triangles.clone(),
         );

@@ -14,10 +14,10 @@ use super::figures::{stage_names, Figure};
 use super::meta::{self, ReleaseMeta};
 use super::plot::fmt_sig;
 use super::read::Corpus;
-use super::stats::{share_within, summary};
 use crate::error::{Error, Location, Result};
 use crate::landmarks::LandmarkName;
 use crate::recipe::{InputMode, Plan};
+use crate::stats::{share_within, summary};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -382,7 +382,7 @@ fn how_made_section(i: &CardInput) -> Result<String> {
         ),
         (
             "landmarks",
-            if crate::pipeline::detects(p) {
+            if p.detects() {
                 format!(
                     "detected: the expert rules for 10 landmarks (thesis 3.2.3) on the per-vertex features (curvature, shape index, heat-kernel signatures, colour), then {} (thesis 4.2); checked for side, order and shape; the registration uses {}",
                     if p.trained { "the trained classifiers for the eye corners and nostrils" } else { "no trained classifier (landmarks.trained = false)" },
@@ -606,7 +606,7 @@ fn landmark_section(i: &CardInput) -> String {
     let c = i.corpus;
     let mut s = String::new();
     match std::fs::read_to_string(c.dir.join("landmark_accuracy.md")) {
-        Ok(md) if crate::pipeline::detects(i.plan) => {
+        Ok(md) if i.plan.detects() => {
             // The table without its title: the card gives its own heading.
             let body: String = md
                 .lines()
@@ -618,7 +618,7 @@ fn landmark_section(i: &CardInput) -> String {
                 "The landmarks were detected automatically (`origin = detected` in `landmarks.parquet`): the thesis's expert rules for 10 landmarks and trained classifiers for the eye corners and nostrils (`landmark-model.json`, blake3 in the corpus manifest's inputs). The registration used the detected landmarks named in the recipe's `landmarks.registration`.\n\n### Landmark detection accuracy\n\nDistance between the detected landmark and the scan's landmark file (mm), per split (`landmark_accuracy.parquet`; thesis tables 3.1 and 4.2):\n\n{body}\n"
             );
         }
-        _ if crate::pipeline::detects(i.plan) => {
+        _ if i.plan.detects() => {
             s.push_str("The landmarks were detected automatically (`origin = detected` in `landmarks.parquet`); no scan had a landmark file to measure the detection against.\n\n");
         }
         _ => {
@@ -880,7 +880,7 @@ fn rejected_section(i: &CardInput) -> String {
 
 fn limitations_section(i: &CardInput) -> String {
     let mut items: Vec<String> = vec![
-        if crate::pipeline::detects(i.plan) {
+        if i.plan.detects() {
             "The landmarks that drive the registration were detected automatically; their errors (see the landmark accuracy table) carry into the correspondence, and faces whose landmarks failed the checks are not in the corpus.".into()
         } else {
             "The landmarks that drive the registration come from landmark files; errors in those files carry into the correspondence.".into()
@@ -1006,10 +1006,10 @@ fn model_section(i: &CardInput) -> String {
         )
     };
     let alignment = match info.params.alignment {
-        crate::register::tps::Alignment::Rigid => {
+        crate::geometry::tps::Alignment::Rigid => {
             "a rigid Procrustes alignment (sizes stay in the model)"
         }
-        crate::register::tps::Alignment::Similarity => {
+        crate::geometry::tps::Alignment::Similarity => {
             "a similarity Procrustes alignment (one scale taken out of every face)"
         }
     };

@@ -7,8 +7,8 @@
 //! | `figures/model_quality.png` | [`MODEL_QUALITY`] | compactness, generalisation and specificity against the number of components |
 
 use super::canvas::{Canvas, FontSize, HAlign, VAlign, BLACK, PALETTE, WHITE};
-use super::figures::{layout, render, FigureSpec, Panels, View, SKIN};
 use super::plot::{self, Rect, Scale};
+use super::render::{layout, render, FigureSpec, Panels, View, SKIN};
 use crate::corpus::shape::ModelInfo;
 use crate::error::Result;
 use crate::mesh::Mesh;

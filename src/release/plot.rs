@@ -4,7 +4,7 @@
 //! bar. Everything draws onto a [`Canvas`].
 
 use super::canvas::{Canvas, FontSize, HAlign, Rgb, VAlign, BLACK, DIM, GRID, WHITE};
-use super::stats::BoxStats;
+use crate::stats::BoxStats;
 
 /// A pixel rectangle: the plot area of a chart.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -36,12 +36,15 @@ pub(super) fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<
     if inner.join("manifest.json").is_file() && dir.join("manifest.json").is_file() {
         let p = dir.join("manifest.json");
         let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-        let m: crate::release::ReleaseManifest = serde_json::from_slice(&bytes).map_err(|e| {
-            Error::invalid(
-                p.display().to_string(),
-                format!("not a release manifest ({e}); give a release folder or a corpus folder"),
-            )
-        })?;
+        let m: crate::release::manifest::ReleaseManifest =
+            serde_json::from_slice(&bytes).map_err(|e| {
+                Error::invalid(
+                    p.display().to_string(),
+                    format!(
+                        "not a release manifest ({e}); give a release folder or a corpus folder"
+                    ),
+                )
+            })?;
         let info = TargetInfo {
             kind: "release".into(),
             name: m.name.clone(),
@@ -57,9 +60,12 @@ pub(super) fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<
                 train_only: false,
             });
         };
-        let sdir = sealed.map_or_else(|| crate::release::sealed_dir(dir), Path::to_path_buf);
+        let sdir = sealed.map_or_else(
+            || crate::release::manifest::sealed_dir(dir),
+            Path::to_path_buf,
+        );
         if sdir.is_dir() {
-            crate::release::read_sealed(dir, &sdir, expected)?;
+            crate::release::manifest::read_sealed(dir, &sdir, expected)?;
             return Ok(Target {
                 info,
                 shapes: sdir.join("corpus/shapes.parquet"),
@@ -84,7 +90,7 @@ pub(super) fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<
                 m.version,
                 sdir.display(),
                 m.version,
-                crate::release::SEALED_SUFFIX
+                crate::release::manifest::SEALED_SUFFIX
             ),
         ));
     }

@@ -42,7 +42,7 @@ use crate::error::{Error, Result};
 use crate::landmarks::{LandmarkName, Landmarks};
 use crate::mesh::{self, Mesh};
 use crate::release::read;
-use crate::release::stats;
+use crate::stats;
 use answers::{check_units, submitted_landmarks, submitted_mesh, Face};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -108,7 +108,7 @@ impl std::str::FromStr for SubmissionFrame {
 }
 
 /// How a reconstruction is aligned to the face by its landmarks.
-pub use crate::register::tps::Alignment;
+pub use crate::geometry::tps::Alignment;
 
 /// Which faces are scored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -557,7 +557,7 @@ fn reconstruction(
     let aligned = Mesh::new(
         sub.positions
             .iter()
-            .map(|p| crate::register::tps::apply_linear(&t, *p))
+            .map(|p| crate::geometry::tps::apply_linear(&t, *p))
             .collect(),
         sub.triangles.clone(),
     );
@@ -581,7 +581,7 @@ fn reconstruction(
 
 /// The similarity (or rigid) map from `src` to `dst` by least squares.
 fn align(src: &[[f64; 3]], dst: &[[f64; 3]], how: Alignment) -> Result<([[f64; 3]; 3], [f64; 3])> {
-    crate::register::tps::align(src, dst, how)
+    crate::geometry::tps::align(src, dst, how)
 }
 
 #[cfg(test)]
@@ -602,7 +602,7 @@ mod tests {
             .collect();
         let sim = align(&src, &dst, Alignment::Similarity).unwrap();
         for (p, q) in src.iter().zip(&dst) {
-            let a = crate::register::tps::apply_linear(&sim, *p);
+            let a = crate::geometry::tps::apply_linear(&sim, *p);
             assert!(mesh::norm(mesh::sub(a, *q)) < 1e-9);
         }
         let rigid = align(&src, &dst, Alignment::Rigid).unwrap();
@@ -611,7 +611,7 @@ mod tests {
         let c = |p: &[[f64; 3]]| p.iter().fold([0.0; 3], |a, q| mesh::add(a, *q));
         let moved: Vec<[f64; 3]> = src
             .iter()
-            .map(|p| crate::register::tps::apply_linear(&rigid, *p))
+            .map(|p| crate::geometry::tps::apply_linear(&rigid, *p))
             .collect();
         assert!(mesh::norm(mesh::sub(c(&moved), c(&dst))) < 1e-9);
     }

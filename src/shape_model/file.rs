@@ -12,8 +12,8 @@
 
 use super::ShapeModel;
 use crate::error::{Error, Result};
+use crate::geometry::tps::Alignment;
 use crate::io::npz;
-use crate::register::tps::Alignment;
 use std::path::{Path, PathBuf};
 
 /// The model file's name inside `model/`.

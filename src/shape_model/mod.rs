@@ -23,8 +23,8 @@ pub mod file;
 pub mod quality;
 
 use crate::error::{Error, Result};
+use crate::geometry::tps::{self, Alignment};
 use crate::mesh;
-use crate::register::tps::{self, Alignment};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 

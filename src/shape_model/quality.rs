@@ -19,7 +19,7 @@
 
 use super::{fit, Fit, ShapeModel, MIN_FACES};
 use crate::error::Result;
-use crate::register::tps::Alignment;
+use crate::geometry::tps::Alignment;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
