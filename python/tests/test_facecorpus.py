@@ -200,7 +200,7 @@ def test_a_sphere_is_refused_with_the_command_line_s_message(tmp_path):
     assert f"error: {e.value}" in r.stderr
 
 
-# The readers' own cases (tests/readers.rs): the same message, this file's path.
+# The readers' own cases (tests/it/readers.rs): the same message, this file's path.
 OBJ_REFUSED = [
     (
         b"v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n",

@@ -23,7 +23,7 @@
 //! seed stream [`IDENTITY_STREAM`] of the benchmark's seed, which no
 //! training data set uses (the Surrey data sets draw theirs from stream 11,
 //! the synthetic ones from stream 1; see `face_seed` in `synth`), and
-//! `tests/stress.rs` checks, for the seeds of `recipes/stress.toml`, that
+//! `tests/it/stress.rs` checks, for the seeds of `recipes/stress.toml`, that
 //! none of its identities' seeds nor shapes is one of those of the faces of
 //! `recipes/sfm.toml`, `recipes/synth150.toml` or `recipes/demo.toml`.
 //!

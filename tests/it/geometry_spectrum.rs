@@ -3,7 +3,7 @@
 //! M-orthonormality and determinism, agreement with a dense solver, and a
 //! real scan.
 
-mod common;
+use crate::common;
 
 use facecorpus::geometry::laplacian::{cotan_laplacian, Laplacian, LaplacianParams};
 use facecorpus::geometry::primitives;

@@ -5,7 +5,7 @@
 //! about 15 % (and 0.3 mm for the smallest); run with `--nocapture` to see
 //! the measurements.
 
-mod common;
+use crate::common;
 
 use facecorpus::frame::FrameTransform;
 use facecorpus::geometry::features::{compute_features, FeatureParams, VertexFeatures};

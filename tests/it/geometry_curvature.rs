@@ -3,7 +3,7 @@
 //! motion, and agreement with libigl's estimator (a committed fixture, see
 //! `scripts/libigl_curvature.py`).
 
-mod common;
+use crate::common;
 
 use facecorpus::geometry::curvature::{principal_curvatures, Curvatures};
 use facecorpus::geometry::features::{local_features, VertexFeatures};

@@ -5,7 +5,7 @@
 //! on it turned by 0, 90, 180 and 270 degrees about the front axis (the
 //! table of docs/face-check.md).
 
-mod common;
+use crate::common;
 
 use facecorpus::geometry::features::{compute_features, VertexFeatures};
 use facecorpus::landmarks::expert::{expert_landmarks, ExpertParams};

@@ -4,7 +4,7 @@
 //! numbers of the report at full size:
 //! `cargo test --release --test landmarks_trained -- --ignored --nocapture`.
 
-mod common;
+use crate::common;
 
 use facecorpus::geometry::features::{local_features, VertexFeatures};
 use facecorpus::geometry::{smooth, spikes};

@@ -2,7 +2,7 @@
 //! then invariance to a rigid motion, consistency under subdivision, and
 //! the zero-mode and heat-trace options on a real face.
 
-mod common;
+use crate::common;
 
 use facecorpus::geometry::hks::{heat_kernel_signature, heat_times, Hks, HksScaling, ZeroModes};
 use facecorpus::geometry::laplacian::{cotan_laplacian, Laplacian, LaplacianParams};

@@ -4,7 +4,7 @@
 //! is not. The ignored `measure_pose` prints the table of docs/pose.md
 //! over every face the project has.
 
-mod common;
+use crate::common;
 
 use facecorpus::landmarks::pose::{
     self, compose, rotation, rotation_angle, transpose, Pose, PoseParams,
@@ -14,7 +14,7 @@ use facecorpus::synth::{self, sfm, SynthOptions};
 use std::path::Path;
 use std::time::Instant;
 
-use common::{demo_face, prepared_mesh as prepare};
+use crate::common::{demo_face, prepared_mesh as prepare};
 
 /// `m` turned by `r` about its bounding-box centre.
 fn turned(m: &Mesh, r: &[[f64; 3]; 3]) -> Mesh {

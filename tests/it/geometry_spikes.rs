@@ -338,7 +338,7 @@ fn bad_parameters_name_their_key() {
 // set of the project uses, and spikes of this file's own making).
 // ---------------------------------------------------------------------
 
-mod common;
+use crate::common;
 
 use facecorpus::geometry::smooth::{taubin, TaubinParams};
 use facecorpus::geometry::spatial::SurfaceIndex;

@@ -1,7 +1,7 @@
 //! The features of a real textured scan in one call, their Parquet table,
 //! determinism, and the recipe form of the parameters.
 
-mod common;
+use crate::common;
 
 use arrow::array::{Array, BooleanArray, Float32Array, Float64Array, UInt32Array};
 use facecorpus::geometry::features::{compute_features, feature_table, FeatureParams};

@@ -4,14 +4,14 @@
 //! degrees), are rejected with a reason. The ignored `measure_every_face`
 //! prints the measured ranges quoted in docs/face-check.md.
 
-mod common;
+use crate::common;
 
 use facecorpus::geometry::primitives as pr;
 use facecorpus::landmarks::face_check::{check_face, check_face_with, FaceCheck, FaceCheckParams};
 use facecorpus::mesh::{self, Mesh};
 use facecorpus::synth::{self, scanner, sfm, SynthOptions};
 
-use common::prepared_mesh as prepare;
+use crate::common::prepared_mesh as prepare;
 
 /// A real sample, read with its frame (+y up, +z toward the viewer) and prepared.
 fn real(rel: &str) -> Mesh {

@@ -6,7 +6,7 @@
 //! MeshMonk SIMPOP 1-22), which alone chose the search; `FC_STRESS=1` the
 //! stress benchmark's faces only.
 
-mod common;
+use crate::common;
 
 use facecorpus::frame::{FrameTransform, SignedAxis};
 use facecorpus::landmarks::pose::{self, rotation, FrameFound};

@@ -5,7 +5,7 @@
 //! real scans `james.obj` (12 landmarks) and `DemoFace_10K.obj` (5) are
 //! scored by today's detector against bounds from measurement.
 
-mod common;
+use crate::common;
 
 use facecorpus::landmarks::expert::ExpertParams;
 use facecorpus::landmarks::{LandmarkName, LandmarkName::*};

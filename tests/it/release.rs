@@ -6,7 +6,7 @@
 //! the corpus's own faces score zero, a shift scores the shift, the same
 //! bytes whatever the thread count, and each bad submission its message.
 
-mod common;
+use crate::common;
 
 use facecorpus::pipeline::{self, BuildOptions};
 use facecorpus::recipe::Plan;

@@ -6,7 +6,7 @@
 //! glob takes scans only; temporary files do not pile up; and the command
 //! line refuses versions and thread counts it cannot honour.
 
-mod common;
+use crate::common;
 
 use facecorpus::pipeline::{self, BuildOptions, BuildSummary};
 use facecorpus::recipe::Plan;

@@ -1,7 +1,7 @@
 //! The build end to end: the demo recipe, rebuilds, incremental growth,
 //! parameter changes, thread-count determinism and bad input.
 
-mod common;
+use crate::common;
 
 use arrow::array::Array;
 use facecorpus::landmarks::{LandmarkName, Landmarks};

@@ -3,7 +3,7 @@
 //! mesh read) or the exact error (the file refused); `robust` runs the
 //! same garbage, prefix and limit checks on every format's fixture.
 
-mod common;
+use crate::common;
 
 use facecorpus::io::{self, Format, ReadOptions, ReadReport};
 use facecorpus::mesh::Mesh;

@@ -9,7 +9,7 @@
 //! bounds were measured (docs/registration.md) with margin. The shape
 //! model is checked here too, on faces drawn from the Surrey model.
 
-mod common;
+use crate::common;
 
 use facecorpus::frame::FrameTransform;
 use facecorpus::geometry::spatial::SurfaceIndex;

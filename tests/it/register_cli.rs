@@ -1,6 +1,6 @@
 //! `build-corpus register`: the one-scan command on the build's own code.
 
-mod common;
+use crate::common;
 
 use facecorpus::pipeline::{self, BuildOptions};
 use facecorpus::recipe::Plan;

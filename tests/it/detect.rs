@@ -2,7 +2,7 @@
 //! stage's cache, the accuracy tables, the sanity check's rejection, and
 //! the one-scan `detect` and `register` commands agreeing with the build.
 
-mod common;
+use crate::common;
 
 use facecorpus::landmarks::trained::{ControlSource, TrainedModel};
 use facecorpus::pipeline::{self, BuildOptions, BuildSummary};
