@@ -168,13 +168,8 @@ fn main() {
     let vertices: usize = get("--vertices").map_or(65_000, |v| v.parse().expect("--vertices V"));
     let eig: usize = get("--eigenpairs").map_or(100, |v| v.parse().expect("--eigenpairs E"));
     let mut table = toml::Table::try_from(ExpertParams::default()).expect("params");
-    for (i, a) in args.iter().enumerate() {
-        if a == "--set" {
-            let (k, v) = args[i + 1].split_once('=').expect("--set key=value");
-            let val =
-                toml::from_str::<toml::Table>(&format!("x = {v}")).expect("value")["x"].clone();
-            table.insert(k.into(), val);
-        }
+    for (k, val) in common::sets(&args) {
+        table.insert(k, val);
     }
     let params: ExpertParams = table.try_into().expect("[landmarks.expert] parameters");
     println!("{faces} synthetic faces at {vertices} vertices, {faces} SFM re-scans at 30000, {eig} eigenpairs");

@@ -8,6 +8,8 @@
 //! thread's time on a processor (`/proc/thread-self/schedstat`, which a
 //! busy machine inflates less than the wall time). Nothing is asserted.
 
+mod common;
+
 use facecorpus::io;
 use facecorpus::synth::{self, SynthOptions};
 use std::time::Instant;
@@ -20,24 +22,17 @@ fn cpu_ns() -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// "median (min-max)" of `v`.
-fn spread(mut v: Vec<f64>) -> String {
-    v.sort_by(f64::total_cmp);
-    format!(
-        "{:>7.1} ms ({:.1}-{:.1})",
-        v[v.len() / 2],
-        v[0],
-        v[v.len() - 1]
-    )
+/// "median (min-max)" of `v` (the median as [`common::median`] takes it).
+fn spread(v: Vec<f64>) -> String {
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    format!("{:>7.1} ms ({:.1}-{:.1})", common::median(v), lo, hi)
 }
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let repeat: usize = args
-        .iter()
-        .position(|a| a == "--repeat")
-        .and_then(|i| args.get(i + 1))
-        .map_or(21, |v| v.parse().expect("--repeat takes a count"));
+    let repeat: usize =
+        common::arg(&args, "--repeat").map_or(21, |v| v.parse().expect("--repeat takes a count"));
     let opts = SynthOptions {
         faces: 1,
         ..Default::default()

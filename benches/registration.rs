@@ -284,21 +284,17 @@ fn main() {
     };
     let mut table =
         toml::Table::try_from(RegisterParams::preset(&preset).expect("preset")).unwrap();
-    for (i, a) in args.iter().enumerate() {
-        if a == "--set" {
-            let kv = &args[i + 1];
-            let (k, v) = kv.split_once('=').unwrap();
-            let (t, key) = k.split_once('.').unwrap();
-            let val: toml::Value =
-                toml::from_str::<toml::Table>(&format!("x = {v}")).unwrap()["x"].clone();
-            // (`prior` is left out of the serialised defaults.)
-            table
-                .entry(t)
-                .or_insert_with(|| toml::Value::Table(Default::default()))
-                .as_table_mut()
-                .unwrap()
-                .insert(key.into(), val);
-        }
+    for (k, val) in common::sets(&args) {
+        let (t, key) = k
+            .split_once('.')
+            .unwrap_or_else(|| panic!("--set {k}: name the table, e.g. icp.alpha"));
+        // (`prior` is left out of the serialised defaults.)
+        table
+            .entry(t)
+            .or_insert_with(|| toml::Value::Table(Default::default()))
+            .as_table_mut()
+            .unwrap()
+            .insert(key.into(), val);
     }
     let p: RegisterParams = toml::Value::Table(table).try_into().unwrap();
     p.validate().unwrap();

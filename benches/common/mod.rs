@@ -1,4 +1,5 @@
-//! Helpers every benchmark binary shares: reading `--key value` arguments,
+//! Helpers every benchmark binary shares: reading `--key value` and
+//! `--set key=value` arguments,
 //! the median of repeated timings, and the process's memory figures. Each bench includes this module with
 //! `mod common;` (Cargo does not take `benches/common/` for a bench of its
 //! own).
@@ -12,6 +13,26 @@ pub fn arg(args: &[String], key: &str) -> Option<String> {
         .position(|a| a == key)
         .and_then(|i| args.get(i + 1))
         .cloned()
+}
+
+/// Every `--set key=value` of `args`, in order, the value read as a TOML
+/// value (`0.3`, `true`, `"text"`, `[1, 2]`). Panics with the argument
+/// when one is not `key=value` or its value is not TOML.
+pub fn sets(args: &[String]) -> Vec<(String, toml::Value)> {
+    args.iter()
+        .enumerate()
+        .filter(|(_, a)| *a == "--set")
+        .map(|(i, _)| {
+            let kv = args.get(i + 1).map_or("", String::as_str);
+            let (k, v) = kv
+                .split_once('=')
+                .unwrap_or_else(|| panic!("--set takes key=value, got `{kv}`"));
+            let value = toml::from_str::<toml::Table>(&format!("x = {v}"))
+                .unwrap_or_else(|e| panic!("--set {kv}: the value is not TOML ({e})"))["x"]
+                .clone();
+            (k.to_string(), value)
+        })
+        .collect()
 }
 
 /// A `/proc/self/status` figure (`VmRSS:`, `VmHWM:`, ...) in MiB; NaN
