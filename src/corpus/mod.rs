@@ -36,6 +36,7 @@
 //! with the corpus.
 
 pub mod cache;
+mod faces_table;
 pub mod manifest;
 pub mod own;
 pub mod publish;
@@ -187,7 +188,9 @@ fn publish_face(p: &Publisher, r: &FaceRecord, key: &StageKey) -> Result<Publish
 }
 
 /// Writes the corpus of `records` (in id order) to the plan's output
-/// folder; says what became of the shape model.
+/// folder; says what became of the shape model. Everything is written to
+/// the staging folder, one function per output, the manifest last, then
+/// published ([`publish::publish`]).
 pub fn write_corpus(
     plan: &Plan,
     cache: &Cache,
@@ -209,21 +212,6 @@ pub fn write_corpus(
     let labels = regions::label(&reference.mesh.positions, &reference.landmarks).ok();
     let nv = reference.mesh.n_vertices();
     let model_vertices = shape::model_vertices(&plan.shape_model, labels.as_deref(), nv);
-    let mut model_faces: Vec<shape::ModelFace> = Vec::new();
-
-    // Meshes, shapes and the average. The faces go in chunks: each face's
-    // mesh file is written and its rows and aligned positions made in
-    // parallel, then the rows are streamed and the average summed in face
-    // order (so the bytes do not depend on the thread count), with no more
-    // than a chunk's shapes in memory.
-    let mut shapes = ParquetStream::new(&out.join("shapes.parquet"));
-    let mut sum = vec![[0.0f64; 3]; nv];
-    let mut n_ok = 0usize;
-    let ok: Vec<(&FaceRecord, &StageKey)> = records
-        .iter()
-        .filter_map(|r| r.outcome.as_ref().ok().map(|(k, _)| (r, k)))
-        .collect();
-    const CHUNK: usize = 16;
     let publisher = Publisher {
         plan,
         cache,
@@ -232,10 +220,102 @@ pub fn write_corpus(
         out,
         triangles: io::off::triangle_lines(&reference.mesh.triangles),
     };
+    let written = write_faces(&publisher, records, &mut files)?;
+    write_features(plan, cache, records, out, &mut files)?;
+    write_reference(out, reference, labels.as_deref(), &mut files)?;
+    write_average(out, reference, &written.sum, written.n_ok, &mut files)?;
+    let model = shape::write(
+        out,
+        &plan.shape_model,
+        &reference.mesh,
+        &model_vertices,
+        labels.is_some(),
+        &written.model_faces,
+    )?;
+    drop(written.model_faces);
+    if matches!(model, shape::Outcome::Built(_)) {
+        files.extend(shape::FILES.iter().map(|f| f.to_string()));
+    }
+
+    let sums: Vec<Option<FaceSummary>> = records
+        .iter()
+        .map(|r| r.outcome.as_ref().ok().map(|(_, s)| s.clone()))
+        .collect();
+    faces_table::write(out, records, &sums)?;
+    files.push("faces.parquet".into());
+    write_landmarks_and_iterations(out, records, &sums, &mut files)?;
+    let build_json = write_timings(out, records, &sums)?;
+    write_accuracy(plan, out, records, &sums, &mut files)?;
+
+    // The manifest, last.
+    files.sort();
+    let manifest = Manifest {
+        tool: "facecorpus".into(),
+        tool_version: env!("CARGO_PKG_VERSION").into(),
+        name: plan.name.clone(),
+        version: plan.version.clone(),
+        recipe_blake3: plan.recipe_hash.clone(),
+        register_preset: plan.preset.clone(),
+        faces_ok: written.n_ok,
+        faces_rejected: records.len() - written.n_ok,
+        reference_vertices: nv,
+        parameters: manifest::parameters(plan)?,
+        inputs: manifest_inputs(plan, records)?,
+        files: files
+            .par_iter()
+            .map(|f| entry(out, f))
+            .collect::<Result<_>>()?,
+    };
+    let text = serde_json::to_string_pretty(&manifest)
+        .map_err(|e| Error::invalid("manifest", e.to_string()))?;
+    io::write_atomic(&out.join("manifest.json"), format!("{text}\n").as_bytes())?;
+    let bj = serde_json::to_string_pretty(&build_json)
+        .map_err(|e| Error::invalid("build.json", e.to_string()))?;
+    io::write_atomic(&out.join("build.json"), format!("{bj}\n").as_bytes())?;
+    let mut new = files;
+    for f in ["timings.parquet", "build.json", "manifest.json"] {
+        if staging.join(f).is_file() {
+            new.push(f.to_string());
+        }
+    }
+    publish::publish(&staging, target, &new)?;
+    Ok(model)
+}
+
+/// The registered faces: what [`write_faces`] summed and kept for the
+/// average face and the shape model.
+struct Written {
+    /// The shape model's faces.
+    model_faces: Vec<shape::ModelFace>,
+    /// The sum of the aligned positions (reference vertex order).
+    sum: Vec<[f64; 3]>,
+    /// Faces written.
+    n_ok: usize,
+}
+
+/// `meshes/<id>.off` and `shapes.parquet`: the faces go in chunks; each
+/// face's mesh file is written and its rows and aligned positions made in
+/// parallel, then the rows are streamed and the average summed in face
+/// order (so the bytes do not depend on the thread count), with no more
+/// than a chunk's shapes in memory.
+fn write_faces(
+    publisher: &Publisher,
+    records: &[FaceRecord],
+    files: &mut Vec<String>,
+) -> Result<Written> {
+    let mut shapes = ParquetStream::new(&publisher.out.join("shapes.parquet"));
+    let mut sum = vec![[0.0f64; 3]; publisher.reference.mesh.n_vertices()];
+    let mut n_ok = 0usize;
+    let mut model_faces: Vec<shape::ModelFace> = Vec::new();
+    let ok: Vec<(&FaceRecord, &StageKey)> = records
+        .iter()
+        .filter_map(|r| r.outcome.as_ref().ok().map(|(k, _)| (r, k)))
+        .collect();
+    const CHUNK: usize = 16;
     for chunk in ok.chunks(CHUNK) {
         let done: Vec<Result<PublishedFace>> = chunk
             .par_iter()
-            .map(|(r, key)| publish_face(&publisher, r, key))
+            .map(|(r, key)| publish_face(publisher, r, key))
             .collect();
         for face in done {
             let face = face?;
@@ -253,8 +333,21 @@ pub fn write_corpus(
     if shapes.finish()? {
         files.push("shapes.parquet".into());
     }
+    Ok(Written {
+        model_faces,
+        sum,
+        n_ok,
+    })
+}
 
-    // features/<id>.parquet, when the recipe exports them.
+/// `features/<id>.parquet`, when the recipe exports them.
+fn write_features(
+    plan: &Plan,
+    cache: &Cache,
+    records: &[FaceRecord],
+    out: &Path,
+    files: &mut Vec<String>,
+) -> Result<()> {
     if plan.features.export {
         std::fs::create_dir_all(out.join("features")).map_err(|e| Error::io(out, e))?;
         for r in records {
@@ -276,20 +369,30 @@ pub fn write_corpus(
             files.push(name);
         }
     }
-    let f32m = |p: &[[f64; 3]]| {
-        p.iter()
-            .map(|q| q.map(|c| c as f32 as f64))
-            .collect::<Vec<_>>()
-    };
+    Ok(())
+}
+
+/// Positions rounded to f32, as every mesh of the corpus stores them.
+fn f32_positions(p: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    p.iter().map(|q| q.map(|c| c as f32 as f64)).collect()
+}
+
+/// `reference.off`, and `regions.parquet` when the reference has regions.
+fn write_reference(
+    out: &Path,
+    reference: &Reference,
+    labels: Option<&[u8]>,
+    files: &mut Vec<String>,
+) -> Result<()> {
     io::write_mesh(
         &out.join("reference.off"),
         &Mesh::new(
-            f32m(&reference.mesh.positions),
+            f32_positions(&reference.mesh.positions),
             reference.mesh.triangles.clone(),
         ),
     )?;
     files.push("reference.off".into());
-    if let Some(labels) = &labels {
+    if let Some(labels) = labels {
         let t = Table::new()
             .col("vertex", Column::U32((0..labels.len() as u32).collect()))
             .col(
@@ -304,6 +407,17 @@ pub fn write_corpus(
         crate::io::parquet::write_parquet(&out.join("regions.parquet"), [t.batch()])?;
         files.push("regions.parquet".into());
     }
+    Ok(())
+}
+
+/// `average.off`: the mean of the `n_ok` aligned faces summed in `sum`.
+fn write_average(
+    out: &Path,
+    reference: &Reference,
+    sum: &[[f64; 3]],
+    n_ok: usize,
+    files: &mut Vec<String>,
+) -> Result<()> {
     if n_ok > 0 {
         let avg: Vec<[f64; 3]> = sum
             .iter()
@@ -311,337 +425,22 @@ pub fn write_corpus(
             .collect();
         io::write_mesh(
             &out.join("average.off"),
-            &Mesh::new(f32m(&avg), reference.mesh.triangles.clone()),
+            &Mesh::new(f32_positions(&avg), reference.mesh.triangles.clone()),
         )?;
         files.push("average.off".into());
     }
-    let model = shape::write(
-        out,
-        &plan.shape_model,
-        &reference.mesh,
-        &model_vertices,
-        labels.is_some(),
-        &model_faces,
-    )?;
-    drop(model_faces);
-    if matches!(model, shape::Outcome::Built(_)) {
-        files.extend(shape::FILES.iter().map(|f| f.to_string()));
-    }
+    Ok(())
+}
 
-    // faces.parquet
-    let ok = |r: &FaceRecord| r.outcome.as_ref().ok().map(|(_, s)| s.clone());
-    let sums: Vec<Option<FaceSummary>> = records.iter().map(ok).collect();
-    let last = |s: &Option<FaceSummary>| s.as_ref().and_then(|s| s.steps.last().cloned());
-    let u = |f: &dyn Fn(&FaceSummary) -> u32| {
-        Column::OptU32(sums.iter().map(|s| s.as_ref().map(f)).collect())
-    };
-    // Null when nothing was measured (no vertex over the scan), never 0.
-    let fsurf = |f: &dyn Fn(&crate::stats::Stats) -> f64| {
-        Column::OptF64(
-            sums.iter()
-                .map(|s| last(s).and_then(|st| st.surface.get(f)))
-                .collect(),
-        )
-    };
-    // The quality gates' metrics, also of the faces they rejected.
-    let gate = |f: &dyn Fn(&crate::register::gates::GateMetrics) -> Option<f64>| {
-        Column::OptF64(
-            records
-                .iter()
-                .map(|r| r.gates.as_ref().and_then(|(m, _)| f(m)))
-                .collect(),
-        )
-    };
-    let shape = |f: &dyn Fn(&crate::register::gates::ShapeGates) -> Option<f64>| {
-        gate(&|m| m.shape.as_ref().and_then(f))
-    };
-    let ftruth = |f: &dyn Fn(&crate::stats::Stats) -> f64| {
-        Column::OptF64(
-            sums.iter()
-                .map(|s| last(s).and_then(|st| opt(st.truth, f)))
-                .collect(),
-        )
-    };
-    // A per-face list of the detection's, joined by "; " (null: no
-    // detection, or an empty list).
-    // A figure of the pose search, null where it did not run.
-    let pose = |f: &dyn Fn(&crate::landmarks::detect::PoseReport) -> f64| {
-        Column::OptF64(
-            records
-                .iter()
-                .map(|r| r.detected.as_ref().and_then(|d| d.pose.as_ref()).map(f))
-                .collect(),
-        )
-    };
-    let listed = |f: &dyn Fn(&crate::landmarks::detect::FaceLandmarks) -> Vec<String>| {
-        Column::OptStr(
-            records
-                .iter()
-                .map(|r| {
-                    r.detected
-                        .as_ref()
-                        .map(f)
-                        .filter(|l| !l.is_empty())
-                        .map(|l| l.join("; "))
-                })
-                .collect(),
-        )
-    };
-    let faces = Table::new()
-        .col(
-            "face",
-            Column::Str(records.iter().map(|r| r.input.id.clone()).collect()),
-        )
-        .col(
-            "source",
-            Column::Str(records.iter().map(|r| r.input.rel.clone()).collect()),
-        )
-        .col(
-            "source_blake3",
-            Column::Str(records.iter().map(|r| r.source_blake3.clone()).collect()),
-        )
-        .col(
-            "landmarks_blake3",
-            Column::Str(records.iter().map(|r| r.landmarks_blake3.clone()).collect()),
-        )
-        .col(
-            "split",
-            Column::Str(records.iter().map(|r| r.split.to_string()).collect()),
-        )
-        .col(
-            "status",
-            Column::Str(
-                records
-                    .iter()
-                    .map(|r| if r.outcome.is_ok() { "ok" } else { "rejected" }.into())
-                    .collect(),
-            ),
-        )
-        .col(
-            "reason",
-            Column::OptStr(
-                records
-                    .iter()
-                    .map(|r| r.outcome.as_ref().err().cloned())
-                    .collect(),
-            ),
-        )
-        .col(
-            "read_warnings",
-            Column::OptStr(
-                records
-                    .iter()
-                    .map(|r| (!r.read_warnings.is_empty()).then(|| r.read_warnings.join("; ")))
-                    .collect(),
-            ),
-        )
-        .col(
-            "frame",
-            Column::OptStr(records.iter().map(|r| r.frame.map(|f| f.axes())).collect()),
-        )
-        .col(
-            "frame_tilt_deg",
-            Column::OptF64(
-                records
-                    .iter()
-                    .map(|r| r.frame.map(|f| f.up_off_deg))
-                    .collect(),
-            ),
-        )
-        .col("input_vertices", u(&|s| s.input_vertices))
-        .col("input_triangles", u(&|s| s.input_triangles))
-        .col("clean_vertices", u(&|s| s.clean_vertices))
-        .col("clean_triangles", u(&|s| s.clean_triangles))
-        .col(
-            "removed_duplicate_vertices",
-            u(&|s| s.clean.duplicate_vertices),
-        )
-        .col(
-            "removed_unreferenced_vertices",
-            u(&|s| s.clean.unreferenced_vertices),
-        )
-        .col(
-            "removed_degenerate_triangles",
-            u(&|s| s.clean.degenerate_triangles),
-        )
-        .col(
-            "removed_duplicate_triangles",
-            u(&|s| s.clean.duplicate_triangles),
-        )
-        .col(
-            "removed_component_triangles",
-            u(&|s| s.clean.component_triangles),
-        )
-        .col(
-            "removed_component_vertices",
-            u(&|s| s.clean.component_vertices),
-        )
-        .col(
-            "scale_mm_per_unit",
-            Column::OptF64(
-                sums.iter()
-                    .map(|s| s.as_ref().map(|s| s.mm_per_unit))
-                    .collect(),
-            ),
-        )
-        .col(
-            "despike_moved_vertices",
-            u(&|s| s.despike.as_ref().map_or(0, |d| d.moved_vertices as u32)),
-        )
-        .col(
-            "despike_rounds",
-            u(&|s| s.despike.as_ref().map_or(0, |d| d.rounds.len() as u32)),
-        )
-        .col(
-            "despike_max_mm",
-            Column::OptF64(
-                sums.iter()
-                    .map(|s| {
-                        s.as_ref()
-                            .map(|s| s.despike.as_ref().map_or(0.0, |d| d.max_displacement))
-                    })
-                    .collect(),
-            ),
-        )
-        .col(
-            "despike_mean_mm",
-            Column::OptF64(
-                sums.iter()
-                    .map(|s| {
-                        s.as_ref()
-                            .map(|s| s.despike.as_ref().map_or(0.0, |d| d.mean_displacement))
-                    })
-                    .collect(),
-            ),
-        )
-        .col("landmarks_used", u(&|s| s.landmarks_used.len() as u32))
-        .col(
-            "landmarks_detected",
-            Column::OptU32(
-                records
-                    .iter()
-                    .map(|r| r.detected.as_ref().map(|d| d.landmarks.len() as u32))
-                    .collect(),
-            ),
-        )
-        .col(
-            "mouth_rule",
-            Column::OptStr(
-                records
-                    .iter()
-                    .map(|r| {
-                        r.detected.as_ref().map(|d| {
-                            match d.mouth {
-                                crate::landmarks::expert::MouthRule::Colour => "colour",
-                                crate::landmarks::expert::MouthRule::Geometric => "geometric",
-                            }
-                            .to_string()
-                        })
-                    })
-                    .collect(),
-            ),
-        )
-        .col("pose_up_deg", pose(&|p| p.up_deg))
-        .col("pose_rms_mm", pose(&|p| p.rms_mm))
-        .col(
-            "landmarks_missing",
-            listed(&|d| {
-                d.missing
-                    .iter()
-                    .map(|(n, why)| format!("{}: {why}", n.as_str()))
-                    .collect()
-            }),
-        )
-        .col(
-            "landmarks_reshaped",
-            listed(&|d| {
-                d.reshaped
-                    .iter()
-                    .map(|f| format!("{} {:.1} mm", f.name.as_str(), f.residual_mm))
-                    .collect()
-            }),
-        )
-        .col("distance_mean_mm", fsurf(&|s| s.mean))
-        .col("distance_median_mm", fsurf(&|s| s.median))
-        .col("distance_p95_mm", fsurf(&|s| s.p95))
-        .col("distance_max_mm", fsurf(&|s| s.max))
-        .col(
-            "distance_vertices",
-            Column::OptU32(
-                sums.iter()
-                    .map(|s| last(s).map(|st| st.surface.n))
-                    .collect(),
-            ),
-        )
-        .col("truth_error_mean_mm", ftruth(&|s| s.mean))
-        .col("truth_error_median_mm", ftruth(&|s| s.median))
-        .col("truth_error_p95_mm", ftruth(&|s| s.p95))
-        .col("truth_error_max_mm", ftruth(&|s| s.max))
-        .col(
-            "truth_covered_vertices",
-            Column::OptU32(
-                sums.iter()
-                    .map(|s| last(s).and_then(|st| st.truth.map(|t| t.n)))
-                    .collect(),
-            ),
-        )
-        .col("ray_hits", u(&|s| s.rays.ray_hits))
-        .col("ray_misses", u(&|s| s.rays.misses))
-        .col("ray_refused", u(&|s| s.rays.refused))
-        .col("ray_nearest_fallbacks", u(&|s| s.rays.nearest))
-        .col("ray_stayed", u(&|s| s.rays.stayed))
-        .col("gate_landmark_scale", gate(&|m| Some(m.landmarks.scale)))
-        .col("gate_landmark_flatness", gate(&|m| m.landmarks.flatness))
-        .col(
-            "gate_landmark_handedness",
-            gate(&|m| m.landmarks.handedness),
-        )
-        .col(
-            "gate_landmark_off_scan_mm",
-            gate(&|m| Some(m.landmarks.off_scan_mm)),
-        )
-        .col(
-            "gate_nonfinite_vertices",
-            Column::OptU32(
-                records
-                    .iter()
-                    .map(|r| {
-                        r.gates
-                            .as_ref()
-                            .and_then(|(m, _)| m.shape.map(|s| s.nonfinite_vertices))
-                    })
-                    .collect(),
-            ),
-        )
-        .col("gate_coverage", shape(&|s| Some(s.coverage)))
-        .col("gate_ray_hit_share", shape(&|s| s.ray_hit_share))
-        .col("gate_scale", shape(&|s| Some(s.scale)))
-        .col("gate_area_ratio", shape(&|s| Some(s.area_ratio)))
-        .col("gate_flipped_share", shape(&|s| Some(s.flipped_share)))
-        .col("gate_handedness", shape(&|s| s.handedness))
-        .col(
-            "gate_distance_mean_mm",
-            shape(&|s| Some(s.distance_mean_mm).filter(|d| !d.is_nan())),
-        )
-        .col(
-            "gates_failed",
-            Column::OptStr(
-                records
-                    .iter()
-                    .map(|r| {
-                        r.gates
-                            .as_ref()
-                            .filter(|(_, f)| !f.is_empty())
-                            .map(|(_, f)| crate::register::gates::failed_names(f))
-                    })
-                    .collect(),
-            ),
-        )
-        .batch();
-    crate::io::parquet::write_parquet(&out.join("faces.parquet"), [faces])?;
-    files.push("faces.parquet".into());
-
-    // landmarks.parquet and iterations.parquet
+/// `landmarks.parquet` (file, detected and registered landmarks) and
+/// `iterations.parquet` (every registration step's distances), of the
+/// registered faces.
+fn write_landmarks_and_iterations(
+    out: &Path,
+    records: &[FaceRecord],
+    sums: &[Option<FaceSummary>],
+    files: &mut Vec<String>,
+) -> Result<()> {
     let (mut lf, mut ln, mut lo, mut lx, mut ly, mut lz, mut le) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut i_face, mut i_step, mut i_phase, mut i_iter) = (vec![], vec![], vec![], vec![]);
@@ -649,7 +448,7 @@ pub fn write_corpus(
     let mut i_n: Vec<u32> = Vec::new();
     let mut i_t: [Vec<Option<f64>>; 4] = Default::default();
     let mut i_r: [Vec<Option<u32>>; 5] = Default::default();
-    for (r, s) in records.iter().zip(&sums) {
+    for (r, s) in records.iter().zip(sums) {
         let Some(s) = s else { continue };
         let empty = crate::landmarks::Landmarks::new();
         let detected = s.detected.as_ref().map_or(&empty, |d| &d.landmarks);
@@ -740,10 +539,18 @@ pub fn write_corpus(
         crate::io::parquet::write_parquet(&out.join("iterations.parquet"), [t])?;
         files.push("iterations.parquet".into());
     }
+    Ok(())
+}
 
-    // timings.parquet (outside the manifest: wall times vary between runs).
+/// `timings.parquet` (outside the manifest: wall times vary between
+/// runs), and the `build.json` that names it.
+fn write_timings(
+    out: &Path,
+    records: &[FaceRecord],
+    sums: &[Option<FaceSummary>],
+) -> Result<serde_json::Value> {
     let (mut tf, mut ts, mut tm) = (vec![], vec![], vec![]);
-    for (r, s) in records.iter().zip(&sums) {
+    for (r, s) in records.iter().zip(sums) {
         if s.is_none() {
             continue;
         }
@@ -769,9 +576,19 @@ pub fn write_corpus(
         build_json["timings"] = serde_json::to_value(entry(out, "timings.parquet")?)
             .map_err(|e| Error::invalid("build.json", e.to_string()))?;
     }
+    Ok(build_json)
+}
 
-    // Landmark accuracy: detected against file landmarks, every face that
-    // had both (also those the sanity check rejected).
+/// `landmark_accuracy.parquet` and `.md`: detected against file
+/// landmarks, every face that had both (also those the sanity check
+/// rejected); with the stress benchmark, `variation_summary.parquet`.
+fn write_accuracy(
+    plan: &Plan,
+    out: &Path,
+    records: &[FaceRecord],
+    sums: &[Option<FaceSummary>],
+    files: &mut Vec<String>,
+) -> Result<()> {
     let errors = landmark_errors(plan, records);
     if !errors.is_empty() {
         let rows = crate::landmarks::eval::accuracy(&errors);
@@ -790,12 +607,13 @@ pub fn write_corpus(
             // correspondence error against the truth.
             let outcomes: Vec<crate::landmarks::eval::FaceOutcome> = records
                 .iter()
-                .zip(&sums)
+                .zip(sums)
                 .map(|(r, s)| crate::landmarks::eval::FaceOutcome {
                     face: r.input.id.clone(),
                     variation: variation(plan, &r.input.id).into(),
                     registered: s.is_some(),
-                    correspondence_mm: last(s).and_then(|st| opt(st.truth, |t| t.mean)),
+                    correspondence_mm: faces_table::last_step(s)
+                        .and_then(|st| opt(st.truth, |t| t.mean)),
                 })
                 .collect();
             let summary = crate::landmarks::eval::variation_summary(&errors, &outcomes);
@@ -825,15 +643,19 @@ pub fn write_corpus(
         io::write_atomic(&out.join("landmark_accuracy.md"), md.as_bytes())?;
         files.push("landmark_accuracy.md".into());
     }
+    Ok(())
+}
 
-    // Manifest, last.
+/// Every input of the corpus for its manifest: each face's scan, landmark
+/// and truth files (hashed in parallel, listed in face order), the
+/// landmark model, the reference.
+fn manifest_inputs(plan: &Plan, records: &[FaceRecord]) -> Result<Vec<FileEntry>> {
     let rel = |p: &Path| {
         p.strip_prefix(&plan.folder)
             .unwrap_or(p)
             .to_string_lossy()
             .replace('\\', "/")
     };
-    // Every face's inputs hashed in parallel, listed in face order.
     let per_face: Vec<Vec<FileEntry>> = records
         .par_iter()
         .map(|r| {
@@ -884,36 +706,5 @@ pub fn write_corpus(
             size: bytes.len() as u64,
         });
     }
-    files.sort();
-    let manifest = Manifest {
-        tool: "facecorpus".into(),
-        tool_version: env!("CARGO_PKG_VERSION").into(),
-        name: plan.name.clone(),
-        version: plan.version.clone(),
-        recipe_blake3: plan.recipe_hash.clone(),
-        register_preset: plan.preset.clone(),
-        faces_ok: n_ok,
-        faces_rejected: records.len() - n_ok,
-        reference_vertices: nv,
-        parameters: manifest::parameters(plan)?,
-        inputs,
-        files: files
-            .par_iter()
-            .map(|f| entry(out, f))
-            .collect::<Result<_>>()?,
-    };
-    let text = serde_json::to_string_pretty(&manifest)
-        .map_err(|e| Error::invalid("manifest", e.to_string()))?;
-    io::write_atomic(&out.join("manifest.json"), format!("{text}\n").as_bytes())?;
-    let bj = serde_json::to_string_pretty(&build_json)
-        .map_err(|e| Error::invalid("build.json", e.to_string()))?;
-    io::write_atomic(&out.join("build.json"), format!("{bj}\n").as_bytes())?;
-    let mut new = files;
-    for f in ["timings.parquet", "build.json", "manifest.json"] {
-        if staging.join(f).is_file() {
-            new.push(f.to_string());
-        }
-    }
-    publish::publish(&staging, target, &new)?;
-    Ok(model)
+    Ok(inputs)
 }
