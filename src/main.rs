@@ -197,195 +197,235 @@ enum Command {
     Detect(DetectArgs),
     /// Train the landmark detector (eye corners, nostrils) on the recipe's
     /// train split and write it to landmarks.model, with its report.
-    Train {
-        /// The recipe.
-        recipe: PathBuf,
-        /// Train only when the recipe detects with a model that is not
-        /// there yet (and generate a generated input first); else do
-        /// nothing. The first job of a sharded build.
-        #[arg(long)]
-        if_missing: bool,
-        /// The stage cache folder (as for the build).
-        #[arg(long, value_name = "DIR")]
-        cache: Option<PathBuf>,
-        /// Worker threads, 1 to 1024 (default: all cores).
-        #[arg(long, value_parser = threads_arg)]
-        threads: Option<usize>,
-        /// No progress output.
-        #[arg(long)]
-        quiet: bool,
-    },
+    Train(TrainArgs),
     /// Build (or update) the corpus and report the landmark accuracy per
     /// landmark and split (landmark_accuracy.parquet and .md in the corpus).
-    Eval {
-        /// The recipe.
-        recipe: PathBuf,
-        /// Worker threads, 1 to 1024 (default: all cores).
-        #[arg(long, value_parser = threads_arg)]
-        threads: Option<usize>,
-        /// No progress output.
-        #[arg(long)]
-        quiet: bool,
-    },
+    Eval(EvalArgs),
     /// Build (or update) the corpus and report its shape model: a PCA of
     /// the train split's registered faces (model/ in the corpus,
     /// docs/model.md) with its compactness, generalisation and specificity.
-    Model {
-        /// The recipe.
-        recipe: PathBuf,
-        /// Worker threads, 1 to 1024 (default: all cores).
-        #[arg(long, value_parser = threads_arg)]
-        threads: Option<usize>,
-        /// No progress output.
-        #[arg(long)]
-        quiet: bool,
-    },
+    Model(ModelArgs),
     /// Write synthetic face scans with landmarks and dense ground truth.
-    Synth {
-        /// Output folder.
-        #[arg(long)]
-        out: PathBuf,
-        /// Number of faces.
-        #[arg(long, default_value_t = 24)]
-        faces: usize,
-        /// Vertices per scan (BJUT scans have about 65,000).
-        #[arg(long, default_value_t = 65_000)]
-        vertices: usize,
-        /// Vertices of the reference face.
-        #[arg(long, default_value_t = 30_000)]
-        reference_vertices: usize,
-        /// Seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Worker threads, 1 to 1024 (default: all cores).
-        #[arg(long, value_parser = threads_arg)]
-        threads: Option<usize>,
-    },
+    Synth(SynthArgs),
     /// Freeze the built corpus into `<releases>/X.Y.Z/` with a data card,
     /// figures, a changelog and a manifest of hashes (schemas/release.md).
-    Release {
-        /// The recipe of the corpus (build it first).
-        recipe: PathBuf,
-        /// The version to publish (default: the recipe's corpus.version).
-        #[arg(long)]
-        version: Option<String>,
-        /// Publish the test split's scans but not its registered shapes
-        /// and landmarks; those go to `<releases>/X.Y.Z.sealed/`, which
-        /// `score` reads (docs/benchmark.md).
-        #[arg(long)]
-        withhold_test: bool,
-        /// Leave out the baselines of the data card (they register the
-        /// test scans again with the other preset).
-        #[arg(long)]
-        no_baselines: bool,
-    },
+    Release(ReleaseArgs),
     /// Check a release folder against its manifest: names every missing,
     /// extra or changed file; non-zero exit on any mismatch.
-    Verify {
-        /// The release folder (`<releases>/X.Y.Z`).
-        dir: PathBuf,
-        /// The blake3 of the release's manifest.json as published (printed
-        /// by `release` and `verify`); the release must have exactly it.
-        #[arg(long)]
-        manifest_blake3: Option<String>,
-    },
+    Verify(VerifyArgs),
     /// Score a method's output against a corpus or a release: meshes in
     /// the reference topology (correspondence), landmark files
     /// (landmarks) or meshes of any topology with their landmarks
     /// (reconstruction), one per face named by its id (docs/benchmark.md).
     /// Prints the Markdown report.
-    Score {
-        /// The release folder (`<releases>/X.Y.Z`) or corpus folder.
-        target: PathBuf,
-        /// The folder of per-face files (`<face>.off`, `<face>.landmarks.json`).
-        #[arg(long)]
-        submission: PathBuf,
-        /// correspondence, landmarks or reconstruction.
-        #[arg(long, default_value = "correspondence")]
-        task: facecorpus::score::Task,
-        /// The faces scored: test, train or all (registered faces only).
-        #[arg(long, default_value = "test")]
-        split: facecorpus::score::Split,
-        /// The submission's frame: corpus (canonical axes, mm, as
-        /// shapes.parquet) or input (each scan's own axes and units).
-        #[arg(long, default_value = "corpus")]
-        frame: facecorpus::score::SubmissionFrame,
-        /// Reconstruction: similarity or rigid alignment on the landmarks.
-        #[arg(long, default_value = "similarity")]
-        alignment: facecorpus::score::Alignment,
-        /// A release whose test split is withheld: its sealed folder
-        /// (default: X.Y.Z.sealed beside the release).
-        #[arg(long)]
-        sealed: Option<PathBuf>,
-        /// Correspondence: score against the meshes of this folder (such
-        /// as a synthetic corpus's dense truth, `<face>.off` in the
-        /// reference's topology) instead of the corpus's registered faces.
-        #[arg(long)]
-        truth: Option<PathBuf>,
-        /// Also write the score as JSON here.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// Also write the Markdown report here.
-        #[arg(long)]
-        markdown: Option<PathBuf>,
-    },
+    Score(ScoreArgs),
     /// Remove the stage cache's entries that no current face of the
     /// recipes uses (give every recipe that shares the cache), and say how
     /// many bytes that freed.
-    Gc {
-        /// The recipes whose faces' entries are kept.
-        #[arg(required = true)]
-        recipes: Vec<PathBuf>,
-        /// The stage cache folder (as for the build).
-        #[arg(long, value_name = "DIR")]
-        cache: Option<PathBuf>,
-        /// Only say what would be removed.
-        #[arg(long)]
-        dry_run: bool,
-    },
+    Gc(GcArgs),
     /// Build the corpus on a Slurm cluster: submit a training job, an
     /// array of N shard builds after it and the merge after them
     /// (`sbatch --dependency=afterok`); scripts and logs in
     /// <output>/.slurm (docs/scaling.md).
-    Slurm {
-        /// The recipe.
-        recipe: PathBuf,
-        /// Shards (array tasks).
-        #[arg(long)]
-        shards: u32,
-        /// The partition to run in (default: the cluster's).
-        #[arg(long)]
-        partition: Option<String>,
-        /// Each job's time limit, as Slurm writes it (30, 2:00:00, 1-00:00:00).
-        #[arg(long)]
-        time: Option<String>,
-        /// Cores per job; the build runs that many threads.
-        #[arg(long, default_value_t = 1)]
-        cpus: u32,
-        /// The stage cache folder every job uses (on a file system all nodes share).
-        #[arg(long, value_name = "DIR")]
-        cache: Option<PathBuf>,
-        /// Print the scripts; write and submit nothing.
-        #[arg(long)]
-        dry_run: bool,
-    },
+    Slurm(SlurmArgs),
     /// Read one scan and say what was read: format and variant, counts,
     /// colours, texture, normals, bounding box, what was dropped and why;
     /// non-zero exit when the reader refuses the file.
-    Info {
-        /// The scan (BJUT text .txt, .off, .obj, .ply, .stl).
-        scan: PathBuf,
-        /// Print one JSON object instead of text.
-        #[arg(long)]
-        json: bool,
-        /// The scan's units (mm, cm or m): also give the bounding box in mm.
-        #[arg(long)]
-        units: Option<String>,
-        /// Also find the scan's frame as `up = "auto"` does (the axes to
-        /// declare in a recipe; --units, mm by default, must be right).
-        #[arg(long)]
-        frame: bool,
-    },
+    Info(InfoArgs),
+}
+
+/// The arguments of `build-corpus train`.
+#[derive(Args)]
+struct TrainArgs {
+    /// The recipe.
+    recipe: PathBuf,
+    /// Train only when the recipe detects with a model that is not
+    /// there yet (and generate a generated input first); else do
+    /// nothing. The first job of a sharded build.
+    #[arg(long)]
+    if_missing: bool,
+    /// The stage cache folder (as for the build).
+    #[arg(long, value_name = "DIR")]
+    cache: Option<PathBuf>,
+    /// Worker threads, 1 to 1024 (default: all cores).
+    #[arg(long, value_parser = threads_arg)]
+    threads: Option<usize>,
+    /// No progress output.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// The arguments of `build-corpus eval`.
+#[derive(Args)]
+struct EvalArgs {
+    /// The recipe.
+    recipe: PathBuf,
+    /// Worker threads, 1 to 1024 (default: all cores).
+    #[arg(long, value_parser = threads_arg)]
+    threads: Option<usize>,
+    /// No progress output.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// The arguments of `build-corpus model`.
+#[derive(Args)]
+struct ModelArgs {
+    /// The recipe.
+    recipe: PathBuf,
+    /// Worker threads, 1 to 1024 (default: all cores).
+    #[arg(long, value_parser = threads_arg)]
+    threads: Option<usize>,
+    /// No progress output.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// The arguments of `build-corpus synth`.
+#[derive(Args)]
+struct SynthArgs {
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of faces.
+    #[arg(long, default_value_t = 24)]
+    faces: usize,
+    /// Vertices per scan (BJUT scans have about 65,000).
+    #[arg(long, default_value_t = 65_000)]
+    vertices: usize,
+    /// Vertices of the reference face.
+    #[arg(long, default_value_t = 30_000)]
+    reference_vertices: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads, 1 to 1024 (default: all cores).
+    #[arg(long, value_parser = threads_arg)]
+    threads: Option<usize>,
+}
+
+/// The arguments of `build-corpus release`.
+#[derive(Args)]
+struct ReleaseArgs {
+    /// The recipe of the corpus (build it first).
+    recipe: PathBuf,
+    /// The version to publish (default: the recipe's corpus.version).
+    #[arg(long)]
+    version: Option<String>,
+    /// Publish the test split's scans but not its registered shapes
+    /// and landmarks; those go to `<releases>/X.Y.Z.sealed/`, which
+    /// `score` reads (docs/benchmark.md).
+    #[arg(long)]
+    withhold_test: bool,
+    /// Leave out the baselines of the data card (they register the
+    /// test scans again with the other preset).
+    #[arg(long)]
+    no_baselines: bool,
+}
+
+/// The arguments of `build-corpus verify`.
+#[derive(Args)]
+struct VerifyArgs {
+    /// The release folder (`<releases>/X.Y.Z`).
+    dir: PathBuf,
+    /// The blake3 of the release's manifest.json as published (printed
+    /// by `release` and `verify`); the release must have exactly it.
+    #[arg(long)]
+    manifest_blake3: Option<String>,
+}
+
+/// The arguments of `build-corpus score`.
+#[derive(Args)]
+struct ScoreArgs {
+    /// The release folder (`<releases>/X.Y.Z`) or corpus folder.
+    target: PathBuf,
+    /// The folder of per-face files (`<face>.off`, `<face>.landmarks.json`).
+    #[arg(long)]
+    submission: PathBuf,
+    /// correspondence, landmarks or reconstruction.
+    #[arg(long, default_value = "correspondence")]
+    task: facecorpus::score::Task,
+    /// The faces scored: test, train or all (registered faces only).
+    #[arg(long, default_value = "test")]
+    split: facecorpus::score::Split,
+    /// The submission's frame: corpus (canonical axes, mm, as
+    /// shapes.parquet) or input (each scan's own axes and units).
+    #[arg(long, default_value = "corpus")]
+    frame: facecorpus::score::SubmissionFrame,
+    /// Reconstruction: similarity or rigid alignment on the landmarks.
+    #[arg(long, default_value = "similarity")]
+    alignment: facecorpus::score::Alignment,
+    /// A release whose test split is withheld: its sealed folder
+    /// (default: X.Y.Z.sealed beside the release).
+    #[arg(long)]
+    sealed: Option<PathBuf>,
+    /// Correspondence: score against the meshes of this folder (such
+    /// as a synthetic corpus's dense truth, `<face>.off` in the
+    /// reference's topology) instead of the corpus's registered faces.
+    #[arg(long)]
+    truth: Option<PathBuf>,
+    /// Also write the score as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Also write the Markdown report here.
+    #[arg(long)]
+    markdown: Option<PathBuf>,
+}
+
+/// The arguments of `build-corpus gc`.
+#[derive(Args)]
+struct GcArgs {
+    /// The recipes whose faces' entries are kept.
+    #[arg(required = true)]
+    recipes: Vec<PathBuf>,
+    /// The stage cache folder (as for the build).
+    #[arg(long, value_name = "DIR")]
+    cache: Option<PathBuf>,
+    /// Only say what would be removed.
+    #[arg(long)]
+    dry_run: bool,
+}
+
+/// The arguments of `build-corpus slurm`.
+#[derive(Args)]
+struct SlurmArgs {
+    /// The recipe.
+    recipe: PathBuf,
+    /// Shards (array tasks).
+    #[arg(long)]
+    shards: u32,
+    /// The partition to run in (default: the cluster's).
+    #[arg(long)]
+    partition: Option<String>,
+    /// Each job's time limit, as Slurm writes it (30, 2:00:00, 1-00:00:00).
+    #[arg(long)]
+    time: Option<String>,
+    /// Cores per job; the build runs that many threads.
+    #[arg(long, default_value_t = 1)]
+    cpus: u32,
+    /// The stage cache folder every job uses (on a file system all nodes share).
+    #[arg(long, value_name = "DIR")]
+    cache: Option<PathBuf>,
+    /// Print the scripts; write and submit nothing.
+    #[arg(long)]
+    dry_run: bool,
+}
+
+/// The arguments of `build-corpus info`.
+#[derive(Args)]
+struct InfoArgs {
+    /// The scan (BJUT text .txt, .off, .obj, .ply, .stl).
+    scan: PathBuf,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// The scan's units (mm, cm or m): also give the bounding box in mm.
+    #[arg(long)]
+    units: Option<String>,
+    /// Also find the scan's frame as `up = "auto"` does (the axes to
+    /// declare in a recipe; --units, mm by default, must be right).
+    #[arg(long)]
+    frame: bool,
 }
 
 fn print_summary(s: &BuildSummary, quiet: bool) {
@@ -785,293 +825,293 @@ fn main() -> ExitCode {
             let scan_args = args.scan_args.clone();
             scan_args.run(|| detect_command(args))
         }
-        Some(Command::Train {
+        Some(Command::Train(args)) => args.run(),
+        Some(Command::Eval(args)) => args.run(),
+        Some(Command::Model(args)) => args.run(),
+        Some(Command::Synth(args)) => args.run(),
+        Some(Command::Release(args)) => args.run(),
+        Some(Command::Score(args)) => args.run(),
+        Some(Command::Verify(args)) => args.run(),
+        Some(Command::Gc(args)) => args.run(),
+        Some(Command::Slurm(args)) => args.run(),
+        Some(Command::Info(args)) => args.run(),
+        None => cli.build.run(),
+    }
+}
+
+impl TrainArgs {
+    /// Runs `build-corpus train`.
+    fn run(self) -> ExitCode {
+        let TrainArgs {
             recipe,
             if_missing,
             cache,
             threads,
             quiet,
-        }) => {
-            let plan = match load_plan_with(&recipe, cache.as_deref()) {
-                Ok(p) => p,
-                Err(code) => return code,
-            };
-            let opts = BuildOptions {
-                threads,
-                quiet,
-                ..Default::default()
-            };
-            let trained = if if_missing {
-                pipeline::train_if_missing(&plan, &opts).map(|(generated, t)| {
-                    if let Some(g) = generated {
-                        eprintln!("{g}");
-                    }
-                    if t.is_none() {
-                        eprintln!(
-                            "nothing to train: {}",
-                            if plan.detects() && plan.trained {
-                                format!("the landmark model {} is there", plan.model.display())
-                            } else {
-                                "the recipe detects with no trained model".to_string()
-                            }
-                        );
-                    }
-                    t
-                })
-            } else {
-                pipeline::train(&plan, &opts).map(Some)
-            };
-            match trained {
-                Ok(None) => ExitCode::SUCCESS,
-                Ok(Some(t)) => {
-                    for (id, why) in &t.skipped {
-                        eprintln!("  skipped {id}: {why}");
-                    }
-                    println!("{}", t.markdown);
-                    eprintln!("{}", t.summary());
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
-            }
-        }
-        Some(Command::Eval {
-            recipe,
+        } = self;
+        let plan = match load_plan_with(&recipe, cache.as_deref()) {
+            Ok(p) => p,
+            Err(code) => return code,
+        };
+        let opts = BuildOptions {
             threads,
             quiet,
-        }) => {
-            let plan = match load_plan(&recipe) {
-                Ok(p) => p,
-                Err(code) => return code,
-            };
-            if !plan.detects() {
-                eprintln!("error: {}: eval compares detected landmarks with the landmark files; set [landmarks] source = \"detect\"", recipe.display());
-                return ExitCode::from(1);
-            }
-            let opts = BuildOptions {
-                threads,
-                quiet,
-                ..Default::default()
-            };
-            match pipeline::build(&plan, &opts) {
-                Ok(s) => {
-                    print_summary(&s, quiet);
-                    let md = plan.output.join("landmark_accuracy.md");
-                    match std::fs::read_to_string(&md) {
-                        Ok(t) => {
-                            println!("{t}");
-                            eprintln!("wrote {} and landmark_accuracy.parquet", md.display());
-                            ExitCode::SUCCESS
-                        }
-                        Err(_) => {
-                            eprintln!("error: no face has both detected landmarks and a landmark file, so there is nothing to evaluate");
-                            ExitCode::from(1)
-                        }
-                    }
+            ..Default::default()
+        };
+        let trained = if if_missing {
+            pipeline::train_if_missing(&plan, &opts).map(|(generated, t)| {
+                if let Some(g) = generated {
+                    eprintln!("{g}");
                 }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
-            }
-        }
-        Some(Command::Model {
-            recipe,
-            threads,
-            quiet,
-        }) => {
-            let plan = match load_plan(&recipe) {
-                Ok(p) => p,
-                Err(code) => return code,
-            };
-            if !plan.shape_model.enabled {
-                eprintln!(
-                    "error: {}: [model] enabled = false turns the shape model off; remove that line",
-                    recipe.display()
-                );
-                return ExitCode::from(1);
-            }
-            let opts = BuildOptions {
-                threads,
-                quiet,
-                ..Default::default()
-            };
-            let s = match pipeline::build(&plan, &opts) {
-                Ok(s) => s,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(1);
-                }
-            };
-            print_summary(&s, quiet);
-            match facecorpus::release::read::model(&plan.output) {
-                Ok(Some((info, rows))) => {
-                    println!(
-                        "# Shape model of {} {}\n\n{} components from {} train faces over {} vertices ({} alignment); generalisation: {}.\n\n{}",
-                        plan.name,
-                        plan.version,
-                        info.components,
-                        info.train_faces.len(),
-                        info.vertices,
-                        info.params.alignment.as_str(),
-                        info.generalisation.method,
-                        facecorpus::corpus::shape::markdown(
-                            &rows,
-                            &facecorpus::corpus::shape::table_counts(&info)
-                        )
-                    );
-                    eprintln!("wrote {}", plan.output.join("model").display());
-                    ExitCode::SUCCESS
-                }
-                Ok(None) => {
+                if t.is_none() {
                     eprintln!(
-                        "error: {}",
-                        s.model.unwrap_or_else(|| "no shape model was built".into())
+                        "nothing to train: {}",
+                        if plan.detects() && plan.trained {
+                            format!("the landmark model {} is there", plan.model.display())
+                        } else {
+                            "the recipe detects with no trained model".to_string()
+                        }
                     );
-                    ExitCode::from(1)
                 }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
+                t
+            })
+        } else {
+            pipeline::train(&plan, &opts).map(Some)
+        };
+        match trained {
+            Ok(None) => ExitCode::SUCCESS,
+            Ok(Some(t)) => {
+                for (id, why) in &t.skipped {
+                    eprintln!("  skipped {id}: {why}");
                 }
+                println!("{}", t.markdown);
+                eprintln!("{}", t.summary());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
             }
         }
-        Some(Command::Synth {
+    }
+}
+
+impl EvalArgs {
+    /// Runs `build-corpus eval`.
+    fn run(self) -> ExitCode {
+        let EvalArgs {
+            recipe,
+            threads,
+            quiet,
+        } = self;
+        let plan = match load_plan(&recipe) {
+            Ok(p) => p,
+            Err(code) => return code,
+        };
+        if !plan.detects() {
+            eprintln!("error: {}: eval compares detected landmarks with the landmark files; set [landmarks] source = \"detect\"", recipe.display());
+            return ExitCode::from(1);
+        }
+        let opts = BuildOptions {
+            threads,
+            quiet,
+            ..Default::default()
+        };
+        match pipeline::build(&plan, &opts) {
+            Ok(s) => {
+                print_summary(&s, quiet);
+                let md = plan.output.join("landmark_accuracy.md");
+                match std::fs::read_to_string(&md) {
+                    Ok(t) => {
+                        println!("{t}");
+                        eprintln!("wrote {} and landmark_accuracy.parquet", md.display());
+                        ExitCode::SUCCESS
+                    }
+                    Err(_) => {
+                        eprintln!("error: no face has both detected landmarks and a landmark file, so there is nothing to evaluate");
+                        ExitCode::from(1)
+                    }
+                }
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
+impl ModelArgs {
+    /// Runs `build-corpus model`.
+    fn run(self) -> ExitCode {
+        let ModelArgs {
+            recipe,
+            threads,
+            quiet,
+        } = self;
+        let plan = match load_plan(&recipe) {
+            Ok(p) => p,
+            Err(code) => return code,
+        };
+        if !plan.shape_model.enabled {
+            eprintln!(
+                "error: {}: [model] enabled = false turns the shape model off; remove that line",
+                recipe.display()
+            );
+            return ExitCode::from(1);
+        }
+        let opts = BuildOptions {
+            threads,
+            quiet,
+            ..Default::default()
+        };
+        let s = match pipeline::build(&plan, &opts) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(1);
+            }
+        };
+        print_summary(&s, quiet);
+        match facecorpus::release::read::model(&plan.output) {
+            Ok(Some((info, rows))) => {
+                println!(
+                    "# Shape model of {} {}\n\n{} components from {} train faces over {} vertices ({} alignment); generalisation: {}.\n\n{}",
+                    plan.name,
+                    plan.version,
+                    info.components,
+                    info.train_faces.len(),
+                    info.vertices,
+                    info.params.alignment.as_str(),
+                    info.generalisation.method,
+                    facecorpus::corpus::shape::markdown(
+                        &rows,
+                        &facecorpus::corpus::shape::table_counts(&info)
+                    )
+                );
+                eprintln!("wrote {}", plan.output.join("model").display());
+                ExitCode::SUCCESS
+            }
+            Ok(None) => {
+                eprintln!(
+                    "error: {}",
+                    s.model.unwrap_or_else(|| "no shape model was built".into())
+                );
+                ExitCode::from(1)
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
+impl SynthArgs {
+    /// Runs `build-corpus synth`.
+    fn run(self) -> ExitCode {
+        let SynthArgs {
             out,
             faces,
             vertices,
             reference_vertices,
             seed,
             threads,
-        }) => {
-            if let Err(e) =
-                facecorpus::limits::generated("synth", faces, vertices, Some(reference_vertices), 0)
-            {
-                eprintln!("error: {e}");
-                return ExitCode::from(1);
+        } = self;
+        if let Err(e) =
+            facecorpus::limits::generated("synth", faces, vertices, Some(reference_vertices), 0)
+        {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+        let opts = facecorpus::synth::SynthOptions {
+            faces,
+            scan_vertices: vertices,
+            reference_vertices,
+            seed,
+            ..Default::default()
+        };
+        let res = in_pool(threads, || facecorpus::synth::write_dataset(&out, &opts))
+            .and_then(|r| r.map_err(|e| e.to_string()));
+        match res {
+            Ok(_) => {
+                eprintln!(
+                    "wrote {faces} synthetic scans and the reference to {}",
+                    out.display()
+                );
+                ExitCode::SUCCESS
             }
-            let opts = facecorpus::synth::SynthOptions {
-                faces,
-                scan_vertices: vertices,
-                reference_vertices,
-                seed,
-                ..Default::default()
-            };
-            let res = in_pool(threads, || facecorpus::synth::write_dataset(&out, &opts))
-                .and_then(|r| r.map_err(|e| e.to_string()));
-            match res {
-                Ok(_) => {
-                    eprintln!(
-                        "wrote {faces} synthetic scans and the reference to {}",
-                        out.display()
-                    );
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
             }
         }
-        Some(Command::Release {
+    }
+}
+
+impl ReleaseArgs {
+    /// Runs `build-corpus release`.
+    fn run(self) -> ExitCode {
+        let ReleaseArgs {
             recipe,
             version,
             withhold_test,
             no_baselines,
-        }) => {
-            let plan = match load_plan(&recipe) {
-                Ok(p) => p,
-                Err(code) => return code,
-            };
-            let opts = facecorpus::release::ReleaseOptions {
-                version,
-                withhold_test,
-                no_baselines,
-            };
-            match facecorpus::release::release_with(&plan, &opts) {
-                Ok(s) => {
-                    for w in &s.warnings {
-                        eprintln!("warning: {w}");
-                    }
-                    eprintln!(
-                        "released {} {} to {} ({} files and manifest.json, {:.1} MB; {})",
-                        plan.name,
-                        s.version,
-                        s.dir.display(),
-                        s.files,
-                        s.bytes as f64 / 1e6,
-                        s.changelog.one_line()
-                    );
-                    eprintln!(
-                        "manifest blake3 {} (cite it; `build-corpus verify {} --manifest-blake3 {}` checks it)",
-                        s.manifest_blake3,
-                        s.dir.display(),
-                        s.manifest_blake3
-                    );
-                    if let Some((dir, h)) = &s.sealed {
-                        eprintln!(
-                            "the test split's answers are sealed in {} (manifest blake3 {h}); keep that folder private: `build-corpus score {} --submission DIR` reads it",
-                            dir.display(),
-                            s.dir.display()
-                        );
-                    }
-                    ExitCode::SUCCESS
+        } = self;
+        let plan = match load_plan(&recipe) {
+            Ok(p) => p,
+            Err(code) => return code,
+        };
+        let opts = facecorpus::release::ReleaseOptions {
+            version,
+            withhold_test,
+            no_baselines,
+        };
+        match facecorpus::release::release_with(&plan, &opts) {
+            Ok(s) => {
+                for w in &s.warnings {
+                    eprintln!("warning: {w}");
                 }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
+                eprintln!(
+                    "released {} {} to {} ({} files and manifest.json, {:.1} MB; {})",
+                    plan.name,
+                    s.version,
+                    s.dir.display(),
+                    s.files,
+                    s.bytes as f64 / 1e6,
+                    s.changelog.one_line()
+                );
+                eprintln!(
+                    "manifest blake3 {} (cite it; `build-corpus verify {} --manifest-blake3 {}` checks it)",
+                    s.manifest_blake3,
+                    s.dir.display(),
+                    s.manifest_blake3
+                );
+                if let Some((dir, h)) = &s.sealed {
+                    eprintln!(
+                        "the test split's answers are sealed in {} (manifest blake3 {h}); keep that folder private: `build-corpus score {} --submission DIR` reads it",
+                        dir.display(),
+                        s.dir.display()
+                    );
                 }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
             }
         }
-        Some(Command::Score {
-            target,
-            submission,
-            task,
-            split,
-            frame,
-            alignment,
-            sealed,
-            truth,
-            json,
-            markdown,
-        }) => {
-            let req = facecorpus::score::Request {
-                target,
-                submission,
-                task,
-                split,
-                frame,
-                alignment,
-                sealed,
-                truth,
-            };
-            let written = facecorpus::score::score(&req).and_then(|score| {
-                let md = score.markdown();
-                if let Some(p) = &json {
-                    facecorpus::io::write_atomic(p, score.json().as_bytes())?;
-                }
-                if let Some(p) = &markdown {
-                    facecorpus::io::write_atomic(p, md.as_bytes())?;
-                }
-                Ok(md)
-            });
-            match written {
-                Ok(md) => {
-                    print!("{md}");
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
-            }
-        }
-        Some(Command::Verify {
+    }
+}
+
+impl VerifyArgs {
+    /// Runs `build-corpus verify`.
+    fn run(self) -> ExitCode {
+        let VerifyArgs {
             dir,
             manifest_blake3,
-        }) => match facecorpus::release::verify(&dir) {
+        } = self;
+        match facecorpus::release::verify(&dir) {
             Ok(mut r) => {
                 if let Some(want) = manifest_blake3 {
                     if want.trim().to_ascii_lowercase() != r.manifest_blake3 {
@@ -1127,16 +1167,77 @@ fn main() -> ExitCode {
                 eprintln!("error: {e}");
                 ExitCode::from(1)
             }
-        },
-        Some(Command::Gc {
+        }
+    }
+}
+
+impl ScoreArgs {
+    /// Runs `build-corpus score`.
+    fn run(self) -> ExitCode {
+        let ScoreArgs {
+            target,
+            submission,
+            task,
+            split,
+            frame,
+            alignment,
+            sealed,
+            truth,
+            json,
+            markdown,
+        } = self;
+        let req = facecorpus::score::Request {
+            target,
+            submission,
+            task,
+            split,
+            frame,
+            alignment,
+            sealed,
+            truth,
+        };
+        let written = facecorpus::score::score(&req).and_then(|score| {
+            let md = score.markdown();
+            if let Some(p) = &json {
+                facecorpus::io::write_atomic(p, score.json().as_bytes())?;
+            }
+            if let Some(p) = &markdown {
+                facecorpus::io::write_atomic(p, md.as_bytes())?;
+            }
+            Ok(md)
+        });
+        match written {
+            Ok(md) => {
+                print!("{md}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
+impl GcArgs {
+    /// Runs `build-corpus gc`.
+    fn run(self) -> ExitCode {
+        let GcArgs {
             recipes,
             cache,
             dry_run,
-        }) => match cluster_cli::plans(&recipes, cache.as_deref()) {
+        } = self;
+        match cluster_cli::plans(&recipes, cache.as_deref()) {
             Ok(plans) => cluster_cli::gc(&plans, dry_run),
             Err(code) => code,
-        },
-        Some(Command::Slurm {
+        }
+    }
+}
+
+impl SlurmArgs {
+    /// Runs `build-corpus slurm`.
+    fn run(self) -> ExitCode {
+        let SlurmArgs {
             recipe,
             shards,
             partition,
@@ -1144,7 +1245,8 @@ fn main() -> ExitCode {
             cpus,
             cache,
             dry_run,
-        }) => match load_plan_with(&recipe, cache.as_deref()) {
+        } = self;
+        match load_plan_with(&recipe, cache.as_deref()) {
             Ok(plan) => {
                 let o = facecorpus::cluster::SlurmOptions {
                     shards,
@@ -1156,80 +1258,91 @@ fn main() -> ExitCode {
                 cluster_cli::slurm(&plan, &o, dry_run)
             }
             Err(code) => code,
-        },
-        Some(Command::Info {
+        }
+    }
+}
+
+impl InfoArgs {
+    /// Runs `build-corpus info`.
+    fn run(self) -> ExitCode {
+        let InfoArgs {
             scan,
             json,
             units,
             frame,
-        }) => {
-            let units = match units
-                .map(|u| {
-                    u.parse::<facecorpus::frame::Units>()
-                        .map_err(|e| format!("--{e}"))
-                })
-                .transpose()
-            {
-                Ok(u) => u,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            match info::info(&scan, units, frame) {
-                Ok(i) => {
-                    if json {
-                        match serde_json::to_string_pretty(&i) {
-                            Ok(t) => println!("{t}"),
-                            Err(e) => {
-                                eprintln!("error: {e}");
-                                return ExitCode::from(1);
-                            }
+        } = self;
+        let units = match units
+            .map(|u| {
+                u.parse::<facecorpus::frame::Units>()
+                    .map_err(|e| format!("--{e}"))
+            })
+            .transpose()
+        {
+            Ok(u) => u,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
+        };
+        match info::info(&scan, units, frame) {
+            Ok(i) => {
+                if json {
+                    match serde_json::to_string_pretty(&i) {
+                        Ok(t) => println!("{t}"),
+                        Err(e) => {
+                            eprintln!("error: {e}");
+                            return ExitCode::from(1);
                         }
-                    } else {
-                        print!("{}", info::text(&i));
                     }
-                    ExitCode::SUCCESS
+                } else {
+                    print!("{}", info::text(&i));
                 }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
             }
         }
-        None => {
-            let Some(recipe) = cli.build.recipe else {
-                eprintln!("error: give a recipe (build-corpus recipes/demo.toml) or a subcommand; see --help");
-                return ExitCode::from(2);
-            };
-            let plan = match load_plan_with(&recipe, cli.build.cache.as_deref()) {
-                Ok(p) => p,
-                Err(code) => return code,
-            };
-            let opts = BuildOptions {
-                threads: cli.build.threads,
-                strict: cli.build.strict,
-                quiet: cli.build.quiet,
-                shard: cli.build.shard,
-                merge: cli.build.merge,
-                progress: None,
-            };
-            match pipeline::build(&plan, &opts) {
-                Ok(s) => {
-                    print_summary(&s, opts.quiet);
-                    if opts.strict && !s.rejected.is_empty() {
-                        eprintln!(
-                            "error: {} scan(s) rejected and --strict is set",
-                            s.rejected.len()
-                        );
-                        return ExitCode::from(3);
-                    }
-                    ExitCode::SUCCESS
+    }
+}
+
+impl BuildArgs {
+    /// Runs the build of a recipe (`build-corpus RECIPE`).
+    fn run(self) -> ExitCode {
+        let Some(recipe) = self.recipe else {
+            eprintln!(
+                "error: give a recipe (build-corpus recipes/demo.toml) or a subcommand; see --help"
+            );
+            return ExitCode::from(2);
+        };
+        let plan = match load_plan_with(&recipe, self.cache.as_deref()) {
+            Ok(p) => p,
+            Err(code) => return code,
+        };
+        let opts = BuildOptions {
+            threads: self.threads,
+            strict: self.strict,
+            quiet: self.quiet,
+            shard: self.shard,
+            merge: self.merge,
+            progress: None,
+        };
+        match pipeline::build(&plan, &opts) {
+            Ok(s) => {
+                print_summary(&s, opts.quiet);
+                if opts.strict && !s.rejected.is_empty() {
+                    eprintln!(
+                        "error: {} scan(s) rejected and --strict is set",
+                        s.rejected.len()
+                    );
+                    return ExitCode::from(3);
                 }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
             }
         }
     }
