@@ -10,6 +10,8 @@
 
 // Parameter checks are written `!(x > 0.0)` on purpose: a NaN must fail them.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Every public item is documented; a new one without a comment fails clippy -D warnings.
+#![warn(missing_docs)]
 
 pub mod cluster;
 pub mod corpus;
