@@ -1,13 +1,16 @@
 //! The build's inputs: the scans a recipe selects, their splits, hashes
-//! and cache keys, and the generated inputs made on first use.
+//! and cache keys (with the trained model they depend on, [`ModelInfo`]),
+//! and the generated inputs made on first use.
 
-use super::*;
-
-/// Hex blake3 of a file, or an I/O error naming it.
-pub fn hash_file(path: &Path) -> Result<(String, Vec<u8>)> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    Ok((blake3::hash(&bytes).to_hex().to_string(), bytes))
-}
+use super::stages::{features_used, hash_file, hks_steps_used};
+use crate::corpus::cache::StageKey;
+use crate::corpus::record::{versions, FaceInput};
+use crate::error::{Error, Result};
+use crate::io;
+use crate::landmarks::trained::TrainedModel;
+use crate::recipe::{InputMode, Plan, DEFAULT_GLOB};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
 
 /// The split of face `id` under `seed`: stable when faces are added.
 pub fn split_of(id: &str, seed: u64, test_fraction: f64) -> &'static str {
@@ -354,4 +357,38 @@ pub(super) fn hash_inputs(face: &FaceInput) -> Result<(String, Vec<u8>, String, 
         .map(|x| x.0)
         .unwrap_or_default();
     Ok((src_hash, scan_bytes, lm_hash, lm_ok, truth_hash))
+}
+
+/// The trained model a build detects with, and what its features keep.
+#[derive(Debug, Clone)]
+pub struct ModelInfo {
+    /// The model (None: no detection, or expert rules only).
+    pub model: Option<TrainedModel>,
+    /// blake3 of the model file ("" without one).
+    pub key: StageKey,
+    /// The heat-kernel steps the features stage keeps.
+    pub hks_steps: Vec<usize>,
+}
+
+impl ModelInfo {
+    /// No model: file landmarks, or expert rules only.
+    pub fn none(plan: &Plan) -> ModelInfo {
+        ModelInfo {
+            model: None,
+            key: StageKey(String::new()),
+            hks_steps: hks_steps_used(plan, None),
+        }
+    }
+
+    /// The model in `path`.
+    pub fn load(plan: &Plan, path: &Path) -> Result<ModelInfo> {
+        let (hash, bytes) = hash_file(path)?;
+        let model = TrainedModel::from_bytes(&bytes, path)?;
+        let hks_steps = hks_steps_used(plan, Some(&model));
+        Ok(ModelInfo {
+            model: Some(model),
+            key: StageKey(hash),
+            hks_steps,
+        })
+    }
 }

@@ -1,7 +1,9 @@
 //! The build's progress bars (indicatif, on a terminal) and the
 //! [`ProgressHook`] calls.
 
-use super::*;
+use super::options::{BuildOptions, ProgressHook};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
 
 /// The progress display: a bar over the faces and, under it, one line per
 /// worker thread with the face and stage it is working on. Hidden when

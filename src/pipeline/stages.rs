@@ -4,7 +4,33 @@
 //! need. The build ([`super`]) and the one-scan commands
 //! ([`crate::single`]) run the same functions.
 
-use super::*;
+use crate::corpus::cache::StageKey;
+use crate::corpus::record::{
+    stage_time, FaceInput, FaceResult, FaceShape, FaceSummary, FeatureArtefact, StageTime,
+    StepStats,
+};
+use crate::error::{Error, Result};
+use crate::frame::FrameTransform;
+use crate::geometry::features::{self, CompactFeatures, FeatureParams};
+use crate::geometry::spatial::SurfaceIndex;
+use crate::geometry::spikes::{self, DespikeParams, DespikeReport};
+use crate::geometry::{normalise, smooth};
+use crate::io::{self, landmarks as lmio};
+use crate::landmarks::detect::{self, FaceLandmarks};
+use crate::landmarks::pose::{self, FrameFound};
+use crate::landmarks::trained::TrainedModel;
+use crate::landmarks::{Anchor, LandmarkName, Landmarks};
+use crate::measure;
+use crate::mesh::clean::{self, CleanReport};
+use crate::mesh::Mesh;
+use crate::recipe::Plan;
+use crate::register::gates::{self, GateMetrics, GateParams};
+use crate::register::icp::RayCounts;
+use crate::register::{self, Reference};
+use crate::stats::Stats;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
 
 /// A scan after ingest, clean, normalise and spike removal (the `despike`
 /// artefact), and after smoothing (the `smooth` artefact).
@@ -521,4 +547,10 @@ pub fn register_and_measure(
             distance,
         },
     })))
+}
+
+/// Hex blake3 of a file, or an I/O error naming it.
+pub fn hash_file(path: &Path) -> Result<(String, Vec<u8>)> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    Ok((blake3::hash(&bytes).to_hex().to_string(), bytes))
 }

@@ -1,7 +1,22 @@
 //! Training the landmark detector on the train split, once per recipe, and
 //! its report.
 
-use super::*;
+use super::face::{front, Ctx, TrainInput};
+use super::inputs::{discover, ensure_input, hash_inputs, split_of, ModelInfo};
+use super::options::{thread_pool, BuildOptions};
+use super::progress::Progress;
+use super::stages::{hash_file, load_reference};
+use crate::corpus::cache::{Cache, StageKey};
+use crate::corpus::record::FaceInput;
+use crate::error::{Error, Result};
+use crate::io;
+use crate::landmarks::trained::{ControlSource, TrainReport, TrainedModel, TrainingFace};
+use crate::landmarks::Landmarks;
+use crate::recipe::{InputMode, Plan};
+use crate::register::Reference;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// What training did.
 #[derive(Debug, Clone)]
