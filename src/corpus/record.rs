@@ -149,7 +149,7 @@ pub struct FaceSummary {
     pub despike: Option<DespikeReport>,
     /// Wall time of tps, refit, icp and measure.
     pub ms: Vec<StageTime>,
-    /// The quality gates' metrics ([`gates`]), judged against the recipe's
+    /// The quality gates' metrics ([`gates`](crate::register::gates)), judged against the recipe's
     /// `[gates]` each build.
     pub gates: GateMetrics,
 }
@@ -160,7 +160,7 @@ pub struct FaceShape {
     /// Registered positions (reference topology), canonical, mm.
     pub positions: Vec<[f64; 3]>,
     /// Per vertex, the final distance to the scan surface (mm); NaN for a
-    /// vertex that does not lie over the scan (see [`measure`]).
+    /// vertex that does not lie over the scan (see [`measure`](crate::measure)).
     pub distance: Vec<f32>,
 }
 

@@ -29,7 +29,7 @@
 //! mesh.
 //!
 //! The artefacts of `despike` and `smooth` (the prepared scan), of
-//! `features` (compact, [`CompactFeatures`]) and of `register`+`measure`
+//! `features` (compact, [`CompactFeatures`](crate::geometry::features::CompactFeatures)) and of `register`+`measure`
 //! (the face result) are kept in the cache, each with the wall time of
 //! the stages that made it; `measure` shares the register entry because
 //! it needs every intermediate step, which is too large to keep. A face

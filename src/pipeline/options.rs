@@ -14,10 +14,10 @@ pub struct BuildOptions {
     /// No progress output.
     pub quiet: bool,
     /// Compute only this shard's faces into the cache, and write no
-    /// corpus ([`build_shard`]).
+    /// corpus ([`build_shard`](super::build_shard)).
     pub shard: Option<Shard>,
     /// This build merges `N` shards: report, per shard, the faces it had
-    /// to compute ([`BuildSummary::missing`]).
+    /// to compute ([`BuildSummary::missing`](super::BuildSummary::missing)).
     pub merge: Option<u32>,
     /// Called after every face, whatever `quiet` says (the Python
     /// package's progress bar).

@@ -1,7 +1,7 @@
 //! Registration: deforming the reference face onto a scan.
 //!
 //! [`register`] runs, in order: a thin-plate spline through the landmarks
-//! the reference and the scan share ([`tps`], thesis 5.2 and eq. 4.1); an
+//! the reference and the scan share ([`tps`](crate::geometry::tps), thesis 5.2 and eq. 4.1); an
 //! optional coarse-to-fine refit of that spline on gated closest-point
 //! matches ([`icp::refit_tps`]); with a shape model, its fit to the scan
 //! ([`prior`]: the model as a prior on where every vertex belongs); then

@@ -3,7 +3,7 @@
 //! ([`SealedManifest`], `X.Y.Z.sealed/` beside `X.Y.Z/`), and the hash
 //! helpers both use. The scorer ([`crate::score`]) reads releases through
 //! this module alone; making and verifying them is [`super`]'s and
-//! [`super::verify`]'s.
+//! [`verify`](fn@super::verify)'s.
 
 use crate::corpus::FileEntry;
 use crate::error::{Error, Result};

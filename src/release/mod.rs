@@ -23,12 +23,12 @@
 //! refused, and so is a version not above the latest release. The release
 //! is assembled in a hidden folder beside its final place and renamed into
 //! place at the end, so an interrupted release leaves nothing half-made
-//! (a later release removes such leftovers). [`verify`]
+//! (a later release removes such leftovers). [`verify`](fn@verify)
 //! (`build-corpus verify DIR`) recomputes every file's blake3 and size and
 //! reports missing, extra and changed files.
 //!
 //! The parts: [`meta`] (the optional metadata file beside the recipe),
-//! [`read`] (reading a corpus back), [`stats`], [`canvas`] and [`plot`]
+//! [`read`] (reading a corpus back), [`stats`](crate::stats), [`canvas`] and [`plot`]
 //! (drawing), [`figures`], [`changelog`] and [`card`] (data card and
 //! Croissant).
 
