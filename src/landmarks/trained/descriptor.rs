@@ -4,8 +4,8 @@
 //! thin-plate warp through the control landmarks that training and
 //! detection share.
 
+use super::params::MIN_CONTROL;
 use super::params::{Feature, TrainParams};
-use super::MIN_CONTROL;
 use crate::error::{Error, Result};
 use crate::geometry::depthmap::DepthMap;
 use crate::geometry::features::VertexFeatures;

@@ -4,8 +4,8 @@
 
 use super::descriptor::{check_features, control_names, fit_warp, nearest, Source};
 use super::model::{LandmarkModel, TrainedModel};
+use super::params::TRAINED;
 use super::params::{ClassifierChoice, Pick};
-use super::TRAINED;
 use crate::error::{Error, Result};
 use crate::geometry::features::VertexFeatures;
 use crate::geometry::spatial::SurfaceIndex;

@@ -34,8 +34,6 @@
 //! per landmark and face, partial selection with `select_nth_unstable`):
 //! 6 passes over 65,000 vertices cost about a millisecond, so no k-d tree.
 
-use crate::landmarks::LandmarkName;
-
 mod descriptor;
 mod detect;
 mod model;
@@ -46,39 +44,12 @@ pub(crate) use descriptor::Source;
 pub use descriptor::{HOLE_MAX_MM, RELIEF_DIRECTIONS};
 pub use detect::{detect, detect_with, refine, DetectOptions, DetectedLandmark, Detection};
 pub(crate) use detect::{detect_in, offsets_and_refine, redetect_in};
-pub use model::{ExpertOffset, LandmarkModel, TrainedModel};
-pub use params::{Band, ClassifierChoice, ControlSource, Feature, Mirror, Pick, TrainParams};
+pub use model::{ExpertOffset, LandmarkModel, TrainedModel, FORMAT_VERSION};
+pub use params::{
+    Band, ClassifierChoice, ControlSource, Feature, Mirror, Pick, TrainParams, EXPERT, MIN_CONTROL,
+    TRAINED,
+};
 pub use train::{train, LandmarkReport, TrainReport, TrainingFace};
-
-/// Version of the model file layout; [`TrainedModel::load`] refuses others.
-pub const FORMAT_VERSION: u32 = 1;
-
-/// The 6 landmarks the classifiers detect, in this order.
-pub const TRAINED: [LandmarkName; 6] = [
-    LandmarkName::ExocanthionRight,
-    LandmarkName::EndocanthionRight,
-    LandmarkName::EndocanthionLeft,
-    LandmarkName::ExocanthionLeft,
-    LandmarkName::AlareRight,
-    LandmarkName::AlareLeft,
-];
-
-/// The default control landmarks: the 10 found by the expert rules.
-pub const EXPERT: [LandmarkName; 10] = [
-    LandmarkName::ForeheadTop,
-    LandmarkName::Nasion,
-    LandmarkName::Pronasal,
-    LandmarkName::Subnasal,
-    LandmarkName::CheilionRight,
-    LandmarkName::CheilionLeft,
-    LandmarkName::Pogonion,
-    LandmarkName::CervicalRight,
-    LandmarkName::CervicalLeft,
-    LandmarkName::CervicalCenter,
-];
-
-/// Fewest control landmarks the spline is fitted with.
-pub const MIN_CONTROL: usize = 4;
 
 #[cfg(test)]
 mod tests {
@@ -86,6 +57,7 @@ mod tests {
     use super::*;
     use crate::geometry::features::local_features;
     use crate::geometry::primitives;
+    use crate::landmarks::LandmarkName;
     use crate::mesh::Mesh;
 
     /// The mirrored descriptor of the plane y = 0.3 x - 0.2 z is the

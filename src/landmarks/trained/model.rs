@@ -3,8 +3,8 @@
 //! hashed, validated on load).
 
 use super::descriptor::{layout, Source};
+use super::params::TRAINED;
 use super::params::{ClassifierChoice, Feature, TrainParams};
-use super::{FORMAT_VERSION, TRAINED};
 use crate::error::{Error, Location, Result};
 use crate::geometry::features::VertexFeatures;
 use crate::landmarks::shape::ShapeModel;
@@ -13,6 +13,9 @@ use crate::learn::{Classifier, ClassifierSpec, Standardiser};
 use crate::mesh::{self, Mesh};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+/// Version of the model file layout; [`TrainedModel::load`] refuses others.
+pub const FORMAT_VERSION: u32 = 1;
 
 /// The classifiers of one landmark.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

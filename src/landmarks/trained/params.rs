@@ -3,7 +3,6 @@
 //! landmarks' source, the pick and the mirrored samples, with their
 //! validation.
 
-use super::{EXPERT, MIN_CONTROL, TRAINED};
 use crate::error::{Error, Result};
 use crate::geometry::tps::PolyPart;
 use crate::landmarks::shape::ShapeParams;
@@ -11,6 +10,33 @@ use crate::landmarks::LandmarkName;
 use crate::learn::{AdaBoostParams, MlpParams};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+
+/// The 6 landmarks the classifiers detect, in this order.
+pub const TRAINED: [LandmarkName; 6] = [
+    LandmarkName::ExocanthionRight,
+    LandmarkName::EndocanthionRight,
+    LandmarkName::EndocanthionLeft,
+    LandmarkName::ExocanthionLeft,
+    LandmarkName::AlareRight,
+    LandmarkName::AlareLeft,
+];
+
+/// The default control landmarks: the 10 found by the expert rules.
+pub const EXPERT: [LandmarkName; 10] = [
+    LandmarkName::ForeheadTop,
+    LandmarkName::Nasion,
+    LandmarkName::Pronasal,
+    LandmarkName::Subnasal,
+    LandmarkName::CheilionRight,
+    LandmarkName::CheilionLeft,
+    LandmarkName::Pogonion,
+    LandmarkName::CervicalRight,
+    LandmarkName::CervicalLeft,
+    LandmarkName::CervicalCenter,
+];
+
+/// Fewest control landmarks the spline is fitted with.
+pub const MIN_CONTROL: usize = 4;
 
 /// One entry of the per-vertex descriptor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -6,9 +6,10 @@ use super::descriptor::{
     check_features, control_names, diameter, fit_warp, layout, mirror_permutation, nearest, Source,
 };
 use super::detect::offsets_and_refine;
+use super::model::FORMAT_VERSION;
 use super::model::{ExpertOffset, LandmarkModel, TrainedModel};
 use super::params::{ClassifierChoice, Feature, TrainParams};
-use super::{EXPERT, FORMAT_VERSION, TRAINED};
+use super::params::{EXPERT, TRAINED};
 use crate::error::{Error, Result};
 use crate::geometry::features::VertexFeatures;
 use crate::landmarks::shape::ShapeModel;
