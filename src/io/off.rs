@@ -173,7 +173,77 @@ pub fn parse_with_report(
     refuse_binary(bytes, path)?;
     let text = as_text(bytes, path, "OFF file")?;
     let mut lines = TextLines::new(text);
-    let Some((hline, header)) = next_record(&mut lines) else {
+    let head = read_header(&mut lines, path, opts)?;
+    let layout = VertexLayout::of(head.var);
+    let integers = integer_colours(lines.clone(), &head, &layout);
+    let mut warnings = Warnings::default();
+    let vertices = read_vertices(&mut lines, path, &head, &layout, integers, &mut warnings)?;
+    let faces = read_faces(&mut lines, path, opts, &head, &mut warnings)?;
+    let Header {
+        name,
+        nv,
+        nf,
+        cline,
+        ..
+    } = head;
+    if let Some((n, l)) = next_record(&mut lines) {
+        return Err(Error::format(
+            path,
+            Location::Line(n),
+            "end of file after the last face",
+            format!("`{}`", snippet(l)),
+            format!("the counts on line {cline} announce {nv} vertices and {nf} faces; fix them or remove the trailing lines"),
+        ));
+    }
+    let scale = if integers { "0-255" } else { "0-1" };
+    let mut report = ReadReport {
+        variant: name.to_string(),
+        file_vertices: nv as u64,
+        file_faces: nf as u64,
+        polygons: faces.polygons,
+        dropped_faces: faces.dropped,
+        colors: vertices
+            .colors
+            .is_some()
+            .then(|| format!("per vertex ({name}, {scale})")),
+        normals: vertices.normals_ok.then(|| format!("per vertex ({name})")),
+        texture_coordinates: vertices.st_ok.then(|| format!("per vertex ({name})")),
+        warnings: warnings.into_messages(),
+        ..Default::default()
+    };
+    if faces.face_colours {
+        report.ignored.push("face colours".into());
+    }
+    Ok((
+        Mesh {
+            positions: vertices.positions,
+            triangles: faces.triangles,
+            colors: vertices.colors,
+        },
+        report,
+    ))
+}
+
+/// The header of an OFF file: keyword, dimension and counts.
+struct Header<'a> {
+    /// The keyword without counts glued to it (`OFF`, `COFF` ...).
+    name: &'a str,
+    var: Variant,
+    nv: usize,
+    nf: usize,
+    /// The line of the counts.
+    cline: usize,
+}
+
+/// Reads the keyword line, the dimension of an `nOFF` file and the counts
+/// (on the keyword's line or the next), checked against the limits and the
+/// bytes left.
+fn read_header<'a>(
+    lines: &mut TextLines<'a>,
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<Header<'a>> {
+    let Some((hline, header)) = next_record(lines) else {
         return Err(Error::format(
             path,
             Location::File,
@@ -207,12 +277,7 @@ pub fn parse_with_report(
     let mut cline = hline;
     if var.ndim {
         if nums.is_empty() {
-            let (n, l) = need_line(
-                &mut lines,
-                path,
-                cline,
-                "the dimension line of an nOFF file",
-            )?;
+            let (n, l) = need_line(lines, path, cline, "the dimension line of an nOFF file")?;
             cline = n;
             nums.extend(l.split_whitespace());
         }
@@ -229,10 +294,29 @@ pub fn parse_with_report(
         nums.remove(0);
     }
     if nums.is_empty() {
-        let (n, l) = need_line(&mut lines, path, cline, "the counts line `nv nf ne`")?;
+        let (n, l) = need_line(lines, path, cline, "the counts line `nv nf ne`")?;
         cline = n;
         nums.extend(l.split_whitespace());
     }
+    let (nv, nf) = counts(&nums, lines, path, cline, opts)?;
+    Ok(Header {
+        name,
+        var,
+        nv,
+        nf,
+        cline,
+    })
+}
+
+/// The vertex and face counts of the counts line `nums` (line `cline`),
+/// checked against the limits and the bytes left in `lines`.
+fn counts(
+    nums: &[&str],
+    lines: &TextLines<'_>,
+    path: &Path,
+    cline: usize,
+    opts: &ReadOptions,
+) -> Result<(usize, usize)> {
     if nums.len() != 3 {
         return Err(Error::format(
             path,
@@ -274,38 +358,60 @@ pub fn parse_with_report(
             "the counts are wrong or the file is truncated",
         ));
     }
+    Ok((nv, nf))
+}
 
-    // The vertex line layout.
-    let pos = if var.four { 4 } else { 3 };
-    let normal_at = pos;
-    let colour_at = pos + if var.n { 3 } else { 0 };
-    let fixed = colour_at + if var.st { 2 } else { 0 };
-    let layout = format!(
-        "`x y z{}{}{}{}`",
-        if var.four { " w" } else { "" },
-        if var.n { " nx ny nz" } else { "" },
-        if var.c { " r g b [a]" } else { "" },
-        if var.st { " s t" } else { "" }
-    );
-    // The colour values of a vertex line of `len` fields: (start, count).
-    let colour_span = |len: usize| -> Option<(usize, usize)> {
-        let c = len.checked_sub(fixed)?;
-        match (var.c, c) {
-            (true, 3 | 4) => Some((colour_at, c)),
-            (false, 0) => Some((colour_at, 0)),
+/// Where the values of a vertex line are, for a keyword's variant.
+struct VertexLayout {
+    var: Variant,
+    normal_at: usize,
+    colour_at: usize,
+    /// Values before the colour and the texture coordinates.
+    fixed: usize,
+    /// The layout, for messages.
+    text: String,
+}
+
+impl VertexLayout {
+    fn of(var: Variant) -> VertexLayout {
+        let pos = if var.four { 4 } else { 3 };
+        let colour_at = pos + if var.n { 3 } else { 0 };
+        VertexLayout {
+            var,
+            normal_at: pos,
+            colour_at,
+            fixed: colour_at + if var.st { 2 } else { 0 },
+            text: format!(
+                "`x y z{}{}{}{}`",
+                if var.four { " w" } else { "" },
+                if var.n { " nx ny nz" } else { "" },
+                if var.c { " r g b [a]" } else { "" },
+                if var.st { " s t" } else { "" }
+            ),
+        }
+    }
+
+    /// The colour values of a vertex line of `len` fields: (start, count).
+    fn colour_span(&self, len: usize) -> Option<(usize, usize)> {
+        let c = len.checked_sub(self.fixed)?;
+        match (self.var.c, c) {
+            (true, 3 | 4) => Some((self.colour_at, c)),
+            (false, 0) => Some((self.colour_at, 0)),
             _ => None,
         }
-    };
+    }
+}
 
-    // With colours, decide 0-255 integers vs 0-1 floats over the whole file.
+/// With colours, whether they are 0-255 integers (else 0-1 floats),
+/// decided over the whole file.
+fn integer_colours(mut scan: TextLines<'_>, head: &Header, layout: &VertexLayout) -> bool {
     let mut integers = true;
-    if var.c {
-        let mut scan = lines.clone();
-        for _ in 0..nv {
+    if head.var.c {
+        for _ in 0..head.nv {
             match next_record(&mut scan) {
                 Some((_, l)) => {
                     let t: Vec<&str> = l.split_whitespace().collect();
-                    if let Some((a, k)) = colour_span(t.len()) {
+                    if let Some((a, k)) = layout.colour_span(t.len()) {
                         integers &= t[a..a + k]
                             .iter()
                             .filter(|x| is_finite_number(x))
@@ -316,52 +422,55 @@ pub fn parse_with_report(
             }
         }
     }
-    let cmax: f64 = if integers { 255.0 } else { 1.0 };
+    integers
+}
 
-    let mut warnings = Warnings::default();
-    let mut positions = Vec::with_capacity(nv);
-    let mut colors: Option<Vec<[f32; 3]>> = var.c.then(|| Vec::with_capacity(nv));
-    let (mut normals_ok, mut st_ok) = (var.n, var.st);
+/// The vertices read, and which optional data survived.
+struct Vertices {
+    positions: Vec<[f64; 3]>,
+    colors: Option<Vec<[f32; 3]>>,
+    normals_ok: bool,
+    st_ok: bool,
+}
+
+/// Reads the `head.nv` vertex lines.
+fn read_vertices(
+    lines: &mut TextLines<'_>,
+    path: &Path,
+    head: &Header,
+    layout: &VertexLayout,
+    integers: bool,
+    warnings: &mut Warnings,
+) -> Result<Vertices> {
+    let (nv, cline, var) = (head.nv, head.cline, head.var);
+    let cmax: f64 = if integers { 255.0 } else { 1.0 };
+    let mut out = Vertices {
+        positions: Vec::with_capacity(nv),
+        colors: var.c.then(|| Vec::with_capacity(nv)),
+        normals_ok: var.n,
+        st_ok: var.st,
+    };
     let mut t: Vec<&str> = Vec::new();
     for i in 0..nv {
-        let Some((n, l)) = next_record(&mut lines) else {
-            return Err(truncated(path, &lines, "vertex", i, nv, cline));
+        let Some((n, l)) = next_record(lines) else {
+            return Err(truncated(path, lines, "vertex", i, nv, cline));
         };
         t.clear();
         t.extend(l.split_whitespace());
-        let Some((ca, ck)) = colour_span(t.len()) else {
+        let Some((ca, ck)) = layout.colour_span(t.len()) else {
             return Err(Error::format(
                 path,
                 Location::Line(n),
-                format!("vertex {} of {nv}: {layout}", i + 1),
+                format!("vertex {} of {nv}: {}", i + 1, layout.text),
                 format!("{} fields: `{}`", t.len(), snippet(l)),
                 format!("the counts on line {cline} announce {nv} vertices; check them"),
             ));
         };
-        let mut p = [
-            parse_f64(t[0], path, n, "x")?,
-            parse_f64(t[1], path, n, "y")?,
-            parse_f64(t[2], path, n, "z")?,
-        ];
-        if var.four {
-            let w = parse_f64(t[3], path, n, "the weight w")?;
-            if w == 0.0 {
-                return Err(Error::format(
-                    path,
-                    Location::Line(n),
-                    "a non-zero weight w",
-                    "`0`",
-                    "4OFF positions are divided by w; fix the vertex",
-                ));
-            }
-            if w != 1.0 {
-                p = [p[0] / w, p[1] / w, p[2] / w];
-            }
-        }
-        positions.push(p);
+        out.positions.push(position(&t, var, path, n)?);
         let finite = |s: &[&str]| s.iter().all(|x| x.parse::<f64>().is_ok_and(f64::is_finite));
-        if normals_ok && !finite(&t[normal_at..normal_at + 3]) {
-            normals_ok = false;
+        let normal_at = layout.normal_at;
+        if out.normals_ok && !finite(&t[normal_at..normal_at + 3]) {
+            out.normals_ok = false;
             warnings.add("normal", || {
                 format!(
                     "line {n}: the normal of vertex {i} is `{}`, not three finite numbers: the file's normals are dropped",
@@ -369,8 +478,8 @@ pub fn parse_with_report(
                 )
             });
         }
-        if st_ok && !finite(&t[t.len() - 2..]) {
-            st_ok = false;
+        if out.st_ok && !finite(&t[t.len() - 2..]) {
+            out.st_ok = false;
             warnings.add("texture", || {
                 format!(
                     "line {n}: the texture coordinates of vertex {i} are `{}`, not two finite numbers: the file's texture coordinates are dropped",
@@ -378,7 +487,7 @@ pub fn parse_with_report(
                 )
             });
         }
-        if let Some(cs) = colors.as_mut() {
+        if let Some(cs) = out.colors.as_mut() {
             let mut c = [0f32; 3];
             let bad =
                 t[ca..ca + ck]
@@ -407,18 +516,71 @@ pub fn parse_with_report(
                             snippet(tok)
                         )
                     });
-                    colors = None;
+                    out.colors = None;
                 }
             }
         }
     }
+    Ok(out)
+}
 
-    let mut triangles: Vec<[u32; 3]> = Vec::with_capacity(nf);
-    let (mut polygons, mut dropped, mut face_colours) = (0u64, 0u64, false);
+/// The position of the vertex line `t` (line `n`), divided by its weight
+/// in a 4OFF file.
+fn position(t: &[&str], var: Variant, path: &Path, n: usize) -> Result<[f64; 3]> {
+    let mut p = [
+        parse_f64(t[0], path, n, "x")?,
+        parse_f64(t[1], path, n, "y")?,
+        parse_f64(t[2], path, n, "z")?,
+    ];
+    if var.four {
+        let w = parse_f64(t[3], path, n, "the weight w")?;
+        if w == 0.0 {
+            return Err(Error::format(
+                path,
+                Location::Line(n),
+                "a non-zero weight w",
+                "`0`",
+                "4OFF positions are divided by w; fix the vertex",
+            ));
+        }
+        if w != 1.0 {
+            p = [p[0] / w, p[1] / w, p[2] / w];
+        }
+    }
+    Ok(p)
+}
+
+/// The faces read, fan-triangulated.
+struct Faces {
+    triangles: Vec<[u32; 3]>,
+    /// Faces of more than 3 vertices.
+    polygons: u64,
+    /// Faces of fewer than 3 vertices (dropped).
+    dropped: u64,
+    /// Some face carries a colour (not kept).
+    face_colours: bool,
+}
+
+/// Reads the `head.nf` face lines.
+fn read_faces(
+    lines: &mut TextLines<'_>,
+    path: &Path,
+    opts: &ReadOptions,
+    head: &Header,
+    warnings: &mut Warnings,
+) -> Result<Faces> {
+    let (nv, nf, cline) = (head.nv, head.nf, head.cline);
+    let mut out = Faces {
+        triangles: Vec::with_capacity(nf),
+        polygons: 0,
+        dropped: 0,
+        face_colours: false,
+    };
+    let mut t: Vec<&str> = Vec::new();
     let mut idx: Vec<u32> = Vec::new();
     for i in 0..nf {
-        let Some((n, l)) = next_record(&mut lines) else {
-            return Err(truncated(path, &lines, "face", i, nf, cline));
+        let Some((n, l)) = next_record(lines) else {
+            return Err(truncated(path, lines, "face", i, nf, cline));
         };
         t.clear();
         t.extend(l.split_whitespace());
@@ -454,7 +616,7 @@ pub fn parse_with_report(
             idx.push(v as u32);
         }
         if t.len() > k + 1 {
-            face_colours = true;
+            out.face_colours = true;
             if !t[k + 1..].iter().all(|x| x.parse::<f64>().is_ok()) {
                 warnings.add("face colour", || {
                     format!(
@@ -465,12 +627,13 @@ pub fn parse_with_report(
             }
         }
         if k < 3 {
-            dropped += 1;
+            out.dropped += 1;
             warnings.add("short face", || {
                 format!("line {n}: face {i} has {k} vertices (a face needs 3 or more): dropped")
             });
             continue;
         }
+        let triangles = &mut out.triangles;
         if triangles.len() + (k - 2) > opts.max_triangles {
             return Err(Error::format(
                 path,
@@ -484,48 +647,13 @@ pub fn parse_with_report(
             ));
         }
         if k > 3 {
-            polygons += 1;
+            out.polygons += 1;
         }
         for j in 1..k - 1 {
             triangles.push([idx[0], idx[j], idx[j + 1]]);
         }
     }
-
-    if let Some((n, l)) = next_record(&mut lines) {
-        return Err(Error::format(
-            path,
-            Location::Line(n),
-            "end of file after the last face",
-            format!("`{}`", snippet(l)),
-            format!("the counts on line {cline} announce {nv} vertices and {nf} faces; fix them or remove the trailing lines"),
-        ));
-    }
-    let scale = if integers { "0-255" } else { "0-1" };
-    let mut report = ReadReport {
-        variant: name.to_string(),
-        file_vertices: nv as u64,
-        file_faces: nf as u64,
-        polygons,
-        dropped_faces: dropped,
-        colors: colors
-            .is_some()
-            .then(|| format!("per vertex ({name}, {scale})")),
-        normals: normals_ok.then(|| format!("per vertex ({name})")),
-        texture_coordinates: st_ok.then(|| format!("per vertex ({name})")),
-        warnings: warnings.into_messages(),
-        ..Default::default()
-    };
-    if face_colours {
-        report.ignored.push("face colours".into());
-    }
-    Ok((
-        Mesh {
-            positions,
-            triangles,
-            colors,
-        },
-        report,
-    ))
+    Ok(out)
 }
 
 fn truncated(
