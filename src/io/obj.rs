@@ -214,298 +214,398 @@ fn parse_all(
 
     // Pass 1: how many `v`, `vt` and `vn` lines (checking the vertex limit).
     let max_v = opts.max_vertices.min(u32::MAX as usize - 1);
-    let [nv, nvt, nvn] = count_statements(text, path, max_v)?;
+    let counts = count_statements(text, path, max_v)?;
 
     // Pass 2: parse.
-    let mut warnings = Warnings::default();
-    let mut positions: Vec<[f64; 3]> = Vec::with_capacity(nv);
-    let mut vcolors: Vec<[f32; 3]> = Vec::new();
-    let mut vc = VertexColours::Unknown;
-    let mut vc_over_one = false;
-    let mut texcoords: Vec<[f64; 2]> = Vec::with_capacity(nvt);
-    let (mut tex_ok, mut tex_used) = (true, false);
-    let (mut n_normals, mut normals_ok) = (0usize, true);
-    let mut triangles: Vec<[u32; 3]> = Vec::new();
-    let mut corners: Vec<Corner> = Vec::new();
-    let mut materials: Vec<String> = Vec::new();
-    let mut current_mat = NONE;
-    let mut mtllibs: Vec<String> = Vec::new();
-    let mut face: Vec<Corner> = Vec::new();
-    let (mut faces, mut polygons, mut dropped) = (0u64, 0u64, 0u64);
-    let mut ignored: Vec<(&'static str, u64)> = Vec::new();
-
+    let mut obj = Obj::new(path, opts, counts);
     let mut lines = ObjLines::new(text);
     while let Some((n, line)) = lines.next() {
         let l: &str = &line;
         let (kw, rest) = statement(l);
         match kw {
-            "v" => {
-                let t: Vec<&str> = rest.split_whitespace().collect();
-                if !matches!(t.len(), 3 | 4 | 6 | 7) {
-                    return Err(Error::format(
-                        path,
-                        Location::Line(n),
-                        "`v x y z`, `v x y z w` or `v x y z r g b [a]`",
-                        format!("{} values: `{}`", t.len(), snippet(l)),
-                        "fix or remove the line",
-                    ));
-                }
-                let mut p = [
-                    num(t[0], path, n, "x")?,
-                    num(t[1], path, n, "y")?,
-                    num(t[2], path, n, "z")?,
-                ];
-                if t.len() == 4 {
-                    let w = num(t[3], path, n, "the weight w")?;
-                    if w == 0.0 {
-                        return Err(Error::format(
-                            path,
-                            Location::Line(n),
-                            "a non-zero weight w",
-                            "`0`",
-                            "the position is divided by w; write `v x y z` instead",
-                        ));
-                    }
-                    if w != 1.0 {
-                        p = [p[0] / w, p[1] / w, p[2] / w];
-                    }
-                }
-                let i = positions.len();
-                positions.push(p);
-                let colored = t.len() >= 6;
-                vc = match vc {
-                    VertexColours::Unknown if colored => VertexColours::Yes(n),
-                    VertexColours::Unknown => VertexColours::No(n),
-                    VertexColours::Yes(first) if !colored => {
-                        warnings.add("colour", || format!("line {n}: vertex {i} has no colour, but the `v` line {first} and those after it have: the vertex colours are dropped"));
-                        VertexColours::Dropped
-                    }
-                    VertexColours::No(first) if colored => {
-                        warnings.add("colour", || format!("line {n}: vertex {i} has a colour, but the `v` line {first} and those after it have none: the vertex colours are dropped"));
-                        VertexColours::Dropped
-                    }
-                    v => v,
-                };
-                if colored && matches!(vc, VertexColours::Yes(_)) {
-                    let mut c = [0f32; 3];
-                    for k in 0..t.len() - 3 {
-                        let x = t[3 + k].parse::<f32>().ok().filter(|x| x.is_finite());
-                        match x {
-                            Some(x) if (0.0..=255.0).contains(&x) => {
-                                if k < 3 {
-                                    vc_over_one |= x > 1.0;
-                                    c[k] = x;
-                                }
-                            }
-                            _ => {
-                                warnings.add("colour", || format!(
-                                    "line {n}: the colour of vertex {i} has `{}`, not a number from 0 to 1 (or 0 to 255): the vertex colours are dropped",
-                                    snippet(t[3 + k])
-                                ));
-                                vc = VertexColours::Dropped;
-                                break;
-                            }
-                        }
-                    }
-                    vcolors.push(c);
-                }
-            }
-            "vt" => {
-                let i = texcoords.len();
-                let mut it = rest.split_whitespace();
-                let (u, v, w, more) = (it.next(), it.next(), it.next(), it.next().is_some());
-                let f = |s: Option<&str>| {
-                    s.map_or(Some(0.0), |s| {
-                        s.parse::<f64>().ok().filter(|x| x.is_finite())
-                    })
-                };
-                match (u.is_some() && !more, f(u), f(v), f(w)) {
-                    (true, Some(u), Some(v), Some(_)) => texcoords.push([u, v]),
-                    _ => {
-                        if tex_ok {
-                            warnings.add("texture", || format!(
-                                "line {n}: texture coordinate {} is `{}`, not `vt u [v [w]]` with finite numbers: the texture coordinates are dropped",
-                                i + 1,
-                                snippet(rest)
-                            ));
-                        }
-                        tex_ok = false;
-                        texcoords.push([0.0, 0.0]);
-                    }
-                }
-            }
-            "vn" => {
-                n_normals += 1;
-                let ok = {
-                    let mut it = rest.split_whitespace();
-                    let v: Vec<Option<f64>> = it
-                        .by_ref()
-                        .take(3)
-                        .map(|s| s.parse::<f64>().ok().filter(|x| x.is_finite()))
-                        .collect();
-                    v.len() == 3 && v.iter().all(Option::is_some) && it.next().is_none()
-                };
-                if !ok && normals_ok {
-                    normals_ok = false;
-                    warnings.add("normal", || format!(
-                        "line {n}: normal {n_normals} is `{}`, not `vn x y z` with finite numbers: the normals are dropped",
-                        snippet(rest)
-                    ));
-                }
-            }
-            "usemtl" => {
-                current_mat = match materials.iter().position(|m| m == rest) {
-                    Some(i) => i as u32,
-                    None => {
-                        materials.push(rest.to_string());
-                        (materials.len() - 1) as u32
-                    }
-                };
-            }
+            "v" => obj.vertex(n, l, rest)?,
+            "vt" => obj.texcoord(n, rest),
+            "vn" => obj.normal(n, rest),
+            "usemtl" => obj.usemtl(rest),
             "mtllib" => {
                 // The raw line: a file name may contain `#` or spaces.
                 let raw = l.trim_start();
                 let raw = raw.get(6..).unwrap_or_default().trim();
                 if !raw.is_empty() {
-                    mtllibs.push(raw.to_string());
+                    obj.mtllibs.push(raw.to_string());
                 }
             }
             "f" => {
-                face.clear();
-                for tok in rest.split_whitespace() {
-                    let refs = Refs {
-                        vs: (positions.len(), nv),
-                        vts: (texcoords.len(), nvt),
-                        vns: (n_normals, nvn),
-                    };
-                    let c = corner(
-                        tok,
-                        path,
-                        n,
-                        refs,
-                        current_mat,
-                        &mut warnings,
-                        &mut tex_ok,
-                        &mut normals_ok,
-                    )?;
-                    face.push(c);
-                }
-                faces += 1;
-                if face.len() < 3 {
-                    if lines.at_end() && !text.ends_with('\n') {
-                        return Err(Error::format(
-                            path,
-                            Location::Line(n),
-                            "a face with at least 3 vertices",
-                            format!("{} vertices: `{}`", face.len(), snippet(l)),
-                            "the file ends in the middle of this line: it is truncated",
-                        ));
-                    }
-                    dropped += 1;
-                    let k = face.len();
-                    warnings.add("short face", || {
-                        format!(
-                            "line {n}: face {} has {k} vertices (a face needs 3 or more): dropped",
-                            faces - 1
-                        )
-                    });
-                    continue;
-                }
-                let total = triangles.len() + face.len() - 2;
-                if total > opts.max_triangles {
-                    check_limit(
-                        path,
-                        Location::Line(n),
-                        "triangles",
-                        total as u64,
-                        opts.max_triangles,
-                        "max_triangles",
-                    )?;
-                }
-                if face.len() > 3 {
-                    polygons += 1;
-                }
-                for j in 1..face.len() - 1 {
-                    triangles.push([face[0].v, face[j].v, face[j + 1].v]);
-                }
-                if face.iter().any(|c| c.vt != NONE) {
-                    tex_used = true;
-                    corners.extend_from_slice(&face);
-                }
+                let cut_short = lines.at_end() && !text.ends_with('\n');
+                obj.face(n, l, rest, cut_short)?;
             }
-            "l" | "p" | "vp" | "curv" | "curv2" | "surf" => {
-                let key: &'static str = match kw {
-                    "l" => "lines (`l`)",
-                    "p" => "points (`p`)",
-                    "vp" => "parameter-space vertices (`vp`)",
-                    _ => "free-form curves and surfaces (`curv`, `curv2`, `surf`)",
-                };
-                match ignored.iter_mut().find(|(k, _)| *k == key) {
-                    Some(e) => e.1 += 1,
-                    None => ignored.push((key, 1)),
-                }
-            }
+            "l" | "p" | "vp" | "curv" | "curv2" | "surf" => obj.ignore(kw),
             _ => {}
         }
     }
+    Ok(obj.finish())
+}
 
-    let (colors, source, problems) = if matches!(vc, VertexColours::Yes(_)) {
-        if vc_over_one {
-            for c in &mut vcolors {
-                for x in c.iter_mut() {
-                    *x /= 255.0;
-                }
+/// An OBJ file being read (pass 2).
+struct Obj<'a> {
+    path: &'a Path,
+    opts: &'a ReadOptions,
+    /// The `v`, `vt` and `vn` lines in the file.
+    nv: usize,
+    nvt: usize,
+    nvn: usize,
+    warnings: Warnings,
+    positions: Vec<[f64; 3]>,
+    vcolors: Vec<[f32; 3]>,
+    vc: VertexColours,
+    /// Some colour is above 1 (so all are 0-255).
+    vc_over_one: bool,
+    texcoords: Vec<[f64; 2]>,
+    tex_ok: bool,
+    tex_used: bool,
+    n_normals: usize,
+    normals_ok: bool,
+    triangles: Vec<[u32; 3]>,
+    /// The corners of the faces with texture coordinates.
+    corners: Vec<Corner>,
+    materials: Vec<String>,
+    current_mat: u32,
+    mtllibs: Vec<String>,
+    /// The current face's corners.
+    face: Vec<Corner>,
+    faces: u64,
+    polygons: u64,
+    dropped: u64,
+    ignored: Vec<(&'static str, u64)>,
+}
+
+impl<'a> Obj<'a> {
+    fn new(path: &'a Path, opts: &'a ReadOptions, [nv, nvt, nvn]: [usize; 3]) -> Obj<'a> {
+        Obj {
+            path,
+            opts,
+            nv,
+            nvt,
+            nvn,
+            warnings: Warnings::default(),
+            positions: Vec::with_capacity(nv),
+            vcolors: Vec::new(),
+            vc: VertexColours::Unknown,
+            vc_over_one: false,
+            texcoords: Vec::with_capacity(nvt),
+            tex_ok: true,
+            tex_used: false,
+            n_normals: 0,
+            normals_ok: true,
+            triangles: Vec::new(),
+            corners: Vec::new(),
+            materials: Vec::new(),
+            current_mat: NONE,
+            mtllibs: Vec::new(),
+            face: Vec::new(),
+            faces: 0,
+            polygons: 0,
+            dropped: 0,
+            ignored: Vec::new(),
+        }
+    }
+
+    /// A `v` line (`l`, line `n`, its values `rest`).
+    fn vertex(&mut self, n: usize, l: &str, rest: &str) -> Result<()> {
+        let path = self.path;
+        let t: Vec<&str> = rest.split_whitespace().collect();
+        if !matches!(t.len(), 3 | 4 | 6 | 7) {
+            return Err(Error::format(
+                path,
+                Location::Line(n),
+                "`v x y z`, `v x y z w` or `v x y z r g b [a]`",
+                format!("{} values: `{}`", t.len(), snippet(l)),
+                "fix or remove the line",
+            ));
+        }
+        let mut p = [
+            num(t[0], path, n, "x")?,
+            num(t[1], path, n, "y")?,
+            num(t[2], path, n, "z")?,
+        ];
+        if t.len() == 4 {
+            let w = num(t[3], path, n, "the weight w")?;
+            if w == 0.0 {
+                return Err(Error::format(
+                    path,
+                    Location::Line(n),
+                    "a non-zero weight w",
+                    "`0`",
+                    "the position is divided by w; write `v x y z` instead",
+                ));
+            }
+            if w != 1.0 {
+                p = [p[0] / w, p[1] / w, p[2] / w];
             }
         }
-        (Some(vcolors), ColorSource::VertexColors, Vec::new())
-    } else if !tex_ok {
-        (
-            None,
-            ColorSource::None("the texture coordinates were dropped".into()),
-            Vec::new(),
-        )
-    } else {
-        texture_colors(path, &mtllibs, &materials, &corners, &texcoords, nv)
-    };
-    for p in problems {
-        warnings.add("material", || {
-            format!("{p}: the mesh has no texture colours from it")
-        });
+        let i = self.positions.len();
+        self.positions.push(p);
+        self.vertex_colour(n, i, &t);
+        Ok(())
     }
-    let mut report = ReadReport {
-        variant: "OBJ".into(),
-        file_vertices: nv as u64,
-        file_faces: faces,
-        polygons,
-        dropped_faces: dropped,
-        colors: match &source {
-            ColorSource::VertexColors => Some("per vertex (`v x y z r g b`)".into()),
-            ColorSource::Texture(_) => {
-                Some("sampled from the texture at the face corners' `vt`".into())
+
+    /// The colour of vertex `i` (values `t` of its `v` line `n`), if the
+    /// file's vertices have colours.
+    fn vertex_colour(&mut self, n: usize, i: usize, t: &[&str]) {
+        let colored = t.len() >= 6;
+        let warnings = &mut self.warnings;
+        self.vc = match self.vc {
+            VertexColours::Unknown if colored => VertexColours::Yes(n),
+            VertexColours::Unknown => VertexColours::No(n),
+            VertexColours::Yes(first) if !colored => {
+                warnings.add("colour", || format!("line {n}: vertex {i} has no colour, but the `v` line {first} and those after it have: the vertex colours are dropped"));
+                VertexColours::Dropped
             }
-            ColorSource::None(_) => None,
-        },
-        normals: (n_normals > 0 && normals_ok).then(|| "per face corner (`vn`)".to_string()),
-        texture_coordinates: (tex_ok && tex_used).then(|| "per face corner (`vt`)".to_string()),
-        textures: match &source {
-            ColorSource::Texture(t) => t.iter().map(|p| p.display().to_string()).collect(),
-            _ => Vec::new(),
-        },
-        warnings: warnings.into_messages(),
-        ..Default::default()
-    };
-    for (k, c) in ignored {
-        report.ignored.push(format!("{c} {k}"));
+            VertexColours::No(first) if colored => {
+                warnings.add("colour", || format!("line {n}: vertex {i} has a colour, but the `v` line {first} and those after it have none: the vertex colours are dropped"));
+                VertexColours::Dropped
+            }
+            v => v,
+        };
+        if colored && matches!(self.vc, VertexColours::Yes(_)) {
+            let mut c = [0f32; 3];
+            for k in 0..t.len() - 3 {
+                let x = t[3 + k].parse::<f32>().ok().filter(|x| x.is_finite());
+                match x {
+                    Some(x) if (0.0..=255.0).contains(&x) => {
+                        if k < 3 {
+                            self.vc_over_one |= x > 1.0;
+                            c[k] = x;
+                        }
+                    }
+                    _ => {
+                        warnings.add("colour", || format!(
+                            "line {n}: the colour of vertex {i} has `{}`, not a number from 0 to 1 (or 0 to 255): the vertex colours are dropped",
+                            snippet(t[3 + k])
+                        ));
+                        self.vc = VertexColours::Dropped;
+                        break;
+                    }
+                }
+            }
+            self.vcolors.push(c);
+        }
     }
-    Ok((
-        Mesh {
-            positions,
-            triangles,
-            colors,
-        },
-        source,
-        report,
-    ))
+
+    /// A `vt` line (line `n`, its values `rest`).
+    fn texcoord(&mut self, n: usize, rest: &str) {
+        let i = self.texcoords.len();
+        let mut it = rest.split_whitespace();
+        let (u, v, w, more) = (it.next(), it.next(), it.next(), it.next().is_some());
+        let f = |s: Option<&str>| {
+            s.map_or(Some(0.0), |s| {
+                s.parse::<f64>().ok().filter(|x| x.is_finite())
+            })
+        };
+        match (u.is_some() && !more, f(u), f(v), f(w)) {
+            (true, Some(u), Some(v), Some(_)) => self.texcoords.push([u, v]),
+            _ => {
+                if self.tex_ok {
+                    self.warnings.add("texture", || format!(
+                        "line {n}: texture coordinate {} is `{}`, not `vt u [v [w]]` with finite numbers: the texture coordinates are dropped",
+                        i + 1,
+                        snippet(rest)
+                    ));
+                }
+                self.tex_ok = false;
+                self.texcoords.push([0.0, 0.0]);
+            }
+        }
+    }
+
+    /// A `vn` line (line `n`, its values `rest`).
+    fn normal(&mut self, n: usize, rest: &str) {
+        self.n_normals += 1;
+        let ok = {
+            let mut it = rest.split_whitespace();
+            let v: Vec<Option<f64>> = it
+                .by_ref()
+                .take(3)
+                .map(|s| s.parse::<f64>().ok().filter(|x| x.is_finite()))
+                .collect();
+            v.len() == 3 && v.iter().all(Option::is_some) && it.next().is_none()
+        };
+        if !ok && self.normals_ok {
+            self.normals_ok = false;
+            let k = self.n_normals;
+            self.warnings.add("normal", || format!(
+                "line {n}: normal {k} is `{}`, not `vn x y z` with finite numbers: the normals are dropped",
+                snippet(rest)
+            ));
+        }
+    }
+
+    /// A `usemtl` line naming material `rest`.
+    fn usemtl(&mut self, rest: &str) {
+        self.current_mat = match self.materials.iter().position(|m| m == rest) {
+            Some(i) => i as u32,
+            None => {
+                self.materials.push(rest.to_string());
+                (self.materials.len() - 1) as u32
+            }
+        };
+    }
+
+    /// An `f` line (`l`, line `n`, its corners `rest`); `cut_short`: the
+    /// file ends inside this line without a newline.
+    fn face(&mut self, n: usize, l: &str, rest: &str, cut_short: bool) -> Result<()> {
+        let (path, opts) = (self.path, self.opts);
+        self.face.clear();
+        for tok in rest.split_whitespace() {
+            let refs = Refs {
+                vs: (self.positions.len(), self.nv),
+                vts: (self.texcoords.len(), self.nvt),
+                vns: (self.n_normals, self.nvn),
+            };
+            let c = corner(
+                tok,
+                path,
+                n,
+                refs,
+                self.current_mat,
+                &mut self.warnings,
+                &mut self.tex_ok,
+                &mut self.normals_ok,
+            )?;
+            self.face.push(c);
+        }
+        self.faces += 1;
+        let face = &self.face;
+        if face.len() < 3 {
+            if cut_short {
+                return Err(Error::format(
+                    path,
+                    Location::Line(n),
+                    "a face with at least 3 vertices",
+                    format!("{} vertices: `{}`", face.len(), snippet(l)),
+                    "the file ends in the middle of this line: it is truncated",
+                ));
+            }
+            self.dropped += 1;
+            let k = face.len();
+            let faces = self.faces;
+            self.warnings.add("short face", || {
+                format!(
+                    "line {n}: face {} has {k} vertices (a face needs 3 or more): dropped",
+                    faces - 1
+                )
+            });
+            return Ok(());
+        }
+        let total = self.triangles.len() + face.len() - 2;
+        if total > opts.max_triangles {
+            check_limit(
+                path,
+                Location::Line(n),
+                "triangles",
+                total as u64,
+                opts.max_triangles,
+                "max_triangles",
+            )?;
+        }
+        if face.len() > 3 {
+            self.polygons += 1;
+        }
+        for j in 1..face.len() - 1 {
+            self.triangles.push([face[0].v, face[j].v, face[j + 1].v]);
+        }
+        if face.iter().any(|c| c.vt != NONE) {
+            self.tex_used = true;
+            self.corners.extend_from_slice(face);
+        }
+        Ok(())
+    }
+
+    /// A statement of kind `kw` that is counted and ignored.
+    fn ignore(&mut self, kw: &str) {
+        let key: &'static str = match kw {
+            "l" => "lines (`l`)",
+            "p" => "points (`p`)",
+            "vp" => "parameter-space vertices (`vp`)",
+            _ => "free-form curves and surfaces (`curv`, `curv2`, `surf`)",
+        };
+        match self.ignored.iter_mut().find(|(k, _)| *k == key) {
+            Some(e) => e.1 += 1,
+            None => self.ignored.push((key, 1)),
+        }
+    }
+
+    /// The mesh, where its colours come from and the report.
+    fn finish(self) -> (Mesh, ColorSource, ReadReport) {
+        let mut warnings = self.warnings;
+        let mut vcolors = self.vcolors;
+        let (colors, source, problems) = if matches!(self.vc, VertexColours::Yes(_)) {
+            if self.vc_over_one {
+                for c in &mut vcolors {
+                    for x in c.iter_mut() {
+                        *x /= 255.0;
+                    }
+                }
+            }
+            (Some(vcolors), ColorSource::VertexColors, Vec::new())
+        } else if !self.tex_ok {
+            (
+                None,
+                ColorSource::None("the texture coordinates were dropped".into()),
+                Vec::new(),
+            )
+        } else {
+            texture_colors(
+                self.path,
+                &self.mtllibs,
+                &self.materials,
+                &self.corners,
+                &self.texcoords,
+                self.nv,
+            )
+        };
+        for p in problems {
+            warnings.add("material", || {
+                format!("{p}: the mesh has no texture colours from it")
+            });
+        }
+        let mut report = ReadReport {
+            variant: "OBJ".into(),
+            file_vertices: self.nv as u64,
+            file_faces: self.faces,
+            polygons: self.polygons,
+            dropped_faces: self.dropped,
+            colors: match &source {
+                ColorSource::VertexColors => Some("per vertex (`v x y z r g b`)".into()),
+                ColorSource::Texture(_) => {
+                    Some("sampled from the texture at the face corners' `vt`".into())
+                }
+                ColorSource::None(_) => None,
+            },
+            normals: (self.n_normals > 0 && self.normals_ok)
+                .then(|| "per face corner (`vn`)".to_string()),
+            texture_coordinates: (self.tex_ok && self.tex_used)
+                .then(|| "per face corner (`vt`)".to_string()),
+            textures: match &source {
+                ColorSource::Texture(t) => t.iter().map(|p| p.display().to_string()).collect(),
+                _ => Vec::new(),
+            },
+            warnings: warnings.into_messages(),
+            ..Default::default()
+        };
+        for (k, c) in self.ignored {
+            report.ignored.push(format!("{c} {k}"));
+        }
+        (
+            Mesh {
+                positions: self.positions,
+                triangles: self.triangles,
+                colors,
+            },
+            source,
+            report,
+        )
+    }
 }
 
 /// A finite number.
