@@ -20,6 +20,10 @@
 //! `TextLines`, number and count checks) shared by the OFF, OBJ and ASCII
 //! PLY readers.
 
+use super::text::{
+    as_text, check_count, is_finite_number, is_uint_literal, next_nonblank, parse_f64, parse_u64,
+    read_file, snippet, to_u8, tokens, TextLines,
+};
 use super::{IndexBase, ReadOptions, ReadReport, Warnings};
 use crate::error::{Error, Location, Result};
 use crate::mesh::Mesh;
@@ -60,10 +64,80 @@ pub fn parse_with_report(
 ) -> Result<(Mesh, ReadReport)> {
     let text = as_text(bytes, path, "BJUT-3D text export")?;
     let mut warnings = Warnings::default();
-    let mut colour_scale = "";
     let mut lines = TextLines::new(text);
+    let (vline, nv) = vertices_line(&mut lines, path, text, opts)?;
 
-    // Free header lines, up to the first section keyword.
+    // Vertices.
+    let mut positions = Vec::with_capacity(nv);
+    for i in 0..nv {
+        let (n, l) = data_line(&mut lines, path, i, nv, "vertex", vline)?;
+        let t = tokens::<3>(l, path, n, "3 numbers `x y z`")?;
+        positions.push([
+            parse_f64(t[0], path, n, "x")?,
+            parse_f64(t[1], path, n, "y")?,
+            parse_f64(t[2], path, n, "z")?,
+        ]);
+    }
+
+    // Texture (optional), then Faces.
+    let (colors, colour_scale, fline, nf) =
+        texture_then_faces_line(&mut lines, path, (vline, nv), &mut warnings)?;
+    let nf = check_count(
+        path,
+        fline,
+        "faces",
+        nf,
+        opts.max_triangles,
+        "max_triangles",
+        MIN_FACE_LINE_BYTES,
+        lines.bytes_left(),
+    )?;
+    let faces_start = lines.clone();
+    let raw = read_faces(&mut lines, path, text, (fline, nf), nv, &mut warnings)?;
+
+    // Nothing but blank lines may follow.
+    if let Some((n, l)) = next_nonblank(&mut lines) {
+        return Err(Error::format(
+            path,
+            Location::Line(n),
+            "end of file after the Faces section",
+            format!("`{}`", snippet(l)),
+            format!(
+                "the Faces count on line {fline} says {nf}; fix it or remove the trailing lines"
+            ),
+        ));
+    }
+    let triangles = zero_based(raw, faces_start, path, (fline, nf), nv, opts.index_base)?;
+    let report = ReadReport {
+        variant: "BJUT text".into(),
+        file_vertices: nv as u64,
+        file_faces: nf as u64,
+        dropped_faces: (nf - triangles.len()) as u64,
+        colors: colors
+            .is_some()
+            .then(|| format!("per vertex (Texture section, {colour_scale})")),
+        warnings: warnings.into_messages(),
+        ..Default::default()
+    };
+    Ok((
+        Mesh {
+            positions,
+            triangles,
+            colors,
+        },
+        report,
+    ))
+}
+
+/// Skips the free header lines up to the first section keyword, which
+/// must be `Vertices <count>`; returns its line and the count, checked
+/// against the limit and the bytes left.
+fn vertices_line(
+    lines: &mut TextLines<'_>,
+    path: &Path,
+    text: &str,
+    opts: &ReadOptions,
+) -> Result<(usize, usize)> {
     let (vline, vcontent) = loop {
         match lines.next() {
             None => {
@@ -107,24 +181,24 @@ pub fn parse_with_report(
         MIN_LINE_BYTES,
         lines.bytes_left(),
     )?;
+    Ok((vline, nv))
+}
 
-    // Vertices.
-    let mut positions = Vec::with_capacity(nv);
-    for i in 0..nv {
-        let (n, l) = data_line(&mut lines, path, i, nv, "vertex", vline)?;
-        let t = tokens::<3>(l, path, n, "3 numbers `x y z`")?;
-        positions.push([
-            parse_f64(t[0], path, n, "x")?,
-            parse_f64(t[1], path, n, "y")?,
-            parse_f64(t[2], path, n, "z")?,
-        ]);
-    }
-
-    // Texture (optional), then Faces.
+/// After the vertices (`nv` of them, announced on line `vline`): the
+/// optional `Texture` section, read, then the `Faces <count>` line.
+/// Returns the colours, their scale, the Faces line and its count.
+#[allow(clippy::type_complexity)]
+fn texture_then_faces_line(
+    lines: &mut TextLines<'_>,
+    path: &Path,
+    (vline, nv): (usize, usize),
+    warnings: &mut Warnings,
+) -> Result<(Option<Vec<[f32; 3]>>, &'static str, usize, u64)> {
     let mut colors = None;
+    let mut colour_scale = "";
     let mut texture_seen = false;
-    let (fline, nf) = loop {
-        let Some((n, l)) = next_nonblank(&mut lines) else {
+    loop {
+        let Some((n, l)) = next_nonblank(lines) else {
             return Err(Error::format(
                 path,
                 Location::Line(lines.line_no() + 1),
@@ -133,17 +207,18 @@ pub fn parse_with_report(
                 "the file is truncated, or the Vertices count is too small",
             ));
         };
+        let expected = if !texture_seen {
+            "a `Texture <count>` or `Faces <count>` line"
+        } else {
+            "a `Faces <count>` line"
+        };
         let (kw, count) = match section_keyword(l) {
             Some(_) => section_line(l, path, n)?,
             None => {
                 return Err(Error::format(
                     path,
                     Location::Line(n),
-                    if !texture_seen {
-                        "a `Texture <count>` or `Faces <count>` line"
-                    } else {
-                        "a `Faces <count>` line"
-                    },
+                    expected,
                     format!("`{}`", snippet(l)),
                     format!(
                         "the Vertices count on line {vline} says {nv}; check that it matches \
@@ -155,43 +230,38 @@ pub fn parse_with_report(
         match kw {
             KW_TEXTURE if !texture_seen => {
                 texture_seen = true;
-                let (c, scale) = read_texture(&mut lines, path, n, count, nv, &mut warnings)?;
+                let (c, scale) = read_texture(lines, path, n, count, nv, warnings)?;
                 colors = c;
                 colour_scale = scale;
             }
-            KW_FACES => break (n, count),
+            KW_FACES => return Ok((colors, colour_scale, n, count)),
             _ => {
                 return Err(Error::format(
                     path,
                     Location::Line(n),
-                    if !texture_seen {
-                        "a `Texture <count>` or `Faces <count>` line"
-                    } else {
-                        "a `Faces <count>` line"
-                    },
+                    expected,
                     format!("`{}`", snippet(l)),
                     "each section appears once, in the order Vertices, Texture (optional), Faces",
                 ));
             }
         }
-    };
+    }
+}
 
-    let nf = check_count(
-        path,
-        fline,
-        "faces",
-        nf,
-        opts.max_triangles,
-        "max_triangles",
-        MIN_FACE_LINE_BYTES,
-        lines.bytes_left(),
-    )?;
-    let faces_start = lines.clone();
+/// Reads the `nf` face lines (announced on line `fline`) as written (index
+/// base not applied yet); a line of 1 or 2 indices is dropped with a
+/// warning.
+fn read_faces(
+    lines: &mut TextLines<'_>,
+    path: &Path,
+    text: &str,
+    (fline, nf): (usize, usize),
+    nv: usize,
+    warnings: &mut Warnings,
+) -> Result<Vec<[u32; 3]>> {
     let mut raw = Vec::with_capacity(nf);
-    let mut has_zero = false;
-    let mut max_index = 0u32;
     for i in 0..nf {
-        let (n, l) = data_line(&mut lines, path, i, nf, "face", fline)?;
+        let (n, l) = data_line(lines, path, i, nf, "face", fline)?;
         let mut it = l.split_whitespace();
         let t = match (it.next(), it.next(), it.next(), it.next()) {
             (Some(a), Some(b), Some(c), None) => [a, b, c],
@@ -225,7 +295,7 @@ pub fn parse_with_report(
         let mut tri = [0u32; 3];
         for k in 0..3 {
             let v = parse_u64(t[k], path, n, "a vertex index")?;
-            let v = u32::try_from(v).map_err(|_| {
+            tri[k] = u32::try_from(v).map_err(|_| {
                 Error::format(
                     path,
                     Location::Line(n),
@@ -234,28 +304,27 @@ pub fn parse_with_report(
                     "the face refers to a vertex that does not exist",
                 )
             })?;
-            has_zero |= v == 0;
-            max_index = max_index.max(v);
-            tri[k] = v;
         }
         raw.push(tri);
     }
+    Ok(raw)
+}
 
-    // Nothing but blank lines may follow.
-    if let Some((n, l)) = next_nonblank(&mut lines) {
-        return Err(Error::format(
-            path,
-            Location::Line(n),
-            "end of file after the Faces section",
-            format!("`{}`", snippet(l)),
-            format!(
-                "the Faces count on line {fline} says {nf}; fix it or remove the trailing lines"
-            ),
-        ));
-    }
-
-    // Index base.
-    let one_based = match opts.index_base {
+/// The faces `raw` with 0-based indices: the index base decided
+/// (`base`; auto: 1-based only when no index is 0 and the largest equals
+/// the vertex count) and every index checked against the `nv` vertices,
+/// an error naming the face's line (found from `faces_start`).
+fn zero_based(
+    raw: Vec<[u32; 3]>,
+    faces_start: TextLines<'_>,
+    path: &Path,
+    (fline, nf): (usize, usize),
+    nv: usize,
+    base: IndexBase,
+) -> Result<Vec<[u32; 3]>> {
+    let has_zero = raw.iter().flatten().any(|&v| v == 0);
+    let max_index = raw.iter().flatten().copied().max().unwrap_or(0);
+    let one_based = match base {
         IndexBase::Zero => false,
         IndexBase::One => true,
         IndexBase::Auto => nf > 0 && !has_zero && max_index as usize == nv,
@@ -272,19 +341,19 @@ pub fn parse_with_report(
     });
     if let Some((i, v)) = bad {
         let n = nth_face_line(faces_start, i).unwrap_or(fline);
-        let base = if one_based { "1-based" } else { "0-based" };
-        let why = match opts.index_base {
+        let base_name = if one_based { "1-based" } else { "0-based" };
+        let why = match base {
             IndexBase::Auto => format!(
-                "the indices were read as {base} (index_base = auto: 1-based only when no index \
+                "the indices were read as {base_name} (index_base = auto: 1-based only when no index \
                  is 0 and the largest equals the vertex count); set index_base to `zero` or `one` \
                  if that is wrong"
             ),
-            _ => format!("index_base forces {base} indices"),
+            _ => format!("index_base forces {base_name} indices"),
         };
         let expected = if nv == 0 {
             "no faces, as there are no vertices".to_string()
         } else {
-            format!("{base} vertex indices from {lo} to {hi}")
+            format!("{base_name} vertex indices from {lo} to {hi}")
         };
         return Err(Error::format(
             path,
@@ -295,29 +364,10 @@ pub fn parse_with_report(
         ));
     }
     let off = u32::from(one_based);
-    let triangles: Vec<[u32; 3]> = raw
+    Ok(raw
         .into_iter()
         .map(|t| [t[0] - off, t[1] - off, t[2] - off])
-        .collect();
-    let report = ReadReport {
-        variant: "BJUT text".into(),
-        file_vertices: nv as u64,
-        file_faces: nf as u64,
-        dropped_faces: (nf - triangles.len()) as u64,
-        colors: colors
-            .is_some()
-            .then(|| format!("per vertex (Texture section, {colour_scale})")),
-        warnings: warnings.into_messages(),
-        ..Default::default()
-    };
-    Ok((
-        Mesh {
-            positions,
-            triangles,
-            colors,
-        },
-        report,
-    ))
+        .collect())
 }
 
 /// Reads the `count` lines of a `Texture` section whose keyword is on line
@@ -510,250 +560,6 @@ pub fn to_bytes(mesh: &Mesh) -> Vec<u8> {
         let _ = writeln!(s, "{} {} {}", t[0], t[1], t[2]);
     }
     s.into_bytes()
-}
-
-// ---------------------------------------------------------------------------
-// Strict-text helpers shared by the text readers (BJUT, OFF, OBJ, ASCII PLY).
-// ---------------------------------------------------------------------------
-
-/// Reads a whole file.
-pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|e| Error::io(path, e))
-}
-
-/// `bytes` as text: fails at the byte offset of the first NUL byte or of the
-/// first invalid UTF-8 sequence. `what` names the expected format.
-pub(crate) fn as_text<'a>(bytes: &'a [u8], path: &Path, what: &str) -> Result<&'a str> {
-    let hint = format!("the file looks binary or corrupt; check that it really is a {what}");
-    let text = std::str::from_utf8(bytes).map_err(|e| {
-        let at = e.valid_up_to();
-        Error::format(
-            path,
-            Location::Byte(at as u64),
-            format!("{what} (UTF-8 text)"),
-            format!("the byte 0x{:02x}, which is not valid UTF-8", bytes[at]),
-            hint.clone(),
-        )
-    })?;
-    if let Some(at) = bytes.iter().position(|&b| b == 0) {
-        return Err(Error::format(
-            path,
-            Location::Byte(at as u64),
-            format!("{what} (text)"),
-            "a NUL byte",
-            hint,
-        ));
-    }
-    Ok(text)
-}
-
-/// Lines of a text with 1-based numbers; a trailing `\r` is removed.
-#[derive(Clone)]
-pub(crate) struct TextLines<'a> {
-    text: &'a str,
-    pos: usize,
-    line: usize,
-}
-
-impl<'a> TextLines<'a> {
-    /// Lines of `text`, the first numbered 1.
-    pub(crate) fn new(text: &'a str) -> Self {
-        TextLines {
-            text,
-            pos: 0,
-            line: 0,
-        }
-    }
-
-    /// Lines of `text` starting at byte `pos`, which is on line `line_no + 1`.
-    pub(crate) fn starting_at(text: &'a str, pos: usize, line_no: usize) -> Self {
-        TextLines {
-            text,
-            pos: pos.min(text.len()),
-            line: line_no,
-        }
-    }
-
-    /// The number of the line last returned (0 before the first).
-    pub(crate) fn line_no(&self) -> usize {
-        self.line
-    }
-
-    /// Bytes not yet returned.
-    pub(crate) fn bytes_left(&self) -> u64 {
-        (self.text.len() - self.pos) as u64
-    }
-}
-
-impl<'a> Iterator for TextLines<'a> {
-    type Item = (usize, &'a str);
-    fn next(&mut self) -> Option<(usize, &'a str)> {
-        if self.pos >= self.text.len() {
-            return None;
-        }
-        let rest = &self.text[self.pos..];
-        let (l, adv) = match rest.find('\n') {
-            Some(i) => (&rest[..i], i + 1),
-            None => (rest, rest.len()),
-        };
-        self.pos += adv;
-        self.line += 1;
-        Some((self.line, l.strip_suffix('\r').unwrap_or(l)))
-    }
-}
-
-/// The next line that is not blank.
-pub(crate) fn next_nonblank<'a>(lines: &mut TextLines<'a>) -> Option<(usize, &'a str)> {
-    lines.find(|(_, l)| !l.trim().is_empty())
-}
-
-/// Exactly `N` whitespace-separated tokens of `line`, or an error saying
-/// `expected` was wanted.
-pub(crate) fn tokens<'a, const N: usize>(
-    line: &'a str,
-    path: &Path,
-    n: usize,
-    expected: &str,
-) -> Result<[&'a str; N]> {
-    let mut out = [""; N];
-    let mut it = line.split_whitespace();
-    let mut k = 0;
-    for t in it.by_ref() {
-        if k == N {
-            k += 1;
-            break;
-        }
-        out[k] = t;
-        k += 1;
-    }
-    let total = k + it.count();
-    if total != N {
-        return Err(Error::format(
-            path,
-            Location::Line(n),
-            expected,
-            format!("{total} fields: `{}`", snippet(line)),
-            "each line of this section has a fixed number of fields",
-        ));
-    }
-    Ok(out)
-}
-
-/// A finite f64 token (`what` names it in the error).
-pub(crate) fn parse_f64(tok: &str, path: &Path, n: usize, what: &str) -> Result<f64> {
-    match tok.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        Ok(_) => Err(Error::format(
-            path,
-            Location::Line(n),
-            format!("{what} as a finite number"),
-            format!("`{}` (not finite)", snippet(tok)),
-            "NaN and infinite values are not allowed; fix or remove the vertex",
-        )),
-        Err(_) => Err(Error::format(
-            path,
-            Location::Line(n),
-            format!("{what} as a number"),
-            format!("`{}`", snippet(tok)),
-            "the file is corrupt or not in the format its name suggests",
-        )),
-    }
-}
-
-/// A non-negative integer token (digits only).
-pub(crate) fn parse_u64(tok: &str, path: &Path, n: usize, what: &str) -> Result<u64> {
-    tok.parse::<u64>()
-        .ok()
-        .filter(|_| is_uint_literal(tok))
-        .ok_or_else(|| {
-            Error::format(
-                path,
-                Location::Line(n),
-                format!("{what} as a non-negative integer"),
-                format!("`{}`", snippet(tok)),
-                "the file is corrupt or not in the format its name suggests",
-            )
-        })
-}
-
-/// True for a token that is a finite number.
-pub(crate) fn is_finite_number(tok: &str) -> bool {
-    tok.parse::<f64>().is_ok_and(f64::is_finite)
-}
-
-/// True for a token of ASCII digits only.
-pub(crate) fn is_uint_literal(tok: &str) -> bool {
-    !tok.is_empty() && tok.bytes().all(|b| b.is_ascii_digit())
-}
-
-/// Checks a count announced on line `n` against `limit` and against the
-/// bytes left in the file (`count * min_bytes` must fit in `bytes_left + 1`,
-/// the `+ 1` allowing a last line without a newline). Returns it as usize.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn check_count(
-    path: &Path,
-    n: usize,
-    what: &str,
-    count: u64,
-    limit: usize,
-    limit_name: &str,
-    min_bytes: u64,
-    bytes_left: u64,
-) -> Result<usize> {
-    check_limit(path, Location::Line(n), what, count, limit, limit_name)?;
-    let need = count.saturating_mul(min_bytes);
-    if need > bytes_left.saturating_add(1) {
-        return Err(Error::format(
-            path,
-            Location::Line(n),
-            format!("room for {count} {what} of at least {min_bytes} bytes each ({need} bytes)"),
-            format!("only {bytes_left} bytes after this line"),
-            "the count is wrong or the file is truncated",
-        ));
-    }
-    Ok(count as usize)
-}
-
-/// Checks a count against a reader limit.
-pub(crate) fn check_limit(
-    path: &Path,
-    at: Location,
-    what: &str,
-    count: u64,
-    limit: usize,
-    limit_name: &str,
-) -> Result<usize> {
-    match usize::try_from(count) {
-        Ok(c) if c <= limit => Ok(c),
-        _ => Err(Error::format(
-            path,
-            at,
-            format!("at most {limit} {what} (the `{limit_name}` read limit)"),
-            format!("{count} {what}"),
-            format!("raise `{limit_name}` if the file really is this large, or check the count"),
-        )),
-    }
-}
-
-/// A short, single-line excerpt of `s` for error messages.
-pub(crate) fn snippet(s: &str) -> String {
-    const MAX: usize = 60;
-    let s = s.trim();
-    if s.chars().count() <= MAX {
-        s.to_string()
-    } else {
-        let cut: String = s.chars().take(MAX).collect();
-        format!("{cut}…")
-    }
-}
-
-/// A colour component in [0, 1] as a 0-255 integer.
-pub(crate) fn to_u8(c: f32) -> u8 {
-    if c.is_nan() {
-        0
-    } else {
-        (c.clamp(0.0, 1.0) * 255.0).round() as u8
-    }
 }
 
 #[cfg(test)]

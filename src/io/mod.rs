@@ -9,7 +9,8 @@
 //! landmark files, `schemas/landmarks.md`), [`npy`] (NumPy arrays, for
 //! shape models), [`npz`] (NumPy archives, the corpus's shape model,
 //! written and read) and [`parquet`] (the corpus's tables: columns, a
-//! streaming writer). Readers keep the vertex order of the file and return
+//! streaming writer); the text readers share `text` (numbered lines,
+//! located number parsing, read limits). Readers keep the vertex order of the file and return
 //! positions exactly as written (no frame or unit conversion; see
 //! [`crate::frame`]; STL, which repeats every corner, merges equal corners
 //! into the first one). Every reader checks header counts against
@@ -32,6 +33,7 @@ pub mod off;
 pub mod parquet;
 pub mod ply;
 pub mod stl;
+mod text;
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;

@@ -38,7 +38,7 @@
 //! not 3, 4, 6 or 7 numbers, a non-finite position, a vertex index out of
 //! range, a malformed face corner.
 
-use super::bjut::{as_text, check_limit, read_file, snippet, TextLines};
+use super::text::{as_text, check_limit, read_file, snippet, TextLines};
 use super::{ReadOptions, ReadReport, Warnings};
 use crate::error::{Error, Location, Result};
 use crate::mesh::Mesh;
@@ -610,7 +610,7 @@ impl<'a> Obj<'a> {
 
 /// A finite number.
 fn num(tok: &str, path: &Path, n: usize, what: &str) -> Result<f64> {
-    super::bjut::parse_f64(tok, path, n, what)
+    super::text::parse_f64(tok, path, n, what)
 }
 
 /// What a face corner may refer to: (defined so far, defined in the whole

@@ -34,7 +34,7 @@
 //! checked against the [`ReadOptions`] limits and the file size before
 //! allocating.
 
-use super::bjut::{
+use super::text::{
     as_text, check_limit, is_finite_number, is_uint_literal, parse_f64, parse_u64, read_file,
     snippet, to_u8, TextLines,
 };

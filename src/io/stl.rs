@@ -31,7 +31,7 @@
 //! all, with a warning) but not kept: the stages compute their own.
 //! Binary attribute bytes (some tools store a colour there) are ignored.
 
-use super::bjut::{as_text, check_limit, parse_f64, snippet, TextLines};
+use super::text::{as_text, check_limit, parse_f64, snippet, TextLines};
 use super::{ReadOptions, ReadReport, Warnings};
 use crate::error::{Error, Location, Result};
 use crate::mesh::Mesh;
@@ -47,7 +47,7 @@ const HEADER_BYTES: u64 = 84;
 
 /// Reads an STL file (ASCII or binary), merging equal corners.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<Mesh> {
-    let bytes = super::bjut::read_file(path)?;
+    let bytes = super::text::read_file(path)?;
     parse(&bytes, path, opts)
 }
 
@@ -301,121 +301,43 @@ fn parse_ascii(
         (e, _) => e,
     })?;
     let max_v = opts.max_vertices.min(u32::MAX as usize);
-    let mut merger = Merger::new((text.len() / 150).min(1 << 24), max_v);
-    let mut triangles: Vec<[u32; 3]> = Vec::with_capacity(text.len() / 250);
-    let mut warnings = Warnings::default();
+    let mut stl = AsciiStl {
+        path,
+        opts,
+        merger: Merger::new((text.len() / 150).min(1 << 24), max_v),
+        triangles: Vec::with_capacity(text.len() / 250),
+        warnings: Warnings::default(),
+        corners: Vec::new(),
+        facets: 0,
+        polygons: 0,
+        dropped: 0,
+        facet_line: 0,
+    };
     let mut state = State::Start;
-    let mut corners: Vec<u32> = Vec::new();
-    let (mut facets, mut polygons, mut dropped, mut facet_line) = (0u64, 0u64, 0u64, 0usize);
     let mut lines = TextLines::new(text);
     for (n, l) in lines.by_ref() {
         if l.trim().is_empty() {
             continue;
         }
         let (kw, rest) = keyword(l);
-        let bad = |state: State| {
-            Error::format(
-                path,
-                Location::Line(n),
-                state.expected(),
-                format!("`{}`", snippet(l)),
-                "the file is not a well-formed ASCII STL, or is truncated",
-            )
+        state = match (state, kw.as_str()) {
+            (State::Start | State::Done, "solid") => State::Solid,
+            (State::Solid, "endsolid") => State::Done,
+            (State::Solid, "facet") => stl.facet(n, l, rest)?,
+            (State::Facet, "outer") if keyword(rest).0 == "loop" => State::Loop,
+            (State::Loop, "vertex") => stl.vertex(n, l, rest)?,
+            (State::Loop, "endloop") => State::EndLoop,
+            (State::EndLoop, "endfacet") => stl.end_facet(n)?,
+            (s, _) => {
+                return Err(Error::format(
+                    path,
+                    Location::Line(n),
+                    s.expected(),
+                    format!("`{}`", snippet(l)),
+                    "the file is not a well-formed ASCII STL, or is truncated",
+                ))
+            }
         };
-        match (state, kw.as_str()) {
-            (State::Start | State::Done, "solid") => state = State::Solid,
-            (State::Solid, "endsolid") => state = State::Done,
-            (State::Solid, "facet") => {
-                let (nk, nums) = keyword(rest);
-                let t: Vec<&str> = nums.split_whitespace().collect();
-                if nk != "normal" || t.len() != 3 {
-                    return Err(Error::format(
-                        path,
-                        Location::Line(n),
-                        "`facet normal nx ny nz`",
-                        format!("`{}`", snippet(l)),
-                        "the file is not a well-formed ASCII STL",
-                    ));
-                }
-                if !t.iter().all(|x| x.parse::<f64>().is_ok_and(f64::is_finite)) {
-                    warnings.add("normal", || {
-                        format!(
-                            "line {n}: the facet normal `{}` is not three finite numbers: the file's normals are dropped",
-                            snippet(nums)
-                        )
-                    });
-                }
-                facets += 1;
-                if facets > opts.max_triangles as u64 {
-                    check_limit(
-                        path,
-                        Location::Line(n),
-                        "facets",
-                        facets,
-                        opts.max_triangles,
-                        "max_triangles",
-                    )?;
-                }
-                facet_line = n;
-                corners.clear();
-                state = State::Facet;
-            }
-            (State::Facet, "outer") if keyword(rest).0 == "loop" => state = State::Loop,
-            (State::Loop, "vertex") => {
-                let t: Vec<&str> = rest.split_whitespace().collect();
-                if t.len() != 3 {
-                    return Err(Error::format(
-                        path,
-                        Location::Line(n),
-                        "`vertex x y z`",
-                        format!("{} values: `{}`", t.len(), snippet(l)),
-                        "fix or remove the line",
-                    ));
-                }
-                let p = [
-                    parse_f64(t[0], path, n, "x")?,
-                    parse_f64(t[1], path, n, "y")?,
-                    parse_f64(t[2], path, n, "z")?,
-                ];
-                corners.push(merger.vertex(p, path, || Location::Line(n))?);
-            }
-            (State::Loop, "endloop") => state = State::EndLoop,
-            (State::EndLoop, "endfacet") => {
-                match corners.len() {
-                    0..=2 => {
-                        dropped += 1;
-                        let k = corners.len();
-                        warnings.add("short facet", || {
-                            format!(
-                                "line {facet_line}: facet {} has {k} corners (a facet needs 3 or more): dropped",
-                                facets - 1
-                            )
-                        });
-                    }
-                    k => {
-                        if k > 3 {
-                            polygons += 1;
-                        }
-                        let total = triangles.len() + k - 2;
-                        if total > opts.max_triangles {
-                            check_limit(
-                                path,
-                                Location::Line(n),
-                                "triangles after triangulation",
-                                total as u64,
-                                opts.max_triangles,
-                                "max_triangles",
-                            )?;
-                        }
-                        for j in 1..k - 1 {
-                            triangles.push([corners[0], corners[j], corners[j + 1]]);
-                        }
-                    }
-                }
-                state = State::Solid;
-            }
-            (s, _) => return Err(bad(s)),
-        }
     }
     if state != State::Done {
         return Err(Error::format(
@@ -430,18 +352,139 @@ fn parse_ascii(
             },
         ));
     }
+    let (merger, warnings) = (stl.merger, stl.warnings);
     let report = ReadReport {
         variant: "STL ascii".into(),
         file_vertices: merger.corners,
-        file_faces: facets,
-        polygons,
-        dropped_faces: dropped,
+        file_faces: stl.facets,
+        polygons: stl.polygons,
+        dropped_faces: stl.dropped,
         merged_vertices: merger.corners - merger.positions.len() as u64,
-        normals: (!warnings.has("normal") && facets > 0).then(|| "per facet".to_string()),
+        normals: (!warnings.has("normal") && stl.facets > 0).then(|| "per facet".to_string()),
         warnings: warnings.into_messages(),
         ..Default::default()
     };
-    Ok((Mesh::new(merger.positions, triangles), report))
+    Ok((Mesh::new(merger.positions, stl.triangles), report))
+}
+
+/// An ASCII STL being read.
+struct AsciiStl<'a> {
+    path: &'a Path,
+    opts: &'a ReadOptions,
+    merger: Merger,
+    triangles: Vec<[u32; 3]>,
+    warnings: Warnings,
+    /// The current facet's corners.
+    corners: Vec<u32>,
+    facets: u64,
+    /// Facets of more than 3 corners.
+    polygons: u64,
+    /// Facets of fewer than 3 corners (dropped).
+    dropped: u64,
+    /// The line of the current facet.
+    facet_line: usize,
+}
+
+impl AsciiStl<'_> {
+    /// A `facet normal nx ny nz` line (`l`, line `n`; `rest` after `facet`).
+    fn facet(&mut self, n: usize, l: &str, rest: &str) -> Result<State> {
+        let (path, opts) = (self.path, self.opts);
+        let (nk, nums) = keyword(rest);
+        let t: Vec<&str> = nums.split_whitespace().collect();
+        if nk != "normal" || t.len() != 3 {
+            return Err(Error::format(
+                path,
+                Location::Line(n),
+                "`facet normal nx ny nz`",
+                format!("`{}`", snippet(l)),
+                "the file is not a well-formed ASCII STL",
+            ));
+        }
+        if !t.iter().all(|x| x.parse::<f64>().is_ok_and(f64::is_finite)) {
+            self.warnings.add("normal", || {
+                format!(
+                    "line {n}: the facet normal `{}` is not three finite numbers: the file's normals are dropped",
+                    snippet(nums)
+                )
+            });
+        }
+        self.facets += 1;
+        if self.facets > opts.max_triangles as u64 {
+            check_limit(
+                path,
+                Location::Line(n),
+                "facets",
+                self.facets,
+                opts.max_triangles,
+                "max_triangles",
+            )?;
+        }
+        self.facet_line = n;
+        self.corners.clear();
+        Ok(State::Facet)
+    }
+
+    /// A `vertex x y z` line (`l`, line `n`; `rest` after `vertex`).
+    fn vertex(&mut self, n: usize, l: &str, rest: &str) -> Result<State> {
+        let path = self.path;
+        let t: Vec<&str> = rest.split_whitespace().collect();
+        if t.len() != 3 {
+            return Err(Error::format(
+                path,
+                Location::Line(n),
+                "`vertex x y z`",
+                format!("{} values: `{}`", t.len(), snippet(l)),
+                "fix or remove the line",
+            ));
+        }
+        let p = [
+            parse_f64(t[0], path, n, "x")?,
+            parse_f64(t[1], path, n, "y")?,
+            parse_f64(t[2], path, n, "z")?,
+        ];
+        self.corners
+            .push(self.merger.vertex(p, path, || Location::Line(n))?);
+        Ok(State::Loop)
+    }
+
+    /// The `endfacet` line `n`: the facet's triangles (a facet of fewer
+    /// than 3 corners is dropped with a warning).
+    fn end_facet(&mut self, n: usize) -> Result<State> {
+        let (path, opts) = (self.path, self.opts);
+        match self.corners.len() {
+            0..=2 => {
+                self.dropped += 1;
+                let k = self.corners.len();
+                let (line, facet) = (self.facet_line, self.facets - 1);
+                self.warnings.add("short facet", || {
+                    format!(
+                        "line {line}: facet {facet} has {k} corners (a facet needs 3 or more): dropped"
+                    )
+                });
+            }
+            k => {
+                if k > 3 {
+                    self.polygons += 1;
+                }
+                let total = self.triangles.len() + k - 2;
+                if total > opts.max_triangles {
+                    check_limit(
+                        path,
+                        Location::Line(n),
+                        "triangles after triangulation",
+                        total as u64,
+                        opts.max_triangles,
+                        "max_triangles",
+                    )?;
+                }
+                let c = &self.corners;
+                for j in 1..k - 1 {
+                    self.triangles.push([c[0], c[j], c[j + 1]]);
+                }
+            }
+        }
+        Ok(State::Solid)
+    }
 }
 
 /// The unit normal of triangle `t` (zero when it has no area), as f32.

@@ -4,7 +4,7 @@
 
 use super::header::{Element, Scalar};
 use crate::error::{Error, Location, Result};
-use crate::io::bjut::{next_nonblank, snippet, TextLines};
+use crate::io::text::{next_nonblank, snippet, TextLines};
 use std::path::Path;
 
 /// A value read from the body.

@@ -3,7 +3,7 @@
 //! name.
 
 use crate::error::{Error, Location, Result};
-use crate::io::bjut::{as_text, snippet, TextLines};
+use crate::io::text::{as_text, snippet, TextLines};
 use std::path::Path;
 
 /// A PLY scalar type.
@@ -305,7 +305,7 @@ fn format_line(t: &[&str], bad: &Bad) -> Result<Encoding> {
 /// The element declared by an `element` line (line `n`) split into words `t`.
 fn element_line(t: &[&str], n: usize, bad: &Bad) -> Result<Element> {
     let count = match t {
-        [_, _, c] if crate::io::bjut::is_uint_literal(c) => c.parse::<u64>().ok(),
+        [_, _, c] if crate::io::text::is_uint_literal(c) => c.parse::<u64>().ok(),
         _ => None,
     };
     let Some(count) = count else {

@@ -37,7 +37,7 @@ mod header;
 mod layout;
 
 use crate::error::{Error, Location, Result};
-use crate::io::bjut::{as_text, check_limit, to_u8, TextLines};
+use crate::io::text::{as_text, check_limit, to_u8, TextLines};
 use crate::io::{ReadOptions, ReadReport, Warnings};
 use crate::mesh::Mesh;
 use body::{color, read_face, read_strip, Body, Ctx, Num};
@@ -48,7 +48,7 @@ use std::path::Path;
 /// Reads a PLY file (ASCII or binary), keeping the file's vertex order and
 /// exact positions.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<Mesh> {
-    let bytes = crate::io::bjut::read_file(path)?;
+    let bytes = crate::io::text::read_file(path)?;
     parse(&bytes, path, opts)
 }
 
