@@ -17,10 +17,13 @@
 //! registration that fails) is left out with the reason in
 //! [`Baselines::notes`].
 
+use crate::corpus::record::FaceInput;
 use crate::error::{Error, Result};
 use crate::landmarks::Landmarks;
 use crate::mesh::Mesh;
+use crate::pipeline::PreparedScan;
 use crate::recipe::Plan;
+use crate::register::Reference;
 use crate::score::{self, Alignment, Score, Split, SubmissionFrame, Task};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -67,37 +70,135 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
         .iter()
         .filter(|f| f.ok() && f.split == "test")
         .collect();
-    let mut out = Baselines::default();
     if test.is_empty() {
+        let mut out = Baselines::default();
         out.notes
             .push("no registered test face: the baselines score the test split".into());
         return Ok(out);
     }
-    let ids: Vec<String> = test.iter().map(|f| f.face.clone()).collect();
     let lm_of = |origin: &str| -> Result<BTreeMap<String, Landmarks>> {
         score::landmarks_table(&corpus_dir.join("landmarks.parquet"), origin)
     };
-    let (file_lm, detected_lm, registered_lm) =
-        (lm_of("file")?, lm_of("detected")?, lm_of("registered")?);
-    // The landmarks each face was registered from.
-    let used = |id: &str| -> Option<Landmarks> {
-        if plan.detects() {
-            detected_lm.get(id).map(|l| {
+    let mut r = Run {
+        plan,
+        corpus_dir,
+        work,
+        ids: test.iter().map(|f| f.face.clone()).collect(),
+        file_lm: lm_of("file")?,
+        detected_lm: lm_of("detected")?,
+        registered_lm: lm_of("registered")?,
+        out: Baselines::default(),
+    };
+    // The reference and the scans are read again from where the recipe
+    // names them: when they moved since the build, the baselines that need
+    // them are left out (with the reason), not the release.
+    let reference = match crate::pipeline::load_reference(plan) {
+        Ok((reference, _)) => reference,
+        Err(e) => {
+            r.out.notes.push(format!(
+                "mean face, presets, MeshMonk and dense truth: the reference cannot be read again ({e})"
+            ));
+            return r.finish();
+        }
+    };
+    let avg = corpus.mesh("average.off")?;
+    let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
+    r.mean_face(&avg, &anchors)?;
+
+    // The other presets and the dense truth, from the scans prepared again.
+    let inputs = match crate::pipeline::discover(plan) {
+        Ok(i) => i,
+        Err(e) => {
+            r.out.notes.push(format!(
+                "presets, MeshMonk and dense truth: the scans cannot be found again ({e})"
+            ));
+            return r.finish();
+        }
+    };
+    let faces: Vec<&FaceInput> = inputs.iter().filter(|f| r.ids.contains(&f.id)).collect();
+    if faces.len() != r.ids.len() {
+        let note = format!(
+            "presets, MeshMonk and dense truth: {} of the {} test scans are no longer in the input folder",
+            r.ids.len() - faces.len(),
+            r.ids.len()
+        );
+        r.out.notes.push(note);
+        return r.finish();
+    }
+    let hashes: BTreeMap<&str, &str> = test
+        .iter()
+        .map(|f| (f.face.as_str(), f.source_blake3.as_str()))
+        .collect();
+    let prepared = match r.prepare_again(&faces, &hashes, &reference) {
+        Ok(p) => p,
+        Err(e) => {
+            r.out.notes.push(format!(
+                "presets and dense truth: a test scan could not be prepared again ({e})"
+            ));
+            return r.finish();
+        }
+    };
+    r.presets(&faces, &prepared, &reference, &anchors)?;
+    match meshmonk(&reference, &faces, &prepared, work) {
+        Ok(Some(version)) => {
+            let b = Baseline {
+                name: "MeshMonk".into(),
+                description: format!("MeshMonk {version}'s pyramid registration with its default parameters of the reference, aligned by a similarity on the landmarks, onto each test scan as the build prepared it"),
+                score: r.score_dir("meshmonk", Task::Correspondence)?,
+                truth_score: None,
+                submission: "meshmonk".into(),
+            };
+            r.out.baselines.push(b);
+        }
+        Ok(None) => r.out.notes.push(format!(
+            "MeshMonk: not installed for `{}` (pip install meshmonk numpy; {PEER_PYTHON} names another Python)",
+            peer_python()
+        )),
+        Err(e) => r.out.notes.push(format!("MeshMonk: {e}")),
+    }
+    if prepared.iter().all(|p| p.truth.is_some()) {
+        r.dense_truth(&faces, &prepared, &reference)?;
+    }
+    r.finish()
+}
+
+/// The baselines of one release being scored.
+struct Run<'a> {
+    plan: &'a Plan,
+    corpus_dir: &'a Path,
+    work: &'a Path,
+    /// The registered test faces.
+    ids: Vec<String>,
+    /// The corpus's landmarks by origin.
+    file_lm: BTreeMap<String, Landmarks>,
+    detected_lm: BTreeMap<String, Landmarks>,
+    registered_lm: BTreeMap<String, Landmarks>,
+    out: Baselines,
+}
+
+impl Run<'_> {
+    /// The landmarks face `id` was registered from.
+    fn used(&self, id: &str) -> Option<Landmarks> {
+        if self.plan.detects() {
+            self.detected_lm.get(id).map(|l| {
                 Landmarks(
                     l.0.iter()
-                        .filter(|(n, _)| plan.registration_landmarks.contains(n))
+                        .filter(|(n, _)| self.plan.registration_landmarks.contains(n))
                         .map(|(n, p)| (*n, *p))
                         .collect(),
                 )
             })
         } else {
-            file_lm.get(id).cloned()
+            self.file_lm.get(id).cloned()
         }
-    };
-    let score_dir = |name: &str, task: Task| -> Result<Score> {
+    }
+
+    /// The score of the submission in the work folder `name` for `task`
+    /// (the test split, in the corpus's frame, after a similarity).
+    fn score_dir(&self, name: &str, task: Task) -> Result<Score> {
         score::score(&score::Request {
-            target: corpus_dir.to_path_buf(),
-            submission: work.join(name),
+            target: self.corpus_dir.to_path_buf(),
+            submission: self.work.join(name),
             task,
             split: Split::Test,
             frame: SubmissionFrame::Corpus,
@@ -105,200 +206,184 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
             sealed: None,
             truth: None,
         })
-    };
-    // The reference and the scans are read again from where the recipe
-    // names them: when they moved since the build, the baselines that need
-    // them are left out (with the reason), not the release.
-    let reference = match crate::pipeline::load_reference(plan) {
-        Ok((r, _)) => r,
-        Err(e) => {
-            out.notes.push(format!(
-                "mean face, presets, MeshMonk and dense truth: the reference cannot be read again ({e})"
-            ));
-            return finish(out, &ids, &detected_lm, &registered_lm, work, score_dir);
-        }
-    };
-
-    // The mean face, aligned on each face's landmarks.
-    let avg = corpus.mesh("average.off")?;
-    let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
-    let avg_lm = Landmarks(
-        anchors
-            .iter()
-            .map(|a| (a.name, a.position(&avg.positions)))
-            .collect(),
-    );
-    let dir = work.join("mean");
-    let mut placed = true;
-    for id in &ids {
-        let Some(target) = file_lm.get(id).cloned().or_else(|| used(id)) else {
-            placed = false;
-            break;
-        };
-        let names = avg_lm.shared_names(&target);
-        let src: Vec<[f64; 3]> = names.iter().filter_map(|n| avg_lm.get(*n)).collect();
-        let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| target.get(*n)).collect();
-        let Ok(t) = crate::geometry::tps::umeyama(&src, &dst, None) else {
-            placed = false;
-            break;
-        };
-        let moved = |p: [f64; 3]| crate::geometry::tps::apply_linear(&t, p);
-        let m = Mesh::new(
-            avg.positions.iter().map(|p| moved(*p)).collect(),
-            avg.triangles.clone(),
-        );
-        write_submission(&dir, id, Some(&m), Some(&avg_lm.map(moved)))?;
-    }
-    if placed {
-        let what = "the corpus's average face, aligned to each face by a similarity on its landmarks (no registration)";
-        for task in [Task::Correspondence, Task::Reconstruction] {
-            out.baselines.push(Baseline {
-                name: "mean face".into(),
-                description: what.into(),
-                score: score_dir("mean", task)?,
-                truth_score: None,
-                submission: "mean".into(),
-            });
-        }
-    } else {
-        out.notes.push(
-            "mean face: a test face has fewer than 3 landmarks in common with the reference".into(),
-        );
     }
 
-    // The other presets and the dense truth, from the scans prepared again.
-    let inputs = match crate::pipeline::discover(plan) {
-        Ok(i) => i,
-        Err(e) => {
-            out.notes.push(format!(
-                "presets, MeshMonk and dense truth: the scans cannot be found again ({e})"
-            ));
-            return finish(out, &ids, &detected_lm, &registered_lm, work, score_dir);
+    /// The mean face baseline: the corpus's average face `avg`, aligned on
+    /// each face's landmarks (the reference's `anchors` carried onto it).
+    fn mean_face(&mut self, avg: &Mesh, anchors: &[crate::landmarks::Anchor]) -> Result<()> {
+        let avg_lm = Landmarks(
+            anchors
+                .iter()
+                .map(|a| (a.name, a.position(&avg.positions)))
+                .collect(),
+        );
+        let dir = self.work.join("mean");
+        let mut placed = true;
+        for id in &self.ids {
+            let Some(target) = self.file_lm.get(id).cloned().or_else(|| self.used(id)) else {
+                placed = false;
+                break;
+            };
+            let names = avg_lm.shared_names(&target);
+            let src: Vec<[f64; 3]> = names.iter().filter_map(|n| avg_lm.get(*n)).collect();
+            let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| target.get(*n)).collect();
+            let Ok(t) = crate::geometry::tps::umeyama(&src, &dst, None) else {
+                placed = false;
+                break;
+            };
+            let moved = |p: [f64; 3]| crate::geometry::tps::apply_linear(&t, p);
+            let m = Mesh::new(
+                avg.positions.iter().map(|p| moved(*p)).collect(),
+                avg.triangles.clone(),
+            );
+            write_submission(&dir, id, Some(&m), Some(&avg_lm.map(moved)))?;
         }
-    };
-    let faces: Vec<_> = inputs.iter().filter(|f| ids.contains(&f.id)).collect();
-    if faces.len() != ids.len() {
-        out.notes.push(format!(
-            "presets, MeshMonk and dense truth: {} of the {} test scans are no longer in the input folder",
-            ids.len() - faces.len(),
-            ids.len()
-        ));
-        return finish(out, &ids, &detected_lm, &registered_lm, work, score_dir);
+        if placed {
+            let what = "the corpus's average face, aligned to each face by a similarity on its landmarks (no registration)";
+            for task in [Task::Correspondence, Task::Reconstruction] {
+                let b = Baseline {
+                    name: "mean face".into(),
+                    description: what.into(),
+                    score: self.score_dir("mean", task)?,
+                    truth_score: None,
+                    submission: "mean".into(),
+                };
+                self.out.baselines.push(b);
+            }
+        } else {
+            self.out.notes.push(
+                "mean face: a test face has fewer than 3 landmarks in common with the reference"
+                    .into(),
+            );
+        }
+        Ok(())
     }
-    let hashes: BTreeMap<&str, &str> = test
-        .iter()
-        .map(|f| (f.face.as_str(), f.source_blake3.as_str()))
-        .collect();
-    let prepared: Vec<Result<crate::pipeline::PreparedScan>> = faces
-        .par_iter()
-        .map(|f| {
-            let bytes = std::fs::read(&f.path).map_err(|e| Error::io(&f.path, e))?;
-            let h = blake3::hash(&bytes).to_hex().to_string();
-            if hashes.get(f.id.as_str()) != Some(&h.as_str()) {
-                return Err(Error::invalid(
-                    f.path.display().to_string(),
-                    "changed since the corpus was built",
-                ));
-            }
-            let lm_ok = f.landmarks.is_file();
-            let p = crate::pipeline::prepare(plan, f, &bytes, lm_ok, reference.mesh.n_vertices())?;
-            let p = crate::pipeline::despike_stage(p, &plan.despike);
-            let mut p = crate::pipeline::smooth_stage(p, &plan.smooth);
-            if let Some(l) = used(&f.id) {
-                p.landmarks = l;
-            }
-            Ok(p)
-        })
-        .collect();
-    let prepared: Vec<crate::pipeline::PreparedScan> = match prepared.into_iter().collect() {
-        Ok(p) => p,
-        Err(e) => {
-            out.notes.push(format!(
-                "presets and dense truth: a test scan could not be prepared again ({e})"
-            ));
-            return finish(out, &ids, &detected_lm, &registered_lm, work, score_dir);
-        }
-    };
-    let mut gates = plan.gates.clone();
-    gates.enabled = false;
-    for preset in PRESETS.iter().filter(|p| **p != plan.preset) {
-        let Some(params) = crate::register::RegisterParams::preset(preset) else {
-            continue;
-        };
-        let shapes: Vec<Result<Vec<[f64; 3]>>> = faces
+
+    /// The test scans `faces` prepared again as the build did (despiked,
+    /// smoothed, with the landmarks it registered from), each checked
+    /// against the hash the corpus recorded (`hashes`).
+    fn prepare_again(
+        &self,
+        faces: &[&FaceInput],
+        hashes: &BTreeMap<&str, &str>,
+        reference: &Reference,
+    ) -> Result<Vec<PreparedScan>> {
+        let plan = self.plan;
+        let prepared: Vec<Result<PreparedScan>> = faces
             .par_iter()
-            .zip(&prepared)
-            .map(|(f, p)| {
-                match crate::pipeline::register_and_measure(
-                    &params, &gates, &reference, &anchors, p, None, None, &f.path,
-                )? {
-                    crate::pipeline::Measured::Face(r) => Ok(r.shape.positions),
-                    crate::pipeline::Measured::Refused(_, why) => {
-                        Err(Error::invalid(f.path.display().to_string(), why.join("; ")))
-                    }
+            .map(|f| {
+                let bytes = std::fs::read(&f.path).map_err(|e| Error::io(&f.path, e))?;
+                let h = blake3::hash(&bytes).to_hex().to_string();
+                if hashes.get(f.id.as_str()) != Some(&h.as_str()) {
+                    return Err(Error::invalid(
+                        f.path.display().to_string(),
+                        "changed since the corpus was built",
+                    ));
                 }
+                let lm_ok = f.landmarks.is_file();
+                let p =
+                    crate::pipeline::prepare(plan, f, &bytes, lm_ok, reference.mesh.n_vertices())?;
+                let p = crate::pipeline::despike_stage(p, &plan.despike);
+                let mut p = crate::pipeline::smooth_stage(p, &plan.smooth);
+                if let Some(l) = self.used(&f.id) {
+                    p.landmarks = l;
+                }
+                Ok(p)
             })
             .collect();
-        let name = format!("preset-{preset}");
-        let mut ok = true;
-        for (f, s) in faces.iter().zip(shapes) {
-            match s {
-                Ok(pos) => write_submission(
-                    &work.join(&name),
-                    &f.id,
-                    Some(&Mesh::new(pos, reference.mesh.triangles.clone())),
-                    None,
-                )?,
-                Err(e) => {
-                    out.notes
-                        .push(format!("preset {preset}: {} did not register ({e})", f.id));
-                    ok = false;
-                    break;
+        prepared.into_iter().collect()
+    }
+
+    /// The other presets' baselines: each prepared scan registered with
+    /// the preset's parameters (gates off).
+    fn presets(
+        &mut self,
+        faces: &[&FaceInput],
+        prepared: &[PreparedScan],
+        reference: &Reference,
+        anchors: &[crate::landmarks::Anchor],
+    ) -> Result<()> {
+        let mut gates = self.plan.gates.clone();
+        gates.enabled = false;
+        for preset in PRESETS.iter().filter(|p| **p != self.plan.preset) {
+            let Some(params) = crate::register::RegisterParams::preset(preset) else {
+                continue;
+            };
+            let shapes: Vec<Result<Vec<[f64; 3]>>> = faces
+                .par_iter()
+                .zip(prepared)
+                .map(|(f, p)| {
+                    match crate::pipeline::register_and_measure(
+                        &params, &gates, reference, anchors, p, None, None, &f.path,
+                    )? {
+                        crate::pipeline::Measured::Face(r) => Ok(r.shape.positions),
+                        crate::pipeline::Measured::Refused(_, why) => {
+                            Err(Error::invalid(f.path.display().to_string(), why.join("; ")))
+                        }
+                    }
+                })
+                .collect();
+            let name = format!("preset-{preset}");
+            let mut ok = true;
+            for (f, s) in faces.iter().zip(shapes) {
+                match s {
+                    Ok(pos) => write_submission(
+                        &self.work.join(&name),
+                        &f.id,
+                        Some(&Mesh::new(pos, reference.mesh.triangles.clone())),
+                        None,
+                    )?,
+                    Err(e) => {
+                        self.out
+                            .notes
+                            .push(format!("preset {preset}: {} did not register ({e})", f.id));
+                        ok = false;
+                        break;
+                    }
                 }
             }
+            if ok {
+                let b = Baseline {
+                    name: format!("preset {preset}"),
+                    description: format!("each test scan prepared as the build does and registered from the same landmarks with the `{preset}` preset (without the recipe's [register] overrides)"),
+                    score: self.score_dir(&name, Task::Correspondence)?,
+                    truth_score: None,
+                    submission: name.clone(),
+                };
+                self.out.baselines.push(b);
+            }
         }
-        if ok {
-            out.baselines.push(Baseline {
-                name: format!("preset {preset}"),
-                description: format!("each test scan prepared as the build does and registered from the same landmarks with the `{preset}` preset (without the recipe's [register] overrides)"),
-                score: score_dir(&name, Task::Correspondence)?,
-                truth_score: None,
-                submission: name.clone(),
-            });
-        }
+        Ok(())
     }
-    match meshmonk(&reference, &faces, &prepared, work) {
-        Ok(Some(version)) => out.baselines.push(Baseline {
-            name: "MeshMonk".into(),
-            description: format!("MeshMonk {version}'s pyramid registration with its default parameters of the reference, aligned by a similarity on the landmarks, onto each test scan as the build prepared it"),
-            score: score_dir("meshmonk", Task::Correspondence)?,
-            truth_score: None,
-            submission: "meshmonk".into(),
-        }),
-        Ok(None) => out.notes.push(format!(
-            "MeshMonk: not installed for `{}` (pip install meshmonk numpy; {PEER_PYTHON} names another Python)",
-            peer_python()
-        )),
-        Err(e) => out.notes.push(format!("MeshMonk: {e}")),
-    }
-    if prepared.iter().all(|p| p.truth.is_some()) {
-        for (f, p) in faces.iter().zip(&prepared) {
+
+    /// The dense truth baseline, and every correspondence baseline scored
+    /// against the truth too.
+    fn dense_truth(
+        &mut self,
+        faces: &[&FaceInput],
+        prepared: &[PreparedScan],
+        reference: &Reference,
+    ) -> Result<()> {
+        for (f, p) in faces.iter().zip(prepared) {
             let truth = p.truth.clone().unwrap_or_default();
             write_submission(
-                &work.join("truth"),
+                &self.work.join("truth"),
                 &f.id,
                 Some(&Mesh::new(truth, reference.mesh.triangles.clone())),
                 None,
             )?;
         }
-        out.baselines.push(Baseline {
+        let b = Baseline {
             name: "dense truth".into(),
             description: "the true position of every reference vertex on each scan (the recipe's truth files): how far this corpus is from the truth".into(),
-            score: score_dir("truth", Task::Correspondence)?,
+            score: self.score_dir("truth", Task::Correspondence)?,
             truth_score: None,
             submission: "truth".into(),
-        });
-        for b in out
+        };
+        self.out.baselines.push(b);
+        let (corpus_dir, work) = (self.corpus_dir, self.work);
+        for b in self
+            .out
             .baselines
             .iter_mut()
             .filter(|b| b.score.task == Task::Correspondence && b.submission != "truth")
@@ -314,8 +399,22 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
                 truth: Some(work.join("truth")),
             })?);
         }
+        Ok(())
     }
-    finish(out, &ids, &detected_lm, &registered_lm, work, score_dir)
+
+    /// The landmark baselines, after the others.
+    fn finish(mut self) -> Result<Baselines> {
+        let out = std::mem::take(&mut self.out);
+        let score_dir = |name: &str, task: Task| self.score_dir(name, task);
+        finish(
+            out,
+            &self.ids,
+            &self.detected_lm,
+            &self.registered_lm,
+            self.work,
+            score_dir,
+        )
+    }
 }
 
 /// The environment variable naming the Python that has MeshMonk (default
