@@ -479,42 +479,16 @@ fn lanczos(
     let m = m.min(n - c - b).max(kk + b);
     // Ritz vectors kept at a restart.
     let keep = (kk + (m - kk) / 2).min(m - b).max(kk);
-    // Locked vectors, active basis (m columns), pending block.
-    let mut v = Mat::<f64>::zeros(n, c + m + b);
-    v.as_mut()
+    let mut ws = Workspace::new(n, c, m, b, keep);
+    ws.v.as_mut()
         .subcols_mut(0, c)
         .copy_from(locked.as_ref().subcols(0, c));
-    // Projected matrix of the active basis, Vᵀ Op V.
-    let mut t = Mat::<f64>::zeros(m + b, m + b);
-    let mut w = Mat::<f64>::zeros(n, b);
-    let mut scratch = Mat::<f64>::zeros(n, b);
-    let mut h = Mat::<f64>::zeros(c + m + b, b);
-    let mut h2 = Mat::<f64>::zeros(c + m + b, b);
-    let mut ht = Mat::<f64>::zeros(b, c + m + b);
-    // Coupling of the pending block: Op V = V T + Q_pending B E_lastᵀ.
-    let mut bmat = Mat::<f64>::zeros(b, b);
-    let mut tmp = Mat::<f64>::zeros(n, keep);
     let mut mem = MemBuffer::new(op.symbolic.solve_in_place_scratch::<f64>(b, Par::Seq));
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.seed);
-    // Start block: random, orthogonal to the kernel, orthonormal.
-    for j in 0..b {
-        for x in w.col_as_slice_mut(j) {
-            *x = StandardNormal.sample(&mut rng);
-        }
-    }
-    let norms: Vec<f64> = (0..b).map(|j| col_norm(w.col(j))).collect();
-    let kern = v.as_ref().subcols(0, c);
-    for _ in 0..2 {
-        let mut hk = h.as_mut().subrows_mut(0, c);
-        project(hk.rb_mut(), kern, w.as_ref(), &mut ht);
-        matmul(w.as_mut(), Accum::Add, kern, hk.rb(), -1.0, Par::Seq);
-    }
-    let mut broke_down =
-        orthonormalize_block(&mut w, &mut scratch, kern, &norms, &mut bmat, &mut rng);
+    let mut broke_down = ws.start_block(&mut rng);
     let mut since_breakdown = 0usize;
     // (converged count, k-th Ritz value) at the previous check.
     let mut last_check: Option<(usize, f64)> = None;
-    v.as_mut().subcols_mut(c, b).copy_from(w.as_ref());
     let mut s = 0usize;
     // True for the first step after the start or a restart, whose block
     // couples to every kept vector.
@@ -522,65 +496,17 @@ fn lanczos(
     let mut since_check = 0usize;
     loop {
         // One block step: the pending block joins the active basis.
-        w.copy_from(v.as_ref().subcols(c + s, b));
-        op.apply(w.as_mut(), &mut mem);
+        ws.w.copy_from(ws.v.as_ref().subcols(c + s, b));
+        op.apply(ws.w.as_mut(), &mut mem);
         info.applications += b;
-        let norms: Vec<f64> = (0..b).map(|j| col_norm(w.col(j))).collect();
         let s_new = s + b;
-        // Local pass: in exact arithmetic Op Q_s only has components along
-        // Q_{s-b} and Q_s (and, right after a restart, along every kept
-        // Ritz vector).
-        let lo = if fresh { 0 } else { s - b };
-        let local = v.as_ref().subcols(c + lo, s_new - lo);
-        h.fill(0.0);
-        let mut hl = h.as_mut().subrows_mut(c + lo, s_new - lo);
-        project(hl.rb_mut(), local, w.as_ref(), &mut ht);
-        matmul(w.as_mut(), Accum::Add, local, hl.rb(), -1.0, Par::Seq);
-        // Full pass against the kernel and the whole basis (the rounding of
-        // the operator leaves components of about 1e-12 along every basis
-        // vector), repeated when it removed a large part of a column
-        // (Daniel-Gragg-Kaufman-Stewart criterion).
-        let basis = v.as_ref().subcols(0, c + s_new);
-        for pass in 0..3 {
-            let before: Vec<f64> = (0..b).map(|j| col_norm(w.col(j))).collect();
-            let mut hf = h2.as_mut().subrows_mut(0, c + s_new);
-            project(hf.rb_mut(), basis, w.as_ref(), &mut ht);
-            matmul(w.as_mut(), Accum::Add, basis, hf.rb(), -1.0, Par::Seq);
-            for j in 0..b {
-                for i in 0..c + s_new {
-                    h[(i, j)] += h2[(i, j)];
-                }
-            }
-            let again = (0..b).any(|j| col_norm(w.col(j)) < 0.7 * before[j]);
-            if !again || pass == 2 {
-                break;
-            }
-        }
-        fresh = false;
-        // The projection onto the kernel is rounding (it is an invariant
-        // subspace): only the active part enters T.
-        for j in 0..b {
-            for i in 0..s_new {
-                let x = h[(c + i, j)];
-                t[(i, s + j)] = x;
-                t[(s + j, i)] = x;
-            }
-        }
-        // The diagonal block is symmetric in exact arithmetic.
-        for i in 0..b {
-            for j in 0..i {
-                let x = 0.5 * (t[(s + i, s + j)] + t[(s + j, s + i)]);
-                t[(s + i, s + j)] = x;
-                t[(s + j, s + i)] = x;
-            }
-        }
-        if orthonormalize_block(&mut w, &mut scratch, basis, &norms, &mut bmat, &mut rng) {
+        if ws.block_step(s, fresh, &mut rng) {
             broke_down = true;
             since_breakdown = 0;
         } else {
             since_breakdown += 1;
         }
-        v.as_mut().subcols_mut(c + s_new, b).copy_from(w.as_ref());
+        fresh = false;
         s = s_new;
         since_check += 1;
         let full = s + b > m;
@@ -591,24 +517,11 @@ fn lanczos(
             continue;
         }
         since_check = 0;
-        let (theta_up, y_up) = sym_evd(t.as_ref().submatrix(0, 0, s, s))?;
+        let (theta_up, y_up) = sym_evd(ws.t.as_ref().submatrix(0, 0, s, s))?;
         // Descending order.
         let theta: Vec<f64> = theta_up.iter().rev().copied().collect();
         let y = Mat::<f64>::from_fn(s, s, |i, j| y_up[(i, s - 1 - j)]);
-        // Residual of Ritz pair i: ‖B y_i(last block)‖.
-        let converged = (0..kk)
-            .take_while(|&i| {
-                let mut r2 = 0.0;
-                for a in 0..b {
-                    let mut x = 0.0;
-                    for q in a..b {
-                        x += bmat[(a, q)] * y[(s - b + q, i)];
-                    }
-                    r2 += x * x;
-                }
-                r2.sqrt() <= params.tolerance * theta[i].abs()
-            })
-            .count();
+        let converged = ws.converged(&y, &theta, s, kk, params.tolerance);
         // After a breakdown the basis holds an invariant subspace, whose
         // Ritz pairs are exact, and fresh random directions whose
         // expansion may still reveal larger ones (a multiplicity above the
@@ -629,7 +542,7 @@ fn lanczos(
             matmul(
                 psi.as_mut().subcols_mut(c, kk),
                 Accum::Replace,
-                v.as_ref().subcols(c, s),
+                ws.v.as_ref().subcols(c, s),
                 y.as_ref().subcols(0, kk),
                 1.0,
                 Par::Seq,
@@ -653,28 +566,194 @@ fn lanczos(
                 ),
             ));
         }
-        // Thick restart: the leading `keep` Ritz vectors, then the pending
-        // block, with Op V' = V' Θ + Q_pending (B Y_last).
+        ws.thick_restart(&y, &theta, s, keep);
+        s = keep;
+        fresh = true;
+        info.restarts += 1;
+    }
+}
+
+/// The block Lanczos iteration's matrices.
+struct Workspace {
+    /// Locked vectors (`c`), active basis (`m` columns), pending block (`b`).
+    v: Mat<f64>,
+    /// Projected matrix of the active basis, Vᵀ Op V.
+    t: Mat<f64>,
+    /// The block being orthogonalised.
+    w: Mat<f64>,
+    scratch: Mat<f64>,
+    h: Mat<f64>,
+    h2: Mat<f64>,
+    ht: Mat<f64>,
+    /// Coupling of the pending block: Op V = V T + Q_pending B E_lastᵀ.
+    bmat: Mat<f64>,
+    /// The kept Ritz vectors at a restart.
+    tmp: Mat<f64>,
+    /// Locked vectors and block size.
+    c: usize,
+    b: usize,
+}
+
+impl Workspace {
+    fn new(n: usize, c: usize, m: usize, b: usize, keep: usize) -> Workspace {
+        Workspace {
+            v: Mat::<f64>::zeros(n, c + m + b),
+            t: Mat::<f64>::zeros(m + b, m + b),
+            w: Mat::<f64>::zeros(n, b),
+            scratch: Mat::<f64>::zeros(n, b),
+            h: Mat::<f64>::zeros(c + m + b, b),
+            h2: Mat::<f64>::zeros(c + m + b, b),
+            ht: Mat::<f64>::zeros(b, c + m + b),
+            bmat: Mat::<f64>::zeros(b, b),
+            tmp: Mat::<f64>::zeros(n, keep),
+            c,
+            b,
+        }
+    }
+
+    /// The start block: random, orthogonal to the kernel, orthonormal,
+    /// placed as the pending block; true if it broke down.
+    fn start_block(&mut self, rng: &mut rand_chacha::ChaCha8Rng) -> bool {
+        let (c, b) = (self.c, self.b);
+        for j in 0..b {
+            for x in self.w.col_as_slice_mut(j) {
+                *x = StandardNormal.sample(rng);
+            }
+        }
+        let norms: Vec<f64> = (0..b).map(|j| col_norm(self.w.col(j))).collect();
+        let kern = self.v.as_ref().subcols(0, c);
+        for _ in 0..2 {
+            let mut hk = self.h.as_mut().subrows_mut(0, c);
+            project(hk.rb_mut(), kern, self.w.as_ref(), &mut self.ht);
+            matmul(self.w.as_mut(), Accum::Add, kern, hk.rb(), -1.0, Par::Seq);
+        }
+        let broke_down = orthonormalize_block(
+            &mut self.w,
+            &mut self.scratch,
+            kern,
+            &norms,
+            &mut self.bmat,
+            rng,
+        );
+        self.v.as_mut().subcols_mut(c, b).copy_from(self.w.as_ref());
+        broke_down
+    }
+
+    /// Orthogonalises `w` = Op Q_s (the basis holding `s` active vectors;
+    /// `fresh`: the first step after the start or a restart), enters its
+    /// projections into T and appends it, orthonormalised, as the next
+    /// pending block; true if it broke down.
+    fn block_step(&mut self, s: usize, fresh: bool, rng: &mut rand_chacha::ChaCha8Rng) -> bool {
+        let (c, b) = (self.c, self.b);
+        let norms: Vec<f64> = (0..b).map(|j| col_norm(self.w.col(j))).collect();
+        let s_new = s + b;
+        // Local pass: in exact arithmetic Op Q_s only has components along
+        // Q_{s-b} and Q_s (and, right after a restart, along every kept
+        // Ritz vector).
+        let lo = if fresh { 0 } else { s - b };
+        let local = self.v.as_ref().subcols(c + lo, s_new - lo);
+        self.h.fill(0.0);
+        let mut hl = self.h.as_mut().subrows_mut(c + lo, s_new - lo);
+        project(hl.rb_mut(), local, self.w.as_ref(), &mut self.ht);
+        matmul(self.w.as_mut(), Accum::Add, local, hl.rb(), -1.0, Par::Seq);
+        // Full pass against the kernel and the whole basis (the rounding of
+        // the operator leaves components of about 1e-12 along every basis
+        // vector), repeated when it removed a large part of a column
+        // (Daniel-Gragg-Kaufman-Stewart criterion).
+        let basis = self.v.as_ref().subcols(0, c + s_new);
+        for pass in 0..3 {
+            let before: Vec<f64> = (0..b).map(|j| col_norm(self.w.col(j))).collect();
+            let mut hf = self.h2.as_mut().subrows_mut(0, c + s_new);
+            project(hf.rb_mut(), basis, self.w.as_ref(), &mut self.ht);
+            matmul(self.w.as_mut(), Accum::Add, basis, hf.rb(), -1.0, Par::Seq);
+            for j in 0..b {
+                for i in 0..c + s_new {
+                    self.h[(i, j)] += self.h2[(i, j)];
+                }
+            }
+            let again = (0..b).any(|j| col_norm(self.w.col(j)) < 0.7 * before[j]);
+            if !again || pass == 2 {
+                break;
+            }
+        }
+        // The projection onto the kernel is rounding (it is an invariant
+        // subspace): only the active part enters T.
+        let t = &mut self.t;
+        for j in 0..b {
+            for i in 0..s_new {
+                let x = self.h[(c + i, j)];
+                t[(i, s + j)] = x;
+                t[(s + j, i)] = x;
+            }
+        }
+        // The diagonal block is symmetric in exact arithmetic.
+        for i in 0..b {
+            for j in 0..i {
+                let x = 0.5 * (t[(s + i, s + j)] + t[(s + j, s + i)]);
+                t[(s + i, s + j)] = x;
+                t[(s + j, s + i)] = x;
+            }
+        }
+        let broke_down = orthonormalize_block(
+            &mut self.w,
+            &mut self.scratch,
+            basis,
+            &norms,
+            &mut self.bmat,
+            rng,
+        );
+        self.v
+            .as_mut()
+            .subcols_mut(c + s_new, b)
+            .copy_from(self.w.as_ref());
+        broke_down
+    }
+
+    /// How many of the leading `kk` Ritz pairs (`theta`, vectors `y` of the
+    /// `s`-vector basis) have converged: the residual of pair i is
+    /// ‖B y_i(last block)‖, within `tolerance` of |θ_i|.
+    fn converged(&self, y: &Mat<f64>, theta: &[f64], s: usize, kk: usize, tolerance: f64) -> usize {
+        let b = self.b;
+        (0..kk)
+            .take_while(|&i| {
+                let mut r2 = 0.0;
+                for a in 0..b {
+                    let mut x = 0.0;
+                    for q in a..b {
+                        x += self.bmat[(a, q)] * y[(s - b + q, i)];
+                    }
+                    r2 += x * x;
+                }
+                r2.sqrt() <= tolerance * theta[i].abs()
+            })
+            .count()
+    }
+
+    /// Thick restart: the leading `keep` Ritz vectors, then the pending
+    /// block, with Op V' = V' Θ + Q_pending (B Y_last).
+    fn thick_restart(&mut self, y: &Mat<f64>, theta: &[f64], s: usize, keep: usize) {
+        let (c, b) = (self.c, self.b);
         matmul(
-            tmp.as_mut(),
+            self.tmp.as_mut(),
             Accum::Replace,
-            v.as_ref().subcols(c, s),
+            self.v.as_ref().subcols(c, s),
             y.as_ref().subcols(0, keep),
             1.0,
             Par::Seq,
         );
-        v.as_mut().subcols_mut(c, keep).copy_from(tmp.as_ref());
-        let pending = v.as_ref().subcols(c + s, b).to_owned();
-        v.as_mut()
+        self.v
+            .as_mut()
+            .subcols_mut(c, keep)
+            .copy_from(self.tmp.as_ref());
+        let pending = self.v.as_ref().subcols(c + s, b).to_owned();
+        self.v
+            .as_mut()
             .subcols_mut(c + keep, b)
             .copy_from(pending.as_ref());
-        t.fill(0.0);
-        for i in 0..keep {
-            t[(i, i)] = theta[i];
+        self.t.fill(0.0);
+        for (i, &th) in theta[..keep].iter().enumerate() {
+            self.t[(i, i)] = th;
         }
-        s = keep;
-        fresh = true;
-        info.restarts += 1;
     }
 }
 
