@@ -291,6 +291,102 @@ pub fn register_meshes(
         None => Landmarks::new(),
     };
     let ms_ingest = ms_ingest + t.elapsed().as_secs_f64() * 1e3;
+    let reference_name = reference.name.display().to_string();
+    let (reference, reference_found) =
+        reference_in_frame(reference, &reference_landmarks, frame, req)?;
+    let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
+    let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &scan_name)?;
+    prepared.ms[0].ms = ms_ingest;
+    if req.orientation.is_auto() {
+        prepared = pipeline::orient_stage(prepared, &scan_name)?;
+    }
+    // The frame the registered face is written back in: the scan's.
+    let frame = scan_frame(&prepared, frame, req.units)?;
+    let prepared = pipeline::despike_stage(prepared, &req.despike);
+    let mut prepared = pipeline::smooth_stage(prepared, &req.smooth);
+    pipeline::face_check_stage(&prepared, &req.face_check, &scan_name)?;
+    let detected = if given {
+        None
+    } else {
+        Some(detect_for_registration(
+            &mut prepared,
+            req,
+            &reference,
+            &scan_name,
+        )?)
+    };
+    let measured = pipeline::register_and_measure(
+        &req.params,
+        &req.gates,
+        &reference,
+        &anchors,
+        &prepared,
+        detected.as_ref(),
+        Some(&crate::landmarks::default_registration_landmarks()),
+        &scan_name,
+    )?;
+    let result = match measured {
+        pipeline::Measured::Face(r) => r,
+        pipeline::Measured::Refused(_, failures) => return Err(gate_error(&scan_name, &failures)),
+    };
+    let gates_failed = gates::check(&result.summary.gates, &req.gates);
+    if !gates_failed.is_empty() && req.gates.enabled {
+        return Err(gate_error(&scan_name, &gates_failed));
+    }
+    let gates_failed = gates::check(
+        &result.summary.gates,
+        &GateParams {
+            enabled: true,
+            ..req.gates.clone()
+        },
+    );
+    let positions = result
+        .shape
+        .positions
+        .iter()
+        .map(|p| frame.invert(*p).map(|c| c as f32 as f64))
+        .collect();
+    let out = Mesh::new(positions, reference.mesh.triangles.clone());
+    let s = &result.summary;
+    let mut ms = std::collections::BTreeMap::new();
+    for t in prepared.ms.iter().chain(&s.ms) {
+        ms.insert(t.stage.clone(), t.ms);
+    }
+    let report = RegisterReport {
+        scan: scan_name.display().to_string(),
+        reference: reference_name,
+        frame: prepared.frame,
+        reference_frame: reference_found,
+        landmarks_used: s.landmarks_used.clone(),
+        detected,
+        distance: s.steps.last().map(|st| st.surface).unwrap_or_default(),
+        steps: s.steps.clone(),
+        rays: s.rays,
+        ms,
+        read,
+        gates: s.gates,
+        gates_failed,
+        warnings: reference
+            .prior
+            .as_ref()
+            .and_then(|p| p.warning())
+            .into_iter()
+            .collect(),
+    };
+    Ok((out, report))
+}
+
+/// The reference `reference` (with `reference_landmarks`) in the
+/// canonical frame: turned by the scans' `frame`, or with `--up auto` by
+/// the frame found on it (returned too), its shape-model prior attached
+/// when `settings` names one.
+fn reference_in_frame(
+    reference: MeshInput,
+    reference_landmarks: &LandmarkInput,
+    frame: FrameTransform,
+    settings: &RegisterSettings,
+) -> Result<(Reference, Option<FrameFound>)> {
+    let req = settings;
     let MeshInput {
         mesh: mut reference_mesh,
         name: reference_name,
@@ -345,100 +441,40 @@ pub fn register_meshes(
             reference.with_prior(prior)
         }
     };
-    let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
-    let mut prepared = pipeline::prepare_mesh(scan, landmarks, &req.clean, &scan_name)?;
-    prepared.ms[0].ms = ms_ingest;
-    if req.orientation.is_auto() {
-        prepared = pipeline::orient_stage(prepared, &scan_name)?;
-    }
-    // The frame the registered face is written back in: the scan's.
-    let frame = scan_frame(&prepared, frame, req.units)?;
-    let prepared = pipeline::despike_stage(prepared, &req.despike);
-    let mut prepared = pipeline::smooth_stage(prepared, &req.smooth);
-    pipeline::face_check_stage(&prepared, &req.face_check, &scan_name)?;
-    let detected = if given {
-        None
-    } else {
-        let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
-        let expert = model_expert(&req.expert, model.as_ref());
-        let found = detect_prepared(
-            &mut prepared,
-            &req.features,
-            &expert,
-            model.as_ref().map(|m| (m, &reference.landmarks)),
-            Some((&reference.landmarks, req.max_residual_mm)),
-            &scan_name,
-        )?;
-        if !found.problems.is_empty() {
-            return Err(Error::invalid(
-                scan_name.display().to_string(),
-                format!(
-                    "the detected landmarks fail the sanity check: {}; give --landmarks instead",
-                    found.problems.join("; ")
-                ),
-            ));
-        }
-        Some(found)
-    };
-    let measured = pipeline::register_and_measure(
-        &req.params,
-        &req.gates,
-        &reference,
-        &anchors,
-        &prepared,
-        detected.as_ref(),
-        Some(&crate::landmarks::default_registration_landmarks()),
-        &scan_name,
+    Ok((reference, reference_found))
+}
+
+/// The landmarks of a scan given without them, detected as `detect` does
+/// (the model's expert settings, the reference's landmarks as the shape
+/// check); a set that fails the sanity check is an error.
+fn detect_for_registration(
+    prepared: &mut pipeline::PreparedScan,
+    settings: &RegisterSettings,
+    reference: &Reference,
+    scan_name: &Path,
+) -> Result<FaceLandmarks> {
+    let req = settings;
+
+    let model = req.model.as_deref().map(TrainedModel::load).transpose()?;
+    let expert = model_expert(&req.expert, model.as_ref());
+    let found = detect_prepared(
+        prepared,
+        &req.features,
+        &expert,
+        model.as_ref().map(|m| (m, &reference.landmarks)),
+        Some((&reference.landmarks, req.max_residual_mm)),
+        scan_name,
     )?;
-    let result = match measured {
-        pipeline::Measured::Face(r) => r,
-        pipeline::Measured::Refused(_, failures) => return Err(gate_error(&scan_name, &failures)),
-    };
-    let gates_failed = gates::check(&result.summary.gates, &req.gates);
-    if !gates_failed.is_empty() && req.gates.enabled {
-        return Err(gate_error(&scan_name, &gates_failed));
+    if !found.problems.is_empty() {
+        return Err(Error::invalid(
+            scan_name.display().to_string(),
+            format!(
+                "the detected landmarks fail the sanity check: {}; give --landmarks instead",
+                found.problems.join("; ")
+            ),
+        ));
     }
-    let gates_failed = gates::check(
-        &result.summary.gates,
-        &GateParams {
-            enabled: true,
-            ..req.gates.clone()
-        },
-    );
-    let positions = result
-        .shape
-        .positions
-        .iter()
-        .map(|p| frame.invert(*p).map(|c| c as f32 as f64))
-        .collect();
-    let out = Mesh::new(positions, reference.mesh.triangles.clone());
-    let s = &result.summary;
-    let mut ms = std::collections::BTreeMap::new();
-    for t in prepared.ms.iter().chain(&s.ms) {
-        ms.insert(t.stage.clone(), t.ms);
-    }
-    let report = RegisterReport {
-        scan: scan_name.display().to_string(),
-        reference: reference_name.display().to_string(),
-        frame: prepared.frame,
-        reference_frame: reference_found,
-        landmarks_used: s.landmarks_used.clone(),
-        detected,
-        distance: s.steps.last().map(|st| st.surface).unwrap_or_default(),
-        steps: s.steps.clone(),
-        rays: s.rays,
-        ms,
-        read,
-        gates: s.gates,
-        gates_failed,
-        warnings: reference
-            .prior
-            .as_ref()
-            .and_then(|p| p.warning())
-            .into_iter()
-            .collect(),
-    };
-    Ok((out, report))
+    Ok(found)
 }
 
 /// The error of a registration the quality gates reject.
