@@ -45,7 +45,7 @@ pub mod read;
 pub mod render;
 pub mod verify;
 
-use crate::corpus::FileEntry;
+use crate::corpus::{FileEntry, Manifest};
 use crate::error::{Error, Result};
 use crate::io::parquet::ParquetStream;
 use crate::recipe::{is_semver, Plan};
@@ -396,17 +396,7 @@ pub fn release(plan: &Plan, version: Option<&str>) -> Result<ReleaseSummary> {
 pub fn release_with(plan: &Plan, opts: &ReleaseOptions) -> Result<ReleaseSummary> {
     let recipe = &plan.recipe_path;
     let version = opts.version.as_deref().unwrap_or(&plan.version).to_string();
-    let Some(ver) = parse_version(&version) else {
-        let tagged = if version.contains(['-', '+']) {
-            " (pre-release and build tags such as -rc.1 are not supported: a release is final; publish the candidate as its own X.Y.Z)"
-        } else {
-            ""
-        };
-        return Err(Error::invalid(
-            "release",
-            format!("`{version}` is not a version X.Y.Z (three whole numbers without leading zeros, such as 1.2.3){tagged}; give --version X.Y.Z or set corpus.version in {}", recipe.display()),
-        ));
-    };
+    let ver = release_version(&version, recipe)?;
     let out = &plan.output;
     if !out.join("manifest.json").is_file() {
         return Err(Error::invalid(
@@ -425,61 +415,11 @@ pub fn release_with(plan: &Plan, opts: &ReleaseOptions) -> Result<ReleaseSummary
         notes.push(format!("an earlier build was interrupted while publishing into {}; its previous corpus was put back", out.display()));
     }
     let (manifest, _) = read::manifest(out)?;
-    if manifest.recipe_blake3 != plan.recipe_hash {
-        return Err(Error::invalid(
-            out.display().to_string(),
-            format!(
-                "the corpus was built from another version of the recipe (blake3 {} in its manifest, {} now); build it again with build-corpus {} before releasing",
-                manifest.recipe_blake3,
-                plan.recipe_hash,
-                recipe.display()
-            ),
-        ));
-    }
-    if manifest.parameters != crate::corpus::manifest::parameters(plan)? {
-        return Err(Error::invalid(
-            out.display().to_string(),
-            format!(
-                "the corpus was built with other stage parameters or stage versions than this tool and recipe resolve to now (a newer facecorpus?); build it again with build-corpus {} before releasing",
-                recipe.display()
-            ),
-        ));
-    }
-    if manifest.faces_ok == 0 {
-        return Err(Error::invalid(
-            out.display().to_string(),
-            "the corpus has no registered faces; there is nothing to release (see the rejected scans in faces.parquet)",
-        ));
-    }
+    check_built(plan, out, &manifest)?;
     let releases = &plan.releases;
     let final_dir = releases.join(&version);
-    if final_dir.exists() {
-        return Err(Error::invalid(
-            final_dir.display().to_string(),
-            format!("release {version} already exists and a published version is immutable; release a new version instead (--version X.Y.Z, or corpus.version in {})", recipe.display()),
-        ));
-    }
+    let previous = previous_release(plan, &version, ver, &final_dir)?;
     let sealed_final = sealed_dir(&final_dir);
-    if sealed_final.exists() {
-        return Err(Error::invalid(
-            sealed_final.display().to_string(),
-            format!("a sealed folder of {version} exists without its release (left by an interrupted release, or put there by hand); move it away, then release again"),
-        ));
-    }
-    let existing = existing_releases(releases)?;
-    if let Some(latest) = existing.last() {
-        if parse_version(latest).is_some_and(|l| l >= ver) {
-            return Err(Error::invalid(
-                releases.display().to_string(),
-                format!("version {version} is not above the latest release {latest}; release a higher version (--version X.Y.Z, or corpus.version in {})", recipe.display()),
-            ));
-        }
-    }
-    let previous = existing
-        .iter()
-        .rev()
-        .find(|v| parse_version(v).is_some_and(|p| p < ver))
-        .cloned();
 
     std::fs::create_dir_all(releases).map_err(|e| Error::io(releases, e))?;
     let same = std::fs::canonicalize(releases).ok() == std::fs::canonicalize(out).ok();
@@ -555,6 +495,96 @@ pub fn release_with(plan: &Plan, opts: &ReleaseOptions) -> Result<ReleaseSummary
     summary.dir = final_dir;
     summary.warnings.splice(0..0, notes);
     Ok(summary)
+}
+
+/// The release version `version` as numbers, or the error saying why it
+/// is not one (`recipe` names where to set it).
+fn release_version(version: &str, recipe: &Path) -> Result<Version> {
+    let Some(ver) = parse_version(version) else {
+        let tagged = if version.contains(['-', '+']) {
+            " (pre-release and build tags such as -rc.1 are not supported: a release is final; publish the candidate as its own X.Y.Z)"
+        } else {
+            ""
+        };
+        return Err(Error::invalid(
+            "release",
+            format!("`{version}` is not a version X.Y.Z (three whole numbers without leading zeros, such as 1.2.3){tagged}; give --version X.Y.Z or set corpus.version in {}", recipe.display()),
+        ));
+    };
+    Ok(ver)
+}
+
+/// Refuses to release the corpus in `out` (its `manifest`) unless it was
+/// built from this recipe and these stage parameters and has a registered
+/// face.
+fn check_built(plan: &Plan, out: &Path, manifest: &Manifest) -> Result<()> {
+    let recipe = &plan.recipe_path;
+    if manifest.recipe_blake3 != plan.recipe_hash {
+        return Err(Error::invalid(
+            out.display().to_string(),
+            format!(
+                "the corpus was built from another version of the recipe (blake3 {} in its manifest, {} now); build it again with build-corpus {} before releasing",
+                manifest.recipe_blake3,
+                plan.recipe_hash,
+                recipe.display()
+            ),
+        ));
+    }
+    if manifest.parameters != crate::corpus::manifest::parameters(plan)? {
+        return Err(Error::invalid(
+            out.display().to_string(),
+            format!(
+                "the corpus was built with other stage parameters or stage versions than this tool and recipe resolve to now (a newer facecorpus?); build it again with build-corpus {} before releasing",
+                recipe.display()
+            ),
+        ));
+    }
+    if manifest.faces_ok == 0 {
+        return Err(Error::invalid(
+            out.display().to_string(),
+            "the corpus has no registered faces; there is nothing to release (see the rejected scans in faces.parquet)",
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses a `version` (numbers `ver`, folder `final_dir`) already
+/// released, sealed without its release, or not above the latest release;
+/// returns the release before it, if any.
+fn previous_release(
+    plan: &Plan,
+    version: &str,
+    ver: Version,
+    final_dir: &Path,
+) -> Result<Option<String>> {
+    let (recipe, releases) = (&plan.recipe_path, &plan.releases);
+    if final_dir.exists() {
+        return Err(Error::invalid(
+            final_dir.display().to_string(),
+            format!("release {version} already exists and a published version is immutable; release a new version instead (--version X.Y.Z, or corpus.version in {})", recipe.display()),
+        ));
+    }
+    let sealed_final = sealed_dir(final_dir);
+    if sealed_final.exists() {
+        return Err(Error::invalid(
+            sealed_final.display().to_string(),
+            format!("a sealed folder of {version} exists without its release (left by an interrupted release, or put there by hand); move it away, then release again"),
+        ));
+    }
+    let existing = existing_releases(releases)?;
+    if let Some(latest) = existing.last() {
+        if parse_version(latest).is_some_and(|l| l >= ver) {
+            return Err(Error::invalid(
+                releases.display().to_string(),
+                format!("version {version} is not above the latest release {latest}; release a higher version (--version X.Y.Z, or corpus.version in {})", recipe.display()),
+            ));
+        }
+    }
+    Ok(existing
+        .iter()
+        .rev()
+        .find(|v| parse_version(v).is_some_and(|p| p < ver))
+        .cloned())
 }
 
 /// Builds the whole release in `dir` (the hidden temporary folder), and,
