@@ -634,40 +634,9 @@ fn assemble(
         None => None,
     };
 
-    let prev_loaded = match previous {
-        Some(v) => {
-            let pdir = plan.releases.join(v);
-            let pm = read_release_manifest(&pdir)?;
-            let pc = read::Corpus::read(&pdir.join("corpus"))?;
-            let (ph, _) = hash_file(&pdir.join("manifest.json"))?;
-            Some((v.to_string(), pm, pc, ph))
-        }
-        None => None,
-    };
-    let prev = prev_loaded
-        .as_ref()
-        .map(|(v, pm, pc, _)| changelog::Previous {
-            version: v,
-            corpus: pc,
-            parameters: &pm.parameters,
-        });
-    let log = changelog::compare(version, &corpus, &params, prev.as_ref())?;
-    crate::io::write_atomic(
-        &dir.join("CHANGELOG.md"),
-        log.markdown(&plan.name).as_bytes(),
-    )?;
-    let lj = serde_json::to_string_pretty(&log)
-        .map_err(|e| Error::invalid("changelog", e.to_string()))?;
-    crate::io::write_atomic(&dir.join("changelog.json"), format!("{lj}\n").as_bytes())?;
+    let (log, previous_manifest_blake3) =
+        write_changelog(plan, version, previous, &corpus, &params, dir)?;
 
-    let template = match &meta.template {
-        Some(t) => std::fs::read_to_string(t).map_err(|e| Error::io(t, e))?,
-        None => card::TEMPLATE.to_string(),
-    };
-    let template_name = meta.template.as_ref().map_or_else(
-        || "data-cards/template.md".to_string(),
-        |t| t.display().to_string(),
-    );
     let input = card::CardInput {
         plan,
         meta: &meta,
@@ -684,24 +653,10 @@ fn assemble(
         baselines: baselines.as_ref(),
         model: model.as_ref(),
     };
-    let (text, warnings) = card::render(&template, &template_name, &input)?;
-    crate::io::write_atomic(&dir.join("README.md"), text.as_bytes())?;
-    let cr = card::croissant(&input)?;
-    crate::io::write_atomic(&dir.join("croissant.json"), format!("{cr}\n").as_bytes())?;
+    let warnings = write_card(&meta, &input, dir)?;
 
     // The manifest, last.
-    let mut files = Vec::new();
-    for rel in list_files(dir)? {
-        if rel == "manifest.json" || rel == MANIFEST_HASH_FILE {
-            continue;
-        }
-        let (blake3, size) = hash_file(&dir.join(&rel))?;
-        files.push(FileEntry {
-            path: rel,
-            blake3,
-            size,
-        });
-    }
+    let files = hashed_files(dir)?;
     let m = ReleaseManifest {
         tool: "facecorpus".into(),
         tool_version: env!("CARGO_PKG_VERSION").into(),
@@ -709,7 +664,7 @@ fn assemble(
         name: plan.name.clone(),
         version: version.to_string(),
         previous_version: previous.map(str::to_string),
-        previous_manifest_blake3: prev_loaded.as_ref().map(|p| p.3.clone()),
+        previous_manifest_blake3,
         recipe_blake3: plan.recipe_hash.clone(),
         corpus_manifest_blake3: corpus.manifest_blake3.clone(),
         faces_ok: corpus.manifest.faces_ok,
@@ -745,6 +700,84 @@ fn assemble(
         manifest_blake3,
         sealed: withheld.map(|w| (sealed.unwrap_or(dir).to_path_buf(), w.manifest_blake3)),
     })
+}
+
+/// Writes the changelog against the `previous` release (`CHANGELOG.md`,
+/// `changelog.json`); returns it and the previous release's manifest hash.
+fn write_changelog(
+    plan: &Plan,
+    version: &str,
+    previous: Option<&str>,
+    corpus: &read::Corpus,
+    params: &serde_json::Value,
+    dir: &Path,
+) -> Result<(Changelog, Option<String>)> {
+    let prev_loaded = match previous {
+        Some(v) => {
+            let pdir = plan.releases.join(v);
+            let pm = read_release_manifest(&pdir)?;
+            let pc = read::Corpus::read(&pdir.join("corpus"))?;
+            let (ph, _) = hash_file(&pdir.join("manifest.json"))?;
+            Some((v.to_string(), pm, pc, ph))
+        }
+        None => None,
+    };
+    let prev = prev_loaded
+        .as_ref()
+        .map(|(v, pm, pc, _)| changelog::Previous {
+            version: v,
+            corpus: pc,
+            parameters: &pm.parameters,
+        });
+    let log = changelog::compare(version, corpus, params, prev.as_ref())?;
+    crate::io::write_atomic(
+        &dir.join("CHANGELOG.md"),
+        log.markdown(&plan.name).as_bytes(),
+    )?;
+    let lj = serde_json::to_string_pretty(&log)
+        .map_err(|e| Error::invalid("changelog", e.to_string()))?;
+    crate::io::write_atomic(&dir.join("changelog.json"), format!("{lj}\n").as_bytes())?;
+    Ok((log, prev_loaded.map(|p| p.3)))
+}
+
+/// Writes the data card (`README.md`, from the metadata's template or the
+/// built-in one) and its Croissant twin; returns the card's warnings.
+fn write_card(
+    meta: &meta::ReleaseMeta,
+    input: &card::CardInput,
+    dir: &Path,
+) -> Result<Vec<String>> {
+    let template = match &meta.template {
+        Some(t) => std::fs::read_to_string(t).map_err(|e| Error::io(t, e))?,
+        None => card::TEMPLATE.to_string(),
+    };
+    let template_name = meta.template.as_ref().map_or_else(
+        || "data-cards/template.md".to_string(),
+        |t| t.display().to_string(),
+    );
+    let (text, warnings) = card::render(&template, &template_name, input)?;
+    crate::io::write_atomic(&dir.join("README.md"), text.as_bytes())?;
+    let cr = card::croissant(input)?;
+    crate::io::write_atomic(&dir.join("croissant.json"), format!("{cr}\n").as_bytes())?;
+    Ok(warnings)
+}
+
+/// Every file of the release in `dir` with its blake3 and size, but the
+/// manifest and its hash.
+fn hashed_files(dir: &Path) -> Result<Vec<FileEntry>> {
+    let mut files = Vec::new();
+    for rel in list_files(dir)? {
+        if rel == "manifest.json" || rel == MANIFEST_HASH_FILE {
+            continue;
+        }
+        let (blake3, size) = hash_file(&dir.join(&rel))?;
+        files.push(FileEntry {
+            path: rel,
+            blake3,
+            size,
+        });
+    }
+    Ok(files)
 }
 
 /// What `--withhold-test` ([`ReleaseOptions::withhold_test`]) set aside.
