@@ -630,12 +630,35 @@ fn timings(corpus: &Corpus) -> Canvas {
             }
         }
     }
-    let colour = |i: usize| canvas::PALETTE[i % canvas::PALETTE.len()];
-    // Left: stacked bars per face.
+    stacked_bars(&mut c, &left, &per_face, &all_stages);
+    stage_boxes(&mut c, &right, &per_face, &all_stages);
+    plot::frame(&mut c, &right);
+    plot::note(
+        &mut c,
+        20,
+        s.height as i32 - 22,
+        "wall times of the build machine when each stage was computed (reused stages keep their first time); they vary between runs",
+    );
+    c
+}
+
+/// The colour of the `i`-th stage in the timing figure.
+fn stage_colour(i: usize) -> Rgb {
+    canvas::PALETTE[i % canvas::PALETTE.len()]
+}
+
+/// The timing figure's left panel: a bar per face, stacked by stage.
+fn stacked_bars(
+    c: &mut Canvas,
+    left: &Rect,
+    per_face: &BTreeMap<&str, BTreeMap<&str, f64>>,
+    all_stages: &[&str],
+) {
+    let colour = stage_colour;
     let totals: Vec<f64> = per_face.values().map(|m| m.values().sum()).collect();
     let ymax = totals.iter().copied().fold(0.0, f64::max);
     let ys = Scale::from_zero(ymax * 1.25);
-    plot::y_axis(&mut c, &left, &ys, "wall time per face (ms)");
+    plot::y_axis(c, left, &ys, "wall time per face (ms)");
     let ids: Vec<String> = per_face.keys().map(|k| k.to_string()).collect();
     let n = ids.len();
     let room = left.width() / n as i32;
@@ -650,16 +673,16 @@ fn timings(corpus: &Corpus) -> Canvas {
     } else {
         "face (position in id order, as in faces.parquet)"
     };
-    plot::x_categories(&mut c, &left, &labels, xlabel);
+    plot::x_categories(c, left, &labels, xlabel);
     let half = ((room as f64 * 0.38).round() as i32).max(1);
     for (i, m) in per_face.values().enumerate() {
         let x = plot::slot(left.x0, left.x1, i, n);
         let mut acc = 0.0;
         for (k, st) in all_stages.iter().enumerate() {
             if let Some(ms) = m.get(st) {
-                let y0 = plot::y_of(&left, &ys, acc);
+                let y0 = plot::y_of(left, &ys, acc);
                 acc += ms;
-                let y1 = plot::y_of(&left, &ys, acc);
+                let y1 = plot::y_of(left, &ys, acc);
                 if y1 < y0 {
                     c.fill_rect(
                         x - half,
@@ -672,18 +695,27 @@ fn timings(corpus: &Corpus) -> Canvas {
             }
         }
     }
-    plot::frame(&mut c, &left);
+    plot::frame(c, left);
     let items: Vec<(String, Rgb)> = all_stages
         .iter()
         .enumerate()
         .filter(|(_, st)| per_face.values().any(|m| m.contains_key(**st)))
         .map(|(k, st)| (st.to_string(), colour(k)))
         .collect();
-    plot::legend(&mut c, left.x1 - 6, left.y0 + 6, &items);
+    plot::legend(c, left.x1 - 6, left.y0 + 6, &items);
+}
 
-    // Right: per-stage box plots, log scale.
+/// The timing figure's right panel: per stage, a box plot of its time
+/// over faces (log scale).
+fn stage_boxes(
+    c: &mut Canvas,
+    right: &Rect,
+    per_face: &BTreeMap<&str, BTreeMap<&str, f64>>,
+    all_stages: &[&str],
+) {
+    let colour = stage_colour;
     let mut by: Vec<(String, Vec<f64>)> = Vec::new();
-    for st in &all_stages {
+    for st in all_stages {
         let v: Vec<f64> = per_face
             .values()
             .filter_map(|m| m.get(st).copied())
@@ -701,17 +733,17 @@ fn timings(corpus: &Corpus) -> Canvas {
         pos.first().copied().unwrap_or(0.1),
         pos.last().copied().unwrap_or(1.0),
     );
-    plot::x_axis(&mut c, &right, &xs, "time per face (ms, log scale)");
+    plot::x_axis(c, right, &xs, "time per face (ms, log scale)");
     let names: Vec<String> = by.iter().map(|(n, _)| n.clone()).collect();
-    plot::y_categories(&mut c, &right, &names);
+    plot::y_categories(c, right, &names);
     let bh = ((right.height() / names.len().max(1) as i32) / 3).clamp(3, 14);
     for (i, (name, v)) in by.iter().enumerate() {
         let k = all_stages.iter().position(|s| s == name).unwrap_or(i);
         // A zero time cannot sit on a log axis: clamp it to the axis.
         if let Some(b) = BoxStats::of(v.iter().map(|x| x.max(xs.lo))) {
             plot::box_plot(
-                &mut c,
-                &right,
+                c,
+                right,
                 &xs,
                 Orient::Horizontal,
                 i,
@@ -722,12 +754,4 @@ fn timings(corpus: &Corpus) -> Canvas {
             );
         }
     }
-    plot::frame(&mut c, &right);
-    plot::note(
-        &mut c,
-        20,
-        s.height as i32 - 22,
-        "wall times of the build machine when each stage was computed (reused stages keep their first time); they vary between runs",
-    );
-    c
 }
