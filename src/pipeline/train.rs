@@ -10,7 +10,9 @@ use crate::corpus::cache::{Cache, StageKey};
 use crate::corpus::record::FaceInput;
 use crate::error::{Error, Result};
 use crate::io;
-use crate::landmarks::trained::{ControlSource, TrainReport, TrainedModel, TrainingFace};
+use crate::landmarks::trained::{
+    ControlSource, TrainParams, TrainReport, TrainedModel, TrainingFace,
+};
 use crate::landmarks::Landmarks;
 use crate::recipe::{InputMode, Plan};
 use crate::register::Reference;
@@ -253,48 +255,7 @@ pub(super) fn train_in_pool(
     let prepared: Vec<(String, TrainInput)> = chosen
         .par_iter()
         .map(|f| {
-            let r = (|| {
-                let (src, bytes, lm, lm_ok, truth) = hash_inputs(f).map_err(|e| e.to_string())?;
-                if !lm_ok {
-                    return Err("no landmark file (training needs ground truth)".to_string());
-                }
-                let mut computed = Vec::new();
-                let fr = front(&ctx, f, (&src, &lm, &truth), &bytes, lm_ok, &mut computed)
-                    .map_err(|e| e.to_string())?;
-                let a = fr.features.ok_or("the features stage did not run")?;
-                let mut feats = if need_hks {
-                    a.features.expand()
-                } else {
-                    a.features.expand_local()
-                };
-                // The expert rules see the features as online (with the
-                // HKS steps they read), whatever the descriptor needs.
-                let control = match plan.train.control_source {
-                    ControlSource::Truth => None,
-                    ControlSource::Detected => {
-                        let full;
-                        let seen = if need_hks {
-                            &feats
-                        } else {
-                            full = a.features.expand();
-                            &full
-                        };
-                        Some(
-                            crate::landmarks::expert::expert_landmarks(
-                                &fr.scan.mesh,
-                                seen,
-                                fr.scan.mm_per_unit,
-                                &plan.expert,
-                            )
-                            .map_err(|e| e.to_string())?
-                            .landmarks,
-                        )
-                    }
-                };
-                feats.dir1 = Vec::new();
-                feats.dir2 = Vec::new();
-                Ok((fr.scan, feats, control))
-            })();
+            let r = training_input(&ctx, f, need_hks);
             pb.face_done();
             pb.stage("", "idle");
             (f.id.clone(), r)
@@ -330,23 +291,7 @@ pub(super) fn train_in_pool(
         eprintln!("training on {} faces", training.len());
     }
     let t = Instant::now();
-    // Cross-validation folds are grouped by face: never more than faces.
-    let mut params = plan.train.clone();
-    if params.cv_folds > training.len() {
-        params.cv_folds = if training.len() >= 2 {
-            training.len()
-        } else {
-            0
-        };
-        if !opts.quiet {
-            eprintln!(
-                "only {} training faces: {} cross-validation folds instead of {}",
-                training.len(),
-                params.cv_folds,
-                plan.train.cv_folds
-            );
-        }
-    }
+    let params = train_params(plan, training.len(), opts.quiet);
     let (mut m, report) = crate::landmarks::trained::train(
         &reference.mesh,
         &reference.landmarks,
@@ -377,4 +322,69 @@ pub(super) fn train_in_pool(
         skipped,
         seconds,
     })
+}
+
+/// What training needs of one train-split face `f`: the prepared scan,
+/// its features (without the principal directions; with the HKS steps
+/// when `need_hks`) and, with detected control landmarks, the expert
+/// rules' landmarks; or why the face is skipped.
+fn training_input(ctx: &Ctx, f: &FaceInput, need_hks: bool) -> TrainInput {
+    let (src, bytes, lm, lm_ok, truth) = hash_inputs(f).map_err(|e| e.to_string())?;
+    if !lm_ok {
+        return Err("no landmark file (training needs ground truth)".to_string());
+    }
+    let mut computed = Vec::new();
+    let fr = front(ctx, f, (&src, &lm, &truth), &bytes, lm_ok, &mut computed)
+        .map_err(|e| e.to_string())?;
+    let a = fr.features.ok_or("the features stage did not run")?;
+    let mut feats = if need_hks {
+        a.features.expand()
+    } else {
+        a.features.expand_local()
+    };
+    // The expert rules see the features as online (with the
+    // HKS steps they read), whatever the descriptor needs.
+    let control = match ctx.plan.train.control_source {
+        ControlSource::Truth => None,
+        ControlSource::Detected => {
+            let full;
+            let seen = if need_hks {
+                &feats
+            } else {
+                full = a.features.expand();
+                &full
+            };
+            Some(
+                crate::landmarks::expert::expert_landmarks(
+                    &fr.scan.mesh,
+                    seen,
+                    fr.scan.mm_per_unit,
+                    &ctx.plan.expert,
+                )
+                .map_err(|e| e.to_string())?
+                .landmarks,
+            )
+        }
+    };
+    feats.dir1 = Vec::new();
+    feats.dir2 = Vec::new();
+    Ok((fr.scan, feats, control))
+}
+
+/// The recipe's training settings for `n` training faces: cross-validation
+/// folds are grouped by face, so never more than faces (said unless
+/// `quiet`).
+fn train_params(plan: &Plan, n: usize, quiet: bool) -> TrainParams {
+    // Cross-validation folds are grouped by face: never more than faces.
+    let mut params = plan.train.clone();
+    if params.cv_folds > n {
+        params.cv_folds = if n >= 2 { n } else { 0 };
+        if !quiet {
+            eprintln!(
+                "only {} training faces: {} cross-validation folds instead of {}",
+                n, params.cv_folds, plan.train.cv_folds
+            );
+        }
+    }
+    params
 }
