@@ -298,6 +298,56 @@ impl TrainParams {
     /// Checks the settings; the message names the field.
     pub fn validate(&self) -> Result<()> {
         let ctx = "trained landmark parameters";
+        self.check_lists(ctx)?;
+        self.check_counts(ctx)?;
+        if self.cv_folds == 1 {
+            return Err(Error::invalid(
+                ctx,
+                "cv_folds = 1; give 0 (no cross-validation) or at least 2",
+            ));
+        }
+        if self.control.len() < MIN_CONTROL {
+            return Err(Error::invalid(
+                ctx,
+                format!(
+                    "control lists {} landmarks; list at least {MIN_CONTROL}",
+                    self.control.len()
+                ),
+            ));
+        }
+        if self.expert_offsets && self.control_source != ControlSource::Detected {
+            return Err(Error::invalid(
+                ctx,
+                "expert_offsets = true needs the expert rules' landmarks of the training faces; \
+                 set control_source = \"detected\"",
+            ));
+        }
+        if !(self.tps_lambda >= 0.0 && self.tps_lambda.is_finite()) {
+            return Err(Error::invalid(
+                ctx,
+                format!("tps_lambda = {}; give a finite value >= 0", self.tps_lambda),
+            ));
+        }
+        if let Some(sp) = &self.shape {
+            sp.validate()?;
+        }
+        if self.refined_seeds
+            && (self.control_source != ControlSource::Detected || self.refine.is_empty())
+        {
+            return Err(Error::invalid(
+                ctx,
+                "refined_seeds = true needs the expert rules' landmarks of the training faces and classifiers to refine them; \
+                 set control_source = \"detected\" and list landmarks in refine",
+            ));
+        }
+        self.mlp.validate()?;
+        self.adaboost.validate()?;
+        Ok(())
+    }
+
+    /// Checks the negative bands, relief radii, refined landmarks and
+    /// mirrored landmarks.
+    fn check_lists(&self, ctx: &str) -> Result<()> {
         let named: Vec<(String, Band)> = [
             ("eye".to_string(), self.eye),
             ("nostril".to_string(), self.nostril),
@@ -356,94 +406,55 @@ impl TrainParams {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// Checks the counts and sizes against their bounds ([`crate::limits`]).
+    fn check_counts(&self, ctx: &str) -> Result<()> {
         if self.cluster_size == 0 {
             return Err(Error::invalid(ctx, "cluster_size = 0; give at least 1"));
         }
-        {
-            use crate::limits as l;
-            let bound = |k: &str, v: usize, lo: u64, hi: u64| {
-                l::count(k, v as u64, lo, hi).map_err(|m| Error::invalid(ctx, m))
-            };
-            bound("neighbours", self.neighbours, 0, l::TRAIN_NEIGHBOURS)?;
-            bound("cluster_size", self.cluster_size, 1, l::CLUSTER_SIZE)?;
-            bound("recentre", self.recentre, 0, l::RECENTRE)?;
-            bound("cv_folds", self.cv_folds, 0, l::CV_FOLDS)?;
-            bound(
-                "hks_steps (entries)",
-                self.hks_steps.len(),
-                0,
-                l::TRAIN_HKS_STEPS,
-            )?;
-            if let Some(&s) = self.hks_steps.iter().max() {
-                bound("hks_steps", s, 0, l::TRAIN_HKS_STEPS - 1)?;
-            }
-            bound(
-                "relief (rings)",
-                self.relief.len(),
-                0,
-                l::TRAIN_RELIEF_RINGS,
-            )?;
-            if let Some(r) = self.relief.iter().find(|r| **r > l::TRAIN_RELIEF_RADIUS_MM) {
-                return Err(Error::invalid(
-                    ctx,
-                    format!(
-                        "relief lists the radius {r} mm; allowed up to {} mm",
-                        l::TRAIN_RELIEF_RADIUS_MM
-                    ),
-                ));
-            }
-            if let Some(sp) = &self.shape {
-                bound("shape.modes", sp.modes, 1, l::SHAPE_MODES)?;
-                bound(
-                    "shape.max_flagged",
-                    sp.max_flagged,
-                    0,
-                    sp.landmarks.len() as u64,
-                )?;
-            }
+        use crate::limits as l;
+        let bound = |k: &str, v: usize, lo: u64, hi: u64| {
+            l::count(k, v as u64, lo, hi).map_err(|m| Error::invalid(ctx, m))
+        };
+        bound("neighbours", self.neighbours, 0, l::TRAIN_NEIGHBOURS)?;
+        bound("cluster_size", self.cluster_size, 1, l::CLUSTER_SIZE)?;
+        bound("recentre", self.recentre, 0, l::RECENTRE)?;
+        bound("cv_folds", self.cv_folds, 0, l::CV_FOLDS)?;
+        bound(
+            "hks_steps (entries)",
+            self.hks_steps.len(),
+            0,
+            l::TRAIN_HKS_STEPS,
+        )?;
+        if let Some(&s) = self.hks_steps.iter().max() {
+            bound("hks_steps", s, 0, l::TRAIN_HKS_STEPS - 1)?;
         }
-        if self.cv_folds == 1 {
-            return Err(Error::invalid(
-                ctx,
-                "cv_folds = 1; give 0 (no cross-validation) or at least 2",
-            ));
-        }
-        if self.control.len() < MIN_CONTROL {
+        bound(
+            "relief (rings)",
+            self.relief.len(),
+            0,
+            l::TRAIN_RELIEF_RINGS,
+        )?;
+        if let Some(r) = self.relief.iter().find(|r| **r > l::TRAIN_RELIEF_RADIUS_MM) {
             return Err(Error::invalid(
                 ctx,
                 format!(
-                    "control lists {} landmarks; list at least {MIN_CONTROL}",
-                    self.control.len()
+                    "relief lists the radius {r} mm; allowed up to {} mm",
+                    l::TRAIN_RELIEF_RADIUS_MM
                 ),
             ));
         }
-        if self.expert_offsets && self.control_source != ControlSource::Detected {
-            return Err(Error::invalid(
-                ctx,
-                "expert_offsets = true needs the expert rules' landmarks of the training faces; \
-                 set control_source = \"detected\"",
-            ));
-        }
-        if !(self.tps_lambda >= 0.0 && self.tps_lambda.is_finite()) {
-            return Err(Error::invalid(
-                ctx,
-                format!("tps_lambda = {}; give a finite value >= 0", self.tps_lambda),
-            ));
-        }
         if let Some(sp) = &self.shape {
-            sp.validate()?;
+            bound("shape.modes", sp.modes, 1, l::SHAPE_MODES)?;
+            bound(
+                "shape.max_flagged",
+                sp.max_flagged,
+                0,
+                sp.landmarks.len() as u64,
+            )?;
         }
-        if self.refined_seeds
-            && (self.control_source != ControlSource::Detected || self.refine.is_empty())
-        {
-            return Err(Error::invalid(
-                ctx,
-                "refined_seeds = true needs the expert rules' landmarks of the training faces and classifiers to refine them; \
-                 set control_source = \"detected\" and list landmarks in refine",
-            ));
-        }
-        self.mlp.validate()?;
-        self.adaboost.validate()?;
         Ok(())
     }
 
