@@ -363,21 +363,7 @@ fn run(c: &Ctx) -> ExpertResult {
     let nasion = keep(&mut lm, &mut missing, Nasion, nasion);
 
     // 3. Forehead top: the highest vertices near the estimated x.
-    let fx = match nasion {
-        Some(nz) => 0.5 * (t[0] + c.unit(nz)[0]),
-        None => t[0],
-    };
-    let floor = nasion.map_or(t[2], |nz| c.unit(nz)[2]);
-    let cands = c.select(|_, q| q[2] > floor && (q[0] - fx).abs() <= p.forehead_half_width);
-    let r = rank_desc(&cands, p.forehead_vertices, |i| c.q[i][2]);
-    let forehead = if r.is_empty() {
-        Err(format!(
-            "no vertex above the nasion within {} in x of {fx:.3}",
-            p.forehead_half_width
-        ))
-    } else {
-        Ok(c.snap_mean(&r[..r.len().min(p.forehead_vertices)]))
-    };
+    let forehead = forehead_top(c, t, nasion);
     let forehead = keep(&mut lm, &mut missing, ForeheadTop, forehead);
 
     // 4. Subnasal: the smallest Gaussian curvatures below the tip.
@@ -408,7 +394,68 @@ fn run(c: &Ctx) -> ExpertResult {
     let chin = keep(&mut lm, &mut missing, Pogonion, chin);
 
     // Neck test.
-    let neck: std::result::Result<(MouthBox, f64), String> = match (&mbox, chin) {
+    let neck = neck_test(c, mbox.as_ref(), chin);
+
+    // 6. Cervical right and left: the largest first-step HKS below the lips.
+    for (name, side) in [(CervicalRight, 1.0), (CervicalLeft, -1.0)] {
+        let r = match (&neck, c.f.hks.is_some()) {
+            (Err(m), _) => Err(m.clone()),
+            (_, false) => Err("no heat-kernel signatures were computed".into()),
+            (Ok((b, _)), true) => {
+                let cands =
+                    c.select(|i, q| c.interior[i] && q[2] < b.z[0] && side * (q[0] - t[0]) > 0.0);
+                let r = rank_desc(&cands, 1, |i| c.hks0(i).unwrap_or(f64::NAN));
+                match r.first() {
+                    Some(&v) => Ok(c.mesh.positions[v]),
+                    None => Err("no interior vertex below the mouth on this side".into()),
+                }
+            }
+        };
+        keep(&mut lm, &mut missing, name, r);
+    }
+
+    // 8. Cervical centre: the lowest vertices below and behind the chin.
+    let cc = cervical_centre(c, &neck, chin, &xs);
+    keep(&mut lm, &mut missing, CervicalCenter, cc);
+    missing.sort_by_key(|(n, _)| *n);
+    ExpertResult {
+        landmarks: lm,
+        mouth,
+        missing,
+    }
+}
+
+/// The top of the forehead: the highest vertices above the nasion near
+/// the x between it and the nose tip `t` (unit-height frame).
+fn forehead_top(c: &Ctx, t: [f64; 3], nasion: Option<[f64; 3]>) -> Result<[f64; 3], String> {
+    let p = c.p;
+    let fx = match nasion {
+        Some(nz) => 0.5 * (t[0] + c.unit(nz)[0]),
+        None => t[0],
+    };
+    let floor = nasion.map_or(t[2], |nz| c.unit(nz)[2]);
+    let cands = c.select(|_, q| q[2] > floor && (q[0] - fx).abs() <= p.forehead_half_width);
+    let r = rank_desc(&cands, p.forehead_vertices, |i| c.q[i][2]);
+    if r.is_empty() {
+        Err(format!(
+            "no vertex above the nasion within {} in x of {fx:.3}",
+            p.forehead_half_width
+        ))
+    } else {
+        Ok(c.snap_mean(&r[..r.len().min(p.forehead_vertices)]))
+    }
+}
+
+/// Whether the scan has a neck below the chin `chin` (enough
+/// forward-facing vertices below and behind it near the midline): the
+/// mouth's box and the chin's height, or why not.
+fn neck_test(
+    c: &Ctx,
+    mbox: Option<&MouthBox>,
+    chin: Option<[f64; 3]>,
+) -> Result<(MouthBox, f64), String> {
+    let p = c.p;
+    match (mbox, chin) {
         (None, _) | (_, None) => Err("no chin or mouth box to search below".into()),
         (Some(b), Some(ch)) => {
             let cz = c.unit(ch)[2];
@@ -431,31 +478,22 @@ fn run(c: &Ctx) -> ExpertResult {
                 Ok((*b, cz))
             }
         }
-    };
-
-    // 6. Cervical right and left: the largest first-step HKS below the lips.
-    for (name, side) in [(CervicalRight, 1.0), (CervicalLeft, -1.0)] {
-        let r = match (&neck, c.f.hks.is_some()) {
-            (Err(m), _) => Err(m.clone()),
-            (_, false) => Err("no heat-kernel signatures were computed".into()),
-            (Ok((b, _)), true) => {
-                let cands =
-                    c.select(|i, q| c.interior[i] && q[2] < b.z[0] && side * (q[0] - t[0]) > 0.0);
-                let r = rank_desc(&cands, 1, |i| c.hks0(i).unwrap_or(f64::NAN));
-                match r.first() {
-                    Some(&v) => Ok(c.mesh.positions[v]),
-                    None => Err("no interior vertex below the mouth on this side".into()),
-                }
-            }
-        };
-        keep(&mut lm, &mut missing, name, r);
     }
+}
 
-    // 8. Cervical centre: the lowest vertices below and behind the chin.
-    let cc = match (&neck, chin) {
+/// The cervical centre: the lowest vertices below and behind the chin,
+/// near the mean x of the midline landmarks found (`xs`) and the chin's.
+fn cervical_centre(
+    c: &Ctx,
+    neck: &Result<(MouthBox, f64), String>,
+    chin: Option<[f64; 3]>,
+    xs: &[f64],
+) -> Result<[f64; 3], String> {
+    let p = c.p;
+    match (neck, chin) {
         (Ok(_), Some(ch)) => {
             let chq = c.unit(ch);
-            let mut xs = xs.clone();
+            let mut xs = xs.to_vec();
             xs.push(chq[0]);
             let nx = xs.iter().sum::<f64>() / xs.len() as f64;
             let cands = c.select(|_, q| {
@@ -473,13 +511,6 @@ fn run(c: &Ctx) -> ExpertResult {
         }
         (Err(m), _) => Err(m.clone()),
         (_, None) => Err("no chin".into()),
-    };
-    keep(&mut lm, &mut missing, CervicalCenter, cc);
-    missing.sort_by_key(|(n, _)| *n);
-    ExpertResult {
-        landmarks: lm,
-        mouth,
-        missing,
     }
 }
 
