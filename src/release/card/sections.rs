@@ -170,31 +170,49 @@ pub(super) fn how_made_section(i: &CardInput) -> Result<String> {
         p.recipe_hash,
         p.preset
     );
+    stage_table(i, &mut s);
+    let _ = writeln!(
+        s,
+        "\n**Reference face:** `{}`, {} vertices and {} triangles{}; its landmarks from `{}`. Its vertex count and order define the corpus topology.",
+        p.reference_mesh.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        reference.n_vertices(),
+        reference.n_triangles(),
+        ref_entry.map_or_else(String::new, |e| format!(" (blake3 `{}`)", e.blake3)),
+        p.reference_landmarks.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+    );
+    let _ = writeln!(
+        s,
+        "\n**Split:** a face's split is a seeded hash of (seed {}, face id) with a test share of {}, so adding faces never moves others.",
+        p.split.seed,
+        fmt_sig(p.split.test_fraction)
+    );
+    s.push_str("\n<details><summary>Every resolved parameter (as recorded in manifest.json)</summary>\n\n| parameter | value |\n|---|---|\n");
+    let mut rows = Vec::new();
+    crate::release::changelog::for_each_leaf("", i.parameters, &mut |k, v| {
+        rows.push((
+            k,
+            match v {
+                serde_json::Value::String(t) => t.clone(),
+                other => other.to_string(),
+            },
+        ))
+    });
+    for (k, v) in rows {
+        let _ = writeln!(s, "| `{k}` | `{}` |", cell(&v));
+    }
+    s.push_str("\n</details>\n\n<details><summary>The recipe</summary>\n\n```toml\n");
+    let recipe = std::fs::read_to_string(i.release_dir.join("recipe.toml")).unwrap_or_default();
+    s.push_str(recipe.trim_end());
+    s.push_str("\n```\n\n</details>");
+    Ok(s)
+}
+
+/// The table of the stages, in order, with their parameters.
+fn stage_table(i: &CardInput, s: &mut String) {
+    let p = i.plan;
     let reg = &p.register;
     let j = |v: serde_json::Result<serde_json::Value>| v.map(|x| plain(&x)).unwrap_or_default();
-    let input_line = if i.synthetic() {
-        format!(
-            "the built-in synthetic generator wrote {} scans of about {} vertices and a {}-vertex reference (seed {}); scans `{}`",
-            p.synth.faces, p.synth.scan_vertices, p.synth.reference_vertices, p.synth.seed, p.glob
-        )
-    } else if p.mode == InputMode::Sfm {
-        format!(
-            "{} Surrey Face Model faces re-scanned by the virtual scanner (about {} vertices, seed {}), the model's mean face as the reference; scans `{}`",
-            p.sfm.faces, p.sfm.scan_vertices, p.sfm.seed, p.glob
-        )
-    } else {
-        format!(
-            "scans matching `{}` in the input folder, format {}, {} mm per input unit, rotated into the canonical frame{}",
-            p.glob,
-            p.format.map_or_else(|| "from each file's extension".to_string(), |f| j(serde_json::to_value(f))),
-            p.frame.mm_per_unit,
-            if p.frame_auto {
-                " (each scan's axes found by fitting an average face, `input.up = \"auto\"`; `faces.parquet` column `frame`)"
-            } else {
-                ""
-            }
-        )
-    };
+    let input_line = input_line(i);
     let stages = [
         ("ingest", input_line),
         (
@@ -266,40 +284,35 @@ pub(super) fn how_made_section(i: &CardInput) -> Result<String> {
         }
         let _ = writeln!(s, "| {n} | {} |", cell(&w));
     }
-    let _ = writeln!(
-        s,
-        "\n**Reference face:** `{}`, {} vertices and {} triangles{}; its landmarks from `{}`. Its vertex count and order define the corpus topology.",
-        p.reference_mesh.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-        reference.n_vertices(),
-        reference.n_triangles(),
-        ref_entry.map_or_else(String::new, |e| format!(" (blake3 `{}`)", e.blake3)),
-        p.reference_landmarks.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-    );
-    let _ = writeln!(
-        s,
-        "\n**Split:** a face's split is a seeded hash of (seed {}, face id) with a test share of {}, so adding faces never moves others.",
-        p.split.seed,
-        fmt_sig(p.split.test_fraction)
-    );
-    s.push_str("\n<details><summary>Every resolved parameter (as recorded in manifest.json)</summary>\n\n| parameter | value |\n|---|---|\n");
-    let mut rows = Vec::new();
-    crate::release::changelog::for_each_leaf("", i.parameters, &mut |k, v| {
-        rows.push((
-            k,
-            match v {
-                serde_json::Value::String(t) => t.clone(),
-                other => other.to_string(),
-            },
-        ))
-    });
-    for (k, v) in rows {
-        let _ = writeln!(s, "| `{k}` | `{}` |", cell(&v));
+}
+
+/// The ingest stage's line: where the scans came from.
+fn input_line(i: &CardInput) -> String {
+    let p = i.plan;
+    let j = |v: serde_json::Result<serde_json::Value>| v.map(|x| plain(&x)).unwrap_or_default();
+    if i.synthetic() {
+        format!(
+            "the built-in synthetic generator wrote {} scans of about {} vertices and a {}-vertex reference (seed {}); scans `{}`",
+            p.synth.faces, p.synth.scan_vertices, p.synth.reference_vertices, p.synth.seed, p.glob
+        )
+    } else if p.mode == InputMode::Sfm {
+        format!(
+            "{} Surrey Face Model faces re-scanned by the virtual scanner (about {} vertices, seed {}), the model's mean face as the reference; scans `{}`",
+            p.sfm.faces, p.sfm.scan_vertices, p.sfm.seed, p.glob
+        )
+    } else {
+        format!(
+            "scans matching `{}` in the input folder, format {}, {} mm per input unit, rotated into the canonical frame{}",
+            p.glob,
+            p.format.map_or_else(|| "from each file's extension".to_string(), |f| j(serde_json::to_value(f))),
+            p.frame.mm_per_unit,
+            if p.frame_auto {
+                " (each scan's axes found by fitting an average face, `input.up = \"auto\"`; `faces.parquet` column `frame`)"
+            } else {
+                ""
+            }
+        )
     }
-    s.push_str("\n</details>\n\n<details><summary>The recipe</summary>\n\n```toml\n");
-    let recipe = std::fs::read_to_string(i.release_dir.join("recipe.toml")).unwrap_or_default();
-    s.push_str(recipe.trim_end());
-    s.push_str("\n```\n\n</details>");
-    Ok(s)
 }
 
 pub(super) fn sources_section(i: &CardInput, warnings: &mut Vec<String>) -> String {
