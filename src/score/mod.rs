@@ -326,7 +326,7 @@ pub fn score(req: &Request) -> Result<Score> {
     };
     // Per face: its file, its distances, and per distance the region (or
     // the landmark) it belongs to.
-    let per_face: Vec<(String, Vec<f64>, Vec<usize>)> = faces
+    let per_face: Vec<FaceDistances> = faces
         .par_iter()
         .map(|face| match req.task {
             Task::Correspondence => {
@@ -350,65 +350,16 @@ pub fn score(req: &Request) -> Result<Score> {
             "nothing could be scored: no face has a distance (for landmarks: no landmark shared with the ground truth)",
         )
     })?;
-    let mut region_scores = Vec::new();
-    if req.task != Task::Landmarks && labels.is_some() {
-        for (k, name) in regions::REGIONS.iter().enumerate() {
-            let d: Vec<f64> = per_face
-                .iter()
-                .flat_map(|f| f.1.iter().zip(&f.2).filter(|x| *x.1 == k).map(|x| *x.0))
-                .collect();
-            if let Some(errors) = ErrorStats::of(&d) {
-                region_scores.push(RegionScore {
-                    region: name.to_string(),
-                    errors,
-                });
-            }
-        }
-    }
-    let mut landmark_scores = Vec::new();
-    if req.task == Task::Landmarks {
-        for name in LandmarkName::ALL {
-            let k = name as usize;
-            let d: Vec<f64> = per_face
-                .iter()
-                .flat_map(|f| f.1.iter().zip(&f.2).filter(|x| *x.1 == k).map(|x| *x.0))
-                .collect();
-            let missing = faces
-                .iter()
-                .zip(&per_face)
-                .filter(|(face, f)| {
-                    truth_lm
-                        .get(&face.id)
-                        .is_some_and(|t| t.get(name).is_some())
-                        && !f.2.contains(&k)
-                })
-                .count();
-            if d.is_empty() && missing == 0 {
-                continue;
-            }
-            let n = d.len();
-            let mean = if n > 0 {
-                d.iter().sum::<f64>() / n as f64
-            } else {
-                f64::NAN
-            };
-            let std = if n > 0 {
-                (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64).sqrt()
-            } else {
-                f64::NAN
-            };
-            landmark_scores.push(LandmarkScore {
-                landmark: name.as_str().to_string(),
-                n,
-                missing,
-                mean_mm: mean,
-                std_mm: std,
-                max_mm: d.iter().copied().fold(f64::NAN, f64::max),
-                within_10mm: stats::share_within(&d, 10.0),
-                within_20mm: stats::share_within(&d, 20.0),
-            });
-        }
-    }
+    let region_scores = if req.task != Task::Landmarks && labels.is_some() {
+        region_scores(&per_face)
+    } else {
+        Vec::new()
+    };
+    let landmark_scores = if req.task == Task::Landmarks {
+        landmark_scores(&faces, &per_face, &truth_lm)
+    } else {
+        Vec::new()
+    };
     let face_scores = faces
         .iter()
         .zip(&per_face)
@@ -439,6 +390,77 @@ pub fn score(req: &Request) -> Result<Score> {
         landmarks: landmark_scores,
         faces: face_scores,
     })
+}
+
+/// The pooled errors per face region (the third element of each face's
+/// distances names the region).
+fn region_scores(per_face: &[FaceDistances]) -> Vec<RegionScore> {
+    let mut region_scores = Vec::new();
+    for (k, name) in regions::REGIONS.iter().enumerate() {
+        let d: Vec<f64> = per_face
+            .iter()
+            .flat_map(|f| f.1.iter().zip(&f.2).filter(|x| *x.1 == k).map(|x| *x.0))
+            .collect();
+        if let Some(errors) = ErrorStats::of(&d) {
+            region_scores.push(RegionScore {
+                region: name.to_string(),
+                errors,
+            });
+        }
+    }
+    region_scores
+}
+
+/// The errors per landmark over the faces, and how many faces whose
+/// ground truth has the landmark the submission misses it on.
+fn landmark_scores(
+    faces: &[Face],
+    per_face: &[FaceDistances],
+    truth_lm: &BTreeMap<String, Landmarks>,
+) -> Vec<LandmarkScore> {
+    let mut landmark_scores = Vec::new();
+    for name in LandmarkName::ALL {
+        let k = name as usize;
+        let d: Vec<f64> = per_face
+            .iter()
+            .flat_map(|f| f.1.iter().zip(&f.2).filter(|x| *x.1 == k).map(|x| *x.0))
+            .collect();
+        let missing = faces
+            .iter()
+            .zip(per_face)
+            .filter(|(face, f)| {
+                truth_lm
+                    .get(&face.id)
+                    .is_some_and(|t| t.get(name).is_some())
+                    && !f.2.contains(&k)
+            })
+            .count();
+        if d.is_empty() && missing == 0 {
+            continue;
+        }
+        let n = d.len();
+        let mean = if n > 0 {
+            d.iter().sum::<f64>() / n as f64
+        } else {
+            f64::NAN
+        };
+        let std = if n > 0 {
+            (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64).sqrt()
+        } else {
+            f64::NAN
+        };
+        landmark_scores.push(LandmarkScore {
+            landmark: name.as_str().to_string(),
+            n,
+            missing,
+            mean_mm: mean,
+            std_mm: std,
+            max_mm: d.iter().copied().fold(f64::NAN, f64::max),
+            within_10mm: stats::share_within(&d, 10.0),
+            within_20mm: stats::share_within(&d, 20.0),
+        });
+    }
+    landmark_scores
 }
 
 type FaceDistances = (String, Vec<f64>, Vec<usize>);
