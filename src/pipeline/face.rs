@@ -145,127 +145,164 @@ pub(super) fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
     };
     let mut entries: Vec<(&'static str, StageKey)> = Vec::new();
     ctx.progress.stage(&face.id, "hashing inputs");
-    let outcome = (|| -> std::result::Result<(StageKey, FaceSummary), String> {
-        let (src_hash, scan_bytes, lm_hash, lm_ok, truth_hash) =
-            hash_inputs(face).map_err(|e| {
-                rec.computed.push("ingest");
-                e.to_string()
-            })?;
-        rec.source_blake3 = src_hash.clone();
-        rec.landmarks_blake3 = lm_hash.clone();
-        let fr = front(
-            ctx,
-            face,
-            (&src_hash, &lm_hash, &truth_hash),
-            &scan_bytes,
-            lm_ok,
-            &mut rec.computed,
-        )
-        .map_err(|e| e.to_string())?;
-        entries = fr.keys.entries();
-        rec.ms.extend(fr.scan.ms.iter().cloned());
-        rec.ms
-            .extend(fr.face_check_ms.map(|ms| stage_time("face_check", ms)));
-        rec.file_landmarks = fr.scan.landmarks.clone();
-        rec.read_warnings = fr.scan.read_warnings.clone();
-        rec.frame = fr.scan.frame;
-        if let (Some(fk), Some(a)) = (&fr.keys.features, &fr.features) {
-            rec.ms.push(stage_time("features", a.ms));
-            rec.features_key = Some(fk.clone());
-        }
-        if let (Some(lk), Some(a)) = (&fr.keys.landmarks, &fr.features) {
-            let found = match cache.get::<FaceLandmarks>("landmarks", lk) {
-                Some(f) => f,
-                None => {
-                    ctx.progress.stage(&face.id, "landmarks");
-                    rec.computed.push("landmarks");
-                    let feats = a.features.expand();
-                    let model = ctx
-                        .model
-                        .model
-                        .as_ref()
-                        .map(|m| (m, &ctx.reference.landmarks));
-                    let f = detect::detect_face(
-                        &fr.scan.mesh,
-                        &feats,
-                        fr.scan.mm_per_unit,
-                        &plan.expert,
-                        model,
-                        Some((&ctx.reference.landmarks, plan.max_residual_mm)),
-                    )
-                    .map_err(|e| format!("{}: landmarks: {e}", face.path.display()))?;
-                    cache.put("landmarks", lk, &f).map_err(|e| e.to_string())?;
-                    f
-                }
-            };
-            rec.ms
-                .push(stage_time("landmarks", found.ms_expert + found.ms_trained));
-            rec.detected = Some(found);
-        }
-        if let Some(d) = &rec.detected {
-            if !d.problems.is_empty() {
-                return Err(format!(
-                    "{}: the detected landmarks fail the sanity check: {}",
-                    face.path.display(),
-                    d.problems.join("; ")
-                ));
-            }
-        }
-        let keys = &fr.keys;
-        // The gates are judged on every build (their thresholds are not
-        // part of the cache key): a face the recipe's gates reject is
-        // never published, cached or not.
-        let judge = |summary: FaceSummary, seen: &mut Option<(GateMetrics, Vec<String>)>| {
-            let failures = gates::check(&summary.gates, &plan.gates);
-            *seen = Some((summary.gates, failures.clone()));
-            if failures.is_empty() {
-                Ok((keys.register.clone(), summary))
-            } else {
-                Err(gate_reason(&face.path, &failures))
-            }
-        };
-        if let Some(r) = cache.get::<FaceSummary>("summary", &keys.register) {
-            if cache.contains("register", &keys.register) {
-                rec.ms.extend(r.ms.iter().cloned());
-                return judge(r, &mut rec.gates);
-            }
-        }
-        ctx.progress.stage(&face.id, "register, measure");
-        rec.computed.push("tps");
-        let measured = register_and_measure(
-            &plan.register,
-            &plan.gates,
-            ctx.reference,
-            ctx.anchors,
-            &fr.scan,
-            rec.detected.as_ref(),
-            rec.detected
-                .as_ref()
-                .map(|_| plan.registration_landmarks.as_slice()),
-            &face.path,
-        )
-        .map_err(|e| e.to_string())?;
-        let result = match measured {
-            Measured::Face(r) => r,
-            Measured::Refused(m, failures) => {
-                rec.gates = Some((m, failures.clone()));
-                return Err(gate_reason(&face.path, &failures));
-            }
-        };
-        rec.computed.extend(["refit", "icp", "measure"]);
-        if ctx.reference.prior.is_some() {
-            rec.computed.push("prior");
-        }
-        cache
-            .put("register", &keys.register, &result.shape)
-            .and_then(|_| cache.put("summary", &keys.register, &result.summary))
-            .map_err(|e| e.to_string())?;
-        rec.ms.extend(result.summary.ms.iter().cloned());
-        judge(result.summary, &mut rec.gates)
-    })();
+    let outcome = face_outcome(ctx, face, &mut rec, &mut entries);
     rec.outcome = outcome;
     rec.cache_bytes = entries.iter().map(|(st, k)| cache.size(st, k)).sum();
     rec
+}
+
+/// Everything after the inputs' hashes for one face: the front stages,
+/// the landmarks and the registration, recording in `rec` what ran, its
+/// times and what it found (`entries`: the cache entries the face uses);
+/// the face's key and summary, or why it is rejected.
+fn face_outcome(
+    ctx: &Ctx,
+    face: &FaceInput,
+    rec: &mut FaceRecord,
+    entries: &mut Vec<(&'static str, StageKey)>,
+) -> std::result::Result<(StageKey, FaceSummary), String> {
+    let (src_hash, scan_bytes, lm_hash, lm_ok, truth_hash) = hash_inputs(face).map_err(|e| {
+        rec.computed.push("ingest");
+        e.to_string()
+    })?;
+    rec.source_blake3 = src_hash.clone();
+    rec.landmarks_blake3 = lm_hash.clone();
+    let fr = front(
+        ctx,
+        face,
+        (&src_hash, &lm_hash, &truth_hash),
+        &scan_bytes,
+        lm_ok,
+        &mut rec.computed,
+    )
+    .map_err(|e| e.to_string())?;
+    *entries = fr.keys.entries();
+    rec.ms.extend(fr.scan.ms.iter().cloned());
+    rec.ms
+        .extend(fr.face_check_ms.map(|ms| stage_time("face_check", ms)));
+    rec.file_landmarks = fr.scan.landmarks.clone();
+    rec.read_warnings = fr.scan.read_warnings.clone();
+    rec.frame = fr.scan.frame;
+    if let (Some(fk), Some(a)) = (&fr.keys.features, &fr.features) {
+        rec.ms.push(stage_time("features", a.ms));
+        rec.features_key = Some(fk.clone());
+    }
+    if let (Some(lk), Some(a)) = (&fr.keys.landmarks, &fr.features) {
+        let found = cached_landmarks(ctx, face, &fr, lk, a, &mut rec.computed)?;
+        rec.ms
+            .push(stage_time("landmarks", found.ms_expert + found.ms_trained));
+        rec.detected = Some(found);
+    }
+    if let Some(d) = &rec.detected {
+        if !d.problems.is_empty() {
+            return Err(format!(
+                "{}: the detected landmarks fail the sanity check: {}",
+                face.path.display(),
+                d.problems.join("; ")
+            ));
+        }
+    }
+    registered(ctx, face, &fr, rec)
+}
+
+/// The landmarks of the face `fr` (features `a`), detected or from the
+/// cache (key `lk`).
+fn cached_landmarks(
+    ctx: &Ctx,
+    face: &FaceInput,
+    fr: &Front,
+    lk: &StageKey,
+    a: &FeatureArtefact,
+    computed: &mut Vec<&'static str>,
+) -> std::result::Result<FaceLandmarks, String> {
+    match ctx.cache.get::<FaceLandmarks>("landmarks", lk) {
+        Some(f) => Ok(f),
+        None => {
+            ctx.progress.stage(&face.id, "landmarks");
+            computed.push("landmarks");
+            let feats = a.features.expand();
+            let model = ctx
+                .model
+                .model
+                .as_ref()
+                .map(|m| (m, &ctx.reference.landmarks));
+            let f = detect::detect_face(
+                &fr.scan.mesh,
+                &feats,
+                fr.scan.mm_per_unit,
+                &ctx.plan.expert,
+                model,
+                Some((&ctx.reference.landmarks, ctx.plan.max_residual_mm)),
+            )
+            .map_err(|e| format!("{}: landmarks: {e}", face.path.display()))?;
+            ctx.cache
+                .put("landmarks", lk, &f)
+                .map_err(|e| e.to_string())?;
+            Ok(f)
+        }
+    }
+}
+
+/// The registration of the face `fr`, from the cache or computed, judged
+/// by the recipe's gates.
+fn registered(
+    ctx: &Ctx,
+    face: &FaceInput,
+    fr: &Front,
+    rec: &mut FaceRecord,
+) -> std::result::Result<(StageKey, FaceSummary), String> {
+    let (plan, cache) = (ctx.plan, ctx.cache);
+    let keys = &fr.keys;
+    // The gates are judged on every build (their thresholds are not
+    // part of the cache key): a face the recipe's gates reject is
+    // never published, cached or not.
+    let judge = |summary: FaceSummary, seen: &mut Option<(GateMetrics, Vec<String>)>| {
+        let failures = gates::check(&summary.gates, &plan.gates);
+        *seen = Some((summary.gates, failures.clone()));
+        if failures.is_empty() {
+            Ok((keys.register.clone(), summary))
+        } else {
+            Err(gate_reason(&face.path, &failures))
+        }
+    };
+    if let Some(r) = cache.get::<FaceSummary>("summary", &keys.register) {
+        if cache.contains("register", &keys.register) {
+            rec.ms.extend(r.ms.iter().cloned());
+            return judge(r, &mut rec.gates);
+        }
+    }
+    ctx.progress.stage(&face.id, "register, measure");
+    rec.computed.push("tps");
+    let measured = register_and_measure(
+        &plan.register,
+        &plan.gates,
+        ctx.reference,
+        ctx.anchors,
+        &fr.scan,
+        rec.detected.as_ref(),
+        rec.detected
+            .as_ref()
+            .map(|_| plan.registration_landmarks.as_slice()),
+        &face.path,
+    )
+    .map_err(|e| e.to_string())?;
+    let result = match measured {
+        Measured::Face(r) => r,
+        Measured::Refused(m, failures) => {
+            rec.gates = Some((m, failures.clone()));
+            return Err(gate_reason(&face.path, &failures));
+        }
+    };
+    rec.computed.extend(["refit", "icp", "measure"]);
+    if ctx.reference.prior.is_some() {
+        rec.computed.push("prior");
+    }
+    cache
+        .put("register", &keys.register, &result.shape)
+        .and_then(|_| cache.put("summary", &keys.register, &result.summary))
+        .map_err(|e| e.to_string())?;
+    rec.ms.extend(result.summary.ms.iter().cloned());
+    judge(result.summary, &mut rec.gates)
 }
 
 /// A training face's scan, features and (with detected control) expert
