@@ -252,6 +252,13 @@ impl TrainedModel {
                 ));
             }
         }
+        self.check_classifiers()
+    }
+
+    /// Checks every landmark's seed, standardiser and classifiers against
+    /// the descriptor's length and the settings.
+    fn check_classifiers(&self) -> std::result::Result<(), (String, String)> {
+        let retrain = "; retrain the model";
         let d = self.layout.len();
         let specs = [
             (
