@@ -420,21 +420,7 @@ pub fn register_and_measure(
     use_only: Option<&[LandmarkName]>,
     path: &Path,
 ) -> Result<Measured> {
-    let landmarks = detected.map_or(&scan.landmarks, |d| &d.landmarks);
-    // Detected landmarks: those the recipe lets the registration use, less
-    // the shape check's outliers.
-    let landmarks = &match detected {
-        Some(d) => Landmarks(
-            landmarks
-                .0
-                .iter()
-                .filter(|(n, _)| use_only.is_none_or(|u| u.contains(n)))
-                .filter(|(n, _)| !d.outliers.iter().any(|(o, _)| o == *n))
-                .map(|(n, p)| (*n, *p))
-                .collect(),
-        ),
-        None => landmarks.clone(),
-    };
+    let landmarks = &registration_landmarks(scan, detected, use_only);
     let index = SurfaceIndex::new(&scan.mesh)
         .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
     let names = reference.landmarks.shared_names(landmarks);
@@ -464,31 +450,7 @@ pub fn register_and_measure(
         .truth
         .as_ref()
         .map(|t| measure::covered(t, &index, 2.0));
-    let mut steps = Vec::new();
-    let phases = reg.phases();
-    // The last snapshot is the registered face: its distances are the
-    // final ones too, computed once.
-    let mut final_distance = Vec::new();
-    for (k, snap) in reg.snapshots.iter().enumerate() {
-        let (phase, iteration) = phases[k];
-        let rays = (iteration > 0).then(|| reg.rays[iteration as usize - 1]);
-        let d = measure::vertex_distances(snap, &index);
-        let surface = Stats::of(&d.iter().flatten().copied().collect::<Vec<f64>>());
-        if k + 1 == reg.snapshots.len() {
-            final_distance = d;
-        }
-        let truth = match (&scan.truth, &covered) {
-            (Some(t), Some(c)) => Some(Stats::of(&measure::correspondence_errors(snap, t, c))),
-            _ => None,
-        };
-        steps.push(StepStats {
-            phase: phase.into(),
-            iteration,
-            surface,
-            truth,
-            rays,
-        });
-    }
+    let (steps, final_distance) = step_stats(&reg, scan, &index, covered.as_deref());
     let positions = reg.positions().to_vec();
     let shape_gates = gates::shape_gates(&gates::ShapeInput {
         reference: &reference.mesh.positions,
@@ -547,6 +509,68 @@ pub fn register_and_measure(
             distance,
         },
     })))
+}
+
+/// The landmarks a face is registered from: its file's, or the detected
+/// ones the recipe lets the registration use (`use_only`), less the shape
+/// check's outliers.
+fn registration_landmarks(
+    scan: &PreparedScan,
+    detected: Option<&FaceLandmarks>,
+    use_only: Option<&[LandmarkName]>,
+) -> Landmarks {
+    let landmarks = detected.map_or(&scan.landmarks, |d| &d.landmarks);
+    // Detected landmarks: those the recipe lets the registration use, less
+    // the shape check's outliers.
+    match detected {
+        Some(d) => Landmarks(
+            landmarks
+                .0
+                .iter()
+                .filter(|(n, _)| use_only.is_none_or(|u| u.contains(n)))
+                .filter(|(n, _)| !d.outliers.iter().any(|(o, _)| o == *n))
+                .map(|(n, p)| (*n, *p))
+                .collect(),
+        ),
+        None => landmarks.clone(),
+    }
+}
+
+/// The distances after every step of the registration `reg` (and, with
+/// dense truth, the correspondence errors over the `covered` vertices),
+/// and the final per-vertex distances.
+fn step_stats(
+    reg: &register::Registration,
+    scan: &PreparedScan,
+    index: &SurfaceIndex,
+    covered: Option<&[bool]>,
+) -> (Vec<StepStats>, Vec<Option<f64>>) {
+    let mut steps = Vec::new();
+    let phases = reg.phases();
+    // The last snapshot is the registered face: its distances are the
+    // final ones too, computed once.
+    let mut final_distance = Vec::new();
+    for (k, snap) in reg.snapshots.iter().enumerate() {
+        let (phase, iteration) = phases[k];
+        let rays = (iteration > 0).then(|| reg.rays[iteration as usize - 1]);
+        let d = measure::vertex_distances(snap, index);
+        let surface = Stats::of(&d.iter().flatten().copied().collect::<Vec<f64>>());
+        if k + 1 == reg.snapshots.len() {
+            final_distance = d;
+        }
+        let truth = match (&scan.truth, covered) {
+            (Some(t), Some(c)) => Some(Stats::of(&measure::correspondence_errors(snap, t, c))),
+            _ => None,
+        };
+        steps.push(StepStats {
+            phase: phase.into(),
+            iteration,
+            surface,
+            truth,
+            rays,
+        });
+    }
+    (steps, final_distance)
 }
 
 /// Hex blake3 of a file, or an I/O error naming it.
