@@ -363,6 +363,55 @@ fn rayleigh_ritz(
     let q = p.apply(&phi, k);
     // G_L = Pᵀ L Q and G_M = Pᵀ M Q, row by row of L Q (L symmetric: row
     // j of L Q is column j of L against Q).
+    let (gl, gm) = projected(fine, p, &q, k);
+    drop(q);
+    let phi_m = MatRef::from_row_major_slice(&phi, nc, k);
+    let mut a = Mat::<f64>::zeros(k, k);
+    let mut b = Mat::<f64>::zeros(k, k);
+    matmul(
+        a.as_mut(),
+        Accum::Replace,
+        phi_m.transpose(),
+        MatRef::from_row_major_slice(&gl, nc, k),
+        1.0,
+        Par::Seq,
+    );
+    matmul(
+        b.as_mut(),
+        Accum::Replace,
+        phi_m.transpose(),
+        MatRef::from_row_major_slice(&gm, nc, k),
+        1.0,
+        Par::Seq,
+    );
+    symmetrise(&mut a);
+    symmetrise(&mut b);
+    let (vals, y) = reduced_evd(&a, &b, k)?;
+    let r = vals.len();
+    // The vectors: P (Φ_c Y).
+    let mut phi_y = Mat::<f64>::zeros(nc, r);
+    matmul(
+        phi_y.as_mut(),
+        Accum::Replace,
+        phi_m,
+        y.as_ref(),
+        1.0,
+        Par::Seq,
+    );
+    let py = row_major(phi_y.as_ref());
+    let out = p.apply(&py, r);
+    let vectors = Mat::<f64>::from_fn(n, r, |i, c| out[i * r + c]);
+    drop(out);
+    let mut vectors = vectors;
+    largest_entry_positive(&mut vectors);
+    let values = vals.iter().map(|&l| l.max(0.0)).collect();
+    Ok((values, vectors))
+}
+
+/// `G_L = Pᵀ L Q` and `G_M = Pᵀ M Q` (row-major, `n_coarse × k`), row by
+/// row of `L Q` (L symmetric: row j of L Q is column j of L against Q).
+fn projected(fine: &Laplacian, p: &Prolongation, q: &[f64], k: usize) -> (Vec<f64>, Vec<f64>) {
+    let (n, nc) = (fine.n(), p.n_coarse);
     let (sym, val) = fine.stiffness.parts();
     let (cp, ri) = (sym.col_ptr(), sym.row_idx());
     let mut gl = vec![0.0; nc * k];
@@ -388,30 +437,14 @@ fn rayleigh_ritz(
             }
         }
     }
-    drop(q);
-    let phi_m = MatRef::from_row_major_slice(&phi, nc, k);
-    let mut a = Mat::<f64>::zeros(k, k);
-    let mut b = Mat::<f64>::zeros(k, k);
-    matmul(
-        a.as_mut(),
-        Accum::Replace,
-        phi_m.transpose(),
-        MatRef::from_row_major_slice(&gl, nc, k),
-        1.0,
-        Par::Seq,
-    );
-    matmul(
-        b.as_mut(),
-        Accum::Replace,
-        phi_m.transpose(),
-        MatRef::from_row_major_slice(&gm, nc, k),
-        1.0,
-        Par::Seq,
-    );
-    symmetrise(&mut a);
-    symmetrise(&mut b);
-    // B^{-1/2} through B's eigen-decomposition; a direction B does not
-    // see (a carried vector that vanished) is dropped.
+    (gl, gm)
+}
+
+/// The eigenpairs of the `k × k` pencil `A y = μ B y` (both symmetric):
+/// values ascending and `B`-orthonormal vectors, through `B^{-1/2}` from
+/// B's eigen-decomposition; a direction B does not see (a carried vector
+/// that vanished) is dropped.
+fn reduced_evd(a: &Mat<f64>, b: &Mat<f64>, k: usize) -> Result<(Vec<f64>, Mat<f64>)> {
     let (bs, bu) = sym_evd(b.as_ref())?;
     let top = bs.iter().cloned().fold(0.0, f64::max);
     let keep: Vec<usize> = (0..k).filter(|&i| bs[i] > 1e-12 * top).collect();
@@ -458,22 +491,14 @@ fn rayleigh_ritz(
         1.0,
         Par::Seq,
     );
-    // The vectors: P (Φ_c Y).
-    let mut phi_y = Mat::<f64>::zeros(nc, r);
-    matmul(
-        phi_y.as_mut(),
-        Accum::Replace,
-        phi_m,
-        y.as_ref(),
-        1.0,
-        Par::Seq,
-    );
-    let py = row_major(phi_y.as_ref());
-    let out = p.apply(&py, r);
-    let vectors = Mat::<f64>::from_fn(n, r, |i, c| out[i * r + c]);
-    drop(out);
-    let mut vectors = vectors;
-    for c in 0..r {
+    Ok((vals, y))
+}
+
+/// Flips each column of `vectors` whose largest entry (by magnitude, the
+/// first of equals) is negative.
+fn largest_entry_positive(vectors: &mut Mat<f64>) {
+    let n = vectors.nrows();
+    for c in 0..vectors.ncols() {
         let mut big = 0usize;
         for i in 0..n {
             if vectors[(i, c)].abs() > vectors[(big, c)].abs() {
@@ -486,8 +511,6 @@ fn rayleigh_ritz(
             }
         }
     }
-    let values = vals.iter().map(|&l| l.max(0.0)).collect();
-    Ok((values, vectors))
 }
 
 /// The entries of `m`, row after row.
