@@ -255,119 +255,10 @@ impl Corpus {
     /// Reads the corpus in `dir` (tables only; meshes on demand).
     pub fn read(dir: &Path) -> Result<Corpus> {
         let (manifest, manifest_blake3) = manifest(dir)?;
-        let fp = dir.join("faces.parquet");
-        let t = Columns::read(&fp, &[])?;
-        let n = t.len();
-        let face = t.text("face")?;
-        let source = t.text("source")?;
-        let source_blake3 = t.text("source_blake3")?;
-        let landmarks_blake3 = t.text("landmarks_blake3")?;
-        let split = t.text("split")?;
-        let status = t.text("status")?;
-        let reason = t.str("reason")?;
-        let input_vertices = t.u32("input_vertices")?;
-        let landmarks_used = t.u32("landmarks_used")?;
-        let dcols = [
-            "distance_mean_mm",
-            "distance_median_mm",
-            "distance_p95_mm",
-            "distance_max_mm",
-        ];
-        let tcols = [
-            "truth_error_mean_mm",
-            "truth_error_median_mm",
-            "truth_error_p95_mm",
-            "truth_error_max_mm",
-        ];
-        let d: Vec<Vec<Option<f64>>> = dcols.iter().map(|c| t.f64(c)).collect::<Result<_>>()?;
-        let tr: Vec<Vec<Option<f64>>> = tcols.iter().map(|c| t.f64(c)).collect::<Result<_>>()?;
-        let distance_vertices = t.u32("distance_vertices")?;
-        let truth_covered = t.u32("truth_covered_vertices")?;
-        let faces = (0..n)
-            .map(|i| FaceRow {
-                face: face[i].clone(),
-                source: source[i].clone(),
-                source_blake3: source_blake3[i].clone(),
-                landmarks_blake3: landmarks_blake3[i].clone(),
-                split: split[i].clone(),
-                status: status[i].clone(),
-                reason: reason[i].clone(),
-                input_vertices: input_vertices[i],
-                landmarks_used: landmarks_used[i],
-                distance: [d[0][i], d[1][i], d[2][i], d[3][i]],
-                distance_vertices: distance_vertices[i],
-                truth: [tr[0][i], tr[1][i], tr[2][i], tr[3][i]],
-                truth_covered: truth_covered[i],
-            })
-            .collect();
-
-        let mut landmark_errors = Vec::new();
-        let lp = dir.join("landmarks.parquet");
-        if lp.is_file() {
-            let t = Columns::read(&lp, &["face", "landmark", "origin", "error_mm"])?;
-            let (f, l, o, e) = (
-                t.text("face")?,
-                t.text("landmark")?,
-                t.text("origin")?,
-                t.f64("error_mm")?,
-            );
-            for i in 0..t.len() {
-                if let (true, Some(err)) = (o[i] == "registered", e[i]) {
-                    landmark_errors.push(LandmarkError {
-                        face: f[i].clone(),
-                        landmark: l[i].clone(),
-                        error_mm: err,
-                    });
-                }
-            }
-        }
-
-        let mut steps = Vec::new();
-        let ip = dir.join("iterations.parquet");
-        if ip.is_file() {
-            let t = Columns::read(
-                &ip,
-                &[
-                    "face",
-                    "step",
-                    "phase",
-                    "icp_iteration",
-                    "distance_mean_mm",
-                    "truth_error_mean_mm",
-                ],
-            )?;
-            let (f, s, p, it) = (
-                t.text("face")?,
-                t.u32("step")?,
-                t.text("phase")?,
-                t.u32("icp_iteration")?,
-            );
-            let (dm, tm) = (t.f64("distance_mean_mm")?, t.f64("truth_error_mean_mm")?);
-            for i in 0..t.len() {
-                steps.push(StepRow {
-                    face: f[i].clone(),
-                    step: s[i].unwrap_or(0),
-                    phase: p[i].clone(),
-                    icp_iteration: it[i].unwrap_or(0),
-                    distance_mean: dm[i].unwrap_or(f64::NAN),
-                    truth_mean: tm[i],
-                });
-            }
-        }
-
-        let mut timings = Vec::new();
-        let tp = dir.join("timings.parquet");
-        if tp.is_file() {
-            let t = Columns::read(&tp, &["face", "stage", "ms"])?;
-            let (f, s, ms) = (t.text("face")?, t.text("stage")?, t.f64("ms")?);
-            for i in 0..t.len() {
-                timings.push(TimingRow {
-                    face: f[i].clone(),
-                    stage: s[i].clone(),
-                    ms: ms[i].unwrap_or(f64::NAN),
-                });
-            }
-        }
+        let faces = face_rows(dir)?;
+        let landmark_errors = landmark_errors(dir)?;
+        let steps = step_rows(dir)?;
+        let timings = timing_rows(dir)?;
         Ok(Corpus {
             dir: dir.to_path_buf(),
             manifest,
@@ -435,6 +326,136 @@ impl Corpus {
             .map(|(s, c)| (c > 0).then(|| s / c as f64))
             .collect())
     }
+}
+
+/// The rows of `faces.parquet`.
+fn face_rows(dir: &Path) -> Result<Vec<FaceRow>> {
+    let fp = dir.join("faces.parquet");
+    let t = Columns::read(&fp, &[])?;
+    let n = t.len();
+    let face = t.text("face")?;
+    let source = t.text("source")?;
+    let source_blake3 = t.text("source_blake3")?;
+    let landmarks_blake3 = t.text("landmarks_blake3")?;
+    let split = t.text("split")?;
+    let status = t.text("status")?;
+    let reason = t.str("reason")?;
+    let input_vertices = t.u32("input_vertices")?;
+    let landmarks_used = t.u32("landmarks_used")?;
+    let dcols = [
+        "distance_mean_mm",
+        "distance_median_mm",
+        "distance_p95_mm",
+        "distance_max_mm",
+    ];
+    let tcols = [
+        "truth_error_mean_mm",
+        "truth_error_median_mm",
+        "truth_error_p95_mm",
+        "truth_error_max_mm",
+    ];
+    let d: Vec<Vec<Option<f64>>> = dcols.iter().map(|c| t.f64(c)).collect::<Result<_>>()?;
+    let tr: Vec<Vec<Option<f64>>> = tcols.iter().map(|c| t.f64(c)).collect::<Result<_>>()?;
+    let distance_vertices = t.u32("distance_vertices")?;
+    let truth_covered = t.u32("truth_covered_vertices")?;
+    let faces = (0..n)
+        .map(|i| FaceRow {
+            face: face[i].clone(),
+            source: source[i].clone(),
+            source_blake3: source_blake3[i].clone(),
+            landmarks_blake3: landmarks_blake3[i].clone(),
+            split: split[i].clone(),
+            status: status[i].clone(),
+            reason: reason[i].clone(),
+            input_vertices: input_vertices[i],
+            landmarks_used: landmarks_used[i],
+            distance: [d[0][i], d[1][i], d[2][i], d[3][i]],
+            distance_vertices: distance_vertices[i],
+            truth: [tr[0][i], tr[1][i], tr[2][i], tr[3][i]],
+            truth_covered: truth_covered[i],
+        })
+        .collect();
+    Ok(faces)
+}
+
+/// The registered landmarks' errors of `landmarks.parquet` (none without it).
+fn landmark_errors(dir: &Path) -> Result<Vec<LandmarkError>> {
+    let mut landmark_errors = Vec::new();
+    let lp = dir.join("landmarks.parquet");
+    if lp.is_file() {
+        let t = Columns::read(&lp, &["face", "landmark", "origin", "error_mm"])?;
+        let (f, l, o, e) = (
+            t.text("face")?,
+            t.text("landmark")?,
+            t.text("origin")?,
+            t.f64("error_mm")?,
+        );
+        for i in 0..t.len() {
+            if let (true, Some(err)) = (o[i] == "registered", e[i]) {
+                landmark_errors.push(LandmarkError {
+                    face: f[i].clone(),
+                    landmark: l[i].clone(),
+                    error_mm: err,
+                });
+            }
+        }
+    }
+    Ok(landmark_errors)
+}
+
+/// The rows of `iterations.parquet` (none without it).
+fn step_rows(dir: &Path) -> Result<Vec<StepRow>> {
+    let mut steps = Vec::new();
+    let ip = dir.join("iterations.parquet");
+    if ip.is_file() {
+        let t = Columns::read(
+            &ip,
+            &[
+                "face",
+                "step",
+                "phase",
+                "icp_iteration",
+                "distance_mean_mm",
+                "truth_error_mean_mm",
+            ],
+        )?;
+        let (f, s, p, it) = (
+            t.text("face")?,
+            t.u32("step")?,
+            t.text("phase")?,
+            t.u32("icp_iteration")?,
+        );
+        let (dm, tm) = (t.f64("distance_mean_mm")?, t.f64("truth_error_mean_mm")?);
+        for i in 0..t.len() {
+            steps.push(StepRow {
+                face: f[i].clone(),
+                step: s[i].unwrap_or(0),
+                phase: p[i].clone(),
+                icp_iteration: it[i].unwrap_or(0),
+                distance_mean: dm[i].unwrap_or(f64::NAN),
+                truth_mean: tm[i],
+            });
+        }
+    }
+    Ok(steps)
+}
+
+/// The rows of `timings.parquet` (none without it).
+fn timing_rows(dir: &Path) -> Result<Vec<TimingRow>> {
+    let mut timings = Vec::new();
+    let tp = dir.join("timings.parquet");
+    if tp.is_file() {
+        let t = Columns::read(&tp, &["face", "stage", "ms"])?;
+        let (f, s, ms) = (t.text("face")?, t.text("stage")?, t.f64("ms")?);
+        for i in 0..t.len() {
+            timings.push(TimingRow {
+                face: f[i].clone(),
+                stage: s[i].clone(),
+                ms: ms[i].unwrap_or(f64::NAN),
+            });
+        }
+    }
+    Ok(timings)
 }
 
 /// The face region (an index into [`crate::corpus::regions::REGIONS`]) of
