@@ -24,6 +24,7 @@
 //! - [`tps`]: thin-plate splines and Umeyama's similarity (the
 //!   registration's warp, the landmark shape checks).
 
+pub(crate) mod block;
 pub mod coarse;
 pub mod color;
 pub mod curvature;
