@@ -1,4 +1,4 @@
-//! The pose search (src/landmarks/pose.rs) on prepared scans: a face
+//! The pose search (src/landmarks/pose/) on prepared scans: a face
 //! turned by a known rotation is found turned by it, a face upside down
 //! or on its side in its declared frame is a wrong frame, an upright face
 //! is not. The ignored `measure_pose` prints the table of docs/pose.md
