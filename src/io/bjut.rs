@@ -565,11 +565,17 @@ pub fn to_bytes(mesh: &Mesh) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::io::test_support::Reader;
     use std::path::PathBuf;
 
     fn p() -> PathBuf {
         PathBuf::from("/scans/face01.txt")
     }
+
+    const READER: Reader = Reader {
+        parse,
+        path: "/scans/face01.txt",
+    };
 
     fn opts() -> ReadOptions {
         ReadOptions::default()
@@ -787,30 +793,18 @@ mod tests {
         assert!(e.contains("line 1") && e.contains("bytes"), "{e}");
         let e = err("Vertices 1\n0 0 0\nFaces 18446744073709551615\n");
         assert!(e.contains("line 3"), "{e}");
-        let o = ReadOptions {
-            max_vertices: 2,
-            ..opts()
-        };
-        let e = parse(GOOD.as_bytes(), &p(), &o).unwrap_err().to_string();
-        assert!(e.contains("line 4") && e.contains("max_vertices"), "{e}");
-        let o = ReadOptions {
-            max_triangles: 1,
-            ..opts()
-        };
-        let e = parse(GOOD.as_bytes(), &p(), &o).unwrap_err().to_string();
-        assert!(e.contains("line 14") && e.contains("max_triangles"), "{e}");
+        READER.over_limits(
+            GOOD.as_bytes(),
+            (2, "line 4"),
+            (1, "line 14", "max_triangles"),
+        );
     }
 
     #[test]
     fn binary_garbage_is_refused_at_its_byte() {
         let mut b = b"Vertices 1\n0 0 0\n".to_vec();
         b.extend_from_slice(&[0xff, 0xfe, 0x00]);
-        let e = parse(&b, &p(), &opts()).unwrap_err().to_string();
-        assert!(e.contains("byte 17") && e.contains("UTF-8"), "{e}");
-        let e = parse(b"Vertices 1\n0 0\x000\n", &p(), &opts())
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("byte 14") && e.contains("NUL"), "{e}");
+        READER.refuses_garbage((&b, 17), (b"Vertices 1\n0 0\x000\n", 14));
     }
 
     #[test]
@@ -824,10 +818,7 @@ mod tests {
 
     #[test]
     fn no_panic_on_arbitrary_prefixes() {
-        let b = to_bytes(&sample_mesh());
-        for cut in 0..b.len() {
-            let _ = parse(&b[..cut], &p(), &opts());
-        }
+        READER.every_prefix(&to_bytes(&sample_mesh()));
     }
 
     /// The example in `schemas/bjut-text.md` reads as the document says.

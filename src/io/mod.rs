@@ -33,6 +33,8 @@ pub mod off;
 pub mod parquet;
 pub mod ply;
 pub mod stl;
+#[cfg(test)]
+pub(crate) mod test_support;
 mod text;
 
 use crate::error::{Error, Result};

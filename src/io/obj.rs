@@ -941,6 +941,7 @@ pub fn to_bytes(mesh: &Mesh) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::io::test_support::Reader;
 
     fn samples() -> PathBuf {
         let dir = std::env::var("FACECORPUS_SAMPLES")
@@ -973,6 +974,11 @@ mod tests {
     fn p() -> PathBuf {
         PathBuf::from("/scans/m.obj")
     }
+
+    const READER: Reader = Reader {
+        parse,
+        path: "/scans/m.obj",
+    };
 
     fn parse_str(s: &str) -> Result<Mesh> {
         parse(s.as_bytes(), &p(), &ReadOptions::default())
@@ -1181,30 +1187,12 @@ mod tests {
     #[test]
     fn limits_are_checked() {
         let s = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4\n";
-        let o = ReadOptions {
-            max_vertices: 3,
-            ..Default::default()
-        };
-        let e = parse(s.as_bytes(), &p(), &o).unwrap_err().to_string();
-        assert!(e.contains("line 4") && e.contains("max_vertices"), "{e}");
-        let o = ReadOptions {
-            max_triangles: 1,
-            ..Default::default()
-        };
-        let e = parse(s.as_bytes(), &p(), &o).unwrap_err().to_string();
-        assert!(e.contains("line 5") && e.contains("max_triangles"), "{e}");
+        READER.over_limits(s.as_bytes(), (3, "line 4"), (1, "line 5", "max_triangles"));
     }
 
     #[test]
     fn binary_garbage_is_refused_at_its_byte() {
-        let e = parse(b"v 0 0 0\n\xc3\x28", &p(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("byte 8") && e.contains("UTF-8"), "{e}");
-        let e = parse(b"v 0 0 0\x00\n", &p(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("byte 7") && e.contains("NUL"), "{e}");
+        READER.refuses_garbage((b"v 0 0 0\n\xc3\x28", 8), (b"v 0 0 0\x00\n", 7));
     }
 
     #[test]
@@ -1297,9 +1285,6 @@ mod tests {
 
     #[test]
     fn no_panic_on_arbitrary_prefixes() {
-        let b = to_bytes(&sample_mesh(true));
-        for cut in 0..b.len() {
-            let _ = parse(&b[..cut], &p(), &ReadOptions::default());
-        }
+        READER.every_prefix(&to_bytes(&sample_mesh(true)));
     }
 }

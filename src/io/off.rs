@@ -731,6 +731,7 @@ pub fn to_bytes_with_triangles(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::io::test_support::Reader;
     use std::path::PathBuf;
 
     #[test]
@@ -752,6 +753,11 @@ mod tests {
     fn p() -> PathBuf {
         PathBuf::from("/scans/m.off")
     }
+
+    const READER: Reader = Reader {
+        parse,
+        path: "/scans/m.off",
+    };
 
     fn parse_str(s: &str) -> Result<Mesh> {
         parse(s.as_bytes(), &p(), &ReadOptions::default())
@@ -874,36 +880,27 @@ mod tests {
             max_vertices: 3,
             ..Default::default()
         };
-        let b = to_bytes(&sample_mesh(false));
-        let e = parse(&b, &p(), &o).unwrap_err().to_string();
-        assert!(e.contains("line 2") && e.contains("max_vertices"), "{e}");
+        READER.refuses(
+            &to_bytes(&sample_mesh(false)),
+            &o,
+            &["line 2", "max_vertices"],
+        );
         // A pentagon makes 3 triangles: over a limit of 2 after triangulation.
         let o = ReadOptions {
             max_triangles: 2,
             ..Default::default()
         };
         let s = "OFF\n5 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n0 2 0\n5 0 1 2 3 4\n";
-        let e = parse(s.as_bytes(), &p(), &o).unwrap_err().to_string();
-        assert!(e.contains("line 8") && e.contains("triangulation"), "{e}");
+        READER.refuses(s.as_bytes(), &o, &["line 8", "triangulation"]);
     }
 
     #[test]
     fn binary_garbage_is_refused_at_its_byte() {
-        let e = parse(b"OFF\n1 0 0\n\x80\x81\n", &p(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("byte 10") && e.contains("UTF-8"), "{e}");
-        let e = parse(b"OFF\n\x00", &p(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("byte 4") && e.contains("NUL"), "{e}");
+        READER.refuses_garbage((b"OFF\n1 0 0\n\x80\x81\n", 10), (b"OFF\n\x00", 4));
     }
 
     #[test]
     fn no_panic_on_arbitrary_prefixes() {
-        let b = to_bytes(&sample_mesh(true));
-        for cut in 0..b.len() {
-            let _ = parse(&b[..cut], &p(), &ReadOptions::default());
-        }
+        READER.every_prefix(&to_bytes(&sample_mesh(true)));
     }
 }

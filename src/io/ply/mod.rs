@@ -507,11 +507,17 @@ pub fn to_bytes(mesh: &Mesh) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::io::test_support::Reader;
     use std::path::PathBuf;
 
     fn p() -> PathBuf {
         PathBuf::from("/scans/m.ply")
     }
+
+    const READER: Reader = Reader {
+        parse,
+        path: "/scans/m.ply",
+    };
 
     fn opts() -> ReadOptions {
         ReadOptions::default()
@@ -753,18 +759,7 @@ mod tests {
         let e = err(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement junk 99999999999\nproperty uchar a\nend_header\n0 0 0\n");
         assert!(e.contains("line 7") && e.contains("bytes"), "{e}");
         let b = to_bytes(&sample_mesh(true));
-        let o = ReadOptions {
-            max_vertices: 3,
-            ..opts()
-        };
-        let e = parse(&b, &p(), &o).unwrap_err().to_string();
-        assert!(e.contains("line 4") && e.contains("max_vertices"), "{e}");
-        let o = ReadOptions {
-            max_triangles: 2,
-            ..opts()
-        };
-        let e = parse(&b, &p(), &o).unwrap_err().to_string();
-        assert!(e.contains("line 11") && e.contains("max_triangles"), "{e}");
+        READER.over_limits(&b, (3, "line 4"), (2, "line 11", "max_triangles"));
         // A huge list length in a skipped element is refused, not allocated.
         let mut b = b"ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nelement blob 1\nproperty list uint double data\nend_header\n".to_vec();
         b.extend_from_slice(&u32::MAX.to_le_bytes());
@@ -786,10 +781,7 @@ mod tests {
 
     #[test]
     fn no_panic_on_arbitrary_prefixes() {
-        for b in [to_bytes(&sample_mesh(true)), ASCII.as_bytes().to_vec()] {
-            for cut in 0..b.len() {
-                let _ = parse(&b[..cut], &p(), &opts());
-            }
-        }
+        READER.every_prefix(&to_bytes(&sample_mesh(true)));
+        READER.every_prefix(ASCII.as_bytes());
     }
 }
