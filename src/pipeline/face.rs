@@ -6,7 +6,7 @@ use super::inputs::{hash_inputs, split_of, stage_keys, Keys, ModelInfo};
 use super::progress::Progress;
 use super::stages::{
     despike_stage, face_check_verdict, features_stage, gate_reason, prepare, register_and_measure,
-    smooth_stage, FaceCheckVerdict, Measured, PreparedScan,
+    smooth_stage, FaceCheckVerdict, IngestParams, Measured, PreparedScan,
 };
 use crate::corpus::cache::{Cache, StageKey};
 use crate::corpus::record::{stage_time, FaceInput, FaceRecord, FaceSummary, FeatureArtefact};
@@ -66,9 +66,10 @@ pub(super) fn front(
                     let n_ref = ctx.reference.mesh.n_vertices();
                     // A scan that fails here was read (and refused) in
                     // this build: it counts as computed.
-                    let p = prepare(plan, face, scan_bytes, lm_ok, n_ref).inspect_err(|_| {
-                        computed.push("ingest");
-                    })?;
+                    let p = prepare(&IngestParams::of(plan), face, scan_bytes, lm_ok, n_ref)
+                        .inspect_err(|_| {
+                            computed.push("ingest");
+                        })?;
                     let p = despike_stage(p, &plan.despike);
                     computed.extend(["ingest", "clean", "normalise", "despike"]);
                     cache.put("despike", &keys.despike, &p)?;

@@ -144,10 +144,44 @@ pub fn features_used(plan: &Plan) -> bool {
     plan.features.export || plan.detects()
 }
 
+/// What the ingest, clean and normalise stages read of a recipe: the
+/// scans' format, read limits and frame, the cleaning, whether each scan's
+/// frame is searched (`input.up = "auto"`) and whether a scan may come
+/// without landmarks (they are detected).
+#[derive(Debug, Clone)]
+pub struct IngestParams {
+    /// The scans' format (`None`: from each file's extension).
+    pub format: Option<io::Format>,
+    /// The read limits and index base.
+    pub read: io::ReadOptions,
+    /// The scans' declared frame and units.
+    pub frame: FrameTransform,
+    /// `[clean]`.
+    pub clean: clean::CleanParams,
+    /// Each scan's frame is searched (after the declared one is applied).
+    pub frame_auto: bool,
+    /// A scan without a landmark file is kept (its landmarks are detected).
+    pub landmarks_optional: bool,
+}
+
+impl IngestParams {
+    /// The ingest parameters of `plan`.
+    pub fn of(plan: &Plan) -> IngestParams {
+        IngestParams {
+            format: plan.format,
+            read: plan.read,
+            frame: plan.frame,
+            clean: plan.clean.clone(),
+            frame_auto: plan.frame_auto,
+            landmarks_optional: plan.detects(),
+        }
+    }
+}
+
 /// Ingest, clean, normalise and smooth one scan whose file bytes were
 /// already read (to hash them).
 pub fn prepare(
-    plan: &Plan,
+    params: &IngestParams,
     face: &FaceInput,
     scan_bytes: &[u8],
     lm_bytes_ok: bool,
@@ -155,10 +189,10 @@ pub fn prepare(
 ) -> Result<PreparedScan> {
     let t = Instant::now();
     let (raw, report) =
-        io::parse_mesh_with_report(scan_bytes, &face.path, plan.format, &plan.read)?;
+        io::parse_mesh_with_report(scan_bytes, &face.path, params.format, &params.read)?;
     let landmarks = if lm_bytes_ok {
-        read_landmarks(&face.landmarks, &plan.frame)?
-    } else if plan.detects() {
+        read_landmarks(&face.landmarks, &params.frame)?
+    } else if params.landmarks_optional {
         Landmarks::new()
     } else {
         return Err(Error::invalid(
@@ -178,20 +212,20 @@ pub fn prepare(
                     ),
                 ));
             }
-            Some(m.positions.iter().map(|q| plan.frame.apply(*q)).collect())
+            Some(m.positions.iter().map(|q| params.frame.apply(*q)).collect())
         }
         None => None,
     };
     let mut mesh = raw;
     for p in &mut mesh.positions {
-        *p = plan.frame.apply(*p);
+        *p = params.frame.apply(*p);
     }
     let ms_ingest = t.elapsed().as_secs_f64() * 1e3;
-    let mut p = prepare_mesh(mesh, landmarks, &plan.clean, &face.path)?;
+    let mut p = prepare_mesh(mesh, landmarks, &params.clean, &face.path)?;
     p.truth = truth;
     p.ms[0].ms = ms_ingest;
     p.read_warnings = report.warnings;
-    if plan.frame_auto {
+    if params.frame_auto {
         p = orient_stage(p, &face.path)?;
     }
     Ok(p)

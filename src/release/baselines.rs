@@ -269,6 +269,7 @@ impl Run<'_> {
         reference: &Reference,
     ) -> Result<Vec<PreparedScan>> {
         let plan = self.plan;
+        let ingest = crate::pipeline::IngestParams::of(plan);
         let prepared: Vec<Result<PreparedScan>> = faces
             .par_iter()
             .map(|f| {
@@ -281,8 +282,13 @@ impl Run<'_> {
                     ));
                 }
                 let lm_ok = f.landmarks.is_file();
-                let p =
-                    crate::pipeline::prepare(plan, f, &bytes, lm_ok, reference.mesh.n_vertices())?;
+                let p = crate::pipeline::prepare(
+                    &ingest,
+                    f,
+                    &bytes,
+                    lm_ok,
+                    reference.mesh.n_vertices(),
+                )?;
                 let p = crate::pipeline::despike_stage(p, &plan.despike);
                 let mut p = crate::pipeline::smooth_stage(p, &plan.smooth);
                 if let Some(l) = self.used(&f.id) {
