@@ -65,6 +65,15 @@ pub enum Error {
         /// What is wrong and what to do.
         message: String,
     },
+    /// An error of one stage of a face's build, with the stage's code;
+    /// it reads as the error it wraps.
+    #[error("{source}")]
+    Stage {
+        /// The stage.
+        code: RejectCode,
+        /// What went wrong.
+        source: Box<Error>,
+    },
 }
 
 fn hint_suffix(hint: &str) -> String {
@@ -101,6 +110,26 @@ impl Error {
         }
     }
 
+    /// This error, marked as an error of the stage `code` (an error
+    /// already marked keeps its stage).
+    pub fn at_stage(self, code: RejectCode) -> Self {
+        match self {
+            Error::Stage { .. } => self,
+            e => Error::Stage {
+                code,
+                source: Box::new(e),
+            },
+        }
+    }
+
+    /// The stage this error was marked with ([`Error::at_stage`]).
+    pub fn stage(&self) -> Option<RejectCode> {
+        match self {
+            Error::Stage { code, .. } => Some(*code),
+            _ => None,
+        }
+    }
+
     /// Input that cannot be processed.
     pub fn invalid(context: impl Into<String>, message: impl Into<String>) -> Self {
         Error::Invalid {
@@ -110,5 +139,100 @@ impl Error {
     }
 }
 
+/// Where a face's build stopped: the stable code of a rejected face
+/// (`faces.parquet` column `reason_code`, `schemas/tables.md`). New codes
+/// may be added; a code's meaning never changes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum RejectCode {
+    /// The scan could not be read (missing, unreadable, malformed).
+    Read,
+    /// Its landmark file is missing or malformed.
+    LandmarkFile,
+    /// Its dense-truth file is missing, malformed or of another topology.
+    Truth,
+    /// Nothing was left after cleaning.
+    Clean,
+    /// Its frame could not be found (`input.up = "auto"`).
+    Frame,
+    /// It is not a face, by the face check (`[face_check]`).
+    FaceCheck,
+    /// Its per-vertex features could not be computed.
+    Features,
+    /// Its landmarks could not be detected.
+    Landmarks,
+    /// Its detected landmarks fail the sanity check.
+    LandmarkSanity,
+    /// The registration failed.
+    Registration,
+    /// The registration was refused by the quality gates (`[gates]`).
+    Gates,
+    /// The stage cache could not be written.
+    Cache,
+}
+
+impl RejectCode {
+    /// Every code, in order.
+    pub const ALL: [RejectCode; 12] = [
+        RejectCode::Read,
+        RejectCode::LandmarkFile,
+        RejectCode::Truth,
+        RejectCode::Clean,
+        RejectCode::Frame,
+        RejectCode::FaceCheck,
+        RejectCode::Features,
+        RejectCode::Landmarks,
+        RejectCode::LandmarkSanity,
+        RejectCode::Registration,
+        RejectCode::Gates,
+        RejectCode::Cache,
+    ];
+
+    /// The code as written in `faces.parquet`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RejectCode::Read => "read",
+            RejectCode::LandmarkFile => "landmark_file",
+            RejectCode::Truth => "truth",
+            RejectCode::Clean => "clean",
+            RejectCode::Frame => "frame",
+            RejectCode::FaceCheck => "face_check",
+            RejectCode::Features => "features",
+            RejectCode::Landmarks => "landmarks",
+            RejectCode::LandmarkSanity => "landmark_sanity",
+            RejectCode::Registration => "registration",
+            RejectCode::Gates => "gates",
+            RejectCode::Cache => "cache",
+        }
+    }
+}
+
+impl fmt::Display for RejectCode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// The result type of the library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reject_codes_are_distinct_and_a_stage_is_kept_through_rewrapping() {
+        let codes: std::collections::BTreeSet<&str> =
+            RejectCode::ALL.iter().map(|c| c.as_str()).collect();
+        assert_eq!(codes.len(), RejectCode::ALL.len());
+        assert!(codes
+            .iter()
+            .all(|c| c.bytes().all(|b| b.is_ascii_lowercase() || b == b'_')));
+        let e = Error::invalid("scan.obj", "no triangles").at_stage(RejectCode::Clean);
+        assert_eq!(e.stage(), Some(RejectCode::Clean));
+        // The message is the wrapped error's, and the first stage stays.
+        assert_eq!(e.to_string(), "scan.obj: no triangles");
+        let e = e.at_stage(RejectCode::Read);
+        assert_eq!(e.stage(), Some(RejectCode::Clean));
+        assert_eq!(Error::invalid("a", "b").stage(), None);
+    }
+}

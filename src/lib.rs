@@ -34,6 +34,6 @@ pub mod single;
 pub mod stats;
 pub mod synth;
 
-pub use error::{Error, Location, Result};
+pub use error::{Error, Location, RejectCode, Result};
 pub use landmarks::{LandmarkName, Landmarks};
 pub use mesh::Mesh;

@@ -136,7 +136,16 @@ fn source_columns(t: Table, records: &[FaceRecord]) -> Table {
         Column::OptStr(
             records
                 .iter()
-                .map(|r| r.outcome.as_ref().err().cloned())
+                .map(|r| r.outcome.as_ref().err().map(|e| e.message.clone()))
+                .collect(),
+        ),
+    )
+    .col(
+        "reason_code",
+        Column::OptStr(
+            records
+                .iter()
+                .map(|r| r.outcome.as_ref().err().map(|e| e.code.as_str().into()))
                 .collect(),
         ),
     )

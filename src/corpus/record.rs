@@ -5,6 +5,7 @@
 //! publishes.
 
 use crate::corpus::cache::StageKey;
+use crate::error::{Error, RejectCode};
 use crate::geometry::features::CompactFeatures;
 use crate::geometry::spikes::DespikeReport;
 use crate::landmarks::detect::FaceLandmarks;
@@ -173,6 +174,41 @@ pub struct FaceResult {
     pub shape: FaceShape,
 }
 
+/// Why a face was rejected: the stage's stable code and the message
+/// (which names the file and, for a file's defect, the place in it).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Rejection {
+    /// The stage the face stopped at.
+    pub code: RejectCode,
+    /// What went wrong.
+    pub message: String,
+}
+
+impl Rejection {
+    /// A rejection at stage `code` saying `message`.
+    pub fn new(code: RejectCode, message: impl Into<String>) -> Rejection {
+        Rejection {
+            code,
+            message: message.into(),
+        }
+    }
+
+    /// The rejection for error `e`: its own stage when it was marked with
+    /// one ([`Error::at_stage`]), else `code`.
+    pub fn of(e: Error, code: RejectCode) -> Rejection {
+        Rejection {
+            code: e.stage().unwrap_or(code),
+            message: e.to_string(),
+        }
+    }
+}
+
+impl std::fmt::Display for Rejection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
 /// The outcome of one face in this build.
 #[derive(Debug, Clone)]
 pub struct FaceRecord {
@@ -184,8 +220,8 @@ pub struct FaceRecord {
     pub landmarks_blake3: String,
     /// "train" or "test".
     pub split: &'static str,
-    /// The result key and summary, or the rejection reason.
-    pub outcome: std::result::Result<(StageKey, FaceSummary), String>,
+    /// The result key and summary, or why the face was rejected.
+    pub outcome: std::result::Result<(StageKey, FaceSummary), Rejection>,
     /// Stages computed in this build (empty = all reused).
     pub computed: Vec<&'static str>,
     /// The key of the face's `features` entry, when the stage ran.

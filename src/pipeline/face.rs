@@ -9,8 +9,10 @@ use super::stages::{
     smooth_stage, FaceCheckVerdict, IngestParams, Measured, PreparedScan,
 };
 use crate::corpus::cache::{Cache, StageKey};
-use crate::corpus::record::{stage_time, FaceInput, FaceRecord, FaceSummary, FeatureArtefact};
-use crate::error::{Error, Result};
+use crate::corpus::record::{
+    stage_time, FaceInput, FaceRecord, FaceSummary, FeatureArtefact, Rejection,
+};
+use crate::error::{Error, RejectCode, Result};
 use crate::landmarks::detect::{self, FaceLandmarks};
 use crate::landmarks::{Anchor, Landmarks};
 use crate::recipe::Plan;
@@ -72,14 +74,18 @@ pub(super) fn front(
                         })?;
                     let p = despike_stage(p, &plan.despike);
                     computed.extend(["ingest", "clean", "normalise", "despike"]);
-                    cache.put("despike", &keys.despike, &p)?;
+                    cache
+                        .put("despike", &keys.despike, &p)
+                        .map_err(|e| e.at_stage(RejectCode::Cache))?;
                     p
                 }
             };
             ctx.progress.stage(&face.id, "smooth");
             let p = smooth_stage(despiked, &plan.smooth);
             computed.push("smooth");
-            cache.put("smooth", &keys.smooth, &p)?;
+            cache
+                .put("smooth", &keys.smooth, &p)
+                .map_err(|e| e.at_stage(RejectCode::Cache))?;
             p
         }
     };
@@ -90,14 +96,18 @@ pub(super) fn front(
                 ctx.progress.stage(&face.id, "face check");
                 let v = face_check_verdict(&scan, &plan.face_check);
                 computed.push("face_check");
-                cache.put("face_check", k, &v)?;
+                cache
+                    .put("face_check", k, &v)
+                    .map_err(|e| e.at_stage(RejectCode::Cache))?;
                 v
             }
         }),
         None => None,
     };
     if let Some(why) = verdict.as_ref().and_then(|v| v.reason.clone()) {
-        return Err(Error::invalid(face.path.display().to_string(), why));
+        return Err(
+            Error::invalid(face.path.display().to_string(), why).at_stage(RejectCode::FaceCheck)
+        );
     }
     let features = match &keys.features {
         Some(fk) => Some(match cache.get::<FeatureArtefact>("features", fk) {
@@ -110,8 +120,11 @@ pub(super) fn front(
                     &plan.features.params(),
                     &ctx.model.hks_steps,
                     &face.path,
-                )?;
-                cache.put("features", fk, &a)?;
+                )
+                .map_err(|e| e.at_stage(RejectCode::Features))?;
+                cache
+                    .put("features", fk, &a)
+                    .map_err(|e| e.at_stage(RejectCode::Cache))?;
                 a
             }
         }),
@@ -133,7 +146,7 @@ pub(super) fn run_face(ctx: &Ctx, face: &FaceInput) -> FaceRecord {
         source_blake3: String::new(),
         landmarks_blake3: String::new(),
         split: split_of(&face.id, plan.split.seed, plan.split.test_fraction),
-        outcome: Err(String::new()),
+        outcome: Err(Rejection::new(RejectCode::Read, "not processed")),
         computed: Vec::new(),
         features_key: None,
         detected: None,
@@ -161,10 +174,10 @@ fn face_outcome(
     face: &FaceInput,
     rec: &mut FaceRecord,
     entries: &mut Vec<(&'static str, StageKey)>,
-) -> std::result::Result<(StageKey, FaceSummary), String> {
+) -> std::result::Result<(StageKey, FaceSummary), Rejection> {
     let (src_hash, scan_bytes, lm_hash, lm_ok, truth_hash) = hash_inputs(face).map_err(|e| {
         rec.computed.push("ingest");
-        e.to_string()
+        Rejection::of(e, RejectCode::Read)
     })?;
     rec.source_blake3 = src_hash.clone();
     rec.landmarks_blake3 = lm_hash.clone();
@@ -176,7 +189,7 @@ fn face_outcome(
         lm_ok,
         &mut rec.computed,
     )
-    .map_err(|e| e.to_string())?;
+    .map_err(|e| Rejection::of(e, RejectCode::Read))?;
     *entries = fr.keys.entries();
     rec.ms.extend(fr.scan.ms.iter().cloned());
     rec.ms
@@ -196,10 +209,13 @@ fn face_outcome(
     }
     if let Some(d) = &rec.detected {
         if !d.problems.is_empty() {
-            return Err(format!(
-                "{}: the detected landmarks fail the sanity check: {}",
-                face.path.display(),
-                d.problems.join("; ")
+            return Err(Rejection::new(
+                RejectCode::LandmarkSanity,
+                format!(
+                    "{}: the detected landmarks fail the sanity check: {}",
+                    face.path.display(),
+                    d.problems.join("; ")
+                ),
             ));
         }
     }
@@ -215,7 +231,7 @@ fn cached_landmarks(
     lk: &StageKey,
     a: &FeatureArtefact,
     computed: &mut Vec<&'static str>,
-) -> std::result::Result<FaceLandmarks, String> {
+) -> std::result::Result<FaceLandmarks, Rejection> {
     match ctx.cache.get::<FaceLandmarks>("landmarks", lk) {
         Some(f) => Ok(f),
         None => {
@@ -235,10 +251,15 @@ fn cached_landmarks(
                 model,
                 Some((&ctx.reference.landmarks, ctx.plan.max_residual_mm)),
             )
-            .map_err(|e| format!("{}: landmarks: {e}", face.path.display()))?;
+            .map_err(|e| {
+                Rejection::new(
+                    RejectCode::Landmarks,
+                    format!("{}: landmarks: {e}", face.path.display()),
+                )
+            })?;
             ctx.cache
                 .put("landmarks", lk, &f)
-                .map_err(|e| e.to_string())?;
+                .map_err(|e| Rejection::of(e, RejectCode::Cache))?;
             Ok(f)
         }
     }
@@ -251,7 +272,7 @@ fn registered(
     face: &FaceInput,
     fr: &Front,
     rec: &mut FaceRecord,
-) -> std::result::Result<(StageKey, FaceSummary), String> {
+) -> std::result::Result<(StageKey, FaceSummary), Rejection> {
     let (plan, cache) = (ctx.plan, ctx.cache);
     let keys = &fr.keys;
     // The gates are judged on every build (their thresholds are not
@@ -263,7 +284,10 @@ fn registered(
         if failures.is_empty() {
             Ok((keys.register.clone(), summary))
         } else {
-            Err(gate_reason(&face.path, &failures))
+            Err(Rejection::new(
+                RejectCode::Gates,
+                gate_reason(&face.path, &failures),
+            ))
         }
     };
     if let Some(r) = cache.get::<FaceSummary>("summary", &keys.register) {
@@ -286,12 +310,15 @@ fn registered(
             .map(|_| plan.registration_landmarks.as_slice()),
         &face.path,
     )
-    .map_err(|e| e.to_string())?;
+    .map_err(|e| Rejection::of(e, RejectCode::Registration))?;
     let result = match measured {
         Measured::Face(r) => r,
         Measured::Refused(m, failures) => {
             rec.gates = Some((m, failures.clone()));
-            return Err(gate_reason(&face.path, &failures));
+            return Err(Rejection::new(
+                RejectCode::Gates,
+                gate_reason(&face.path, &failures),
+            ));
         }
     };
     rec.computed.extend(["refit", "icp", "measure"]);
@@ -301,7 +328,7 @@ fn registered(
     cache
         .put("register", &keys.register, &result.shape)
         .and_then(|_| cache.put("summary", &keys.register, &result.summary))
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| Rejection::of(e, RejectCode::Cache))?;
     rec.ms.extend(result.summary.ms.iter().cloned());
     judge(result.summary, &mut rec.gates)
 }

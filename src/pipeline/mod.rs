@@ -422,7 +422,9 @@ fn tally(records: &[FaceRecord]) -> BuildSummary {
             Ok(_) => {
                 summary.faces_ok += 1;
             }
-            Err(e) => summary.rejected.push((r.input.id.clone(), e.clone())),
+            Err(e) => summary
+                .rejected
+                .push((r.input.id.clone(), e.message.clone())),
         }
         for st in &r.computed {
             let t = r.ms.iter().find(|t| t.stage == *st).map_or(0.0, |t| t.ms);

@@ -9,7 +9,7 @@ use crate::corpus::record::{
     stage_time, FaceInput, FaceResult, FaceShape, FaceSummary, FeatureArtefact, StageTime,
     StepStats,
 };
-use crate::error::{Error, Result};
+use crate::error::{Error, RejectCode, Result};
 use crate::frame::FrameTransform;
 use crate::geometry::features::{self, CompactFeatures, FeatureParams};
 use crate::geometry::spatial::SurfaceIndex;
@@ -189,20 +189,24 @@ pub fn prepare(
 ) -> Result<PreparedScan> {
     let t = Instant::now();
     let (raw, report) =
-        io::parse_mesh_with_report(scan_bytes, &face.path, params.format, &params.read)?;
+        io::parse_mesh_with_report(scan_bytes, &face.path, params.format, &params.read)
+            .map_err(|e| e.at_stage(RejectCode::Read))?;
     let landmarks = if lm_bytes_ok {
-        read_landmarks(&face.landmarks, &params.frame)?
+        read_landmarks(&face.landmarks, &params.frame)
+            .map_err(|e| e.at_stage(RejectCode::LandmarkFile))?
     } else if params.landmarks_optional {
         Landmarks::new()
     } else {
         return Err(Error::invalid(
             face.landmarks.display().to_string(),
             "the scan's landmark file is missing (set input.landmarks in the recipe, or landmarks.source = \"detect\")",
-        ));
+        )
+        .at_stage(RejectCode::LandmarkFile));
     };
     let truth = match &face.truth {
         Some(p) => {
-            let m = io::read_mesh(p, None, &io::ReadOptions::default())?;
+            let m = io::read_mesh(p, None, &io::ReadOptions::default())
+                .map_err(|e| e.at_stage(RejectCode::Truth))?;
             if m.n_vertices() != n_reference {
                 return Err(Error::invalid(
                     p.display().to_string(),
@@ -210,7 +214,8 @@ pub fn prepare(
                         "ground truth has {} vertices; the reference has {n_reference}",
                         m.n_vertices()
                     ),
-                ));
+                )
+                .at_stage(RejectCode::Truth));
             }
             Some(m.positions.iter().map(|q| params.frame.apply(*q)).collect())
         }
@@ -221,12 +226,13 @@ pub fn prepare(
         *p = params.frame.apply(*p);
     }
     let ms_ingest = t.elapsed().as_secs_f64() * 1e3;
-    let mut p = prepare_mesh(mesh, landmarks, &params.clean, &face.path)?;
+    let mut p = prepare_mesh(mesh, landmarks, &params.clean, &face.path)
+        .map_err(|e| e.at_stage(RejectCode::Clean))?;
     p.truth = truth;
     p.ms[0].ms = ms_ingest;
     p.read_warnings = report.warnings;
     if params.frame_auto {
-        p = orient_stage(p, &face.path)?;
+        p = orient_stage(p, &face.path).map_err(|e| e.at_stage(RejectCode::Frame))?;
     }
     Ok(p)
 }

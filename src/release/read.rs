@@ -160,6 +160,9 @@ pub struct FaceRow {
     pub status: String,
     /// Why it was rejected.
     pub reason: Option<String>,
+    /// The stage it was rejected at (`reason_code`; `None` in corpora
+    /// written before the column existed).
+    pub reason_code: Option<String>,
     /// Scan vertices as read.
     pub input_vertices: Option<u32>,
     /// Landmarks used by the spline.
@@ -340,6 +343,11 @@ fn face_rows(dir: &Path) -> Result<Vec<FaceRow>> {
     let split = t.text("split")?;
     let status = t.text("status")?;
     let reason = t.str("reason")?;
+    let reason_code = if t.has("reason_code") {
+        t.str("reason_code")?
+    } else {
+        vec![None; n]
+    };
     let input_vertices = t.u32("input_vertices")?;
     let landmarks_used = t.u32("landmarks_used")?;
     let dcols = [
@@ -367,6 +375,7 @@ fn face_rows(dir: &Path) -> Result<Vec<FaceRow>> {
             split: split[i].clone(),
             status: status[i].clone(),
             reason: reason[i].clone(),
+            reason_code: reason_code[i].clone(),
             input_vertices: input_vertices[i],
             landmarks_used: landmarks_used[i],
             distance: [d[0][i], d[1][i], d[2][i], d[3][i]],

@@ -701,6 +701,16 @@ fn bad_inputs_are_rejected_with_their_place_and_the_rest_is_built() {
             .unwrap();
     assert_eq!(m["faces_ok"], 4);
     assert_eq!(m["faces_rejected"], cases.len());
+    // Each rejection's stage, as faces.parquet's reason_code gives it.
+    for (id, code) in common::read_faces_str(&dir.join("out"), "reason_code") {
+        let want = match id.as_str() {
+            "face_bad_unknown_landmark" => Some("landmark_file"),
+            "face_bad_few_landmarks" => Some("registration"),
+            s if s.starts_with("face_bad_") => Some("read"),
+            _ => None,
+        };
+        assert_eq!(code.as_deref(), want, "{id}");
+    }
 }
 
 #[test]
@@ -835,6 +845,10 @@ fn broken_registrations_are_rejected_by_the_quality_gates() {
         let broken = id.starts_with("face_bad");
         assert_eq!(st.as_deref() == Some("rejected"), broken, "{id}: {st:?}");
         assert_eq!(f.is_some(), broken, "{id}: gates_failed {f:?}");
+    }
+    for (id, code) in common::read_faces_str(&out, "reason_code") {
+        let want = id.starts_with("face_bad").then_some("gates");
+        assert_eq!(code.as_deref(), want, "{id}");
     }
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();

@@ -925,6 +925,11 @@ fn a_build_rejects_a_non_face_with_the_reason_and_goes_on() {
             && why.contains("nose-like peak"),
         "{why}"
     );
+    let codes = common::read_faces_str(&dir.join("out"), "reason_code");
+    for (id, code) in &codes {
+        let want = (id == "face_torus").then_some("face_check");
+        assert_eq!(code.as_deref(), want, "{id}");
+    }
     // Turned off, the torus is no longer refused by the check.
     let s = recipe("\n[face_check]\nenabled = false\n");
     assert!(

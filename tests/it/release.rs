@@ -1368,3 +1368,51 @@ fn a_guided_corpus_s_card_names_its_model_fit_between_refit_and_icp() {
     );
     assert!(!rows[1].contains(dir.to_str().unwrap()), "{}", rows[1]);
 }
+
+/// A rejected scan keeps its row: the card's table of rejected scans gives
+/// its stage code beside the reason, as `faces.parquet` does.
+#[test]
+fn the_card_lists_a_rejected_scan_with_its_stage_code() {
+    let dir = common::tempdir("release-rejected");
+    synth::write_dataset(&dir.join("scans"), &small()).unwrap();
+    std::fs::write(dir.join("scans/face_bad.txt"), "Vertices 2\n0 0 0\n").unwrap();
+    let plan = Plan::load(&folder_recipe(&dir)).unwrap();
+    let s = pipeline::build(
+        &plan,
+        &BuildOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(s.rejected.len(), 1, "{:?}", s.rejected);
+    let codes = common::read_faces_str(&dir.join("out"), "reason_code");
+    for (id, code) in &codes {
+        assert_eq!(
+            code.as_deref(),
+            (id == "face_bad").then_some("read"),
+            "{id}"
+        );
+    }
+    let r = release::release_with(
+        &plan,
+        &release::ReleaseOptions {
+            no_baselines: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let card = std::fs::read_to_string(r.dir.join("README.md")).unwrap();
+    assert!(
+        card.contains("| face | source | stage | reason |"),
+        "{card}"
+    );
+    let row = card
+        .lines()
+        .find(|l| l.starts_with("| `face_bad` |"))
+        .unwrap_or_else(|| panic!("no row for face_bad in:\n{card}"));
+    assert!(
+        row.contains("| `read` |") && row.contains("face_bad.txt"),
+        "{row}"
+    );
+}

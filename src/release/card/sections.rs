@@ -469,15 +469,18 @@ pub(super) fn rejected_section(i: &CardInput) -> String {
         return "None: every scan was registered.".into();
     }
     let mut s = format!(
-        "{} scan(s) could not be processed. They keep a row in `faces.parquet` with `status = rejected`; the reason names the file, the place in it and what was expected.\n\n| face | source | reason |\n|---|---|---|\n",
+        "{} scan(s) could not be processed. They keep a row in `faces.parquet` with `status = rejected`; the reason names the file, the place in it and what was expected, and `reason_code` the stage (`schemas/tables.md`).\n\n| face | source | stage | reason |\n|---|---|---|---|\n",
         rej.len()
     );
     for f in rej {
         let _ = writeln!(
             s,
-            "| `{}` | `{}` | {} |",
+            "| `{}` | `{}` | {} | {} |",
             f.face,
             cell(&f.source),
+            f.reason_code
+                .as_deref()
+                .map_or("-".to_string(), |c| format!("`{c}`")),
             cell(f.reason.as_deref().unwrap_or("not recorded"))
         );
     }
