@@ -587,9 +587,7 @@ mod tests {
 
     /// The error message of parsing `s`, checked to name the file.
     fn err(s: &str) -> String {
-        let e = parse_str(s).expect_err("expected an error").to_string();
-        assert!(e.contains("/scans/face01.txt"), "no path in: {e}");
-        e
+        READER.refuses(s.as_bytes(), &ReadOptions::default(), &[])
     }
 
     const GOOD: &str = "Beijing University of Technology\n\

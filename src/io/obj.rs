@@ -38,7 +38,7 @@
 //! not 3, 4, 6 or 7 numbers, a non-finite position, a vertex index out of
 //! range, a malformed face corner.
 
-use super::text::{as_text, check_limit, read_file, snippet, TextLines};
+use super::text::{as_text, check_limit, divide_by_weight, read_file, snippet, TextLines};
 use super::{ReadOptions, ReadReport, Warnings};
 use crate::error::{Error, Location, Result};
 use crate::mesh::Mesh;
@@ -329,19 +329,8 @@ impl<'a> Obj<'a> {
             num(t[2], path, n, "z")?,
         ];
         if t.len() == 4 {
-            let w = num(t[3], path, n, "the weight w")?;
-            if w == 0.0 {
-                return Err(Error::format(
-                    path,
-                    Location::Line(n),
-                    "a non-zero weight w",
-                    "`0`",
-                    "the position is divided by w; write `v x y z` instead",
-                ));
-            }
-            if w != 1.0 {
-                p = [p[0] / w, p[1] / w, p[2] / w];
-            }
+            let hint = "the position is divided by w; write `v x y z` instead";
+            p = divide_by_weight(p, t[3], path, n, hint)?;
         }
         let i = self.positions.len();
         self.positions.push(p);
@@ -984,10 +973,9 @@ mod tests {
         parse(s.as_bytes(), &p(), &ReadOptions::default())
     }
 
+    /// The error message of parsing `s`, checked to name the file.
     fn err(s: &str) -> String {
-        let e = parse_str(s).expect_err("expected an error").to_string();
-        assert!(e.contains("/scans/m.obj"), "no path in: {e}");
-        e
+        READER.refuses(s.as_bytes(), &ReadOptions::default(), &[])
     }
 
     /// The `v` lines of an OBJ file, parsed by hand.

@@ -35,8 +35,8 @@
 //! allocating.
 
 use super::text::{
-    as_text, check_limit, is_finite_number, is_uint_literal, parse_f64, parse_u64, read_file,
-    snippet, to_u8, TextLines,
+    as_text, check_limit, divide_by_weight, is_finite_number, is_uint_literal, parse_f64,
+    parse_u64, read_file, snippet, to_u8, TextLines,
 };
 use super::{ReadOptions, ReadReport, Warnings};
 use crate::error::{Error, Location, Result};
@@ -533,19 +533,13 @@ fn position(t: &[&str], var: Variant, path: &Path, n: usize) -> Result<[f64; 3]>
         parse_f64(t[2], path, n, "z")?,
     ];
     if var.four {
-        let w = parse_f64(t[3], path, n, "the weight w")?;
-        if w == 0.0 {
-            return Err(Error::format(
-                path,
-                Location::Line(n),
-                "a non-zero weight w",
-                "`0`",
-                "4OFF positions are divided by w; fix the vertex",
-            ));
-        }
-        if w != 1.0 {
-            p = [p[0] / w, p[1] / w, p[2] / w];
-        }
+        p = divide_by_weight(
+            p,
+            t[3],
+            path,
+            n,
+            "4OFF positions are divided by w; fix the vertex",
+        )?;
     }
     Ok(p)
 }
@@ -763,10 +757,9 @@ mod tests {
         parse(s.as_bytes(), &p(), &ReadOptions::default())
     }
 
+    /// The error message of parsing `s`, checked to name the file.
     fn err(s: &str) -> String {
-        let e = parse_str(s).expect_err("expected an error").to_string();
-        assert!(e.contains("/scans/m.off"), "no path in: {e}");
-        e
+        READER.refuses(s.as_bytes(), &ReadOptions::default(), &[])
     }
 
     fn sample_mesh(colors: bool) -> Mesh {

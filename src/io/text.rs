@@ -245,3 +245,30 @@ pub(crate) fn to_u8(c: f32) -> u8 {
         (c.clamp(0.0, 1.0) * 255.0).round() as u8
     }
 }
+
+/// The position `p` of line `n` in homogeneous coordinates with weight
+/// `w` (its token): divided by it; a zero weight is refused (`hint` says
+/// how to mend the line).
+pub(crate) fn divide_by_weight(
+    p: [f64; 3],
+    w: &str,
+    path: &Path,
+    n: usize,
+    hint: &str,
+) -> Result<[f64; 3]> {
+    let w = parse_f64(w, path, n, "the weight w")?;
+    if w == 0.0 {
+        return Err(Error::format(
+            path,
+            Location::Line(n),
+            "a non-zero weight w",
+            "`0`",
+            hint,
+        ));
+    }
+    Ok(if w == 1.0 {
+        p
+    } else {
+        [p[0] / w, p[1] / w, p[2] / w]
+    })
+}

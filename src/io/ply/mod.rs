@@ -523,12 +523,9 @@ mod tests {
         ReadOptions::default()
     }
 
+    /// The error message of parsing `b`, checked to name the file.
     fn err(b: &[u8]) -> String {
-        let e = parse(b, &p(), &opts())
-            .expect_err("expected an error")
-            .to_string();
-        assert!(e.contains("/scans/m.ply"), "no path in: {e}");
-        e
+        READER.refuses(b, &opts(), &[])
     }
 
     fn sample_mesh(colors: bool) -> Mesh {
