@@ -40,10 +40,57 @@ pub enum PolyPart {
 pub struct Tps {
     centres: Vec<[f64; 3]>,
     weights: Vec<[f64; 3]>,
+    /// The centres and weights again, by coordinate and in blocks of
+    /// [`LANES`] (the last block padded with zero weights), for the sums of
+    /// [`Tps::apply`] and [`Tps::apply_with_jacobian`].
+    blocks: Vec<Block>,
     /// Pre-applied similarity (scale * rotation, translation); identity for Affine.
     pre: ([[f64; 3]; 3], [f64; 3]),
     /// Polynomial part after `pre`: rows [a0; ax; ay; az] (affine) or [a0] (constant).
     poly: Vec<[f64; 3]>,
+}
+
+/// How many kernel terms the spline's sums take side by side. The kernel
+/// sum is a long chain of square roots; [`LANES`] independent partial
+/// sums, added in a fixed order at the end, let the processor overlap
+/// them (the same bytes at any thread count, since the order is fixed).
+pub const LANES: usize = 4;
+
+/// [`LANES`] centres and their weights, by coordinate.
+#[derive(Debug, Clone, Copy)]
+struct Block {
+    c: [[f64; LANES]; 3],
+    w: [[f64; LANES]; 3],
+}
+
+fn blocks(centres: &[[f64; 3]], weights: &[[f64; 3]]) -> Vec<Block> {
+    centres
+        .chunks(LANES)
+        .zip(weights.chunks(LANES))
+        .map(|(cs, ws)| {
+            // A padding lane repeats the block's last centre with no
+            // weight: its distance is as finite as a real one's.
+            let last = cs[cs.len() - 1];
+            let mut b = Block {
+                c: [[last[0]; LANES], [last[1]; LANES], [last[2]; LANES]],
+                w: [[0.0; LANES]; 3],
+            };
+            for (l, (c, w)) in cs.iter().zip(ws).enumerate() {
+                for k in 0..3 {
+                    b.c[k][l] = c[k];
+                    b.w[k][l] = w[k];
+                }
+            }
+            b
+        })
+        .collect()
+}
+
+/// Adds the lanes of `a` in a fixed order.
+#[inline]
+fn lane_sum(a: [f64; LANES]) -> f64 {
+    const _: () = assert!(LANES == 4, "lane_sum adds four lanes");
+    (a[0] + a[1]) + (a[2] + a[3])
 }
 
 impl Tps {
@@ -99,10 +146,16 @@ impl Tps {
         // took 432 ms per face with nalgebra's unblocked LU and takes
         // 261 ms with this one (docs/benchmarks.md).
         let mut a = faer::Mat::<f64>::zeros(m, m);
-        for i in 0..n {
-            for j in 0..n {
-                a[(i, j)] = mesh::dist(xs[i], xs[j]);
+        // The kernel matrix is symmetric, and |x_i - x_j| is the same
+        // bits either way round (the differences only change sign).
+        for j in 0..n {
+            for i in 0..j {
+                let d = mesh::dist(xs[i], xs[j]);
+                a[(i, j)] = d;
+                a[(j, i)] = d;
             }
+        }
+        for i in 0..n {
             let w = weights.map_or(1.0, |w| w[i]);
             if lambda > 0.0 {
                 if !(w > 0.0) {
@@ -162,17 +215,18 @@ impl Tps {
             ));
         }
         let row = |r: usize| [x[(r, 0)], x[(r, 1)], x[(r, 2)]];
+        let weights: Vec<[f64; 3]> = (0..n).map(row).collect();
         Ok(Tps {
+            blocks: blocks(&xs, &weights),
             centres: xs,
-            weights: (0..n).map(row).collect(),
+            weights,
             pre,
             poly: (n..m).map(row).collect(),
         })
     }
 
-    /// Maps one point.
-    pub fn apply(&self, p: [f64; 3]) -> [f64; 3] {
-        let x = apply_linear(&self.pre, p);
+    /// The polynomial part at `x` (after `pre`).
+    fn polynomial(&self, x: [f64; 3]) -> [f64; 3] {
         let mut out = self.poly[0];
         if self.poly.len() == 4 {
             for (a, xk) in self.poly[1..].iter().zip(x) {
@@ -181,10 +235,87 @@ impl Tps {
         } else {
             out = mesh::add(out, x);
         }
-        for (c, w) in self.centres.iter().zip(&self.weights) {
-            out = mesh::add(out, mesh::scale(*w, mesh::dist(x, *c)));
-        }
         out
+    }
+
+    /// Maps one point.
+    pub fn apply(&self, p: [f64; 3]) -> [f64; 3] {
+        let x = apply_linear(&self.pre, p);
+        let mut acc = [[0.0f64; LANES]; 3];
+        for b in &self.blocks {
+            let mut r = [0.0f64; LANES];
+            for (l, r) in r.iter_mut().enumerate() {
+                let d = [x[0] - b.c[0][l], x[1] - b.c[1][l], x[2] - b.c[2][l]];
+                *r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            }
+            for (acc, w) in acc.iter_mut().zip(&b.w) {
+                for l in 0..LANES {
+                    acc[l] += w[l] * r[l];
+                }
+            }
+        }
+        mesh::add(
+            self.polynomial(x),
+            [lane_sum(acc[0]), lane_sum(acc[1]), lane_sum(acc[2])],
+        )
+    }
+
+    /// Maps one point and gives the spline's Jacobian there, `J[i][k] =
+    /// d f_i / d p_k`. The kernel `|x - x_j|` has a cone at its own centre,
+    /// with no derivative; there the term's slope is taken as zero, the
+    /// mean of its gradient over every direction (a point of the refit is
+    /// usually a centre of the spline it is mapped by).
+    pub fn apply_with_jacobian(&self, p: [f64; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+        let x = apply_linear(&self.pre, p);
+        let mut acc = [[0.0f64; LANES]; 3];
+        // grad[i][k]: the kernel part of d f_i / d x_k.
+        let mut grad = [[[0.0f64; LANES]; 3]; 3];
+        for b in &self.blocks {
+            let mut r = [0.0f64; LANES];
+            let mut u = [[0.0f64; LANES]; 3];
+            for l in 0..LANES {
+                let d = [x[0] - b.c[0][l], x[1] - b.c[1][l], x[2] - b.c[2][l]];
+                r[l] = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                let inv = if r[l] > 0.0 { 1.0 / r[l] } else { 0.0 };
+                for k in 0..3 {
+                    u[k][l] = d[k] * inv;
+                }
+            }
+            for i in 0..3 {
+                for l in 0..LANES {
+                    acc[i][l] += b.w[i][l] * r[l];
+                }
+                for k in 0..3 {
+                    for l in 0..LANES {
+                        grad[i][k][l] += b.w[i][l] * u[k][l];
+                    }
+                }
+            }
+        }
+        let out = mesh::add(
+            self.polynomial(x),
+            [lane_sum(acc[0]), lane_sum(acc[1]), lane_sum(acc[2])],
+        );
+        // d f / d x (after `pre`), then through `pre`'s linear part.
+        let mut g = [[0.0f64; 3]; 3];
+        for (i, gi) in g.iter_mut().enumerate() {
+            for (k, gik) in gi.iter_mut().enumerate() {
+                let poly = if self.poly.len() == 4 {
+                    self.poly[1 + k][i]
+                } else {
+                    f64::from(u8::from(i == k))
+                };
+                *gik = poly + lane_sum(grad[i][k]);
+            }
+        }
+        let a = &self.pre.0;
+        let mut j = [[0.0f64; 3]; 3];
+        for (ji, gi) in j.iter_mut().zip(&g) {
+            for (m, jim) in ji.iter_mut().enumerate() {
+                *jim = gi[0] * a[0][m] + gi[1] * a[1][m] + gi[2] * a[2][m];
+            }
+        }
+        (out, j)
     }
 
     /// Maps every point.
@@ -528,6 +659,69 @@ mod tests {
             last_r = r;
         }
         assert!(last_e < 1e-3);
+    }
+
+    #[test]
+    fn the_jacobian_is_the_derivative_of_the_map() {
+        // Central differences (step 1e-5) away from the centres, for both
+        // polynomial parts and with smoothing.
+        for (poly, lambda) in [
+            (PolyPart::Affine, 0.0),
+            (PolyPart::Similarity, 0.0),
+            (PolyPart::Affine, 3.0),
+        ] {
+            let t = Tps::fit(&pts(), &warped(), None, lambda, poly).unwrap();
+            for q in [[1.5, 2.5, 3.5], [-6., 9., 1.], [12., -3., 8.]] {
+                let (x, j) = t.apply_with_jacobian(q);
+                assert_eq!(x, t.apply(q), "{poly:?}");
+                for m in 0..3 {
+                    let h = 1e-5;
+                    let (mut a, mut b) = (q, q);
+                    a[m] += h;
+                    b[m] -= h;
+                    let (fa, fb) = (t.apply(a), t.apply(b));
+                    for i in 0..3 {
+                        let fd = (fa[i] - fb[i]) / (2.0 * h);
+                        assert!(
+                            (j[i][m] - fd).abs() < 1e-6 * (1.0 + fd.abs()),
+                            "{poly:?} lambda {lambda} at {q:?}: J[{i}][{m}] {} against {fd}",
+                            j[i][m]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_affine_map_has_its_matrix_as_jacobian_at_a_centre_too() {
+        let m = [[1.1, 0.2, -0.1], [-0.3, 0.9, 0.05], [0.1, 0.1, 1.3]];
+        let dst: Vec<_> = pts()
+            .into_iter()
+            .map(|p| apply_linear(&(m, [3.0, -1.0, 0.5]), p))
+            .collect();
+        let t = Tps::fit(&pts(), &dst, None, 0.0, PolyPart::Affine).unwrap();
+        // pts()[4] is a centre: its own cone is left out, and every weight
+        // is (about) zero anyway for an affine map.
+        let (_, j) = t.apply_with_jacobian(pts()[4]);
+        for i in 0..3 {
+            for k in 0..3 {
+                assert!((j[i][k] - m[i][k]).abs() < 1e-8, "J[{i}][{k}]");
+            }
+        }
+    }
+
+    #[test]
+    fn the_padded_lanes_add_nothing() {
+        // 5, 6, 7 and 8 centres: every count of padding lanes.
+        for n in 5..=8 {
+            let src = &pts()[..n];
+            let dst = &warped()[..n];
+            let t = Tps::fit(src, dst, None, 0.0, PolyPart::Affine).unwrap();
+            for (s, d) in src.iter().zip(dst) {
+                assert!(mesh::dist(t.apply(*s), *d) < 1e-9, "{n} centres");
+            }
+        }
     }
 
     #[test]
