@@ -252,23 +252,24 @@ pub fn farthest_point_samples(positions: &[[f64; 3]], k: usize) -> Vec<u32> {
     out
 }
 
-/// Maps `p` and its unit normal `n` through `tps`: the normal is the cross
-/// product of two warped tangent steps of 0.5 (the length unit, mm), so
-/// only three spline evaluations are needed instead of warping the mesh.
+/// Maps `p` and its unit normal `n` through `tps`. The normal is carried
+/// by the spline's Jacobian `J` at `p` (the cofactor of `J` applied to
+/// `n`, which is `J t1 x J t2` for any tangents with `t1 x t2 = n`), so one
+/// evaluation of the spline gives both. It used to be the cross product
+/// of two warped tangent steps of 0.5 mm, three evaluations; at a point
+/// that is itself a centre of the spline those steps also picked up the
+/// centre's cone, which the Jacobian leaves out (docs/benchmarks.md).
 pub fn warp_with_normal(tps: &Tps, p: [f64; 3], n: [f64; 3]) -> ([f64; 3], [f64; 3]) {
-    let x = tps.apply(p);
-    let helper = if n[0].abs() < 0.9 {
-        [1.0, 0.0, 0.0]
-    } else {
-        [0.0, 1.0, 0.0]
-    };
-    let t1 = mesh::cross(n, helper);
-    let t1 = mesh::scale(t1, 0.5 / mesh::norm(t1).max(1e-300));
-    let t2 = mesh::cross(n, t1);
-    // cross(t1, t2) points along n.
-    let a = mesh::sub(tps.apply(mesh::add(p, t1)), x);
-    let b = mesh::sub(tps.apply(mesh::add(p, t2)), x);
-    let w = mesh::cross(a, b);
+    let (x, j) = tps.apply_with_jacobian(p);
+    let col = |m: usize| [j[0][m], j[1][m], j[2][m]];
+    let (c0, c1, c2) = (col(0), col(1), col(2));
+    let w = mesh::add(
+        mesh::add(
+            mesh::scale(mesh::cross(c1, c2), n[0]),
+            mesh::scale(mesh::cross(c2, c0), n[1]),
+        ),
+        mesh::scale(mesh::cross(c0, c1), n[2]),
+    );
     let l = mesh::norm(w);
     (x, if l > 0.0 { mesh::scale(w, 1.0 / l) } else { n })
 }
@@ -333,4 +334,43 @@ pub fn refit_tps(
         tps = Tps::fit(&src, &dst, Some(&w), lambda, p.poly)?;
     }
     Ok(Refit { tps, matches })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_affine_spline_carries_normals_by_its_inverse_transpose() {
+        // A plane with normal n maps under x -> A x + c to a plane with
+        // normal A^-T n: the exact answer for the warped normal.
+        let a = [[1.2, 0.3, 0.0], [-0.2, 0.8, 0.1], [0.05, 0.0, 1.5]];
+        let src: Vec<[f64; 3]> = vec![
+            [0., 0., 0.],
+            [10., 1., 0.],
+            [0., 12., 2.],
+            [1., 2., 9.],
+            [7., 8., 3.],
+        ];
+        let dst: Vec<[f64; 3]> = src
+            .iter()
+            .map(|&p| crate::geometry::tps::apply_linear(&(a, [1.0, 2.0, 3.0]), p))
+            .collect();
+        let tps = Tps::fit(&src, &dst, None, 0.0, PolyPart::Affine).unwrap();
+        let m = nalgebra::Matrix3::from_fn(|i, k| a[i][k]);
+        let inv_t = m.try_inverse().unwrap().transpose();
+        for (p, n) in [
+            ([3.0, 4.0, 5.0], [0.0, 0.0, 1.0]),
+            ([7., 8., 3.], [0.6, 0.0, 0.8]),
+            ([-2.0, 1.0, 0.5], [0.0, -1.0, 0.0]),
+        ] {
+            let (x, w) = warp_with_normal(&tps, p, n);
+            assert!(mesh::dist(x, tps.apply(p)) == 0.0);
+            let e = inv_t * nalgebra::Vector3::new(n[0], n[1], n[2]);
+            let e = e / e.norm();
+            for k in 0..3 {
+                assert!((w[k] - e[k]).abs() < 1e-9, "{w:?} against {e:?}");
+            }
+        }
+    }
 }
