@@ -29,12 +29,56 @@ pub fn surface_distances(points: &[[f64; 3]], scan: &SurfaceIndex) -> Vec<f64> {
 /// Per point, the closest-point distance to the surface, or `None` when
 /// the closest point lies on a border triangle (the point is beyond the scan).
 pub fn vertex_distances(points: &[[f64; 3]], scan: &SurfaceIndex) -> Vec<Option<f64>> {
+    over_scan(&closest_distances(points, scan, None), scan)
+}
+
+/// A point's closest surface point, as [`closest_distances`] finds it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Closest {
+    /// Its distance (mm).
+    pub distance: f64,
+    /// The triangle it lies on.
+    pub triangle: u32,
+}
+
+/// The same points a step earlier, and their closest points.
+pub type Earlier<'a> = (&'a [[f64; 3]], &'a [Closest]);
+
+/// The closest point of every point. With `earlier`, the same points a
+/// step earlier and their closest points, whose distances bound the new
+/// ones (a point that moved by `m` is at most `m` farther from the surface
+/// than before), so the search prunes more
+/// ([`SurfaceIndex::closest_within`]); the answers are the same either way.
+pub fn closest_distances(
+    points: &[[f64; 3]],
+    scan: &SurfaceIndex,
+    earlier: Option<Earlier<'_>>,
+) -> Vec<Closest> {
+    let one = |i: usize, p: &[f64; 3]| {
+        let h = match earlier {
+            Some((before, found)) => {
+                scan.closest_within(*p, found[i].distance + mesh::dist(*p, before[i]))
+            }
+            None => scan.closest(*p),
+        };
+        Closest {
+            distance: h.t,
+            triangle: h.triangle,
+        }
+    };
     points
         .par_iter()
-        .map(|p| {
-            let h = scan.closest(*p);
-            (!scan.on_border(h.triangle)).then_some(h.t)
-        })
+        .enumerate()
+        .map(|(i, p)| one(i, p))
+        .collect()
+}
+
+/// The distances of [`closest_distances`] whose closest point is not on a
+/// border triangle (`None` where it is: the point is beyond the scan).
+pub fn over_scan(found: &[Closest], scan: &SurfaceIndex) -> Vec<Option<f64>> {
+    found
+        .iter()
+        .map(|c| (!scan.on_border(c.triangle)).then_some(c.distance))
         .collect()
 }
 

@@ -119,12 +119,41 @@ impl SurfaceIndex {
         self.hit(tri, q, mesh::dist(p, q))
     }
 
+    /// [`SurfaceIndex::closest`], given an upper bound of the distance:
+    /// the same hit, found faster the tighter the bound. The hierarchy is
+    /// searched depth first, nearer box first, and a candidate replaces the
+    /// best only when strictly nearer; a bound above the true distance
+    /// prunes only boxes that cannot hold the nearest triangle, so the
+    /// triangle found first among equally near ones is the same (the tests
+    /// check it hit for hit). A bound that is not above the distance, or
+    /// not finite, falls back to the unbounded search.
+    pub fn closest_within(&self, p: [f64; 3], bound: f64) -> SurfaceHit {
+        // The bound is widened by a relative 1e-9 and an absolute 1e-9 mm,
+        // so that a bound computed as exactly the distance (the rounding
+        // of another sum) still lies above it.
+        let max = bound * (1.0 + 1e-9) + 1e-9;
+        if max.is_finite() {
+            if let Some((proj, (tri, _))) = self
+                .trimesh
+                .project_local_point_and_get_location_with_max_dist(v(p), false, max)
+            {
+                let q = [proj.point.x, proj.point.y, proj.point.z];
+                return self.hit(tri, q, mesh::dist(p, q));
+            }
+        }
+        self.closest(p)
+    }
+
     /// The nearest intersection of the line through `origin` along `dir`
     /// (a unit vector) with the surface, looking both ways up to `max_t`.
-    /// The hit's `t` is negative when it lies along `-dir`.
+    /// The hit's `t` is negative when it lies along `-dir`. The cast
+    /// backwards looks no farther than the forward hit (a hit as far back
+    /// as forward loses the tie anyway); as in
+    /// [`SurfaceIndex::closest_within`], the bound only prunes.
     pub fn ray_both_ways(&self, origin: [f64; 3], dir: [f64; 3], max_t: f64) -> Option<SurfaceHit> {
         let fwd = self.cast(origin, dir, max_t);
-        let back = self.cast(origin, mesh::scale(dir, -1.0), max_t);
+        let back_max = fwd.as_ref().map_or(max_t, |f| f.t.min(max_t));
+        let back = self.cast(origin, mesh::scale(dir, -1.0), back_max);
         match (fwd, back) {
             (Some(f), Some(b)) => Some(if f.t <= b.t { f } else { flip(b) }),
             (Some(f), None) => Some(f),
@@ -285,9 +314,8 @@ mod tests {
         assert!((s - 1.0).abs() < 1e-12);
     }
 
-    #[test]
-    fn surface_scan_agrees_with_the_index() {
-        // A bumpy grid, queried above, below and beside it.
+    /// A 30 x 30 bumpy grid, spacing 1.
+    fn bumpy() -> Mesh {
         let n = 30;
         let mut pos = Vec::new();
         for i in 0..n {
@@ -304,7 +332,71 @@ mod tests {
                 tris.push([a + 1, a + n as u32, a + n as u32 + 1]);
             }
         }
-        let m = Mesh::new(pos, tris);
+        Mesh::new(pos, tris)
+    }
+
+    /// Queries above, below and beside the bumpy grid, some on its
+    /// vertices and edges (where triangles tie).
+    fn queries() -> Vec<[f64; 3]> {
+        let mut q: Vec<[f64; 3]> = (0..300)
+            .map(|k| {
+                let f = k as f64;
+                [
+                    (f * 0.37).rem_euclid(34.0) - 2.0,
+                    (f * 0.71).rem_euclid(34.0) - 2.0,
+                    (f * 0.13).sin() * 4.0,
+                ]
+            })
+            .collect();
+        q.extend((0..40).map(|k| [(k % 29) as f64, (k / 2) as f64, 2.0]));
+        q.extend((0..40).map(|k| [(k % 29) as f64 + 0.5, (k / 2) as f64, -1.5]));
+        q
+    }
+
+    #[test]
+    fn a_bounded_closest_point_is_the_same_hit() {
+        let m = bumpy();
+        let idx = SurfaceIndex::new(&m).unwrap();
+        for p in queries() {
+            let h = idx.closest(p);
+            // Exactly the distance, above it, far above it, below it and
+            // not finite: the same hit, bit for bit.
+            for bound in [h.t, h.t + 0.01, h.t * 3.0 + 5.0, h.t * 0.5, f64::NAN] {
+                assert_eq!(
+                    idx.closest_within(p, bound),
+                    h,
+                    "query {p:?}, bound {bound}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_cast_both_ways_is_the_nearer_of_two_full_casts() {
+        let m = bumpy();
+        let idx = SurfaceIndex::new(&m).unwrap();
+        for (k, p) in queries().into_iter().enumerate() {
+            let f = k as f64;
+            let d = [(f * 0.3).sin() * 0.4, (f * 0.7).cos() * 0.4, 1.0];
+            let d = mesh::scale(d, 1.0 / mesh::norm(d));
+            for max_t in [10.0, 1.5] {
+                let fwd = idx.cast(p, d, max_t);
+                let back = idx.cast(p, mesh::scale(d, -1.0), max_t);
+                let want = match (fwd, back) {
+                    (Some(f), Some(b)) => Some(if f.t <= b.t { f } else { flip(b) }),
+                    (Some(f), None) => Some(f),
+                    (None, Some(b)) => Some(flip(b)),
+                    (None, None) => None,
+                };
+                assert_eq!(idx.ray_both_ways(p, d, max_t), want, "ray {p:?} {d:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn surface_scan_agrees_with_the_index() {
+        // A bumpy grid, queried above, below and beside it.
+        let m = bumpy();
         let idx = SurfaceIndex::new(&m).unwrap();
         let scan = SurfaceScan::new(&m);
         for k in 0..200 {

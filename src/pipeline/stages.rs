@@ -590,10 +590,18 @@ fn step_stats(
     // The last snapshot is the registered face: its distances are the
     // final ones too, computed once.
     let mut final_distance = Vec::new();
+    // Each snapshot's closest points bound the next one's search.
+    let mut before: Option<(&[[f64; 3]], Vec<measure::Closest>)> = None;
     for (k, snap) in reg.snapshots.iter().enumerate() {
         let (phase, iteration) = phases[k];
         let rays = (iteration > 0).then(|| reg.rays[iteration as usize - 1]);
-        let d = measure::vertex_distances(snap, index);
+        let found = measure::closest_distances(
+            snap,
+            index,
+            before.as_ref().map(|(p, f)| (*p, f.as_slice())),
+        );
+        let d = measure::over_scan(&found, index);
+        before = Some((snap, found));
         let surface = Stats::of(&d.iter().flatten().copied().collect::<Vec<f64>>());
         if k + 1 == reg.snapshots.len() {
             final_distance = d;

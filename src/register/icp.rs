@@ -301,6 +301,7 @@ pub fn refit_tps(
     let mut matches = Vec::new();
     let ref_normals = mesh::vertex_normals(reference, triangles);
     let cos_max = p.max_normal_angle_deg.to_radians().cos();
+    let mut before: Vec<([f64; 3], f64)> = Vec::with_capacity(samples.len());
     for round in 0..p.rounds {
         let lambda = if p.rounds <= 1 {
             p.lambda_end
@@ -308,27 +309,37 @@ pub fn refit_tps(
             let f = round as f64 / (p.rounds - 1) as f64;
             p.lambda_start * (p.lambda_end / p.lambda_start).powf(f)
         };
-        let found: Vec<Option<([f64; 3], [f64; 3])>> = samples
+        // Each sample's warped position and distance of the round before
+        // bound its closest-point search (the answer is the same).
+        let found: Vec<(Option<[f64; 3]>, [f64; 3], f64)> = samples
             .par_iter()
-            .map(|&s| {
+            .enumerate()
+            .map(|(i, &s)| {
                 let p0 = reference[s as usize];
                 let (x, n) = warp_with_normal(&tps, p0, ref_normals[s as usize]);
-                let c = scan.closest(x);
-                (c.t <= p.max_distance_mm
+                let c = match before.get(i) {
+                    Some(&(y, t)) => scan.closest_within(x, t + mesh::dist(x, y)),
+                    None => scan.closest(x),
+                };
+                let ok = c.t <= p.max_distance_mm
                     && mesh::dot(c.normal, n) >= cos_max
-                    && !scan.on_border(c.triangle))
-                .then_some((p0, c.point))
+                    && !scan.on_border(c.triangle);
+                (ok.then_some(c.point), x, c.t)
             })
             .collect();
         let mut src: Vec<[f64; 3]> = lm_src.to_vec();
         let mut dst: Vec<[f64; 3]> = lm_dst.to_vec();
         let mut w: Vec<f64> = vec![p.landmark_weight; lm_src.len()];
         let mut accepted = 0;
-        for (a, b) in found.into_iter().flatten() {
-            src.push(a);
-            dst.push(b);
-            w.push(1.0);
-            accepted += 1;
+        before.clear();
+        for (&s, (target, x, t)) in samples.iter().zip(found) {
+            before.push((x, t));
+            if let Some(b) = target {
+                src.push(reference[s as usize]);
+                dst.push(b);
+                w.push(1.0);
+                accepted += 1;
+            }
         }
         matches.push(accepted);
         tps = Tps::fit(&src, &dst, Some(&w), lambda, p.poly)?;
