@@ -282,6 +282,27 @@ impl Prolongation {
     }
 }
 
+impl Prolongation {
+    /// `Y = P X` column by column, for a column-major `X` with `n_coarse`
+    /// rows: each entry is the same sum, in the same order, as in
+    /// [`Prolongation::apply`], without a row-major copy of `X` or `Y`.
+    fn apply_columns(&self, x: MatRef<'_, f64>, n: usize) -> Mat<f64> {
+        let mut y = Mat::<f64>::zeros(n, x.ncols());
+        for c in 0..x.ncols() {
+            let xc = x.col(c);
+            let mut yc = y.col_mut(c);
+            for v in 0..n {
+                let mut a = 0.0;
+                for p in self.rows[v]..self.rows[v + 1] {
+                    a += self.weights[p] * xc[self.cols[p] as usize];
+                }
+                yc[v] = a;
+            }
+        }
+        y
+    }
+}
+
 /// The closest point of triangle `abc` to `p` and its barycentric weights
 /// (non-negative, summing to one; Ericson, Real-Time Collision Detection,
 /// 5.1.5). A degenerate triangle falls back to its nearest vertex.
@@ -398,11 +419,7 @@ fn rayleigh_ritz(
         1.0,
         Par::Seq,
     );
-    let py = row_major(phi_y.as_ref());
-    let out = p.apply(&py, r);
-    let vectors = Mat::<f64>::from_fn(n, r, |i, c| out[i * r + c]);
-    drop(out);
-    let mut vectors = vectors;
+    let mut vectors = p.apply_columns(phi_y.as_ref(), n);
     largest_entry_positive(&mut vectors);
     let values = vals.iter().map(|&l| l.max(0.0)).collect();
     Ok((values, vectors))
