@@ -34,13 +34,17 @@ pub mod versions {
     /// features
     pub const FEATURES: u32 = 2;
     /// landmarks (detection; 4: the frame check; 5: the pose search; 6:
-    /// its scale fit and share rule; 7: the parts' verdict on the frame)
-    pub const LANDMARKS: u32 = 7;
+    /// its scale fit and share rule; 7: the parts' verdict on the frame;
+    /// 8: the thin-plate spline's sums in lanes, which move its values in
+    /// their last bits)
+    pub const LANDMARKS: u32 = 8;
     /// the face check's verdict (1: cached since the shards of issue 19)
     pub const FACE_CHECK: u32 = 1;
     /// register and measure (4: the summary carries the quality gates'
-    /// metrics, and an empty sample's distance statistics are NaN, not 0)
-    pub const REGISTER: u32 = 4;
+    /// metrics, and an empty sample's distance statistics are NaN, not 0;
+    /// 5: the refit's normals from the spline's Jacobian, and the spline's
+    /// sums in lanes)
+    pub const REGISTER: u32 = 5;
 }
 
 /// The stages of a face, in order (`features` runs only when used,
