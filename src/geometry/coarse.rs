@@ -280,9 +280,7 @@ impl Prolongation {
         }
         y
     }
-}
 
-impl Prolongation {
     /// `Y = P X` column by column, for a column-major `X` with `n_coarse`
     /// rows: each entry is the same sum, in the same order, as in
     /// [`Prolongation::apply`], without a row-major copy of `X` or `Y`.
