@@ -45,7 +45,8 @@ pub struct Closest {
 pub type Earlier<'a> = (&'a [[f64; 3]], &'a [Closest]);
 
 /// The closest point of every point. With `earlier`, the same points a
-/// step earlier and their closest points, whose distances bound the new
+/// step earlier and their closest points (a point with none there is
+/// searched without a bound), whose distances bound the new
 /// ones (a point that moved by `m` is at most `m` farther from the surface
 /// than before), so the search prunes more
 /// ([`SurfaceIndex::closest_within`]); the answers are the same either way.
@@ -55,10 +56,8 @@ pub fn closest_distances(
     earlier: Option<Earlier<'_>>,
 ) -> Vec<Closest> {
     let one = |i: usize, p: &[f64; 3]| {
-        let h = match earlier {
-            Some((before, found)) => {
-                scan.closest_within(*p, found[i].distance + mesh::dist(*p, before[i]))
-            }
+        let h = match earlier.and_then(|(before, found)| Some((before.get(i)?, found.get(i)?))) {
+            Some((q, c)) => scan.closest_within(*p, c.distance + mesh::dist(*p, *q)),
             None => scan.closest(*p),
         };
         Closest {
@@ -104,4 +103,63 @@ pub fn correspondence_errors(
         .filter(|(_, c)| **c)
         .map(|((a, b), _)| mesh::dist(*a, *b))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::Mesh;
+
+    #[test]
+    fn the_step_before_changes_no_distance() {
+        // A wavy 20 x 20 grid, points above it moved a little between two
+        // steps; one point of the earlier step missing.
+        let n = 20;
+        let mut pos = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                let (x, y) = (i as f64, j as f64);
+                pos.push([x, y, (0.5 * x).sin() + (0.3 * y).cos()]);
+            }
+        }
+        let mut tris = Vec::new();
+        for i in 0..n - 1 {
+            for j in 0..n - 1 {
+                let a = (i * n + j) as u32;
+                tris.push([a, a + n as u32, a + 1]);
+                tris.push([a + 1, a + n as u32, a + n as u32 + 1]);
+            }
+        }
+        let scan = SurfaceIndex::new(&Mesh::new(pos, tris)).unwrap();
+        let before: Vec<[f64; 3]> = (0..200)
+            .map(|k| {
+                let f = k as f64;
+                [
+                    (f * 0.41) % 21.0 - 1.0,
+                    (f * 0.77) % 21.0 - 1.0,
+                    (f * 0.2).sin() * 3.0,
+                ]
+            })
+            .collect();
+        let now: Vec<[f64; 3]> = before
+            .iter()
+            .enumerate()
+            .map(|(k, p)| mesh::add(*p, [0.0, 0.1 * (k % 3) as f64, -0.3]))
+            .collect();
+        let found = closest_distances(&before, &scan, None);
+        let plain = closest_distances(&now, &scan, None);
+        assert_eq!(
+            closest_distances(&now, &scan, Some((&before, &found))),
+            plain
+        );
+        assert_eq!(
+            closest_distances(&now, &scan, Some((&before[..150], &found[..150]))),
+            plain
+        );
+        assert_eq!(
+            over_scan(&plain, &scan),
+            vertex_distances(&now, &scan),
+            "the same distances as vertex_distances"
+        );
+    }
 }
