@@ -108,29 +108,12 @@ pub fn correspondence_errors(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::Mesh;
 
     #[test]
     fn the_step_before_changes_no_distance() {
-        // A wavy 20 x 20 grid, points above it moved a little between two
-        // steps; one point of the earlier step missing.
-        let n = 20;
-        let mut pos = Vec::new();
-        for i in 0..n {
-            for j in 0..n {
-                let (x, y) = (i as f64, j as f64);
-                pos.push([x, y, (0.5 * x).sin() + (0.3 * y).cos()]);
-            }
-        }
-        let mut tris = Vec::new();
-        for i in 0..n - 1 {
-            for j in 0..n - 1 {
-                let a = (i * n + j) as u32;
-                tris.push([a, a + n as u32, a + 1]);
-                tris.push([a + 1, a + n as u32, a + n as u32 + 1]);
-            }
-        }
-        let scan = SurfaceIndex::new(&Mesh::new(pos, tris)).unwrap();
+        // Points above a bumpy grid, moved a little between two steps;
+        // one point of the earlier step missing.
+        let scan = SurfaceIndex::new(&crate::geometry::spatial::tests::bumpy()).unwrap();
         let before: Vec<[f64; 3]> = (0..200)
             .map(|k| {
                 let f = k as f64;

@@ -293,7 +293,7 @@ pub fn barycentric(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> [f64; 
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn square() -> Mesh {
@@ -314,8 +314,8 @@ mod tests {
         assert!((s - 1.0).abs() < 1e-12);
     }
 
-    /// A 30 x 30 bumpy grid, spacing 1.
-    fn bumpy() -> Mesh {
+    /// A 30 x 30 bumpy grid, spacing 1 (also the measurement's tests' surface).
+    pub(crate) fn bumpy() -> Mesh {
         let n = 30;
         let mut pos = Vec::new();
         for i in 0..n {
