@@ -13,6 +13,7 @@
 // Every public item is documented; a new one without a comment fails clippy -D warnings.
 #![warn(missing_docs)]
 
+pub mod anatomy;
 pub mod cluster;
 pub mod corpus;
 pub mod error;
@@ -34,6 +35,6 @@ pub mod single;
 pub mod stats;
 pub mod synth;
 
+pub use anatomy::{LandmarkName, Landmarks};
 pub use error::{Error, Location, RejectCode, Result};
-pub use landmarks::{LandmarkName, Landmarks};
 pub use mesh::Mesh;

@@ -16,6 +16,8 @@
 //! ([`REAL_SCANS`]: menpo3d's james and MeshMonk's DemoFace_10K) through
 //! the one-scan detection the `detect` command runs (for the tests).
 
+use crate::anatomy::LandmarkName;
+use crate::anatomy::Landmarks;
 use crate::corpus::record::{StageTime, StepStats};
 use crate::error::{Error, Result};
 use crate::frame::{FrameTransform, Orientation, Units};
@@ -28,8 +30,6 @@ use crate::landmarks::expert::ExpertParams;
 use crate::landmarks::face_check::FaceCheckParams;
 use crate::landmarks::pose::{self, FrameFound};
 use crate::landmarks::trained::TrainedModel;
-use crate::landmarks::LandmarkName;
-use crate::landmarks::Landmarks;
 use crate::mesh::clean::CleanParams;
 use crate::mesh::Mesh;
 use crate::pipeline;

@@ -450,7 +450,7 @@ fn write_landmarks_and_iterations(
     let mut i_r: [Vec<Option<u32>>; 5] = Default::default();
     for (r, s) in records.iter().zip(sums) {
         let Some(s) = s else { continue };
-        let empty = crate::landmarks::Landmarks::new();
+        let empty = crate::anatomy::Landmarks::new();
         let detected = s.detected.as_ref().map_or(&empty, |d| &d.landmarks);
         for (origin, set) in [
             ("file", &s.scan_landmarks),

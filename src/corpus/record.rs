@@ -4,13 +4,13 @@
 //! ([`crate::pipeline`]) fills and the corpus writer ([`crate::corpus`])
 //! publishes.
 
+use crate::anatomy::{LandmarkName, Landmarks};
 use crate::corpus::cache::StageKey;
 use crate::error::{Error, RejectCode};
 use crate::geometry::features::CompactFeatures;
 use crate::geometry::spikes::DespikeReport;
 use crate::landmarks::detect::FaceLandmarks;
 use crate::landmarks::pose::FrameFound;
-use crate::landmarks::{LandmarkName, Landmarks};
 use crate::mesh::clean::CleanReport;
 use crate::register::gates::GateMetrics;
 use crate::register::icp::RayCounts;

@@ -39,8 +39,8 @@
 //! side of it, a missing pogonion `1.1 e` below the mouth corners, a
 //! missing forehead top `2.1 e` above the eye line.
 
+use crate::anatomy::{LandmarkName as L, Landmarks};
 use crate::error::{Error, Result};
-use crate::landmarks::{LandmarkName as L, Landmarks};
 
 /// The region names, in the order their rules are tried.
 pub const REGIONS: [&str; 7] = [

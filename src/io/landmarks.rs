@@ -9,9 +9,9 @@
 //! (`landmarks.pronasal`). [`to_json`] writes a canonical, deterministic
 //! form that [`parse`] reads back exactly.
 
+use crate::anatomy::{LandmarkName, Landmarks};
 use crate::error::{Error, Location, Result};
 use crate::frame::Units;
-use crate::landmarks::{LandmarkName, Landmarks};
 use serde::de::{Deserializer, MapAccess, Visitor};
 use serde::Deserialize;
 use std::fmt::{self, Write as _};

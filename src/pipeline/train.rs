@@ -6,6 +6,7 @@ use super::inputs::{discover, ensure_input, hash_inputs, split_of, ModelInfo};
 use super::options::{thread_pool, BuildOptions};
 use super::progress::Progress;
 use super::stages::{hash_file, load_reference};
+use crate::anatomy::Landmarks;
 use crate::corpus::cache::{Cache, StageKey};
 use crate::corpus::record::FaceInput;
 use crate::error::{Error, Result};
@@ -13,7 +14,6 @@ use crate::io;
 use crate::landmarks::trained::{
     ControlSource, TrainParams, TrainReport, TrainedModel, TrainingFace,
 };
-use crate::landmarks::Landmarks;
 use crate::recipe::{InputMode, Plan};
 use crate::register::Reference;
 use rayon::prelude::*;

@@ -2,6 +2,7 @@
 
 use super::paths::check_cache;
 use super::raw::{FeaturesRecipe, InputMode, LandmarkSource, PriorModel, SplitParams, SynthInput};
+use crate::anatomy::LandmarkName;
 use crate::error::{Error, Result};
 use crate::frame::FrameTransform;
 use crate::geometry::smooth::TaubinParams;
@@ -9,7 +10,6 @@ use crate::geometry::spikes::DespikeParams;
 use crate::io::{Format, ReadOptions};
 use crate::landmarks::expert::ExpertParams;
 use crate::landmarks::trained::TrainParams;
-use crate::landmarks::LandmarkName;
 use crate::mesh::clean::CleanParams;
 use crate::register::gates::GateParams;
 use crate::register::RegisterParams;

@@ -1,6 +1,7 @@
 //! The recipe as written ([`RawRecipe`] and its sections): deserialised
 //! from TOML with every key's default, unknown keys refused.
 
+use crate::anatomy::LandmarkName;
 use crate::frame::{AxisChoice, SignedAxis, Units};
 use crate::geometry::features::FeatureParams;
 use crate::geometry::hks::HksParams;
@@ -12,7 +13,6 @@ use crate::geometry::spikes::DespikeParams;
 use crate::io::{Format, IndexBase, ReadOptions};
 use crate::landmarks::expert::ExpertParams;
 use crate::landmarks::trained::TrainParams;
-use crate::landmarks::LandmarkName;
 use crate::mesh::clean::CleanParams;
 use crate::register::gates::GateParams;
 use crate::synth::sfm::SfmDatasetOptions;

@@ -560,7 +560,7 @@ pub fn failed_names(failures: &[String]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::landmarks::{LandmarkName, Landmarks};
+    use crate::anatomy::{LandmarkName, Landmarks};
     use crate::mesh::Mesh;
     use crate::register::{register, Reference, RegisterParams};
 

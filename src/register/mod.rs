@@ -18,10 +18,10 @@ pub mod gates;
 pub mod icp;
 pub mod prior;
 
+use crate::anatomy::Landmarks;
 use crate::error::{Error, Result};
 use crate::geometry::spatial::SurfaceIndex;
 use crate::geometry::tps::{PolyPart, Tps};
-use crate::landmarks::Landmarks;
 use crate::limits;
 use crate::mesh::{self, Mesh};
 use icp::{Fallback, IcpParams, RayCounts, RefitParams};
@@ -385,7 +385,7 @@ pub struct Registration {
     /// Wall time (ms): landmark spline, refit, model fit, ICP.
     pub ms: [f64; 4],
     /// The landmark names used.
-    pub landmarks_used: Vec<crate::landmarks::LandmarkName>,
+    pub landmarks_used: Vec<crate::anatomy::LandmarkName>,
 }
 
 impl Registration {
@@ -508,7 +508,7 @@ pub fn register(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::landmarks::LandmarkName;
+    use crate::anatomy::LandmarkName;
 
     /// A bumpy open patch z = f(x, y) on a grid.
     fn patch(n: usize, f: impl Fn(f64, f64) -> f64) -> Mesh {

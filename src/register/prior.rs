@@ -37,10 +37,10 @@
 //! the whole head. The ICP then only closes the remaining distance along
 //! the normals.
 
+use crate::anatomy::{LandmarkName, Landmarks};
 use crate::error::{Error, Result};
 use crate::geometry::spatial::SurfaceIndex;
 use crate::geometry::tps::{self, Alignment};
-use crate::landmarks::{LandmarkName, Landmarks};
 use crate::mesh::{self, Adjacency, Mesh};
 use crate::shape_model::file::ModelFile;
 use nalgebra::{DMatrix, DVector};

@@ -17,9 +17,9 @@
 //! registration that fails) is left out with the reason in
 //! [`Baselines::notes`].
 
+use crate::anatomy::Landmarks;
 use crate::corpus::record::FaceInput;
 use crate::error::{Error, Result};
-use crate::landmarks::Landmarks;
 use crate::mesh::Mesh;
 use crate::pipeline::PreparedScan;
 use crate::recipe::Plan;

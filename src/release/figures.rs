@@ -20,8 +20,8 @@ use super::canvas::{self, Canvas, FontSize, HAlign, Rgb, VAlign, BLACK, DIM, WHI
 use super::plot::{self, Orient, Rect, Scale};
 use super::read::Corpus;
 use super::render::{layout, render, FigureSpec, Panels, View, SKIN};
+use crate::anatomy::LandmarkName;
 use crate::error::Result;
-use crate::landmarks::LandmarkName;
 use crate::mesh::Mesh;
 use crate::stats::{quantile_sorted, sorted, BoxStats};
 use std::collections::BTreeMap;

@@ -72,7 +72,7 @@
 //!
 //! (`z` here is the height on the mean face before the identity's warps.)
 
-use crate::landmarks::{LandmarkName, Landmarks};
+use crate::anatomy::{LandmarkName, Landmarks};
 use crate::mesh::{self, Mesh};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

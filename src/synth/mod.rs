@@ -34,9 +34,9 @@ pub mod scanner;
 pub mod sfm;
 pub mod stress;
 
+use crate::anatomy::Landmarks;
 use crate::error::{Error, Result};
 use crate::frame::Units;
-use crate::landmarks::Landmarks;
 use crate::mesh::Mesh;
 use face::Identity;
 use rayon::prelude::*;
@@ -350,8 +350,8 @@ pub fn write_dataset(dir: &Path, opts: &SynthOptions) -> Result<DatasetSummary> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::anatomy::LandmarkName;
     use crate::geometry::spatial::SurfaceIndex;
-    use crate::landmarks::LandmarkName;
     use crate::mesh::{dist, dot};
 
     fn small() -> SynthOptions {

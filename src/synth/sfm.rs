@@ -11,10 +11,10 @@
 //! front), in mm. `sfm_landmarks.json` names 12 of the 16 landmarks by
 //! vertex index.
 
+use crate::anatomy::{LandmarkName, Landmarks};
 use crate::error::{Error, Result};
 use crate::frame::FrameTransform;
 use crate::io::npy;
-use crate::landmarks::{LandmarkName, Landmarks};
 use crate::mesh::Mesh;
 use rand::Rng;
 use rand_distr::StandardNormal;

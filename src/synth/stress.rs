@@ -35,9 +35,9 @@
 use super::face::{self, Identity};
 use super::scanner::{self, Projection, ScanOptions};
 use super::sfm::{SfmDatasetOptions, SurreyModel};
+use crate::anatomy::{LandmarkName, Landmarks};
 use crate::error::{Error, Result};
 use crate::frame::Units;
-use crate::landmarks::{LandmarkName, Landmarks};
 use crate::mesh::{self, Mesh};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -3,7 +3,7 @@
 //! model's quality.
 
 use super::input::{mm, pct, split_order, CardInput};
-use crate::landmarks::LandmarkName;
+use crate::anatomy::LandmarkName;
 use crate::release::figures::stage_names;
 use crate::release::plot::fmt_sig;
 use crate::stats::{share_within, summary};
