@@ -26,6 +26,7 @@ pub mod limits;
 pub mod measure;
 pub mod mesh;
 pub mod pipeline;
+pub mod published;
 pub mod recipe;
 pub mod register;
 pub mod release;

@@ -28,7 +28,7 @@
 //! reports missing, extra and changed files.
 //!
 //! The parts: [`meta`] (the optional metadata file beside the recipe),
-//! [`read`] (reading a corpus back), [`stats`](crate::stats), [`canvas`] and [`plot`]
+//! [`read`] (reading a corpus back, with [`manifest`] in [`crate::published`]), [`stats`](crate::stats), [`canvas`] and [`plot`]
 //! (drawing), [`figures`], [`changelog`] and [`card`] (data card and
 //! Croissant).
 
@@ -37,13 +37,16 @@ pub mod canvas;
 pub mod card;
 pub mod changelog;
 pub mod figures;
-pub mod manifest;
 pub mod meta;
 pub mod model_figures;
 pub mod plot;
-pub mod read;
 pub mod render;
 pub mod verify;
+
+/// The release manifests and the corpus reader live a floor down, in
+/// [`crate::published`], so that the scorer reads releases without
+/// importing the release maker; they keep their paths here.
+pub use crate::published::{manifest, read};
 
 use crate::corpus::{FileEntry, Manifest};
 use crate::error::{Error, Result};

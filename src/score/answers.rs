@@ -5,11 +5,11 @@
 //! size check.
 
 use super::{Split, SubmissionFrame, TargetInfo};
+use crate::anatomy::{LandmarkName, Landmarks};
 use crate::error::{Error, Result};
 use crate::frame::{FrameTransform, SignedAxis};
-use crate::landmarks::{LandmarkName, Landmarks};
 use crate::mesh::{self, Mesh};
-use crate::release::read::{self, Columns};
+use crate::published::read::{self, Columns};
 use arrow::array::{Array, Float32Array, StringArray};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ProjectionMask;
@@ -36,8 +36,8 @@ pub(super) fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<
     if inner.join("manifest.json").is_file() && dir.join("manifest.json").is_file() {
         let p = dir.join("manifest.json");
         let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-        let m: crate::release::manifest::ReleaseManifest =
-            serde_json::from_slice(&bytes).map_err(|e| {
+        let m: crate::published::manifest::ReleaseManifest = serde_json::from_slice(&bytes)
+            .map_err(|e| {
                 Error::invalid(
                     p.display().to_string(),
                     format!(
@@ -61,11 +61,11 @@ pub(super) fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<
             });
         };
         let sdir = sealed.map_or_else(
-            || crate::release::manifest::sealed_dir(dir),
+            || crate::published::manifest::sealed_dir(dir),
             Path::to_path_buf,
         );
         if sdir.is_dir() {
-            crate::release::manifest::read_sealed(dir, &sdir, expected)?;
+            crate::published::manifest::read_sealed(dir, &sdir, expected)?;
             return Ok(Target {
                 info,
                 shapes: sdir.join("corpus/shapes.parquet"),
@@ -90,7 +90,7 @@ pub(super) fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<
                 m.version,
                 sdir.display(),
                 m.version,
-                crate::release::manifest::SEALED_SUFFIX
+                crate::published::manifest::SEALED_SUFFIX
             ),
         ));
     }

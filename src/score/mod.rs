@@ -37,11 +37,11 @@ mod report;
 
 pub use answers::landmarks_table;
 
+use crate::anatomy::{LandmarkName, Landmarks};
 use crate::corpus::regions;
 use crate::error::{Error, Result};
-use crate::landmarks::{LandmarkName, Landmarks};
 use crate::mesh::{self, Mesh};
-use crate::release::read;
+use crate::published::read;
 use crate::stats;
 use answers::{check_units, submitted_landmarks, submitted_mesh, Face};
 use rayon::prelude::*;

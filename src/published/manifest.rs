@@ -2,8 +2,8 @@
 //! release folder ([`ReleaseManifest`]), its sealed part's
 //! ([`SealedManifest`], `X.Y.Z.sealed/` beside `X.Y.Z/`), and the hash
 //! helpers both use. The scorer ([`crate::score`]) reads releases through
-//! this module alone; making and verifying them is [`super`]'s and
-//! [`verify`](fn@super::verify)'s.
+//! this module alone; making and verifying them is [`crate::release`]'s and
+//! [`verify`](fn@crate::release::verify)'s.
 
 use crate::corpus::FileEntry;
 use crate::error::{Error, Result};
