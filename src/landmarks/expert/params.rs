@@ -194,8 +194,24 @@ impl ExpertParams {
     /// The bounds of `[landmarks.expert]`'s counts (`rotation_step` is a
     /// percentage of the heat-kernel steps; [`crate::limits`]).
     pub fn check_bounds(&self) -> Result<(), String> {
-        for (k, v) in [
+        for (k, v) in self.counts() {
+            let hi = if k == "rotation_step" {
+                100
+            } else {
+                limits::EXPERT_VERTICES
+            };
+            limits::count(&format!("landmarks.expert.{k}"), v as u64, 1, hi)?;
+        }
+        Ok(())
+    }
+
+    /// The counts of `[landmarks.expert]`, by key: the vertices each rule
+    /// ranks, and `rotation_step` (a percentage of the heat-kernel steps).
+    /// [`Self::check_bounds`] and [`Self::validate`] both check them.
+    fn counts(&self) -> [(&'static str, usize); 9] {
+        [
             ("tip_vertices", self.tip_vertices),
+            ("rotation_step", self.rotation_step),
             ("nasion_vertices", self.nasion_vertices),
             ("forehead_vertices", self.forehead_vertices),
             ("subnasal_vertices", self.subnasal_vertices),
@@ -203,20 +219,7 @@ impl ExpertParams {
             ("chin_vertices", self.chin_vertices),
             ("neck_vertices", self.neck_vertices),
             ("neck_min_vertices", self.neck_min_vertices),
-        ] {
-            limits::count(
-                &format!("landmarks.expert.{k}"),
-                v as u64,
-                1,
-                limits::EXPERT_VERTICES,
-            )?;
-        }
-        limits::count(
-            "landmarks.expert.rotation_step",
-            self.rotation_step as u64,
-            1,
-            100,
-        )
+        ]
     }
 
     /// The keys that only detection reads (the frame checks and the pose
@@ -320,18 +323,7 @@ impl ExpertParams {
     /// range expected.
     pub fn validate(&self) -> std::result::Result<(), String> {
         let key = |k: &str| format!("landmarks.expert.{k}");
-        let counts = [
-            ("tip_vertices", self.tip_vertices),
-            ("rotation_step", self.rotation_step),
-            ("nasion_vertices", self.nasion_vertices),
-            ("forehead_vertices", self.forehead_vertices),
-            ("subnasal_vertices", self.subnasal_vertices),
-            ("lip_min_vertices", self.lip_min_vertices),
-            ("chin_vertices", self.chin_vertices),
-            ("neck_vertices", self.neck_vertices),
-            ("neck_min_vertices", self.neck_min_vertices),
-        ];
-        for (k, v) in counts {
+        for (k, v) in self.counts() {
             if v == 0 {
                 return Err(format!("{} must be at least 1, not 0", key(k)));
             }
