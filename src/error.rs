@@ -142,7 +142,8 @@ impl Error {
 /// Where a face's build stopped: the stable code of a rejected face
 /// (`faces.parquet` column `reason_code`, `schemas/tables.md`). New codes
 /// may be added; a code's meaning never changes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum RejectCode {
     /// The scan could not be read (missing, unreadable, malformed).
     Read,
@@ -227,6 +228,10 @@ mod tests {
         assert!(codes
             .iter()
             .all(|c| c.bytes().all(|b| b.is_ascii_lowercase() || b == b'_')));
+        for c in RejectCode::ALL {
+            let json = serde_json::to_string(&c).unwrap();
+            assert_eq!(json, format!("\"{}\"", c.as_str()));
+        }
         let e = Error::invalid("scan.obj", "no triangles").at_stage(RejectCode::Clean);
         assert_eq!(e.stage(), Some(RejectCode::Clean));
         // The message is the wrapped error's, and the first stage stays.

@@ -18,7 +18,7 @@ pub(crate) fn print_summary(s: &BuildSummary, quiet: bool) {
             s.faces_ok
         );
         for (id, why) in &s.rejected {
-            eprintln!("  rejected {id}: {why}");
+            eprintln!("  rejected {id}: [{}] {why}", why.code.as_str());
         }
         print_read_warnings(s);
         print_frames(s);
@@ -37,7 +37,7 @@ pub(crate) fn print_summary(s: &BuildSummary, quiet: bool) {
         }
     } else {
         for (id, why) in &s.rejected {
-            eprintln!("rejected {id}: {why}");
+            eprintln!("rejected {id}: [{}] {why}", why.code.as_str());
         }
     }
     if let (Some(m), false) = (&s.model, quiet) {

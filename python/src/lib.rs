@@ -418,7 +418,7 @@ fn build(
             summary
                 .rejected
                 .iter()
-                .map(|(id, why)| format!("{id}: {why}"))
+                .map(|(id, why)| format!("{id}: [{}] {why}", why.code.as_str()))
                 .collect::<Vec<_>>()
                 .join("; ")
         )));

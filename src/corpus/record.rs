@@ -180,7 +180,7 @@ pub struct FaceResult {
 
 /// Why a face was rejected: the stage's stable code and the message
 /// (which names the file and, for a file's defect, the place in it).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct Rejection {
     /// The stage the face stopped at.
     pub code: RejectCode,

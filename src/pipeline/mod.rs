@@ -50,7 +50,7 @@ pub use stages::*;
 pub use train::*;
 
 use crate::corpus::cache::{Cache, StageKey};
-use crate::corpus::record::{FaceInput, FaceRecord};
+use crate::corpus::record::{FaceInput, FaceRecord, Rejection};
 use crate::error::{Error, Result};
 use crate::landmarks::Anchor;
 use crate::recipe::{InputMode, Plan};
@@ -70,8 +70,8 @@ pub struct BuildSummary {
     pub computed: usize,
     /// Faces entirely reused from the cache.
     pub reused: usize,
-    /// Rejected faces: id and reason.
-    pub rejected: Vec<(String, String)>,
+    /// Rejected faces: id, and the stage's code with the reason.
+    pub rejected: Vec<(String, Rejection)>,
     /// Faces whose scan was read with warnings (data dropped): id and warnings.
     pub read_warnings: Vec<(String, Vec<String>)>,
     /// With `input.up = "auto"`: the ids of the scans the frame search
@@ -229,11 +229,11 @@ pub fn cache_entries(plan: &Plan) -> Result<(BTreeSet<(String, StageKey)>, usize
 }
 
 /// The error of a build that publishes nothing: `why`, then the rejected
-/// faces with their reasons (the first 20).
-fn kept(plan: &Plan, why: String, rejected: &[(String, String)]) -> Error {
+/// faces with their stage codes and reasons (the first 20).
+fn kept(plan: &Plan, why: String, rejected: &[(String, Rejection)]) -> Error {
     let mut m = why;
     for (id, r) in rejected.iter().take(20) {
-        m.push_str(&format!("\n  rejected {id}: {r}"));
+        m.push_str(&format!("\n  rejected {id}: [{}] {r}", r.code.as_str()));
     }
     if rejected.len() > 20 {
         m.push_str(&format!("\n  ... and {} more", rejected.len() - 20));
@@ -422,9 +422,7 @@ fn tally(records: &[FaceRecord]) -> BuildSummary {
             Ok(_) => {
                 summary.faces_ok += 1;
             }
-            Err(e) => summary
-                .rejected
-                .push((r.input.id.clone(), e.message.clone())),
+            Err(e) => summary.rejected.push((r.input.id.clone(), e.clone())),
         }
         for st in &r.computed {
             let t = r.ms.iter().find(|t| t.stage == *st).map_or(0.0, |t| t.ms);

@@ -688,11 +688,11 @@ fn bad_inputs_are_rejected_with_their_place_and_the_rest_is_built() {
             .find(|(id, _)| id == name)
             .unwrap_or_else(|| panic!("{name} not rejected"));
         assert!(
-            why.contains(&format!("{name}.")),
+            why.message.contains(&format!("{name}.")),
             "{name}: the reason names no file: {why}"
         );
         assert!(
-            why.contains(needle),
+            why.message.contains(needle),
             "{name}: expected `{needle}` in: {why}"
         );
     }
@@ -833,7 +833,9 @@ fn broken_registrations_are_rejected_by_the_quality_gates() {
             .find(|l| l.contains(&format!("rejected {name}:")))
             .unwrap_or_else(|| panic!("{name} not rejected: {err}"));
         assert!(
-            line.contains("quality gates") && line.contains(gate),
+            line.contains(&format!("rejected {name}: [gates] "))
+                && line.contains("quality gates")
+                && line.contains(gate),
             "{name}: expected {gate} in: {line}"
         );
     }

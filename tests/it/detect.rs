@@ -311,7 +311,7 @@ fn faces_whose_landmarks_fail_the_checks_are_reported_not_registered() {
         let id = format!("face_{k:03}");
         let line = e
             .lines()
-            .find(|l| l.contains(&format!("rejected {id}: ")))
+            .find(|l| l.contains(&format!("rejected {id}: [landmark_sanity] ")))
             .unwrap_or_else(|| panic!("{id} is not in: {e}"));
         assert!(
             line.contains(&format!("{id}.txt"))

@@ -919,10 +919,11 @@ fn a_build_rejects_a_non_face_with_the_reason_and_goes_on() {
     assert_eq!(s.rejected.len(), 1, "{:?}", s.rejected);
     let (id, why) = &s.rejected[0];
     assert_eq!(id, "face_torus");
+    assert_eq!(why.code, facecorpus::RejectCode::FaceCheck);
     assert!(
-        why.contains("face_torus.txt")
-            && why.contains("face check")
-            && why.contains("nose-like peak"),
+        why.message.contains("face_torus.txt")
+            && why.message.contains("face check")
+            && why.message.contains("nose-like peak"),
         "{why}"
     );
     let codes = common::read_faces_str(&dir.join("out"), "reason_code");
@@ -935,7 +936,8 @@ fn a_build_rejects_a_non_face_with_the_reason_and_goes_on() {
     assert!(
         s.rejected
             .iter()
-            .all(|(_, why)| !why.contains("face check")),
+            .all(|(_, why)| why.code != facecorpus::RejectCode::FaceCheck
+                && !why.message.contains("face check")),
         "{:?}",
         s.rejected
     );
@@ -951,14 +953,15 @@ fn a_build_rejects_a_non_face_with_the_reason_and_goes_on() {
         .find(|(id, _)| id == "face_zsphere")
         .expect("the sphere is rejected")
         .1;
-    assert!(why.contains("no face parts"), "{why}");
+    assert_eq!(why.code, facecorpus::RejectCode::FaceCheck);
+    assert!(why.message.contains("no face parts"), "{why}");
     // Without the parts the check lets the sphere through (the quality
     // gates may still reject it after registration).
     let s = recipe("\n[face_check]\nparts = false\n");
     assert!(
-        s.rejected
-            .iter()
-            .all(|(id, why)| id != "face_zsphere" || !why.contains("face check")),
+        s.rejected.iter().all(|(id, why)| id != "face_zsphere"
+            || (why.code != facecorpus::RejectCode::FaceCheck
+                && !why.message.contains("face check"))),
         "{:?}",
         s.rejected
     );

@@ -140,7 +140,7 @@ fn register_writes_the_build_s_registered_face_byte_for_byte_and_the_same_errors
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        err.contains(why.as_str()),
+        err.contains(why.message.as_str()),
         "register said {err}, the build said {why}"
     );
     assert!(!dir.join("cut.off").exists());

@@ -399,12 +399,16 @@ fn a_scan_that_cannot_be_read_is_a_rejected_face_not_a_dropped_one() {
         "{why:?}"
     );
     assert!(
-        why["face_broken"].contains("face_broken.txt"),
+        why.values().all(|r| r.code == facecorpus::RejectCode::Read),
+        "{why:?}"
+    );
+    assert!(
+        why["face_broken"].message.contains("face_broken.txt"),
         "{:?}",
         why["face_broken"]
     );
     assert!(
-        why["face_folder"].contains("not a file"),
+        why["face_folder"].message.contains("not a file"),
         "{:?}",
         why["face_folder"]
     );
