@@ -36,19 +36,25 @@ pub struct SlurmOptions {
 impl SlurmOptions {
     /// Refuses values Slurm would refuse later, or that a script cannot
     /// carry safely (spaces, quotes, a line break).
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         if self.shards == 0 || self.shards > crate::limits::MAX_SHARDS {
-            return Err(format!(
-                "--shards {} is not a shard count: give 1 to {}",
-                self.shards,
-                crate::limits::MAX_SHARDS
+            return Err(crate::Error::setting(
+                "build-corpus slurm",
+                format!(
+                    "--shards {} is not a shard count: give 1 to {}",
+                    self.shards,
+                    crate::limits::MAX_SHARDS
+                ),
             ));
         }
         if self.cpus == 0 || self.cpus > crate::pipeline::MAX_THREADS as u32 {
-            return Err(format!(
-                "--cpus {} is not a core count: give 1 to {}",
-                self.cpus,
-                crate::pipeline::MAX_THREADS
+            return Err(crate::Error::setting(
+                "build-corpus slurm",
+                format!(
+                    "--cpus {} is not a core count: give 1 to {}",
+                    self.cpus,
+                    crate::pipeline::MAX_THREADS
+                ),
             ));
         }
         if let Some(p) = &self.partition {
@@ -57,9 +63,12 @@ impl SlurmOptions {
                     .chars()
                     .all(|c| c.is_ascii_alphanumeric() || "-_.,".contains(c))
             {
-                return Err(format!(
+                return Err(crate::Error::setting(
+                    "build-corpus slurm",
+                    format!(
                     "--partition `{p}` is not a partition name (letters, digits, `-`, `_`, `.`, \
                      and `,` between several)"
+                ),
                 ));
             }
         }
@@ -69,9 +78,12 @@ impl SlurmOptions {
                     .chars()
                     .all(|c| c.is_ascii_digit() || c == ':' || c == '-')
             {
-                return Err(format!(
-                    "--time `{t}` is not a Slurm time limit: give minutes (30), \
+                return Err(crate::Error::setting(
+                    "build-corpus slurm",
+                    format!(
+                        "--time `{t}` is not a Slurm time limit: give minutes (30), \
                      hours:minutes:seconds (2:00:00) or days-hours:minutes:seconds (1-00:00:00)"
+                    ),
                 ));
             }
         }
@@ -105,7 +117,7 @@ fn quote(s: &str) -> String {
 /// The scripts that run `exe` (this build-corpus) on `plan`'s recipe.
 pub fn scripts(plan: &Plan, exe: &Path, o: &SlurmOptions) -> Result<Scripts> {
     o.validate()
-        .map_err(|m| Error::invalid("build-corpus slurm", m))?;
+        .map_err(|e| Error::setting("build-corpus slurm", e.into_message()))?;
     let dir = scripts_dir(plan);
     let recipe =
         std::path::absolute(&plan.recipe_path).map_err(|e| Error::io(&plan.recipe_path, e))?;
@@ -121,7 +133,7 @@ pub fn scripts(plan: &Plan, exe: &Path, o: &SlurmOptions) -> Result<Scripts> {
         .chars()
         .any(|c| c.is_whitespace() || c.is_control() || c == '"' || c == '\'')
     {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             plan.output.display().to_string(),
             "the logs' folder goes on an #SBATCH line, which cannot carry spaces or quotes: \
              choose an output folder (corpus.output) whose path has none",
@@ -221,7 +233,7 @@ pub fn submit(plan: &Plan, s: &Scripts, sbatch: &str) -> Result<Submitted> {
         }
         cmd.arg(script);
         let out = cmd.output().map_err(|e| {
-            Error::invalid(
+            Error::external(
                 sbatch,
                 format!(
                     "cannot run it ({e}): run `build-corpus slurm` on a Slurm login node, or \
@@ -230,7 +242,7 @@ pub fn submit(plan: &Plan, s: &Scripts, sbatch: &str) -> Result<Submitted> {
             )
         })?;
         if !out.status.success() {
-            return Err(Error::invalid(
+            return Err(Error::external(
                 format!("{sbatch} {}", script.display()),
                 format!(
                     "refused the job ({}): {}",
@@ -246,7 +258,7 @@ pub fn submit(plan: &Plan, s: &Scripts, sbatch: &str) -> Result<Submitted> {
             .unwrap_or_default()
             .to_string();
         if id.is_empty() || !id.bytes().all(|b| b.is_ascii_digit()) {
-            return Err(Error::invalid(
+            return Err(Error::external(
                 format!("{sbatch} --parsable {}", script.display()),
                 format!("printed `{id}`, not a job id"),
             ));
@@ -281,14 +293,14 @@ pub struct GcReport {
 /// ([`crate::corpus::own::CACHE_MARKER`]). With `dry_run`, counts only.
 pub fn gc(plans: &[Plan], dry_run: bool) -> Result<GcReport> {
     let Some(first) = plans.first() else {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             "build-corpus gc",
             "give at least one recipe",
         ));
     };
     let cache = first.cache.clone();
     if let Some(other) = plans.iter().find(|p| p.cache != cache) {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             other.recipe_path.display().to_string(),
             format!(
                 "its cache {} is not {}'s ({}): gc one cache at a time, with every recipe that uses it",
@@ -307,7 +319,7 @@ pub fn gc(plans: &[Plan], dry_run: bool) -> Result<GcReport> {
     }
     let inside = plans.iter().any(|p| cache.starts_with(&p.output));
     if !inside && !cache.join(crate::corpus::own::CACHE_MARKER).is_file() {
-        return Err(Error::invalid(
+        return Err(Error::output(
             cache.display().to_string(),
             format!(
                 "this folder has no {} marker, so it is not a cache a build made: gc leaves it alone",
@@ -361,7 +373,7 @@ mod tests {
             cpus: 2,
             cache: None,
         };
-        assert_eq!(ok.validate(), Ok(()));
+        assert!(ok.validate().is_ok());
         for bad in [
             SlurmOptions {
                 shards: 0,

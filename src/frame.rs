@@ -136,35 +136,41 @@ impl Orientation {
 
     /// The orientation the strings `up` and `front` give, as `--up` and
     /// `--front` take them (`front` None: not given); errors name them.
-    pub fn parse(up: &str, front: Option<&str>) -> Result<Self, String> {
-        let up: AxisChoice = up.parse().map_err(|e| format!("--up: {e}"))?;
+    pub fn parse(up: &str, front: Option<&str>) -> crate::Result<Self> {
+        let up: AxisChoice = up
+            .parse()
+            .map_err(|e: String| crate::Error::setting("--up", e))?;
         let front: Option<AxisChoice> = front
-            .map(|f| f.parse().map_err(|e| format!("--front: {e}")))
+            .map(|f| {
+                f.parse()
+                    .map_err(|e: String| crate::Error::setting("--front", e))
+            })
             .transpose()?;
-        Orientation::new(up, front).map_err(|e| format!("--up/--front: {e}"))
+        Orientation::new(up, front)
+            .map_err(|e| crate::Error::setting("--up/--front", e.into_message()))
     }
 
     /// The orientation `up` and `front` give (`front` None: not given,
     /// +y unless `up` is `auto`). `auto` goes with `auto` or no front: the
     /// search finds both axes, so a given front with `up = "auto"` (or a
     /// front `auto` with a given up) is refused with what to write.
-    pub fn new(up: AxisChoice, front: Option<AxisChoice>) -> Result<Self, String> {
+    pub fn new(up: AxisChoice, front: Option<AxisChoice>) -> crate::Result<Self> {
         let y = SignedAxis { axis: 1, sign: 1.0 };
         match (up, front) {
             (AxisChoice::Auto, None | Some(AxisChoice::Auto)) => Ok(Orientation::Auto),
-            (AxisChoice::Auto, Some(AxisChoice::Given(f))) => Err(format!(
+            (AxisChoice::Auto, Some(AxisChoice::Given(f))) => Err(crate::Error::setting("frame", format!(
                 "up = auto finds the front too, so front = {f} cannot be given with it; leave the front out (or give both axes)"
-            )),
-            (AxisChoice::Given(u), Some(AxisChoice::Auto)) => Err(format!(
+            ))),
+            (AxisChoice::Given(u), Some(AxisChoice::Auto)) => Err(crate::Error::setting("frame", format!(
                 "front = auto needs up = auto (the search finds both), not up = {u}"
-            )),
+            ))),
             (AxisChoice::Given(u), f) => {
                 let f = match f {
                     Some(AxisChoice::Given(f)) => f,
                     _ => y,
                 };
                 if u.axis == f.axis {
-                    return Err(format!("up ({u}) and front ({f}) must be different axes"));
+                    return Err(crate::Error::setting("frame", format!("up ({u}) and front ({f}) must be different axes")));
                 }
                 Ok(Orientation::Declared(u, f))
             }
@@ -174,7 +180,7 @@ impl Orientation {
     /// The transform from the input to the canonical frame, in mm: the
     /// declared axes', or for `Auto` the input's axes as they are (the
     /// frame search turns each scan afterwards).
-    pub fn transform(self, mm_per_unit: f64) -> Result<FrameTransform, String> {
+    pub fn transform(self, mm_per_unit: f64) -> crate::Result<FrameTransform> {
         match self {
             Orientation::Declared(u, f) => FrameTransform::new(u, f, mm_per_unit),
             Orientation::Auto => FrameTransform::new(
@@ -214,15 +220,17 @@ impl FrameTransform {
     /// The transform for an input whose `up` and `front` axes are given,
     /// in units of `mm_per_unit` millimetres. Fails when up and front are
     /// the same axis.
-    pub fn new(up: SignedAxis, front: SignedAxis, mm_per_unit: f64) -> Result<Self, String> {
+    pub fn new(up: SignedAxis, front: SignedAxis, mm_per_unit: f64) -> crate::Result<Self> {
         if up.axis == front.axis {
-            return Err(format!(
-                "up ({up}) and front ({front}) must be different axes"
+            return Err(crate::Error::setting(
+                "frame",
+                format!("up ({up}) and front ({front}) must be different axes"),
             ));
         }
         if !(mm_per_unit.is_finite() && mm_per_unit > 0.0) {
-            return Err(format!(
-                "the unit scale must be positive, not {mm_per_unit}"
+            return Err(crate::Error::setting(
+                "frame",
+                format!("the unit scale must be positive, not {mm_per_unit}"),
             ));
         }
         let z = up.vector();
@@ -312,9 +320,11 @@ mod tests {
             "units must be mm, cm or m, not inch"
         );
         assert_eq!(Orientation::parse("auto", None).unwrap(), Orientation::Auto);
-        let e = Orientation::parse("+y", Some("+y")).unwrap_err();
+        let e = Orientation::parse("+y", Some("+y"))
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("--up/--front: "), "{e}");
-        let e = Orientation::parse("up", None).unwrap_err();
+        let e = Orientation::parse("up", None).unwrap_err().to_string();
         assert!(e.starts_with("--up: `up` is not an axis"), "{e}");
     }
 
@@ -337,20 +347,27 @@ mod tests {
     #[test]
     fn auto_goes_with_auto_or_no_front() {
         let a = |s: &str| s.parse::<AxisChoice>().unwrap();
-        assert_eq!(Orientation::new(a("auto"), None), Ok(Orientation::Auto));
         assert_eq!(
-            Orientation::new(a("AUTO"), Some(a("auto"))),
-            Ok(Orientation::Auto)
+            Orientation::new(a("auto"), None).unwrap(),
+            Orientation::Auto
         );
-        let e = Orientation::new(a("auto"), Some(a("+z"))).unwrap_err();
+        assert_eq!(
+            Orientation::new(a("AUTO"), Some(a("auto"))).unwrap(),
+            Orientation::Auto
+        );
+        let e = Orientation::new(a("auto"), Some(a("+z")))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("leave the front out"), "{e}");
-        let e = Orientation::new(a("+y"), Some(a("auto"))).unwrap_err();
+        let e = Orientation::new(a("+y"), Some(a("auto")))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("needs up = auto"), "{e}");
         let axis = |s: &str| s.parse::<SignedAxis>().unwrap();
         // No front: +y, as before `auto` existed.
         assert_eq!(
-            Orientation::new(a("+z"), None),
-            Ok(Orientation::Declared(axis("+z"), axis("+y")))
+            Orientation::new(a("+z"), None).unwrap(),
+            Orientation::Declared(axis("+z"), axis("+y"))
         );
         assert!(Orientation::new(a("+y"), None).is_err());
         assert_eq!(

@@ -75,7 +75,7 @@ pub fn info(path: &Path, units: Option<Units>, frame: bool) -> facecorpus::error
         let normals = prepared.mesh.vertex_normals();
         Some(
             pose::estimate_frame(&prepared.mesh, &normals).ok_or_else(|| {
-                facecorpus::error::Error::invalid(
+                facecorpus::error::Error::input(
                     path.display().to_string(),
                     format!(
                         "the frame search needs at least 100 vertices after cleaning, not {}",

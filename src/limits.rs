@@ -17,12 +17,13 @@
 //! and model files alike. This module imports nothing of the crate.
 
 /// `value` within `lo..=hi`, else a message naming `key` and the range.
-pub fn count(key: &str, value: u64, lo: u64, hi: u64) -> Result<(), String> {
+pub fn count(key: &str, value: u64, lo: u64, hi: u64) -> crate::Result<()> {
     if (lo..=hi).contains(&value) {
         Ok(())
     } else {
-        Err(format!(
-            "{key} = {value} is out of range: allowed {lo} to {hi}"
+        Err(crate::Error::setting(
+            key,
+            format!("{key} = {value} is out of range: allowed {lo} to {hi}"),
         ))
     }
 }
@@ -149,7 +150,7 @@ pub fn generated(
     scan_vertices: usize,
     reference_vertices: Option<usize>,
     spikes_per_eye: usize,
-) -> Result<(), String> {
+) -> crate::Result<()> {
     let flag = |k: &str| {
         if key == "synth" {
             let f = if k == "scan_vertices" { "vertices" } else { k };
@@ -167,11 +168,11 @@ pub fn generated(
     )?;
     let total = (faces as u64).saturating_mul(scan_vertices as u64);
     if total > GENERATED_TOTAL_VERTICES {
-        return Err(format!(
+        return Err(crate::Error::setting(key, format!(
             "{} x {} = {total} scan vertices in all is out of range: allowed at most {GENERATED_TOTAL_VERTICES} (about 5 GB of scans); generate fewer or smaller faces",
             flag("faces"),
             flag("scan_vertices"),
-        ));
+        )));
     }
     if let Some(r) = reference_vertices {
         count(
@@ -182,11 +183,11 @@ pub fn generated(
         )?;
         let total = (faces as u64).saturating_mul(r as u64);
         if total > GENERATED_TOTAL_VERTICES {
-            return Err(format!(
+            return Err(crate::Error::setting(key, format!(
                 "{} x {} = {total} truth vertices in all is out of range: allowed at most {GENERATED_TOTAL_VERTICES} (about 5 GB of dense ground truth)",
                 flag("faces"),
                 flag("reference_vertices"),
-            ));
+            )));
         }
     }
     if key != "synth" {
@@ -201,7 +202,7 @@ pub fn generated(
 }
 
 /// `input.max_vertices` and `input.max_triangles`.
-pub fn read(max_vertices: usize, max_triangles: usize) -> Result<(), String> {
+pub fn read(max_vertices: usize, max_triangles: usize) -> crate::Result<()> {
     count(
         "input.max_vertices",
         max_vertices as u64,

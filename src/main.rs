@@ -566,7 +566,7 @@ impl SynthArgs {
         if let Err(e) =
             facecorpus::limits::generated("synth", faces, vertices, Some(reference_vertices), 0)
         {
-            eprintln!("error: {e}");
+            eprintln!("error: {}", e.into_message());
             return ExitCode::from(1);
         }
         let opts = facecorpus::synth::SynthOptions {

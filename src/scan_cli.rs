@@ -48,7 +48,8 @@ impl ScanArgs {
         &self,
     ) -> Result<(facecorpus::frame::Orientation, facecorpus::frame::Units), String> {
         let units = self.units.parse().map_err(|e| format!("--{e}"))?;
-        let orientation = facecorpus::frame::Orientation::parse(&self.up, self.front.as_deref())?;
+        let orientation = facecorpus::frame::Orientation::parse(&self.up, self.front.as_deref())
+            .map_err(|e| e.to_string())?;
         Ok((orientation, units))
     }
 
@@ -296,13 +297,15 @@ pub(crate) fn register_command(args: RegisterArgs) -> Result<(), String> {
         smooth_iterations.into(),
         0,
         limits::SMOOTH_ITERATIONS,
-    )?;
+    )
+    .map_err(|e| e.into_message())?;
     limits::count(
         "--despike-iterations",
         despike_iterations as u64,
         0,
         limits::DESPIKE_ITERATIONS,
-    )?;
+    )
+    .map_err(|e| e.into_message())?;
     let (orientation, units) = scan_args.frame()?;
     let req = facecorpus::single::RegisterRequest {
         scan,

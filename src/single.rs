@@ -274,7 +274,7 @@ pub fn register_meshes(
     let frame = req
         .orientation
         .transform(req.units.mm())
-        .map_err(|m| Error::invalid("--up/--front", m))?;
+        .map_err(|e| Error::setting("--up/--front", e.into_message()))?;
     let t = Instant::now();
     let MeshInput {
         mesh: mut scan,
@@ -400,18 +400,18 @@ fn reference_in_frame(
     let (ref_frame, reference_found) = if req.orientation.is_auto() {
         let found = pose::estimate_frame(&reference_mesh, &reference_mesh.vertex_normals())
             .ok_or_else(|| {
-                Error::invalid(
+                Error::input(
                     reference_name.display().to_string(),
                     "the frame search (--up auto) needs at least 100 vertices; give --up and --front",
                 )
             })?;
         let turn = FrameTransform::new(found.up, found.front, 1.0)
-            .map_err(|m| Error::invalid(reference_name.display().to_string(), m))?;
+            .map_err(|e| Error::input(reference_name.display().to_string(), e.into_message()))?;
         for p in &mut reference_mesh.positions {
             *p = turn.apply(*p);
         }
         let f = FrameTransform::new(found.up, found.front, req.units.mm())
-            .map_err(|m| Error::invalid(reference_name.display().to_string(), m))?;
+            .map_err(|e| Error::input(reference_name.display().to_string(), e.into_message()))?;
         (f, Some(found))
     } else {
         (frame, None)
@@ -419,7 +419,7 @@ fn reference_in_frame(
     let ref_lm = reference_landmarks.canonical(&ref_frame);
     let reference =
         Reference::new(reference_mesh, ref_lm, req.params.refit.samples).map_err(|e| {
-            Error::invalid(
+            Error::input(
                 format!(
                     "{} (landmarks {})",
                     reference_name.display(),
@@ -466,7 +466,7 @@ fn detect_for_registration(
         scan_name,
     )?;
     if !found.problems.is_empty() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             scan_name.display().to_string(),
             format!(
                 "the detected landmarks fail the sanity check: {}; give --landmarks instead",
@@ -479,7 +479,7 @@ fn detect_for_registration(
 
 /// The error of a registration the quality gates reject.
 fn gate_error(scan: &Path, failures: &[String]) -> Error {
-    Error::invalid(
+    Error::input(
         scan.display().to_string(),
         format!(
             "rejected by the quality gates, so the registered face is not written: {}",
@@ -517,7 +517,7 @@ pub fn detect_prepared(
         model,
         shape,
     )
-    .map_err(|e| Error::invalid(path.display().to_string(), format!("landmarks: {e}")))?;
+    .map_err(|e| e.within(format!("{}: landmarks", path.display())))?;
     prepared.ms.push(StageTime {
         stage: "landmarks".into(),
         ms: found.ms_expert + found.ms_trained,
@@ -625,7 +625,7 @@ pub fn detect_mesh(scan: MeshInput, req: &DetectSettings) -> Result<Detected> {
     let frame = req
         .orientation
         .transform(req.units.mm())
-        .map_err(|m| Error::invalid("--up/--front", m))?;
+        .map_err(|e| Error::setting("--up/--front", e.into_message()))?;
     let MeshInput {
         mesh: mut scan,
         read,
@@ -657,7 +657,7 @@ pub fn detect_mesh(scan: MeshInput, req: &DetectSettings) -> Result<Detected> {
         &name,
     )?;
     if let Some(f) = &found.frame {
-        return Err(Error::invalid(name.display().to_string(), f.clone()));
+        return Err(Error::input(name.display().to_string(), f.clone()));
     }
     let out = found.landmarks.map(|p| frame.invert(p));
     Ok(Detected {
@@ -678,7 +678,7 @@ fn scan_frame(
 ) -> Result<FrameTransform> {
     match &prepared.frame {
         Some(f) => FrameTransform::new(f.up, f.front, units.mm())
-            .map_err(|m| Error::invalid("--up auto", m)),
+            .map_err(|e| Error::input("--up auto", e.into_message())),
         None => Ok(declared),
     }
 }
@@ -723,8 +723,8 @@ impl Detected {
 
 /// Writes a report as pretty JSON.
 pub fn write_report(path: &Path, report: &RegisterReport) -> Result<()> {
-    let text = serde_json::to_string_pretty(report)
-        .map_err(|e| Error::invalid("report", e.to_string()))?;
+    let text =
+        serde_json::to_string_pretty(report).map_err(|e| Error::output("report", e.to_string()))?;
     io::write_atomic(path, format!("{text}\n").as_bytes())
 }
 

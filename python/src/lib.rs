@@ -255,18 +255,18 @@ fn register<'py>(
         0,
         limits::SMOOTH_ITERATIONS,
     )
-    .map_err(invalid)?;
+    .map_err(|e| invalid(e.into_message()))?;
     limits::count(
         "despike_iterations",
         despike_iterations as u64,
         0,
         limits::DESPIKE_ITERATIONS,
     )
-    .map_err(invalid)?;
+    .map_err(|e| invalid(e.into_message()))?;
     let settings = RegisterSettings {
         model,
         model_prior,
-        orientation: Orientation::parse(up, front).map_err(invalid)?,
+        orientation: Orientation::parse(up, front).map_err(|e| invalid(e.to_string()))?,
         units,
         params,
         ..RegisterSettings::command_line(
@@ -345,7 +345,7 @@ fn detect<'py>(
 ) -> PyResult<(Bound<'py, PyDict>, String)> {
     let settings = DetectSettings {
         model,
-        orientation: Orientation::parse(up, front).map_err(invalid)?,
+        orientation: Orientation::parse(up, front).map_err(|e| invalid(e.to_string()))?,
         units: units.parse().map_err(invalid)?,
         ..DetectSettings::command_line(face_check, face_parts)
     };

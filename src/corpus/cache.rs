@@ -189,7 +189,7 @@ impl Cache {
     /// Stores the artefact of `stage` under `key`.
     pub fn put<T: Serialize>(&self, stage: &str, key: &StageKey, value: &T) -> Result<()> {
         let bytes = postcard::to_stdvec(value)
-            .map_err(|e| Error::invalid("cache", format!("cannot serialise {stage}: {e}")))?;
+            .map_err(|e| Error::output("cache", format!("cannot serialise {stage}: {e}")))?;
         crate::io::write_atomic(&self.path(stage, key), &encode(&bytes))
     }
 

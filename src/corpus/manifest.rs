@@ -65,7 +65,7 @@ pub(crate) fn entry(root: &Path, rel: &str) -> Result<FileEntry> {
 /// corpus was built the way the recipe and this tool would build it now.
 pub fn parameters(plan: &Plan) -> Result<serde_json::Value> {
     let to = |v: serde_json::Result<serde_json::Value>| {
-        v.map_err(|e| Error::invalid("parameters", e.to_string()))
+        v.map_err(|e| Error::output("parameters", e.to_string()))
     };
     let file_name = |p: &Path| {
         p.file_name()

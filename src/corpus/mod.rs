@@ -124,7 +124,7 @@ fn publish_face(p: &Publisher, r: &FaceRecord, key: &StageKey) -> Result<Publish
     let (model_vertices, out, triangles) = (p.model_vertices, p.out, &p.triangles);
     let nv = reference.mesh.n_vertices();
     let shape: record::FaceShape = cache.get("register", key).ok_or_else(|| {
-        Error::invalid(
+        Error::output(
             "cache",
             format!(
                 "the registered face {} vanished from the cache; run the build again",
@@ -267,10 +267,10 @@ pub fn write_corpus(
             .collect::<Result<_>>()?,
     };
     let text = serde_json::to_string_pretty(&manifest)
-        .map_err(|e| Error::invalid("manifest", e.to_string()))?;
+        .map_err(|e| Error::output("manifest", e.to_string()))?;
     io::write_atomic(&out.join("manifest.json"), format!("{text}\n").as_bytes())?;
     let bj = serde_json::to_string_pretty(&build_json)
-        .map_err(|e| Error::invalid("build.json", e.to_string()))?;
+        .map_err(|e| Error::output("build.json", e.to_string()))?;
     io::write_atomic(&out.join("build.json"), format!("{bj}\n").as_bytes())?;
     let mut new = files;
     for f in ["timings.parquet", "build.json", "manifest.json"] {
@@ -355,7 +355,7 @@ fn write_features(
                 continue;
             };
             let art: record::FeatureArtefact = cache.get("features", key).ok_or_else(|| {
-                Error::invalid(
+                Error::output(
                     "cache",
                     format!(
                         "the features of {} vanished from the cache; run the build again",
@@ -574,7 +574,7 @@ fn write_timings(
             .batch();
         crate::io::parquet::write_parquet(&out.join("timings.parquet"), [t])?;
         build_json["timings"] = serde_json::to_value(entry(out, "timings.parquet")?)
-            .map_err(|e| Error::invalid("build.json", e.to_string()))?;
+            .map_err(|e| Error::output("build.json", e.to_string()))?;
     }
     Ok(build_json)
 }

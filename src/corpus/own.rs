@@ -53,7 +53,7 @@ pub fn claim(dir: &Path, key: &str) -> Result<()> {
             true
         }
         Err(e) if e.kind() == std::io::ErrorKind::NotADirectory => {
-            return Err(Error::invalid(
+            return Err(Error::output(
                 dir.display().to_string(),
                 format!("{key} names a file, not a folder: choose a new or empty folder"),
             ))
@@ -61,7 +61,7 @@ pub fn claim(dir: &Path, key: &str) -> Result<()> {
         Err(e) => return Err(Error::io(dir, e)),
     };
     if !empty && !holds_corpus_manifest(dir) {
-        return Err(Error::invalid(
+        return Err(Error::output(
             dir.display().to_string(),
             format!(
                 "this folder is not empty and was not made by build-corpus (it has no {MARKER} \
@@ -227,7 +227,7 @@ impl Lock {
                     |h| h.describe(),
                 );
                 let other_host = holder.as_ref().is_some_and(|h| h.host != me.host);
-                return Err(Error::invalid(
+                return Err(Error::output(
                     dir.display().to_string(),
                     format!(
                         "this folder is in use: {who} holds its lock {}; wait until it ends (or                          stop it) and run this command again{}",
@@ -265,7 +265,7 @@ impl Lock {
                 ),
             });
         }
-        Err(Error::invalid(
+        Err(Error::output(
             path.display().to_string(),
             "the lock file keeps changing hands between other processes; try again",
         ))
@@ -348,7 +348,7 @@ pub fn claim_cache(dir: &Path) -> Result<()> {
         Err(e) => return Err(Error::io(dir, e)),
     };
     if !empty {
-        return Err(Error::invalid(
+        return Err(Error::output(
             dir.display().to_string(),
             format!(
                 "this folder is not empty and is not a facecorpus cache (it has no {CACHE_MARKER} \

@@ -68,7 +68,7 @@ pub fn owned(target: &Path) -> Result<BTreeSet<String>> {
         files: Vec<Listed>,
     }
     let m: Files = serde_json::from_str(&text).map_err(|e| {
-        Error::invalid(
+        Error::output(
             mpath.display().to_string(),
             format!(
                 "the corpus manifest does not read ({e}), so the build cannot tell which files \
@@ -118,7 +118,7 @@ fn publish_with(
     for f in new {
         let to = target.join(f);
         if to.symlink_metadata().is_ok() && !old.contains(f) {
-            return Err(Error::invalid(
+            return Err(Error::output(
                 to.display().to_string(),
                 format!(
                     "this file is in the way: the new corpus has a file {f}, but the file there \
@@ -129,7 +129,7 @@ fn publish_with(
             ));
         }
         if !staging.join(f).is_file() {
-            return Err(Error::invalid(
+            return Err(Error::output(
                 staging.join(f).display().to_string(),
                 "a file of the new corpus is missing from the staging folder; build again (the previous corpus was kept)",
             ));
@@ -141,7 +141,7 @@ fn publish_with(
     }
     let journal = target.join(JOURNAL);
     let text = serde_json::to_string_pretty(&Journal { new: new.to_vec() })
-        .map_err(|e| Error::invalid("publish journal", e.to_string()))?;
+        .map_err(|e| Error::output("publish journal", e.to_string()))?;
     crate::io::write_atomic(&journal, format!("{text}\n").as_bytes())?;
 
     // The old manifest goes first and the new one comes last, so a reader
@@ -171,7 +171,7 @@ fn publish_with(
         }
         Err((path, e)) => {
             let undone = undo(target, staging, new);
-            Err(Error::invalid(
+            Err(Error::output(
                 path.display().to_string(),
                 match undone {
                     Ok(()) => format!(
@@ -245,7 +245,7 @@ pub fn recover(target: &Path) -> Result<bool> {
         Err(e) => return Err(Error::io(&journal, e)),
     };
     let j: Journal = serde_json::from_str(&text).map_err(|e| {
-        Error::invalid(
+        Error::output(
             journal.display().to_string(),
             format!("the journal of an interrupted publish does not read ({e}); the previous corpus's files are in {}: move them back by hand, then delete the journal", target.join(PREVIOUS).display()),
         )

@@ -72,7 +72,7 @@ pub fn label(positions: &[[f64; 3]], lm: &Landmarks) -> Result<Vec<u8>> {
         .map(|n| n.as_str())
         .collect();
     if !missing.is_empty() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "reference landmarks",
             format!(
                 "face regions need {}; add them to the reference's landmark file",
@@ -89,7 +89,7 @@ pub fn label(positions: &[[f64; 3]], lm: &Landmarks) -> Result<Vec<u8>> {
     let (ch_r, ch_l) = (g(L::CheilionRight), g(L::CheilionLeft));
     let e = ((en_r[0] - en_l[0]).powi(2) + (en_r[2] - en_l[2]).powi(2)).sqrt();
     if !(e > 1e-6) || !e.is_finite() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "reference landmarks",
             "the inner eye corners coincide across the face; check the reference's landmark file",
         ));

@@ -313,7 +313,7 @@ pub fn write(
             .collect(),
     };
     let text = serde_json::to_string_pretty(&info)
-        .map_err(|e| Error::invalid("model.json", e.to_string()))?;
+        .map_err(|e| Error::output("model.json", e.to_string()))?;
     crate::io::write_atomic(&out.join(FILES[2]), format!("{text}\n").as_bytes())?;
     Ok(Outcome::Built(Box::new(info)))
 }

@@ -464,7 +464,7 @@ fn reduced_evd(a: &Mat<f64>, b: &Mat<f64>, k: usize) -> Result<(Vec<f64>, Mat<f6
     let top = bs.iter().cloned().fold(0.0, f64::max);
     let keep: Vec<usize> = (0..k).filter(|&i| bs[i] > 1e-12 * top).collect();
     if keep.is_empty() {
-        return Err(Error::invalid(
+        return Err(Error::numerical(
             "eigensolver",
             "the simplified mesh's eigenvectors vanish on the mesh",
         ));

@@ -48,7 +48,7 @@ pub struct FeatureParams {
 impl FeatureParams {
     /// The bounds of `[features]`: the eigensolver's sizes (`hks` and
     /// `block_size` are bounded by their own checks; [`crate::limits`]).
-    pub fn check_bounds(&self) -> Result<(), String> {
+    pub fn check_bounds(&self) -> crate::Result<()> {
         limits::count(
             "features.eigen.subspace",
             self.eigen.subspace as u64,
@@ -64,7 +64,7 @@ impl FeatureParams {
     }
 
     /// Checks every part; the message names the recipe key.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         self.laplacian.validate()?;
         self.eigen.validate()?;
         self.hks.validate()
@@ -174,7 +174,7 @@ pub fn local_features(mesh: &Mesh, normals: &NormalParams) -> Result<VertexFeatu
 pub fn compute_features(mesh: &Mesh, params: &FeatureParams) -> Result<VertexFeatures> {
     params
         .validate()
-        .map_err(|m| Error::invalid("features", m))?;
+        .map_err(|e| Error::setting("features", e.into_message()))?;
     let mut f = local_features(mesh, &params.normals)?;
     if params.hks.eigenpairs == 0 {
         return Ok(f);

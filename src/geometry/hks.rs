@@ -75,17 +75,23 @@ impl Default for HksParams {
 
 impl HksParams {
     /// Checks the parameters; the message names the recipe key.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         if self.eigenpairs == 1 || self.eigenpairs > 2000 {
-            return Err(format!(
-                "features.hks.eigenpairs must be 0 (off) or between 2 and 2000, not {}",
-                self.eigenpairs
+            return Err(crate::Error::setting(
+                "features.hks",
+                format!(
+                    "features.hks.eigenpairs must be 0 (off) or between 2 and 2000, not {}",
+                    self.eigenpairs
+                ),
             ));
         }
         if self.eigenpairs > 0 && !(1..=1000).contains(&self.steps) {
-            return Err(format!(
-                "features.hks.steps must be between 1 and 1000, not {}",
-                self.steps
+            return Err(crate::Error::setting(
+                "features.hks",
+                format!(
+                    "features.hks.steps must be between 1 and 1000, not {}",
+                    self.steps
+                ),
             ));
         }
         Ok(())
@@ -148,7 +154,7 @@ pub fn heat_times(eigenvalues: &[f64], steps: usize) -> Result<Vec<f64>> {
         .filter(|&l| l > ZERO * lmax)
         .fold(f64::INFINITY, f64::min);
     if !(lmax > 0.0 && l2.is_finite()) {
-        return Err(Error::invalid(
+        return Err(Error::numerical(
             "heat kernel signature",
             "no non-zero eigenvalue: the mesh has no connected part with more than one mode \
              among the computed ones (raise features.hks.eigenpairs)",

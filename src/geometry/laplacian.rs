@@ -47,11 +47,14 @@ impl Default for LaplacianParams {
 
 impl LaplacianParams {
     /// Checks the parameters; the message names the recipe key.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         if !(self.mollify >= 0.0 && self.mollify < 0.1) {
-            return Err(format!(
-                "features.laplacian.mollify must be in [0, 0.1), not {}",
-                self.mollify
+            return Err(crate::Error::setting(
+                "features.laplacian",
+                format!(
+                    "features.laplacian.mollify must be in [0, 0.1), not {}",
+                    self.mollify
+                ),
             ));
         }
         Ok(())
@@ -128,7 +131,7 @@ pub fn cotan_laplacian(
 ) -> Result<Laplacian> {
     let n = positions.len();
     if positions.iter().flatten().any(|c| !c.is_finite()) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "laplacian",
             "a vertex has a non-finite coordinate",
         ));
@@ -158,7 +161,7 @@ pub fn cotan_laplacian(
         0.0
     };
     if used > 0 && !(mean > 0.0) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "laplacian",
             "every triangle has zero size (all its vertices coincide)",
         ));

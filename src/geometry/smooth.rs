@@ -36,7 +36,7 @@ impl Default for TaubinParams {
 
 impl TaubinParams {
     /// The bounds of `[smooth]` ([`crate::limits`]).
-    pub fn check_bounds(&self) -> Result<(), String> {
+    pub fn check_bounds(&self) -> crate::Result<()> {
         limits::count(
             "smooth.iterations",
             self.iterations.into(),
@@ -46,17 +46,20 @@ impl TaubinParams {
     }
 
     /// Checks the parameters; the message names the offending key.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         if !(self.lambda > 0.0 && self.lambda < 1.0) {
-            return Err(format!(
-                "smooth.lambda must be in (0, 1), not {}",
-                self.lambda
+            return Err(crate::Error::setting(
+                "smooth",
+                format!("smooth.lambda must be in (0, 1), not {}", self.lambda),
             ));
         }
         if !(self.mu < -self.lambda && self.mu > -1.0) {
-            return Err(format!(
-                "smooth.mu must be in (-1, -lambda) = (-1, {}), not {}",
-                -self.lambda, self.mu
+            return Err(crate::Error::setting(
+                "smooth",
+                format!(
+                    "smooth.mu must be in (-1, -lambda) = (-1, {}), not {}",
+                    -self.lambda, self.mu
+                ),
             ));
         }
         Ok(())
@@ -169,6 +172,10 @@ mod tests {
             mu: -0.4,
             ..Default::default()
         };
-        assert!(bad.validate().unwrap_err().contains("smooth.mu"));
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("smooth.mu"));
     }
 }

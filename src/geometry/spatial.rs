@@ -50,7 +50,7 @@ impl SurfaceIndex {
             mesh.positions.iter().map(|&p| v(p)).collect(),
             mesh.triangles.clone(),
         )
-        .map_err(|e| Error::invalid("surface index", format!("cannot index the mesh: {e:?}")))?;
+        .map_err(|e| Error::input("surface index", format!("cannot index the mesh: {e:?}")))?;
         Ok(SurfaceIndex {
             trimesh,
             positions: mesh.positions.clone(),

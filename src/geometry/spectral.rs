@@ -106,32 +106,44 @@ impl Default for EigenParams {
 
 impl EigenParams {
     /// Checks the parameters; the message names the recipe key.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         if !(self.tolerance > 0.0 && self.tolerance < 1e-2) {
-            return Err(format!(
-                "features.eigen.tolerance must be in (0, 0.01), not {}",
-                self.tolerance
+            return Err(crate::Error::setting(
+                "features.eigen",
+                format!(
+                    "features.eigen.tolerance must be in (0, 0.01), not {}",
+                    self.tolerance
+                ),
             ));
         }
         if !(1..=64).contains(&self.block_size) {
-            return Err(format!(
-                "features.eigen.block_size must be between 1 and 64, not {}",
-                self.block_size
+            return Err(crate::Error::setting(
+                "features.eigen",
+                format!(
+                    "features.eigen.block_size must be between 1 and 64, not {}",
+                    self.block_size
+                ),
             ));
         }
         if self.max_restarts == 0 {
-            return Err("features.eigen.max_restarts must be at least 1".into());
+            return Err(crate::Error::setting(
+                "features.eigen",
+                "features.eigen.max_restarts must be at least 1",
+            ));
         }
         if self.coarse_vertices != 0 && !(500..=1_000_000).contains(&self.coarse_vertices) {
-            return Err(format!(
+            return Err(crate::Error::setting(
+                "features.eigen",
+                format!(
                 "features.eigen.coarse_vertices must be 0 (off) or between 500 and 1000000, not {}",
                 self.coarse_vertices
+            ),
             ));
         }
         if !(self.shift > 0.0 && self.shift.is_finite()) {
-            return Err(format!(
-                "features.eigen.shift must be positive, not {}",
-                self.shift
+            return Err(crate::Error::setting(
+                "features.eigen",
+                format!("features.eigen.shift must be positive, not {}", self.shift),
             ));
         }
         Ok(())
@@ -183,13 +195,13 @@ pub fn laplace_beltrami_eigen(
 ) -> Result<Eigenpairs> {
     params
         .validate()
-        .map_err(|m| Error::invalid("eigensolver", m))?;
+        .map_err(|e| Error::setting("eigensolver", e.into_message()))?;
     let n_all = lap.n();
     let active: Vec<usize> = (0..n_all).filter(|&v| lap.mass[v] > 0.0).collect();
     let n = active.len();
     let area: f64 = lap.mass.iter().sum();
     if n == 0 || !(area > 0.0) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "eigensolver",
             "the mesh has no triangle with area",
         ));
@@ -320,7 +332,7 @@ pub(crate) fn sym_evd(a: MatRef<'_, f64>) -> Result<(Vec<f64>, Mat<f64>)> {
         MemStack::new(&mut mem),
         Default::default(),
     )
-    .map_err(|e| Error::invalid("eigensolver", format!("dense eigensolver failed: {e:?}")))?;
+    .map_err(|e| Error::numerical("eigensolver", format!("dense eigensolver failed: {e:?}")))?;
     let vals: Vec<f64> = (0..n).map(|i| s[i]).collect();
     Ok((vals, u))
 }
@@ -338,7 +350,7 @@ struct ShiftInvert {
 impl ShiftInvert {
     fn new(l: &SparseColMat<usize, f64>, mass: &[f64], sigma: f64) -> Result<Self> {
         let n = mass.len();
-        let fail = |what: &str| Error::invalid("eigensolver", what.to_string());
+        let fail = |what: &str| Error::numerical("eigensolver", what.to_string());
         // L − σ M: only the diagonal changes.
         let mut a = l.clone();
         {
@@ -556,7 +568,7 @@ fn lanczos(
             continue;
         }
         if info.restarts >= params.max_restarts {
-            return Err(Error::invalid(
+            return Err(Error::numerical(
                 "eigensolver",
                 format!(
                     "only {} of {k} eigenpairs converged after {} restarts; \

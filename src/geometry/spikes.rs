@@ -176,7 +176,7 @@ impl Default for DespikeParams {
 
 impl DespikeParams {
     /// The bounds of `[despike]` ([`crate::limits`]).
-    pub fn check_bounds(&self) -> Result<(), String> {
+    pub fn check_bounds(&self) -> crate::Result<()> {
         limits::count(
             "despike.iterations",
             self.iterations as u64,
@@ -192,29 +192,38 @@ impl DespikeParams {
     }
 
     /// Checks the parameters; the message names the recipe key.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         if !(self.sigmas > 0.0 && self.sigmas.is_finite()) {
-            return Err(format!(
-                "despike.sigmas must be positive, not {}",
-                self.sigmas
+            return Err(crate::Error::setting(
+                "despike",
+                format!("despike.sigmas must be positive, not {}", self.sigmas),
             ));
         }
         if !(self.min_height_mm > 0.0 && self.min_height_mm.is_finite()) {
-            return Err(format!(
-                "despike.min_height_mm must be positive, not {}",
-                self.min_height_mm
+            return Err(crate::Error::setting(
+                "despike",
+                format!(
+                    "despike.min_height_mm must be positive, not {}",
+                    self.min_height_mm
+                ),
             ));
         }
         if !(self.edge_factor >= 0.0 && self.edge_factor.is_finite()) {
-            return Err(format!(
-                "despike.edge_factor must be at least 0, not {}",
-                self.edge_factor
+            return Err(crate::Error::setting(
+                "despike",
+                format!(
+                    "despike.edge_factor must be at least 0, not {}",
+                    self.edge_factor
+                ),
             ));
         }
         if self.iterations > 1000 {
-            return Err(format!(
-                "despike.iterations must be at most 1000, not {}",
-                self.iterations
+            return Err(crate::Error::setting(
+                "despike",
+                format!(
+                    "despike.iterations must be at most 1000, not {}",
+                    self.iterations
+                ),
             ));
         }
         Ok(())
@@ -569,6 +578,7 @@ mod tests {
         }
         .validate()
         .unwrap_err()
+        .to_string()
         .contains("despike.sigmas"));
     }
 }

@@ -106,7 +106,7 @@ impl Tps {
     ) -> Result<Tps> {
         let n = src.len();
         if n != dst.len() {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 "thin-plate spline",
                 format!("{} source points but {} targets", n, dst.len()),
             ));
@@ -116,7 +116,7 @@ impl Tps {
             PolyPart::Similarity => 3,
         };
         if n < min {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 "thin-plate spline",
                 format!(
                     "{n} shared landmarks; the {} fit needs at least {min} (add landmarks to the scan or the reference)",
@@ -125,7 +125,7 @@ impl Tps {
             ));
         }
         if !(lambda >= 0.0 && lambda.is_finite()) {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 "thin-plate spline",
                 format!("regularisation must be finite and >= 0, not {lambda}"),
             ));
@@ -159,7 +159,7 @@ impl Tps {
             let w = weights.map_or(1.0, |w| w[i]);
             if lambda > 0.0 {
                 if !(w > 0.0) {
-                    return Err(Error::invalid(
+                    return Err(Error::input(
                         "thin-plate spline",
                         "weights must be positive",
                     ));
@@ -184,7 +184,7 @@ impl Tps {
             }
         }
         let x = solve_dense(&a, &b).ok_or_else(|| {
-            Error::invalid(
+            Error::input(
                 "thin-plate spline",
                 "the landmarks are degenerate (coincident, or all on one plane for an affine fit); check the landmark files",
             )
@@ -209,7 +209,7 @@ impl Tps {
             }
         }
         if !finite || resid > 1e-6 * scale {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 "thin-plate spline",
                 "the landmark system is singular (coincident or coplanar landmarks); check the landmark files",
             ));
@@ -430,7 +430,7 @@ pub fn umeyama(
     let w = |i: usize| weights.map_or(1.0, |w| w[i]);
     let wsum: f64 = (0..n).map(w).sum();
     if n < 3 || !(wsum > 0.0) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "similarity fit",
             format!("{n} points; at least 3 are needed"),
         ));
@@ -438,7 +438,7 @@ pub fn umeyama(
     // The SVD below iterates without a bound: never give it NaN.
     let finite = |p: &[[f64; 3]]| p.iter().flatten().all(|c| c.is_finite());
     if !(finite(src) && finite(dst) && wsum.is_finite()) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "similarity fit",
             "a point has a non-finite coordinate",
         ));
@@ -462,25 +462,25 @@ pub fn umeyama(
         }
     }
     if !(var > 0.0) {
-        return Err(Error::invalid(
-            "similarity fit",
-            "all source points coincide",
-        ));
+        return Err(Error::input("similarity fit", "all source points coincide"));
     }
     // Finite points can still overflow (coordinates near 1e300); the
     // iteration is bounded besides.
     if !(cov.iter().all(|v| v.is_finite()) && var.is_finite()) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "similarity fit",
             "the points' coordinates overflow (check their units)",
         ));
     }
     let Some(svd) = SVD::try_new(cov, true, true, f64::EPSILON, 10_000) else {
-        return Err(Error::invalid("similarity fit", "the SVD did not converge"));
+        return Err(Error::numerical(
+            "similarity fit",
+            "the SVD did not converge",
+        ));
     };
     let (u, vt) = match (svd.u, svd.v_t) {
         (Some(u), Some(vt)) => (u, vt),
-        _ => return Err(Error::invalid("similarity fit", "SVD failed")),
+        _ => return Err(Error::numerical("similarity fit", "SVD failed")),
     };
     let mut d = Matrix3::<f64>::identity();
     if (u * vt).determinant() < 0.0 {
@@ -490,7 +490,7 @@ pub fn umeyama(
     let trace: f64 = (0..3).map(|k| svd.singular_values[k] * d[(k, k)]).sum();
     let s = trace / var;
     if !(s > 0.0 && s.is_finite()) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "similarity fit",
             "the points are degenerate (collinear or coincident)",
         ));

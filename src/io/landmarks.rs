@@ -387,7 +387,7 @@ pub fn to_json(units: Units, lm: &Landmarks) -> String {
 /// Fails on a non-finite coordinate.
 pub fn write(path: &Path, units: Units, lm: &Landmarks) -> Result<()> {
     if let Some((name, p)) = lm.0.iter().find(|(_, p)| !p.iter().all(|c| c.is_finite())) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             path.display().to_string(),
             format!("landmark {name} has a non-finite coordinate {p:?}; JSON cannot store it"),
         ));

@@ -261,7 +261,7 @@ fn resolve_format(path: &Path, format: Option<Format>) -> Result<Format> {
 /// (unused vertices and equal positions would not survive a round trip).
 pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<()> {
     let format = Format::from_path(path).ok_or_else(|| {
-        Error::invalid(
+        Error::setting(
             path.display().to_string(),
             "cannot tell the output format: use a name ending in .off, .obj, .ply or .txt",
         )
@@ -272,7 +272,7 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<()> {
         Format::Obj => obj::to_bytes(mesh),
         Format::Ply => ply::to_bytes(mesh),
         Format::Stl => {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 path.display().to_string(),
                 "STL cannot keep the vertex order of a mesh: write .off, .obj or .ply",
             ))

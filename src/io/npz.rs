@@ -56,7 +56,7 @@ pub struct Array {
 pub fn npy_bytes(a: &Array) -> Result<Vec<u8>> {
     let n: usize = a.shape.iter().product();
     if n != a.values.len() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "npy",
             format!(
                 "array `{}` has shape {:?} ({n} values) but {} values",
@@ -108,7 +108,7 @@ const DOS_DATE: u16 = (1 << 5) | 1;
 /// The bytes of an `.npz` holding `arrays` in this order.
 pub fn npz_bytes(arrays: &[Array]) -> Result<Vec<u8>> {
     let too_big = |what: &str| {
-        Error::invalid(
+        Error::output(
             "npz",
             format!(
                 "{what} is 4 GiB or more, which needs zip64 (not written); keep fewer components"
@@ -121,7 +121,7 @@ pub fn npz_bytes(arrays: &[Array]) -> Result<Vec<u8>> {
         let data = npy_bytes(a)?;
         let name = format!("{}.npy", a.name);
         if name.len() > u16::MAX as usize {
-            return Err(Error::invalid(
+            return Err(Error::output(
                 "npz",
                 format!("an array name of {} bytes; at most 65,531", a.name.len()),
             ));
@@ -159,7 +159,7 @@ pub fn npz_bytes(arrays: &[Array]) -> Result<Vec<u8>> {
     let cd_offset = u32::try_from(out.len()).map_err(|_| too_big("the archive"))?;
     let cd_size = u32::try_from(central.len()).map_err(|_| too_big("the directory"))?;
     let count = u16::try_from(arrays.len())
-        .map_err(|_| Error::invalid("npz", "more than 65,535 arrays".to_string()))?;
+        .map_err(|_| Error::output("npz", "more than 65,535 arrays".to_string()))?;
     out.extend_from_slice(&central);
     out.extend_from_slice(&END.to_le_bytes());
     out.extend_from_slice(&0u16.to_le_bytes());

@@ -97,7 +97,7 @@ impl Table {
             .collect();
         let schema = Arc::new(Schema::new(fields));
         let arrays: Vec<ArrayRef> = self.columns.into_iter().map(|(_, c)| c.array()).collect();
-        RecordBatch::try_new(schema, arrays).map_err(|e| Error::invalid("table", e.to_string()))
+        RecordBatch::try_new(schema, arrays).map_err(|e| Error::output("table", e.to_string()))
     }
 }
 
@@ -118,7 +118,7 @@ pub fn write_parquet(
         Some(Ok(b)) => b.schema(),
         Some(Err(_)) => return it.next().map(|r| r.map(|_| ())).unwrap_or(Ok(())),
         None => {
-            return Err(Error::invalid(
+            return Err(Error::output(
                 path.display().to_string(),
                 "no rows to write",
             ))
@@ -127,16 +127,16 @@ pub fn write_parquet(
     let mut buf = Vec::new();
     {
         let mut w = ArrowWriter::try_new(&mut buf, first, Some(props()))
-            .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+            .map_err(|e| Error::output(path.display().to_string(), e.to_string()))?;
         for b in it {
             let b = b?;
             w.write(&b)
-                .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+                .map_err(|e| Error::output(path.display().to_string(), e.to_string()))?;
             w.flush()
-                .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+                .map_err(|e| Error::output(path.display().to_string(), e.to_string()))?;
         }
         w.close()
-            .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+            .map_err(|e| Error::output(path.display().to_string(), e.to_string()))?;
     }
     crate::io::write_atomic(path, &buf)
 }
@@ -165,7 +165,7 @@ impl ParquetStream {
     /// Appends a batch as one row group.
     pub fn write(&mut self, b: RecordBatch) -> Result<()> {
         let err = |e: parquet::errors::ParquetError| {
-            Error::invalid(self.path.display().to_string(), e.to_string())
+            Error::output(self.path.display().to_string(), e.to_string())
         };
         if self.writer.is_none() {
             if let Some(d) = self.tmp.parent() {
@@ -177,7 +177,7 @@ impl ParquetStream {
         let w = self
             .writer
             .as_mut()
-            .ok_or_else(|| Error::invalid("parquet", "no writer"))?;
+            .ok_or_else(|| Error::output("parquet", "no writer"))?;
         w.write(&b).map_err(err)?;
         w.flush().map_err(err)
     }
@@ -188,7 +188,7 @@ impl ParquetStream {
             None => Ok(false),
             Some(w) => {
                 w.close()
-                    .map_err(|e| Error::invalid(self.path.display().to_string(), e.to_string()))?;
+                    .map_err(|e| Error::output(self.path.display().to_string(), e.to_string()))?;
                 std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
                 Ok(true)
             }

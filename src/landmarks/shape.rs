@@ -61,7 +61,7 @@ impl ShapeParams {
         names.sort();
         names.dedup();
         if names.len() != self.landmarks.len() || names.len() <= MIN_FIT {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 format!(
                     "landmarks = {:?}; give at least {} different names",
@@ -71,10 +71,10 @@ impl ShapeParams {
             ));
         }
         if self.modes == 0 {
-            return Err(Error::invalid(ctx, "modes = 0; give at least 1"));
+            return Err(Error::setting(ctx, "modes = 0; give at least 1"));
         }
         if !(self.threshold_mm > 0.0 && self.threshold_mm.is_finite()) {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 format!(
                     "threshold_mm = {}; give a finite value > 0",
@@ -83,7 +83,7 @@ impl ShapeParams {
             ));
         }
         if self.max_flagged + MIN_FIT > self.landmarks.len() {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 format!(
                     "max_flagged = {} of {} landmarks would leave fewer than {MIN_FIT} to fit; lower it",
@@ -150,7 +150,7 @@ impl ShapeModel {
         let n = params.landmarks.len();
         let f = configurations.len();
         if f < params.modes + 2 {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 ctx,
                 format!(
                     "{f} training faces have all of {:?}; give at least modes + 2 = {}, or lower modes",
@@ -160,7 +160,7 @@ impl ShapeModel {
             ));
         }
         if let Some(c) = configurations.iter().find(|c| c.len() != n) {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 ctx,
                 format!("a configuration has {} points, not {n}", c.len()),
             ));
@@ -239,7 +239,7 @@ impl ShapeModel {
         if ok {
             Ok(())
         } else {
-            Err(Error::invalid(
+            Err(Error::input(
                 "trained landmark model, shape model",
                 "its mean, modes and variances do not fit its landmarks; retrain the model",
             ))
@@ -296,7 +296,7 @@ impl ShapeModel {
             }
         }
         let c = a.cholesky().map(|ch| ch.solve(&b)).ok_or_else(|| {
-            Error::invalid("shape model fit", "the normal equations are singular")
+            Error::numerical("shape model fit", "the normal equations are singular")
         })?;
         Ok((0..self.mean.len())
             .map(|i| {

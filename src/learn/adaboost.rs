@@ -34,7 +34,7 @@ impl AdaBoostParams {
             1,
             crate::limits::ADABOOST_ROUNDS,
         )
-        .map_err(|m| Error::invalid("adaboost parameters", m))
+        .map_err(|e| Error::setting("adaboost parameters", e.into_message()))
     }
 }
 
@@ -84,7 +84,7 @@ impl AdaBoost {
         params.validate()?;
         let n = data.rows();
         if u32::try_from(n).is_err() {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 "adaboost training",
                 format!("{n} rows; at most {} fit the row index", u32::MAX),
             ));
@@ -132,43 +132,49 @@ impl AdaBoost {
     /// `rounds` stumps: every stump reads a feature below `dim`, has a
     /// finite threshold, a polarity of +1 or -1 and a finite vote of at
     /// least 0. The message starts with the field (`stumps[3].feature`).
-    pub fn check(&self, dim: usize, rounds: usize) -> std::result::Result<(), String> {
+    pub fn check(&self, dim: usize, rounds: usize) -> crate::Result<()> {
         if self.dim != dim {
-            return Err(format!(
-                "dim: {}; the descriptor has {dim} entries",
-                self.dim
+            return Err(crate::Error::input(
+                "landmark model",
+                format!("dim: {}; the descriptor has {dim} entries", self.dim),
             ));
         }
         if self.stumps.len() > rounds {
-            return Err(format!(
-                "stumps: {}; training makes at most rounds = {rounds}",
-                self.stumps.len()
+            return Err(crate::Error::input(
+                "landmark model",
+                format!(
+                    "stumps: {}; training makes at most rounds = {rounds}",
+                    self.stumps.len()
+                ),
             ));
         }
         for (k, st) in self.stumps.iter().enumerate() {
             if st.feature >= dim {
-                return Err(format!(
-                    "stumps[{k}].feature: {}; the descriptor's entries are 0 to {}",
-                    st.feature,
-                    dim.saturating_sub(1)
+                return Err(crate::Error::input(
+                    "landmark model",
+                    format!(
+                        "stumps[{k}].feature: {}; the descriptor's entries are 0 to {}",
+                        st.feature,
+                        dim.saturating_sub(1)
+                    ),
                 ));
             }
             if !st.threshold.is_finite() {
-                return Err(format!(
-                    "stumps[{k}].threshold: {}; must be finite",
-                    st.threshold
+                return Err(crate::Error::input(
+                    "landmark model",
+                    format!("stumps[{k}].threshold: {}; must be finite", st.threshold),
                 ));
             }
             if st.polarity != 1.0 && st.polarity != -1.0 {
-                return Err(format!(
-                    "stumps[{k}].polarity: {}; must be 1 or -1",
-                    st.polarity
+                return Err(crate::Error::input(
+                    "landmark model",
+                    format!("stumps[{k}].polarity: {}; must be 1 or -1", st.polarity),
                 ));
             }
             if !(st.alpha.is_finite() && st.alpha >= 0.0) {
-                return Err(format!(
-                    "stumps[{k}].alpha: {}; must be finite and >= 0",
-                    st.alpha
+                return Err(crate::Error::input(
+                    "landmark model",
+                    format!("stumps[{k}].alpha: {}; must be finite and >= 0", st.alpha),
                 ));
             }
         }

@@ -72,7 +72,7 @@ impl MlpParams {
     pub fn validate(&self) -> Result<()> {
         let ctx = "mlp parameters";
         if self.hidden.is_empty() || self.hidden.len() > 2 || self.hidden.contains(&0) {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 format!(
                     "hidden = {:?}; give one or two hidden layer sizes, each at least 1",
@@ -81,14 +81,14 @@ impl MlpParams {
             ));
         }
         if self.epochs == 0 || self.batch == 0 || self.ensemble == 0 {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 "epochs, batch and ensemble must be at least 1",
             ));
         }
         let bound = |k: &str, v: usize, hi: u64| {
             crate::limits::count(&format!("mlp.{k}"), v as u64, 1, hi)
-                .map_err(|m| Error::invalid(ctx, m))
+                .map_err(|e| Error::setting(ctx, e.into_message()))
         };
         for &h in &self.hidden {
             bound("hidden", h, crate::limits::MLP_HIDDEN)?;
@@ -96,7 +96,7 @@ impl MlpParams {
         bound("epochs", self.epochs, crate::limits::MLP_EPOCHS)?;
         bound("ensemble", self.ensemble, crate::limits::MLP_ENSEMBLE)?;
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 format!(
                     "learning_rate = {}; give a finite value > 0",
@@ -105,7 +105,7 @@ impl MlpParams {
             ));
         }
         if !(self.l2 >= 0.0 && self.l2.is_finite()) {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 format!("l2 = {}; give a finite value >= 0", self.l2),
             ));
@@ -265,7 +265,7 @@ impl Mlp {
             .iter()
             .any(|l| l.w.iter().chain(&l.b).any(|v| !v.is_finite()))
         {
-            return Err(Error::invalid(
+            return Err(Error::numerical(
                 "mlp training",
                 "the weights diverged to non-finite values; lower learning_rate or standardise the features",
             ));
@@ -286,46 +286,58 @@ impl Mlp {
     /// hidden... -> 1`, each with `inputs x outputs` finite weights and
     /// `outputs` finite biases. The message starts with the field
     /// (`layers[1].w`, ...).
-    pub fn check(&self, dim: usize, hidden: &[usize]) -> std::result::Result<(), String> {
+    pub fn check(&self, dim: usize, hidden: &[usize]) -> crate::Result<()> {
         let mut sizes = vec![dim];
         sizes.extend_from_slice(hidden);
         sizes.push(1);
         if self.layers.len() != sizes.len() - 1 {
-            return Err(format!(
-                "layers: {} layers; {} hidden layer(s) of {hidden:?} and the output make {}",
-                self.layers.len(),
-                hidden.len(),
-                sizes.len() - 1
+            return Err(crate::Error::input(
+                "landmark model",
+                format!(
+                    "layers: {} layers; {} hidden layer(s) of {hidden:?} and the output make {}",
+                    self.layers.len(),
+                    hidden.len(),
+                    sizes.len() - 1
+                ),
             ));
         }
         for (k, (l, io)) in self.layers.iter().zip(sizes.windows(2)).enumerate() {
             if (l.inputs, l.outputs) != (io[0], io[1]) {
-                return Err(format!(
+                return Err(crate::Error::input("landmark model", format!(
                     "layers[{k}]: {} inputs and {} outputs; expected {} and {} (the network is {sizes:?})",
                     l.inputs, l.outputs, io[0], io[1]
-                ));
+                )));
             }
             if l.w.len() != l.inputs * l.outputs {
-                return Err(format!(
-                    "layers[{k}].w: {} weights; inputs x outputs = {} x {} = {}",
-                    l.w.len(),
-                    l.inputs,
-                    l.outputs,
-                    l.inputs * l.outputs
+                return Err(crate::Error::input(
+                    "landmark model",
+                    format!(
+                        "layers[{k}].w: {} weights; inputs x outputs = {} x {} = {}",
+                        l.w.len(),
+                        l.inputs,
+                        l.outputs,
+                        l.inputs * l.outputs
+                    ),
                 ));
             }
             if l.b.len() != l.outputs {
-                return Err(format!(
-                    "layers[{k}].b: {} biases for {} outputs",
-                    l.b.len(),
-                    l.outputs
+                return Err(crate::Error::input(
+                    "landmark model",
+                    format!(
+                        "layers[{k}].b: {} biases for {} outputs",
+                        l.b.len(),
+                        l.outputs
+                    ),
                 ));
             }
             for (name, v) in [("w", &l.w), ("b", &l.b)] {
                 if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                    return Err(format!(
-                        "layers[{k}].{name}[{i}]: {} is not finite; weights must be finite",
-                        v[i]
+                    return Err(crate::Error::input(
+                        "landmark model",
+                        format!(
+                            "layers[{k}].{name}[{i}]: {} is not finite; weights must be finite",
+                            v[i]
+                        ),
                     ));
                 }
             }

@@ -80,13 +80,13 @@ impl Samples {
     /// the caller in the error.
     pub fn validate(&self, context: &str) -> Result<()> {
         if self.dim == 0 {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 context,
                 "samples have 0 features; give at least one feature per row",
             ));
         }
         if self.x.len() != self.y.len() * self.dim {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 context,
                 format!(
                     "{} feature values for {} labels of {} features each; every row needs exactly {} values",
@@ -98,7 +98,7 @@ impl Samples {
             ));
         }
         if let Some(i) = self.x.iter().position(|v| !v.is_finite()) {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 context,
                 format!(
                     "feature {} of row {} is {}; features must be finite (drop or repair such vertices)",
@@ -116,7 +116,7 @@ impl Samples {
         self.validate(context)?;
         let [neg, pos] = self.class_counts();
         if neg == 0 || pos == 0 {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 context,
                 format!(
                     "training needs samples of both classes, found {neg} of class 0 and {pos} of class 1"
@@ -145,7 +145,7 @@ impl Standardiser {
         data.validate("standardiser")?;
         let n = data.rows();
         if n == 0 {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 "standardiser",
                 "no rows to compute statistics from; give at least one sample",
             ));
@@ -185,22 +185,31 @@ impl Standardiser {
 
     /// Checks loaded statistics for `dim` features: finite means, finite
     /// positive deviations. The message starts with the field.
-    pub fn check(&self, dim: usize) -> std::result::Result<(), String> {
+    pub fn check(&self, dim: usize) -> crate::Result<()> {
         for (name, v) in [("mean", &self.mean), ("std", &self.std)] {
             if v.len() != dim {
-                return Err(format!(
-                    "{name}: {} values; the descriptor has {dim} entries",
-                    v.len()
+                return Err(crate::Error::input(
+                    "landmark model",
+                    format!(
+                        "{name}: {} values; the descriptor has {dim} entries",
+                        v.len()
+                    ),
                 ));
             }
         }
         if let Some(i) = self.mean.iter().position(|m| !m.is_finite()) {
-            return Err(format!("mean[{i}]: {} is not finite", self.mean[i]));
+            return Err(crate::Error::input(
+                "landmark model",
+                format!("mean[{i}]: {} is not finite", self.mean[i]),
+            ));
         }
         if let Some(i) = self.std.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
-            return Err(format!(
-                "std[{i}]: {}; deviations must be finite and > 0",
-                self.std[i]
+            return Err(crate::Error::input(
+                "landmark model",
+                format!(
+                    "std[{i}]: {}; deviations must be finite and > 0",
+                    self.std[i]
+                ),
             ));
         }
         Ok(())
@@ -315,40 +324,54 @@ impl Classifier {
     /// Checks a loaded classifier against what [`fit`](Self::fit) makes of
     /// `spec` on `dim` features (its kind, an ensemble's size, every
     /// member's shape and weights). The message starts with the field.
-    pub fn check(&self, dim: usize, spec: &ClassifierSpec) -> std::result::Result<(), String> {
+    pub fn check(&self, dim: usize, spec: &ClassifierSpec) -> crate::Result<()> {
         match (self, spec) {
             (Classifier::Mlp(m), ClassifierSpec::Mlp(p)) if p.ensemble == 1 => {
-                m.check(dim, &p.hidden).map_err(|e| format!("mlp.{e}"))
+                m.check(dim, &p.hidden).map_err(|e| {
+                    crate::Error::input("landmark model", format!("mlp.{}", e.into_message()))
+                })
             }
             (Classifier::MlpEnsemble(ms), ClassifierSpec::Mlp(p)) if p.ensemble > 1 => {
                 if ms.len() != p.ensemble {
-                    return Err(format!(
-                        "mlp_ensemble: {} networks; the settings say ensemble = {}",
-                        ms.len(),
-                        p.ensemble
+                    return Err(crate::Error::input(
+                        "landmark model",
+                        format!(
+                            "mlp_ensemble: {} networks; the settings say ensemble = {}",
+                            ms.len(),
+                            p.ensemble
+                        ),
                     ));
                 }
                 for (k, m) in ms.iter().enumerate() {
-                    m.check(dim, &p.hidden)
-                        .map_err(|e| format!("mlp_ensemble[{k}].{e}"))?;
+                    m.check(dim, &p.hidden).map_err(|e| {
+                        crate::Error::input(
+                            "landmark model",
+                            format!("mlp_ensemble[{k}].{}", e.into_message()),
+                        )
+                    })?;
                 }
                 Ok(())
             }
             (Classifier::Adaboost(a), ClassifierSpec::Adaboost(p)) => {
-                a.check(dim, p.rounds).map_err(|e| format!("adaboost.{e}"))
+                a.check(dim, p.rounds).map_err(|e| {
+                    crate::Error::input("landmark model", format!("adaboost.{}", e.into_message()))
+                })
             }
-            (c, s) => Err(format!(
-                ": a {} classifier where the settings train {}",
-                match c {
-                    Classifier::Mlp(_) => "single MLP",
-                    Classifier::MlpEnsemble(_) => "MLP ensemble",
-                    Classifier::Adaboost(_) => "AdaBoost",
-                },
-                match s {
-                    ClassifierSpec::Mlp(p) if p.ensemble > 1 => "an MLP ensemble",
-                    ClassifierSpec::Mlp(_) => "a single MLP",
-                    ClassifierSpec::Adaboost(_) => "AdaBoost",
-                }
+            (c, s) => Err(crate::Error::input(
+                "landmark model",
+                format!(
+                    ": a {} classifier where the settings train {}",
+                    match c {
+                        Classifier::Mlp(_) => "single MLP",
+                        Classifier::MlpEnsemble(_) => "MLP ensemble",
+                        Classifier::Adaboost(_) => "AdaBoost",
+                    },
+                    match s {
+                        ClassifierSpec::Mlp(p) if p.ensemble > 1 => "an MLP ensemble",
+                        ClassifierSpec::Mlp(_) => "a single MLP",
+                        ClassifierSpec::Adaboost(_) => "AdaBoost",
+                    }
+                ),
             )),
         }
     }
@@ -424,7 +447,7 @@ pub fn cross_validate(
     data.validate_two_classes(ctx)?;
     let k = opts.folds;
     if k < 2 {
-        return Err(Error::invalid(ctx, format!("{k} folds; use at least 2")));
+        return Err(Error::setting(ctx, format!("{k} folds; use at least 2")));
     }
     let fold = fold_of_rows(data, groups, k, opts.seed)?;
     let results: Vec<Result<([usize; 2], [usize; 2])>> = (0..k)
@@ -445,7 +468,7 @@ pub fn cross_validate(
             train
                 .validate_two_classes(&format!("cross-validation fold {f}"))
                 .map_err(|e| {
-                    Error::invalid(
+                    Error::input(
                         ctx,
                         format!("{e}; use fewer folds or more data of the rare class"),
                     )
@@ -491,7 +514,7 @@ fn fold_of_rows(data: &Samples, groups: Option<&[u32]>, k: usize, seed: u64) -> 
     match groups {
         Some(g) => {
             if g.len() != n {
-                return Err(Error::invalid(
+                return Err(Error::input(
                     ctx,
                     format!(
                         "{} group ids for {n} rows; give one group id per row",
@@ -503,7 +526,7 @@ fn fold_of_rows(data: &Samples, groups: Option<&[u32]>, k: usize, seed: u64) -> 
             ids.sort_unstable();
             ids.dedup();
             if ids.len() < k {
-                return Err(Error::invalid(
+                return Err(Error::input(
                     ctx,
                     format!(
                         "{} groups for {k} folds; use at most as many folds as groups (faces)",
@@ -524,7 +547,7 @@ fn fold_of_rows(data: &Samples, groups: Option<&[u32]>, k: usize, seed: u64) -> 
             for class in [false, true] {
                 let mut rows: Vec<usize> = (0..n).filter(|&i| data.y[i] == class).collect();
                 if rows.len() < k {
-                    return Err(Error::invalid(
+                    return Err(Error::input(
                         ctx,
                         format!(
                             "{} rows of class {} for {k} folds; use at most as many folds as rows of each class",

@@ -76,7 +76,7 @@ impl Mesh {
             .iter()
             .position(|p| !p.iter().all(|c| c.is_finite()))
         {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 context,
                 format!(
                     "vertex {i} has a non-finite coordinate {:?}",
@@ -90,7 +90,7 @@ impl Mesh {
             .iter()
             .position(|t| t.iter().any(|&i| i >= n))
         {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 context,
                 format!(
                     "triangle {t} {:?} refers to a vertex beyond the {n} vertices",
@@ -100,7 +100,7 @@ impl Mesh {
         }
         if let Some(c) = &self.colors {
             if c.len() != self.positions.len() {
-                return Err(Error::invalid(
+                return Err(Error::input(
                     context,
                     format!("{} colours for {} vertices", c.len(), self.positions.len()),
                 ));

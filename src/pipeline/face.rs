@@ -106,7 +106,7 @@ pub(super) fn front(
     };
     if let Some(why) = verdict.as_ref().and_then(|v| v.reason.clone()) {
         return Err(
-            Error::invalid(face.path.display().to_string(), why).at_stage(RejectCode::FaceCheck)
+            Error::input(face.path.display().to_string(), why).at_stage(RejectCode::FaceCheck)
         );
     }
     let features = match &keys.features {

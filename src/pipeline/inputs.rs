@@ -41,10 +41,10 @@ pub fn split_of(id: &str, seed: u64, test_fraction: f64) -> &'static str {
 /// is listed, so that the build rejects it by name instead of dropping it.
 pub fn discover(plan: &Plan) -> Result<Vec<FaceInput>> {
     let glob = globset::Glob::new(&plan.glob)
-        .map_err(|e| Error::invalid("input.glob", e.to_string()))?
+        .map_err(|e| Error::setting("input.glob", e.to_string()))?
         .compile_matcher();
     if !plan.folder.is_dir() {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             plan.folder.display().to_string(),
             "the input folder does not exist; check input.folder in the recipe",
         ));
@@ -53,7 +53,7 @@ pub fn discover(plan: &Plan) -> Result<Vec<FaceInput>> {
     let mut found = Vec::new();
     for entry in walkdir::WalkDir::new(&plan.folder).sort_by_file_name() {
         let entry =
-            entry.map_err(|e| Error::invalid(plan.folder.display().to_string(), e.to_string()))?;
+            entry.map_err(|e| Error::input(plan.folder.display().to_string(), e.to_string()))?;
         if entry.depth() == 0 {
             continue;
         }
@@ -340,7 +340,7 @@ pub fn ensure_input(plan: &Plan) -> Result<Option<String>> {
 /// landmark file readable, truth hash).
 pub(super) fn hash_inputs(face: &FaceInput) -> Result<(String, Vec<u8>, String, bool, String)> {
     if face.path.is_dir() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             face.path.display().to_string(),
             "not a file but a folder whose name matches input.glob: rename it, or narrow input.glob",
         ));

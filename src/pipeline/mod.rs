@@ -138,7 +138,7 @@ pub fn build_shard(plan: &Plan, opts: &BuildOptions, shard: Shard) -> Result<Bui
     }
     pool.install(|| {
         if !input_ready(plan) {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 plan.folder.display().to_string(),
                 format!(
                     "the recipe's {:?} input is not generated yet, and a shard never generates it \
@@ -191,7 +191,7 @@ pub fn input_ready(plan: &Plan) -> bool {
 /// generated input that is not there yet, an error (nothing would be kept).
 pub fn cache_entries(plan: &Plan) -> Result<(BTreeSet<(String, StageKey)>, usize)> {
     if !input_ready(plan) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             plan.folder.display().to_string(),
             "the recipe's input is not generated, so its faces' cache entries cannot be told: \
              build it (or `build-corpus train RECIPE --if-missing`) first",
@@ -239,7 +239,7 @@ fn kept(plan: &Plan, why: String, rejected: &[(String, Rejection)]) -> Error {
         m.push_str(&format!("\n  ... and {} more", rejected.len() - 20));
     }
     m.push_str("\nnothing was published: the previous corpus (if any) was kept");
-    Error::invalid(plan.output.display().to_string(), m)
+    Error::input(plan.output.display().to_string(), m)
 }
 
 /// The landmark model a build detects with (none when it does not): the
@@ -265,7 +265,7 @@ fn build_model(
     }
     if !plan.model.is_file() && plan.mode == InputMode::Stress {
         // Its faces are test faces: a benchmark never trains on them.
-        return Err(Error::invalid(
+        return Err(Error::input(
             plan.model.display().to_string(),
             "the stress benchmark evaluates a trained model and never trains one: train it \
              first (for recipes/stress.toml: `build-corpus train recipes/sfm.toml`), or set \
@@ -274,7 +274,7 @@ fn build_model(
     }
     if !plan.model.is_file() {
         if !may_train {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 plan.model.display().to_string(),
                 format!(
                     "no landmark model here, and a shard never trains one (its siblings would each \
@@ -444,7 +444,7 @@ fn build_in_pool(plan: &Plan, opts: &BuildOptions, start: Instant) -> Result<Bui
     }
     let faces = discover(plan)?;
     if faces.is_empty() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             plan.folder.display().to_string(),
             format!("no file matches input.glob = \"{}\"", plan.glob),
         ));

@@ -50,7 +50,7 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(n) = threads {
         if !(1..=MAX_THREADS).contains(&n) {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 "threads",
                 format!("{n} worker threads: give 1 to {MAX_THREADS}"),
             ));
@@ -59,7 +59,7 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     }
     builder
         .build()
-        .map_err(|e| Error::invalid("threads", e.to_string()))
+        .map_err(|e| Error::setting("threads", e.to_string()))
 }
 
 /// One shard of a build split over machines: shard `index` of `count`

@@ -89,7 +89,7 @@ pub fn load_reference(plan: &Plan) -> Result<(Reference, StageKey)> {
         ),
     );
     let reference = Reference::new(mesh, lms, plan.register.refit.samples).map_err(|e| {
-        Error::invalid(
+        Error::input(
             format!(
                 "{} (landmarks {})",
                 plan.reference_mesh.display(),
@@ -108,7 +108,7 @@ pub fn load_reference(plan: &Plan) -> Result<(Reference, StageKey)> {
                 &reference.landmarks,
                 plan.register.prior.components,
             )
-            .map_err(|e| Error::invalid("register.prior.model", e.to_string()))?;
+            .map_err(|e| e.within("register.prior.model"))?;
             reference.with_prior(prior)
         }
     };
@@ -197,7 +197,7 @@ pub fn prepare(
     } else if params.landmarks_optional {
         Landmarks::new()
     } else {
-        return Err(Error::invalid(
+        return Err(Error::input(
             face.landmarks.display().to_string(),
             "the scan's landmark file is missing (set input.landmarks in the recipe, or landmarks.source = \"detect\")",
         )
@@ -208,7 +208,7 @@ pub fn prepare(
             let m = io::read_mesh(p, None, &io::ReadOptions::default())
                 .map_err(|e| e.at_stage(RejectCode::Truth))?;
             if m.n_vertices() != n_reference {
-                return Err(Error::invalid(
+                return Err(Error::input(
                     p.display().to_string(),
                     format!(
                         "ground truth has {} vertices; the reference has {n_reference}",
@@ -252,7 +252,7 @@ pub fn prepare_mesh(
     let input_triangles = mesh.n_triangles() as u32;
     let cleaned = clean::clean(&mesh, clean_params.components);
     if cleaned.mesh.n_triangles() == 0 {
-        return Err(Error::invalid(
+        return Err(Error::input(
             path.display().to_string(),
             "no triangles are left after cleaning (the file holds no usable surface)",
         ));
@@ -260,7 +260,7 @@ pub fn prepare_mesh(
     let ms_clean = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
     let mm_per_unit = normalise::unit_height_scale(&cleaned.mesh).ok_or_else(|| {
-        Error::invalid(
+        Error::input(
             path.display().to_string(),
             "the scan is flat along the up axis; check the up axis (input.up, --up)",
         )
@@ -296,7 +296,7 @@ pub fn orient_stage(mut scan: PreparedScan, path: &Path) -> Result<PreparedScan>
     let t = Instant::now();
     let normals = scan.mesh.vertex_normals();
     let found = pose::estimate_frame(&scan.mesh, &normals).ok_or_else(|| {
-        Error::invalid(
+        Error::input(
             path.display().to_string(),
             format!(
                 "the frame search (input.up = \"auto\") needs at least 100 vertices, not {}; give input.up and input.front (--up, --front)",
@@ -305,7 +305,7 @@ pub fn orient_stage(mut scan: PreparedScan, path: &Path) -> Result<PreparedScan>
         )
     })?;
     let turn = FrameTransform::new(found.up, found.front, 1.0)
-        .map_err(|m| Error::invalid(path.display().to_string(), m))?;
+        .map_err(|e| Error::input(path.display().to_string(), e.into_message()))?;
     for p in &mut scan.mesh.positions {
         *p = turn.apply(*p);
     }
@@ -318,7 +318,7 @@ pub fn orient_stage(mut scan: PreparedScan, path: &Path) -> Result<PreparedScan>
         }
     }
     scan.mm_per_unit = normalise::unit_height_scale(&scan.mesh).ok_or_else(|| {
-        Error::invalid(
+        Error::input(
             path.display().to_string(),
             "the scan is flat along the up axis the frame search found; give input.up and input.front (--up, --front)",
         )
@@ -365,7 +365,7 @@ pub fn face_check_stage(
     }
     match face_check_verdict(scan, params).reason {
         None => Ok(()),
-        Some(why) => Err(Error::invalid(path.display().to_string(), why)),
+        Some(why) => Err(Error::input(path.display().to_string(), why)),
     }
 }
 
@@ -415,7 +415,7 @@ pub fn features_stage(
 ) -> Result<FeatureArtefact> {
     let t = Instant::now();
     let f = features::compute_features(&scan.mesh, params)
-        .map_err(|e| Error::invalid(path.display().to_string(), format!("features: {e}")))?;
+        .map_err(|e| e.within(format!("{}: features", path.display())))?;
     let features = CompactFeatures::new(&f, keep);
     Ok(FeatureArtefact {
         features,
@@ -461,8 +461,7 @@ pub fn register_and_measure(
     path: &Path,
 ) -> Result<Measured> {
     let landmarks = &registration_landmarks(scan, detected, use_only);
-    let index = SurfaceIndex::new(&scan.mesh)
-        .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+    let index = SurfaceIndex::new(&scan.mesh).map_err(|e| e.within(path.display().to_string()))?;
     let names = reference.landmarks.shared_names(landmarks);
     let landmark_gates = {
         let src: Vec<[f64; 3]> = names
@@ -484,7 +483,7 @@ pub fn register_and_measure(
         }
     }
     let reg = register::register(reference, &index, landmarks, params)
-        .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+        .map_err(|e| e.within(path.display().to_string()))?;
     let t = Instant::now();
     let covered = scan
         .truth

@@ -65,7 +65,7 @@ pub(super) fn check_model_expert(
     if diff.is_empty() {
         return Ok(());
     }
-    Err(Error::invalid(
+    Err(Error::setting(
         path.display().to_string(),
         format!(
             "the landmark model was trained on the expert rules' landmarks with other [landmarks.expert] thresholds than the recipe's ({}): set the recipe's to the model's, or retrain it with `build-corpus train` (or delete it)",
@@ -89,7 +89,7 @@ pub(super) fn check_model_reference(
             .get(*n)
             .is_some_and(|q| crate::mesh::dist(*p, q) < 1e-6);
         if !same {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 path.display().to_string(),
                 format!(
                     "the landmark model was trained against another reference (its {} differs); \
@@ -184,7 +184,7 @@ pub fn train_markdown(report: &TrainReport, blake3: &str) -> String {
 /// report (`<model>.report.md`, `.report.json`).
 pub fn train(plan: &Plan, opts: &BuildOptions) -> Result<TrainOutcome> {
     if plan.mode == InputMode::Stress {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             plan.recipe_path.display().to_string(),
             "a stress benchmark's faces are test faces and are never trained on: train the model \
              with its own recipe (e.g. recipes/sfm.toml) and name it in [landmarks] model",
@@ -281,7 +281,7 @@ pub(super) fn train_in_pool(
         })
         .collect();
     if training.is_empty() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             plan.model.display().to_string(),
             "no training face: the train split has no scan with a landmark file; add landmark files, \
              point landmarks.model to a trained model, or set landmarks.trained = false",
@@ -312,7 +312,7 @@ pub(super) fn train_in_pool(
     let base = plan.model.with_extension("");
     io::write_atomic(&base.with_extension("report.md"), markdown.as_bytes())?;
     let json = serde_json::to_vec_pretty(&report)
-        .map_err(|e| Error::invalid("train report", e.to_string()))?;
+        .map_err(|e| Error::output("train report", e.to_string()))?;
     io::write_atomic(&base.with_extension("report.json"), &json)?;
     Ok(TrainOutcome {
         model_path: plan.model.clone(),

@@ -113,7 +113,7 @@ pub fn read_release_manifest(dir: &Path) -> Result<ReleaseManifest> {
     let p = dir.join("manifest.json");
     let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
     serde_json::from_slice(&bytes).map_err(|e| {
-        Error::invalid(
+        Error::input(
             p.display().to_string(),
             format!("not a release manifest ({e}); is this a release folder made by build-corpus release?"),
         )
@@ -138,7 +138,7 @@ pub fn read_sealed(dir: &Path, sealed: &Path, expected_blake3: &str) -> Result<S
     let bytes = std::fs::read(&mp).map_err(|e| Error::io(&mp, e))?;
     let h = blake3::hash(&bytes).to_hex().to_string();
     if h != expected_blake3 {
-        return Err(Error::invalid(
+        return Err(Error::input(
             mp.display().to_string(),
             format!(
                 "has blake3 {h}, but the release {} recorded {expected_blake3}: this is not its sealed part, or it changed",
@@ -147,7 +147,7 @@ pub fn read_sealed(dir: &Path, sealed: &Path, expected_blake3: &str) -> Result<S
         ));
     }
     let m: SealedManifest = serde_json::from_slice(&bytes).map_err(|e| {
-        Error::invalid(
+        Error::input(
             mp.display().to_string(),
             format!("not a sealed manifest ({e})"),
         )
@@ -155,7 +155,7 @@ pub fn read_sealed(dir: &Path, sealed: &Path, expected_blake3: &str) -> Result<S
     for f in &m.files {
         let p = sealed.join(&f.path);
         if leaves_folder(Path::new(&f.path)) {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 mp.display().to_string(),
                 format!(
                     "lists `{}`, a path outside the sealed folder; the manifest is damaged",
@@ -165,7 +165,7 @@ pub fn read_sealed(dir: &Path, sealed: &Path, expected_blake3: &str) -> Result<S
         }
         let (fh, n) = hash_file(&p)?;
         if fh != f.blake3 || n != f.size {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 p.display().to_string(),
                 format!(
                     "changed since the release ({n} bytes, blake3 {fh}; the sealed manifest says {} bytes, blake3 {})",

@@ -22,7 +22,7 @@ pub struct Columns {
 }
 
 fn pq_err(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::invalid(
+    Error::input(
         path.display().to_string(),
         format!("cannot read this Parquet table ({e}); rebuild the corpus"),
     )
@@ -77,7 +77,7 @@ impl Columns {
                 .column_by_name(name)
                 .ok_or_else(|| missing(&self.path, name))?;
             let cast = arrow::compute::cast(col, to).map_err(|e| {
-                Error::invalid(
+                Error::input(
                     self.path.display().to_string(),
                     format!("column `{name}` is not {to} ({e}); see schemas/tables.md"),
                 )
@@ -137,7 +137,7 @@ impl Columns {
 }
 
 fn missing(path: &Path, name: &str) -> Error {
-    Error::invalid(
+    Error::input(
         path.display().to_string(),
         format!("no column `{name}` (schemas/tables.md lists the columns); rebuild the corpus with this tool version"),
     )
@@ -246,7 +246,7 @@ pub fn manifest(dir: &Path) -> Result<(Manifest, String)> {
     let p = dir.join("manifest.json");
     let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
     let m: Manifest = serde_json::from_slice(&bytes).map_err(|e| {
-        Error::invalid(
+        Error::input(
             p.display().to_string(),
             format!("not a corpus manifest ({e}); rebuild the corpus"),
         )
@@ -480,7 +480,7 @@ pub fn regions(dir: &Path, n_vertices: usize) -> Result<Option<Vec<u8>>> {
     let t = Columns::read(&p, &["vertex", "region"])?;
     let (v, r) = (t.u32("vertex")?, t.text("region")?);
     if v.len() != n_vertices {
-        return Err(Error::invalid(
+        return Err(Error::input(
             p.display().to_string(),
             format!(
                 "has {} rows, the reference {n_vertices} vertices; rebuild the corpus",
@@ -491,7 +491,7 @@ pub fn regions(dir: &Path, n_vertices: usize) -> Result<Option<Vec<u8>>> {
     let mut labels = vec![(REGIONS.len() - 1) as u8; n_vertices];
     for (row, (v, r)) in v.iter().zip(&r).enumerate() {
         let (Some(v), Some(k)) = (v.filter(|v| (*v as usize) < n_vertices), index(r)) else {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 format!("{} row {}", p.display(), row + 1),
                 format!(
                     "vertex {v:?} region `{r}`: expected a reference vertex below {n_vertices} and one of {}; rebuild the corpus",
@@ -514,7 +514,7 @@ pub fn model(dir: &Path) -> Result<Option<(ModelInfo, Vec<Row>)>> {
     }
     let text = std::fs::read_to_string(&info_path).map_err(|e| Error::io(&info_path, e))?;
     let info: ModelInfo = serde_json::from_str(&text).map_err(|e| {
-        Error::invalid(
+        Error::input(
             info_path.display().to_string(),
             format!("not a shape model description ({e}); rebuild the corpus"),
         )

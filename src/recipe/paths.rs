@@ -122,41 +122,46 @@ pub(super) fn check_output(
 /// one holding it. Whether the folder is one
 /// the build made is checked when a build starts
 /// ([`crate::corpus::own::claim_cache`]).
-pub fn check_cache(
-    cache: &Path,
-    output: &Path,
-    scans: Option<&Path>,
-) -> std::result::Result<(), String> {
+pub fn check_cache(cache: &Path, output: &Path, scans: Option<&Path>) -> crate::Result<()> {
     let c = canonical_lenient(cache);
     let out = canonical_lenient(output);
     if out.starts_with(&c) {
-        return Err(format!(
-            "{} is or holds the output folder {}: the cache's stage folders would mix with \
+        return Err(crate::Error::setting(
+            "cache",
+            format!(
+                "{} is or holds the output folder {}: the cache's stage folders would mix with \
              the corpus; name a folder of its own (the default is <output>/.cache)",
-            c.display(),
-            out.display()
+                c.display(),
+                out.display()
+            ),
         ));
     }
     if c.parent().is_none() {
-        return Err("the file system root cannot be a cache: name a new folder".into());
+        return Err(crate::Error::setting(
+            "cache",
+            "the file system root cannot be a cache: name a new folder",
+        ));
     }
     let home = std::env::var_os("HOME")
         .filter(|h| !h.is_empty())
         .map(|h| canonical_lenient(Path::new(&h)));
     if home.as_deref() == Some(c.as_path()) {
-        return Err(
-            "your home folder cannot be a cache: name a new folder, such as ~/facecorpus-cache"
-                .into(),
-        );
+        return Err(crate::Error::setting(
+            "cache",
+            "your home folder cannot be a cache: name a new folder, such as ~/facecorpus-cache",
+        ));
     }
     if let Some(scans) = scans {
         let s = canonical_lenient(scans);
         if c.starts_with(&s) || s.starts_with(&c) {
-            return Err(format!(
+            return Err(crate::Error::setting(
+                "cache",
+                format!(
                 "{} is, holds or lies inside the scan folder {}: the build never writes into its \
                  inputs; choose a cache folder outside input.folder",
                 c.display(),
                 s.display()
+            ),
             ));
         }
     }

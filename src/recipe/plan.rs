@@ -116,7 +116,7 @@ impl Plan {
         let dir = std::path::absolute(dir).map_err(|e| Error::io(dir, e))?;
         let scans = (self.mode == InputMode::Folder).then_some(self.folder.as_path());
         check_cache(&dir, &self.output, scans)
-            .map_err(|why| Error::invalid(format!("--cache {}", dir.display()), why))?;
+            .map_err(|e| Error::setting(format!("--cache {}", dir.display()), e.into_message()))?;
         self.cache = dir;
         Ok(())
     }

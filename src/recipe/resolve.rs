@@ -112,11 +112,11 @@ pub(super) fn resolve(path: &Path, raw: RawRecipe, recipe_hash: String) -> Resul
             format!("a version X.Y.Z, not `{}`", raw.corpus.version),
         ));
     }
-    let orientation =
-        Orientation::new(raw.input.up, raw.input.front).map_err(|m| r.key_err("input.up", m))?;
+    let orientation = Orientation::new(raw.input.up, raw.input.front)
+        .map_err(|e| r.key_err("input.up", e.into_message()))?;
     let frame = orientation
         .transform(raw.input.units.mm())
-        .map_err(|m| r.key_err("input.up", m))?;
+        .map_err(|e| r.key_err("input.up", e.into_message()))?;
     let (folder, reference_mesh, reference_landmarks, reference_frame) =
         r.inputs(&raw, &output, orientation)?;
     let mut sfm = raw.input.sfm.clone();
@@ -130,8 +130,12 @@ pub(super) fn resolve(path: &Path, raw: RawRecipe, recipe_hash: String) -> Resul
     r.check_reading(&raw.input)?;
     r.check_stages(&raw)?;
     let (preset, register, register_prior) = r.register(&raw.register, &output)?;
-    raw.gates.validate().map_err(|m| r.key_err("gates", m))?;
-    raw.model.validate().map_err(|m| r.key_err("model", m))?;
+    raw.gates
+        .validate()
+        .map_err(|e| r.key_err("gates", e.into_message()))?;
+    raw.model
+        .validate()
+        .map_err(|e| r.key_err("model", e.into_message()))?;
     check_output(
         path,
         &raw.corpus.output,
@@ -290,7 +294,7 @@ impl<'a> Resolver<'a> {
                     Some(s.reference_vertices),
                     0,
                 )
-                .map_err(|m| self.key_err("input.synth", m))?;
+                .map_err(|e| self.key_err("input.synth", e.into_message()))?;
             }
             InputMode::Sfm => {
                 let s = &input.sfm;
@@ -301,7 +305,7 @@ impl<'a> Resolver<'a> {
                     None,
                     s.spikes_per_eye,
                 )
-                .map_err(|m| self.key_err("input.sfm", m))?;
+                .map_err(|e| self.key_err("input.sfm", e.into_message()))?;
                 let (lo, hi) = s.expression_weight;
                 let sane = (0.0..=1.0).contains(&s.expression_fraction)
                     && lo.is_finite()
@@ -328,7 +332,7 @@ impl<'a> Resolver<'a> {
             InputMode::Stress => input
                 .stress
                 .validate()
-                .map_err(|m| self.key_err("input.stress", m))?,
+                .map_err(|e| self.key_err("input.stress", e.into_message()))?,
         }
         Ok(())
     }
@@ -374,7 +378,7 @@ impl<'a> Resolver<'a> {
             front,
             raw.reference.units.unwrap_or(raw.input.units).mm(),
         )
-        .map_err(|m| self.key_err("reference.up", m))?;
+        .map_err(|e| self.key_err("reference.up", e.into_message()))?;
         Ok((self.abs(folder), mesh, lm, rf))
     }
 
@@ -390,13 +394,13 @@ impl<'a> Resolver<'a> {
             ));
         }
         crate::limits::read(input.max_vertices, input.max_triangles)
-            .map_err(|m| self.key_err("input", m))
+            .map_err(|e| self.key_err("input", e.into_message()))
     }
 
     /// Checks the stages' sections: smoothing, spikes, expert rules,
     /// landmark residual, training, features and the split.
     fn check_stages(&self, raw: &RawRecipe) -> Result<()> {
-        let key = |k: &'static str| move |m: String| self.key_err(k, m);
+        let key = |k: &'static str| move |e: Error| self.key_err(k, e.into_message());
         raw.smooth.validate().map_err(key("smooth"))?;
         raw.smooth.check_bounds().map_err(key("smooth"))?;
         raw.despike.validate().map_err(key("despike"))?;
@@ -443,7 +447,7 @@ impl<'a> Resolver<'a> {
             )
         })?;
         let mut table = toml::Table::try_from(&base_params)
-            .map_err(|e| Error::invalid("recipe", format!("internal: {e}")))?;
+            .map_err(|e| Error::setting("recipe", format!("internal: {e}")))?;
         let mut prior_over = raw.prior.clone();
         let prior_model = match prior_over.as_mut().map(|t| t.remove("model")) {
             None => None,
@@ -484,7 +488,7 @@ impl<'a> Resolver<'a> {
                 })?;
         register
             .validate()
-            .map_err(|m| self.key_err("register", m))?;
+            .map_err(|e| self.key_err("register", e.into_message()))?;
         let register_prior = match prior_model {
             None => None,
             Some(m) => Some(
@@ -494,7 +498,7 @@ impl<'a> Resolver<'a> {
         };
         register
             .check_bounds()
-            .map_err(|m| self.key_err("register", m))?;
+            .map_err(|e| self.key_err("register", e.into_message()))?;
         Ok((preset, register, register_prior))
     }
 
@@ -511,7 +515,7 @@ impl<'a> Resolver<'a> {
                 Location::Key("corpus.cache".into()),
                 "a folder of its own for the stage cache",
                 format!("`{}`", c.display()),
-                why,
+                why.into_message(),
             ));
         }
         Ok(dir)

@@ -101,7 +101,7 @@ impl Default for GateParams {
 
 impl GateParams {
     /// Checks the thresholds; the message names the recipe key.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         let finite_pos = [
             ("min_landmark_scale", self.min_landmark_scale),
             ("max_landmark_scale", self.max_landmark_scale),
@@ -114,7 +114,10 @@ impl GateParams {
         ];
         for (k, v) in finite_pos {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("gates.{k} must be a finite value >= 0, not {v}"));
+                return Err(crate::Error::setting(
+                    "gates",
+                    format!("gates.{k} must be a finite value >= 0, not {v}"),
+                ));
             }
         }
         let shares = [
@@ -125,7 +128,10 @@ impl GateParams {
         ];
         for (k, v) in shares {
             if !(0.0..=1.0).contains(&v) {
-                return Err(format!("gates.{k} must be in [0, 1], not {v}"));
+                return Err(crate::Error::setting(
+                    "gates",
+                    format!("gates.{k} must be in [0, 1], not {v}"),
+                ));
             }
         }
         for (lo, hi, a, b) in [
@@ -144,8 +150,9 @@ impl GateParams {
             ),
         ] {
             if a > b {
-                return Err(format!(
-                    "gates.{lo} = {a} is above gates.{hi} = {b}; give {lo} <= {hi}"
+                return Err(crate::Error::setting(
+                    "gates",
+                    format!("gates.{lo} = {a} is above gates.{hi} = {b}; give {lo} <= {hi}"),
                 ));
             }
         }
@@ -851,19 +858,26 @@ mod tests {
 
     #[test]
     fn thresholds_are_validated_with_their_key() {
+        let bad = GateParams {
+            min_coverage: 1.5,
+            ..GateParams::default()
+        };
+        assert!(matches!(bad.validate(), Err(crate::Error::Setting { .. })));
         let e = GateParams {
             min_coverage: 1.5,
             ..GateParams::default()
         }
         .validate()
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("gates.min_coverage"), "{e}");
         let e = GateParams {
             min_scale: 2.0,
             ..GateParams::default()
         }
         .validate()
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(
             e.contains("gates.min_scale") && e.contains("max_scale"),
             "{e}"
@@ -873,7 +887,8 @@ mod tests {
             ..GateParams::default()
         }
         .validate()
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("max_distance_mean_mm"), "{e}");
         GateParams::default().validate().unwrap();
     }

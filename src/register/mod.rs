@@ -60,7 +60,7 @@ pub struct RegisterParams {
 
 impl RegisterParams {
     /// The bounds of `[register.refit]` and `[register.icp]` ([`crate::limits`]).
-    pub fn check_bounds(&self) -> Result<(), String> {
+    pub fn check_bounds(&self) -> crate::Result<()> {
         limits::count(
             "register.refit.rounds",
             self.refit.rounds.into(),
@@ -123,48 +123,63 @@ impl RegisterParams {
     }
 
     /// Checks ranges; the message names the recipe key.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         let i = &self.icp;
         if !(i.alpha > 0.0 && i.alpha <= 1.0) {
-            return Err(format!(
-                "register.icp.alpha must be in (0, 1], not {}",
-                i.alpha
+            return Err(crate::Error::setting(
+                "register",
+                format!("register.icp.alpha must be in (0, 1], not {}", i.alpha),
             ));
         }
         if !(i.max_distance_mm > 0.0) {
-            return Err(format!(
-                "register.icp.max_distance_mm must be > 0, not {}",
-                i.max_distance_mm
+            return Err(crate::Error::setting(
+                "register",
+                format!(
+                    "register.icp.max_distance_mm must be > 0, not {}",
+                    i.max_distance_mm
+                ),
             ));
         }
         if !(0.0..=180.0).contains(&i.max_normal_angle_deg) {
-            return Err(format!(
-                "register.icp.max_normal_angle_deg must be in [0, 180], not {}",
-                i.max_normal_angle_deg
+            return Err(crate::Error::setting(
+                "register",
+                format!(
+                    "register.icp.max_normal_angle_deg must be in [0, 180], not {}",
+                    i.max_normal_angle_deg
+                ),
             ));
         }
         if !(self.tps.lambda >= 0.0 && self.tps.lambda.is_finite()) {
-            return Err(format!(
-                "register.tps.lambda must be >= 0, not {}",
-                self.tps.lambda
+            return Err(crate::Error::setting(
+                "register",
+                format!("register.tps.lambda must be >= 0, not {}", self.tps.lambda),
             ));
         }
         let r = &self.refit;
         if r.rounds > 0 {
             if r.samples < 10 {
-                return Err(format!(
-                    "register.refit.samples must be >= 10, not {}",
-                    r.samples
+                return Err(crate::Error::setting(
+                    "register",
+                    format!("register.refit.samples must be >= 10, not {}", r.samples),
                 ));
             }
             if !(r.lambda_start > 0.0 && r.lambda_end > 0.0) {
-                return Err("register.refit.lambda_start and lambda_end must be > 0".into());
+                return Err(crate::Error::setting(
+                    "register",
+                    "register.refit.lambda_start and lambda_end must be > 0",
+                ));
             }
             if !(r.landmark_weight > 0.0) {
-                return Err("register.refit.landmark_weight must be > 0".into());
+                return Err(crate::Error::setting(
+                    "register",
+                    "register.refit.landmark_weight must be > 0",
+                ));
             }
             if !(r.max_distance_mm > 0.0) {
-                return Err("register.refit.max_distance_mm must be > 0".into());
+                return Err(crate::Error::setting(
+                    "register",
+                    "register.refit.max_distance_mm must be > 0",
+                ));
             }
         }
         self.prior.validate()
@@ -238,19 +253,19 @@ pub const MAX_REFERENCE_LANDMARK_OFFSET: f64 = 0.05;
 
 /// Why `mesh` and `landmarks` cannot be a reference (the message says
 /// what is wrong and what to do), or `Ok`.
-pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> std::result::Result<(), String> {
+pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> crate::Result<()> {
     mesh.validate("the reference mesh")
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| crate::Error::input("reference", e.to_string()))?;
     let (nv, nt) = (mesh.n_vertices(), mesh.n_triangles());
     if nt == 0 {
-        return Err(format!(
+        return Err(crate::Error::input("reference", format!(
             "the reference mesh has {nv} vertices and no triangles; the reference must be a triangle mesh (a point cloud cannot be registered)"
-        ));
+        )));
     }
     if nv < MIN_REFERENCE_VERTICES || nt < MIN_REFERENCE_TRIANGLES {
-        return Err(format!(
+        return Err(crate::Error::input("reference", format!(
             "the reference mesh has {nv} vertices and {nt} triangles; a reference needs at least {MIN_REFERENCE_VERTICES} vertices and {MIN_REFERENCE_TRIANGLES} triangles (its topology is the corpus's)"
-        ));
+        )));
     }
     if let Some((i, p)) = mesh
         .positions
@@ -258,23 +273,29 @@ pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> std::result::Resul
         .enumerate()
         .find(|(_, p)| p.iter().any(|c| c.abs() > MAX_REFERENCE_COORDINATE_MM))
     {
-        return Err(format!(
+        return Err(crate::Error::input("reference", format!(
             "vertex {i} of the reference mesh lies at {p:?} mm, beyond {MAX_REFERENCE_COORDINATE_MM} mm (1 km) from the origin; check the reference's units (reference.units)"
-        ));
+        )));
     }
     let Some((lo, hi)) = mesh.bounds() else {
-        return Err("the reference mesh has no vertices".into());
+        return Err(crate::Error::input(
+            "reference",
+            "the reference mesh has no vertices",
+        ));
     };
     let extent = mesh::dist(lo, hi);
     if extent == 0.0 {
-        return Err(format!(
-            "all {nv} vertices of the reference mesh are at one point {lo:?}; give a face mesh"
+        return Err(crate::Error::input(
+            "reference",
+            format!(
+                "all {nv} vertices of the reference mesh are at one point {lo:?}; give a face mesh"
+            ),
         ));
     }
     if extent < MIN_REFERENCE_EXTENT_MM {
-        return Err(format!(
+        return Err(crate::Error::input("reference", format!(
             "the reference mesh spans only {extent:.4} mm; check its units (reference.units = \"m\" or \"cm\"?)"
-        ));
+        )));
     }
     let area: f64 = mesh
         .triangles
@@ -282,14 +303,17 @@ pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> std::result::Resul
         .map(|t| 0.5 * mesh::norm(mesh::tri_cross(&mesh.positions, t)))
         .sum();
     if !(area > 1e-9 * extent * extent) {
-        return Err(
-            "every triangle of the reference mesh is degenerate (no area: its vertices lie on a line or coincide); give a face mesh".into(),
-        );
+        return Err(crate::Error::input("reference", 
+            "every triangle of the reference mesh is degenerate (no area: its vertices lie on a line or coincide); give a face mesh",
+        ));
     }
     if landmarks.len() < 3 {
-        return Err(format!(
+        return Err(crate::Error::input(
+            "reference",
+            format!(
             "the reference has {} landmarks; registration needs at least 3 (schemas/landmarks.md)",
             landmarks.len()
+        ),
         ));
     }
     if let Some((n, p)) = landmarks
@@ -297,9 +321,12 @@ pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> std::result::Resul
         .iter()
         .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
     {
-        return Err(format!(
-            "the reference landmark {} is not finite ({p:?})",
-            n.as_str()
+        return Err(crate::Error::input(
+            "reference",
+            format!(
+                "the reference landmark {} is not finite ({p:?})",
+                n.as_str()
+            ),
         ));
     }
     let pts: Vec<[f64; 3]> = landmarks.0.values().copied().collect();
@@ -325,22 +352,23 @@ pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> std::result::Resul
     match spread {
         Some((s1, s2)) if s1 > 0.0 && s2 > 1e-3 * s1 => {}
         _ => {
-            return Err(format!(
+            return Err(crate::Error::input("reference", format!(
                 "the reference's {} landmarks coincide or lie on a line; the spline needs them spread over the face",
                 pts.len()
-            ))
+            )))
         }
     }
-    let index = SurfaceIndex::new(mesh).map_err(|e| format!("the reference mesh: {e}"))?;
+    let index = SurfaceIndex::new(mesh)
+        .map_err(|e| crate::Error::input("reference", format!("the reference mesh: {e}")))?;
     let limit = MAX_REFERENCE_LANDMARK_OFFSET * extent;
     for (n, p) in &landmarks.0 {
         let d = index.closest(*p).t;
         if !(d <= limit) {
-            return Err(format!(
+            return Err(crate::Error::input("reference", format!(
                 "the reference landmark {} lies {d:.1} mm from the reference surface (at most {limit:.1} mm, {} % of the mesh's {extent:.0} mm extent); the landmark file does not belong to this mesh, or is in other units or another frame",
                 n.as_str(),
                 100.0 * MAX_REFERENCE_LANDMARK_OFFSET
-            ));
+            )));
         }
     }
     Ok(())
@@ -351,7 +379,8 @@ impl Reference {
     /// refit samples, after [`check_reference`] (whose message the error
     /// carries; the caller names the file).
     pub fn new(mesh: Mesh, landmarks: Landmarks, samples: usize) -> Result<Self> {
-        check_reference(&mesh, &landmarks).map_err(|m| Error::invalid("reference", m))?;
+        check_reference(&mesh, &landmarks)
+            .map_err(|e| Error::input("reference", e.into_message()))?;
         let adjacency = mesh.adjacency();
         let samples = icp::farthest_point_samples(&mesh.positions, samples);
         Ok(Reference {
@@ -428,7 +457,7 @@ pub fn register(
         .collect();
     let need = if p.tps.poly == PolyPart::Affine { 4 } else { 3 };
     if names.len() < need {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "registration",
             format!(
                 "the scan and the reference share {} landmark(s) ({}); the {:?} spline needs at least {need}",

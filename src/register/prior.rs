@@ -111,7 +111,7 @@ impl PriorParams {
     }
 
     /// Checks ranges; the message names the recipe key.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         use crate::limits::{count, PRIOR_ITERATIONS};
         count(
             "register.prior.iterations",
@@ -123,16 +123,22 @@ impl PriorParams {
             if v > 0.0 && v.is_finite() {
                 Ok(())
             } else {
-                Err(format!("register.prior.{k} must be > 0, not {v}"))
+                Err(crate::Error::setting(
+                    "register.prior",
+                    format!("register.prior.{k} must be > 0, not {v}"),
+                ))
             }
         };
         positive("noise_mm", self.noise_mm)?;
         positive("landmark_weight", self.landmark_weight)?;
         positive("max_distance_mm", self.max_distance_mm)?;
         if !(0.0..=180.0).contains(&self.max_normal_angle_deg) {
-            return Err(format!(
-                "register.prior.max_normal_angle_deg must be in [0, 180], not {}",
-                self.max_normal_angle_deg
+            return Err(crate::Error::setting(
+                "register.prior",
+                format!(
+                    "register.prior.max_normal_angle_deg must be in [0, 180], not {}",
+                    self.max_normal_angle_deg
+                ),
             ));
         }
         count(
@@ -193,7 +199,7 @@ impl ModelPrior {
         components: usize,
     ) -> Result<Self> {
         let source = file.path.display().to_string();
-        let bad = |m: String| Error::invalid(source.clone(), m);
+        let bad = |m: String| Error::input(source.clone(), m);
         let n = mesh.n_vertices();
         if let Some(&v) = file.vertices.iter().find(|&&v| v as usize >= n) {
             return Err(bad(format!(
@@ -349,7 +355,7 @@ pub fn fit(
     p: &PriorParams,
 ) -> Result<PriorFit> {
     if x.len() != prior.reference_vertices {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "model prior",
             format!(
                 "{} vertices, the model's reference has {}",
@@ -407,7 +413,7 @@ pub fn fit(
         };
         let matched = targets.iter().filter(|t| t.is_some()).count();
         if matched + lms.len() < 3 {
-            return Err(Error::invalid(
+            return Err(Error::numerical(
                 "model prior",
                 format!(
                     "{matched} vertex matches and {} landmarks in round {round}; the model cannot be placed (the scan is too far from the spline's face)",
@@ -488,7 +494,7 @@ pub fn fit(
         let step: Vec<f64> = normal
             .cholesky()
             .ok_or_else(|| {
-                Error::invalid(
+                Error::numerical(
                     "model prior",
                     "the normal equations are not positive definite (too few matches to place the model)",
                 )
@@ -890,11 +896,15 @@ mod tests {
             noise_mm: 0.0,
             ..Default::default()
         };
-        assert!(bad.validate().unwrap_err().contains("noise_mm"));
+        assert!(bad.validate().unwrap_err().to_string().contains("noise_mm"));
         let bad = PriorParams {
             iterations: 100_000,
             ..Default::default()
         };
-        assert!(bad.validate().unwrap_err().contains("iterations"));
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("iterations"));
     }
 }

@@ -276,7 +276,7 @@ impl Run<'_> {
                 let bytes = std::fs::read(&f.path).map_err(|e| Error::io(&f.path, e))?;
                 let h = blake3::hash(&bytes).to_hex().to_string();
                 if hashes.get(f.id.as_str()) != Some(&h.as_str()) {
-                    return Err(Error::invalid(
+                    return Err(Error::input(
                         f.path.display().to_string(),
                         "changed since the corpus was built",
                     ));
@@ -324,7 +324,7 @@ impl Run<'_> {
                     )? {
                         crate::pipeline::Measured::Face(r) => Ok(r.shape.positions),
                         crate::pipeline::Measured::Refused(_, why) => {
-                            Err(Error::invalid(f.path.display().to_string(), why.join("; ")))
+                            Err(Error::input(f.path.display().to_string(), why.join("; ")))
                         }
                     }
                 })
@@ -460,7 +460,7 @@ fn meshmonk(
             .collect();
         let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| p.landmarks.get(*n)).collect();
         let t = crate::geometry::tps::umeyama(&src, &dst, None).map_err(|e| {
-            Error::invalid(
+            Error::input(
                 f.path.display().to_string(),
                 format!("cannot align the reference on its landmarks ({e})"),
             )
@@ -489,7 +489,7 @@ fn meshmonk(
     if !out.status.success() {
         let err = String::from_utf8_lossy(&out.stderr);
         let tail: Vec<&str> = err.lines().rev().take(3).collect();
-        return Err(Error::invalid(
+        return Err(Error::external(
             "MeshMonk baseline",
             format!(
                 "{py} {} failed ({}): {}",

@@ -283,7 +283,7 @@ impl Canvas {
             self.height,
             image::ExtendedColorType::Rgb8,
         )
-        .map_err(|e| Error::invalid("png", e.to_string()))?;
+        .map_err(|e| Error::output("png", e.to_string()))?;
         Ok(out)
     }
 

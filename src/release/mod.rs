@@ -181,7 +181,7 @@ fn list_files(root: &Path) -> Result<Vec<String>> {
                 .path()
                 .map(Path::to_path_buf)
                 .unwrap_or_else(|| root.to_path_buf());
-            Error::invalid(
+            Error::input(
                 p.display().to_string(),
                 format!("cannot list this folder: {e}"),
             )
@@ -256,10 +256,9 @@ fn write_splits(
         let open = || -> Result<ParquetRecordBatchReaderBuilder<std::fs::File>> {
             let f = std::fs::File::open(&src).map_err(|e| Error::io(&src, e))?;
             ParquetRecordBatchReaderBuilder::try_new(f)
-                .map_err(|e| Error::invalid(src.display().to_string(), e.to_string()))
+                .map_err(|e| Error::input(src.display().to_string(), e.to_string()))
         };
-        let pq =
-            |e: &dyn std::fmt::Display| Error::invalid(src.display().to_string(), e.to_string());
+        let pq = |e: &dyn std::fmt::Display| Error::input(src.display().to_string(), e.to_string());
         let first = open()?;
         let schema = first.schema().clone();
         let groups = first.metadata().num_row_groups();
@@ -277,7 +276,7 @@ fn write_splits(
             }
             let batch = arrow::compute::concat_batches(&schema, &batches).map_err(|e| pq(&e))?;
             let col = batch.column_by_name("face").ok_or_else(|| {
-                Error::invalid(
+                Error::input(
                     src.display().to_string(),
                     "no column `face`; rebuild the corpus",
                 )
@@ -285,7 +284,7 @@ fn write_splits(
             let col =
                 arrow::compute::cast(col, &arrow::datatypes::DataType::Utf8).map_err(|e| pq(&e))?;
             let ids = col.as_any().downcast_ref::<StringArray>().ok_or_else(|| {
-                Error::invalid(src.display().to_string(), "column `face` is not text")
+                Error::input(src.display().to_string(), "column `face` is not text")
             })?;
             for (split, set) in &by_split {
                 let mask: BooleanArray = (0..ids.len())
@@ -330,14 +329,14 @@ fn freeze_corpus(src: &Path, dst: &Path, recipe: &Path) -> Result<()> {
     for f in &m.files {
         let from = src.join(&f.path);
         if !from.is_file() {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 from.display().to_string(),
                 format!("listed in the corpus manifest but missing; {rebuild}"),
             ));
         }
         let (h, n) = copy_hashed(&from, &dst.join(&f.path))?;
         if h != f.blake3 || n != f.size {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 from.display().to_string(),
                 format!(
                     "changed since the corpus was built (the manifest says {} bytes, blake3 {}; found {n} bytes, blake3 {h}); {rebuild}",
@@ -352,14 +351,14 @@ fn freeze_corpus(src: &Path, dst: &Path, recipe: &Path) -> Result<()> {
         copy_hashed(&build, &dst.join("build.json"))?;
         let text = std::fs::read_to_string(&build).map_err(|e| Error::io(&build, e))?;
         let bj: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
-            Error::invalid(
+            Error::input(
                 build.display().to_string(),
                 format!("not JSON ({e}); {rebuild}"),
             )
         })?;
         if let Some(t) = bj.get("timings") {
             let t: FileEntry = serde_json::from_value(t.clone()).map_err(|e| {
-                Error::invalid(
+                Error::input(
                     build.display().to_string(),
                     format!("bad `timings` entry ({e}); {rebuild}"),
                 )
@@ -367,7 +366,7 @@ fn freeze_corpus(src: &Path, dst: &Path, recipe: &Path) -> Result<()> {
             let from = src.join(&t.path);
             let (h, n) = copy_hashed(&from, &dst.join(&t.path))?;
             if h != t.blake3 || n != t.size {
-                return Err(Error::invalid(
+                return Err(Error::input(
                     from.display().to_string(),
                     format!("changed since the corpus was built (build.json records another hash); {rebuild}"),
                 ));
@@ -402,7 +401,7 @@ pub fn release_with(plan: &Plan, opts: &ReleaseOptions) -> Result<ReleaseSummary
     let ver = release_version(&version, recipe)?;
     let out = &plan.output;
     if !out.join("manifest.json").is_file() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             out.display().to_string(),
             format!(
                 "no corpus here (no manifest.json); build it first: build-corpus {}",
@@ -476,7 +475,7 @@ pub fn release_with(plan: &Plan, opts: &ReleaseOptions) -> Result<ReleaseSummary
     if let Some(t) = &sealed_tmp {
         if let Err(e) = std::fs::rename(t, &sealed_final) {
             clean();
-            return Err(Error::invalid(
+            return Err(Error::output(
                 sealed_final.display().to_string(),
                 format!("could not move the sealed part into place ({e})"),
             ));
@@ -487,7 +486,7 @@ pub fn release_with(plan: &Plan, opts: &ReleaseOptions) -> Result<ReleaseSummary
         if sealed_tmp.is_some() {
             let _ = std::fs::remove_dir_all(&sealed_final);
         }
-        return Err(Error::invalid(
+        return Err(Error::output(
             final_dir.display().to_string(),
             format!("could not move the finished release into place ({e}); if another release of {version} was made meanwhile, it stands"),
         ));
@@ -509,7 +508,7 @@ fn release_version(version: &str, recipe: &Path) -> Result<Version> {
         } else {
             ""
         };
-        return Err(Error::invalid(
+        return Err(Error::setting(
             "release",
             format!("`{version}` is not a version X.Y.Z (three whole numbers without leading zeros, such as 1.2.3){tagged}; give --version X.Y.Z or set corpus.version in {}", recipe.display()),
         ));
@@ -523,7 +522,7 @@ fn release_version(version: &str, recipe: &Path) -> Result<Version> {
 fn check_built(plan: &Plan, out: &Path, manifest: &Manifest) -> Result<()> {
     let recipe = &plan.recipe_path;
     if manifest.recipe_blake3 != plan.recipe_hash {
-        return Err(Error::invalid(
+        return Err(Error::input(
             out.display().to_string(),
             format!(
                 "the corpus was built from another version of the recipe (blake3 {} in its manifest, {} now); build it again with build-corpus {} before releasing",
@@ -534,7 +533,7 @@ fn check_built(plan: &Plan, out: &Path, manifest: &Manifest) -> Result<()> {
         ));
     }
     if manifest.parameters != crate::corpus::manifest::parameters(plan)? {
-        return Err(Error::invalid(
+        return Err(Error::input(
             out.display().to_string(),
             format!(
                 "the corpus was built with other stage parameters or stage versions than this tool and recipe resolve to now (a newer facecorpus?); build it again with build-corpus {} before releasing",
@@ -543,7 +542,7 @@ fn check_built(plan: &Plan, out: &Path, manifest: &Manifest) -> Result<()> {
         ));
     }
     if manifest.faces_ok == 0 {
-        return Err(Error::invalid(
+        return Err(Error::input(
             out.display().to_string(),
             "the corpus has no registered faces; there is nothing to release (see the rejected scans in faces.parquet)",
         ));
@@ -562,14 +561,14 @@ fn previous_release(
 ) -> Result<Option<String>> {
     let (recipe, releases) = (&plan.recipe_path, &plan.releases);
     if final_dir.exists() {
-        return Err(Error::invalid(
+        return Err(Error::output(
             final_dir.display().to_string(),
             format!("release {version} already exists and a published version is immutable; release a new version instead (--version X.Y.Z, or corpus.version in {})", recipe.display()),
         ));
     }
     let sealed_final = sealed_dir(final_dir);
     if sealed_final.exists() {
-        return Err(Error::invalid(
+        return Err(Error::output(
             sealed_final.display().to_string(),
             format!("a sealed folder of {version} exists without its release (left by an interrupted release, or put there by hand); move it away, then release again"),
         ));
@@ -577,7 +576,7 @@ fn previous_release(
     let existing = existing_releases(releases)?;
     if let Some(latest) = existing.last() {
         if parse_version(latest).is_some_and(|l| l >= ver) {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 releases.display().to_string(),
                 format!("version {version} is not above the latest release {latest}; release a higher version (--version X.Y.Z, or corpus.version in {})", recipe.display()),
             ));
@@ -619,7 +618,7 @@ fn assemble(
         Some(w) => {
             let b = baselines::run(plan, &cdir, w)?;
             let text = serde_json::to_string_pretty(&b)
-                .map_err(|e| Error::invalid("baselines", e.to_string()))?;
+                .map_err(|e| Error::output("baselines", e.to_string()))?;
             crate::io::write_atomic(&dir.join(BASELINES_FILE), format!("{text}\n").as_bytes())?;
             Some(b)
         }
@@ -682,7 +681,7 @@ fn assemble(
         sealed_manifest_blake3: withheld.as_ref().map(|w| w.manifest_blake3.clone()),
     };
     let text =
-        serde_json::to_string_pretty(&m).map_err(|e| Error::invalid("manifest", e.to_string()))?;
+        serde_json::to_string_pretty(&m).map_err(|e| Error::output("manifest", e.to_string()))?;
     let manifest_text = format!("{text}\n");
     crate::io::write_atomic(&dir.join("manifest.json"), manifest_text.as_bytes())?;
     let manifest_blake3 = blake3::hash(manifest_text.as_bytes()).to_hex().to_string();
@@ -738,7 +737,7 @@ fn write_changelog(
         log.markdown(&plan.name).as_bytes(),
     )?;
     let lj = serde_json::to_string_pretty(&log)
-        .map_err(|e| Error::invalid("changelog", e.to_string()))?;
+        .map_err(|e| Error::output("changelog", e.to_string()))?;
     crate::io::write_atomic(&dir.join("changelog.json"), format!("{lj}\n").as_bytes())?;
     Ok((log, prev_loaded.map(|p| p.3)))
 }
@@ -816,7 +815,7 @@ fn withhold_test(
         .filter(|f| f.ok() && f.split == "test")
         .collect();
     if test.is_empty() {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             "release --withhold-test",
             "the corpus has no registered test face, so there is nothing to withhold; release without --withhold-test, or raise split.test_fraction",
         ));
@@ -856,7 +855,7 @@ fn withhold_test(
         files: entries,
     };
     let text = serde_json::to_string_pretty(&m)
-        .map_err(|e| Error::invalid("sealed manifest", e.to_string()))?;
+        .map_err(|e| Error::output("sealed manifest", e.to_string()))?;
     let text = format!("{text}\n");
     crate::io::write_atomic(&sealed.join("manifest.json"), text.as_bytes())?;
     let manifest_blake3 = blake3::hash(text.as_bytes()).to_hex().to_string();
@@ -867,7 +866,7 @@ fn withhold_test(
         let rel = format!("scans/{}", f.source);
         let (h, _) = copy_hashed(&from, &dir.join(&rel))?;
         if h != f.source_blake3 {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 from.display().to_string(),
                 format!(
                     "changed since the corpus was built (blake3 {h}, the corpus recorded {}); rebuild the corpus (build-corpus {}) before releasing",

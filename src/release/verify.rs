@@ -89,7 +89,7 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
     for f in &m.files {
         let rel = Path::new(&f.path);
         if leaves_folder(rel) {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 mpath.display().to_string(),
                 format!(
                     "lists `{}`, a path outside the release folder; the manifest is damaged",

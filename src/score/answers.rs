@@ -38,7 +38,7 @@ pub(super) fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<
         let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
         let m: crate::published::manifest::ReleaseManifest = serde_json::from_slice(&bytes)
             .map_err(|e| {
-                Error::invalid(
+                Error::input(
                     p.display().to_string(),
                     format!(
                         "not a release manifest ({e}); give a release folder or a corpus folder"
@@ -83,7 +83,7 @@ pub(super) fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<
                 train_only: true,
             });
         }
-        return Err(Error::invalid(
+        return Err(Error::setting(
             dir.display().to_string(),
             format!(
                 "release {} withholds its test split's answers and its sealed part is not at {}: give --sealed DIR (the {}{} folder, kept by whoever made the release), or score --split train",
@@ -95,7 +95,7 @@ pub(super) fn locate(dir: &Path, split: Split, sealed: Option<&Path>) -> Result<
         ));
     }
     if !dir.join("manifest.json").is_file() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             dir.display().to_string(),
             "no manifest.json here: give a release folder (releases/X.Y.Z) or a corpus folder ([corpus] output)",
         ));
@@ -154,7 +154,7 @@ pub(super) fn faces(corpus: &Path, split: Split, train_only: bool) -> Result<Vec
         if split.takes(&sp[i]) {
             let frame = match &found[i] {
                 Some(f) => frame_of(f, mm).map_err(|e| {
-                    Error::invalid(fp.display().to_string(), format!("face {}: {e}", id[i]))
+                    Error::input(fp.display().to_string(), format!("face {}: {e}", id[i]))
                 })?,
                 None => declared,
             };
@@ -167,7 +167,7 @@ pub(super) fn faces(corpus: &Path, split: Split, train_only: bool) -> Result<Vec
         ok_index += 1;
     }
     if out.is_empty() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             fp.display().to_string(),
             format!(
                 "no registered face in the {} split: nothing to score (try --split all)",
@@ -188,13 +188,13 @@ pub(super) fn frame_of(s: &str, mm: f64) -> std::result::Result<FrameTransform, 
         .ok_or_else(|| format!("frame `{s}` is not up/front"))?;
     let up: SignedAxis = u.parse()?;
     let front: SignedAxis = f.parse()?;
-    FrameTransform::new(up, front, mm)
+    FrameTransform::new(up, front, mm).map_err(|e| e.into_message())
 }
 
 /// The registered vertices of the `k`-th registered face and which lie
 /// over the scan.
 pub(super) fn shape(p: &Path, k: usize, id: &str) -> Result<(Vec<[f64; 3]>, Vec<bool>)> {
-    let bad = |m: String| Error::invalid(p.display().to_string(), m);
+    let bad = |m: String| Error::input(p.display().to_string(), m);
     let f = std::fs::File::open(p).map_err(|e| Error::io(p, e))?;
     let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| {
         bad(format!(
@@ -273,7 +273,7 @@ pub fn landmarks_table(p: &Path, origin: &str) -> Result<BTreeMap<String, Landma
         };
         let name: LandmarkName = serde_json::from_value(serde_json::Value::String(l[i].clone()))
             .map_err(|_| {
-                Error::invalid(
+                Error::input(
                     p.display().to_string(),
                     format!("unknown landmark `{}`", l[i]),
                 )
@@ -329,7 +329,7 @@ fn missing_file(dir: &Path, id: &str, what: &str) -> Error {
     } else {
         format!("{id}.landmarks.json")
     };
-    Error::invalid(
+    Error::input(
         dir.display().to_string(),
         format!("the submission has no {what} for face {id}: expected {expected}; every scored face needs one (--split picks the faces)"),
     )
@@ -362,7 +362,7 @@ pub(super) fn check_units(
             SubmissionFrame::Corpus => "millimetres in the corpus frame",
             SubmissionFrame::Input => "the scan's own units (--frame input)",
         };
-        return Err(Error::invalid(
+        return Err(Error::input(
             file.to_string(),
             format!("the mesh is {a:.3} across, the face {b:.1} mm{hint}: write it in {want}"),
         ));

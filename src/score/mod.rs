@@ -298,13 +298,13 @@ pub struct Score {
 pub fn score(req: &Request) -> Result<Score> {
     let target = answers::locate(&req.target, req.split, req.sealed.as_deref())?;
     if !req.submission.is_dir() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             req.submission.display().to_string(),
             "the submission is not a folder: give the folder of per-face files",
         ));
     }
     if req.truth.is_some() && req.task != Task::Correspondence {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             "score --truth",
             "scoring against truth meshes is for the correspondence task only",
         ));
@@ -345,7 +345,7 @@ pub fn score(req: &Request) -> Result<Score> {
 
     let pooled: Vec<f64> = per_face.iter().flat_map(|f| f.1.iter().copied()).collect();
     let overall = ErrorStats::of(&pooled).ok_or_else(|| {
-        Error::invalid(
+        Error::input(
             req.submission.display().to_string(),
             "nothing could be scored: no face has a distance (for landmarks: no landmark shared with the ground truth)",
         )
@@ -475,7 +475,7 @@ fn correspondence(
     let (sub, file) = submitted_mesh(&req.submission, face, req.frame)?;
     let shown = req.submission.join(&file).display().to_string();
     if sub.n_vertices() != reference.n_vertices() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             shown,
             format!(
                 "has {} vertices, the reference {}: a correspondence submission is in the reference's topology (same vertices, same order as reference.off)",
@@ -486,7 +486,7 @@ fn correspondence(
     }
     let (mut pos, over) = answers::shape(shapes, face.ok_index, &face.id)?;
     if pos.len() != sub.n_vertices() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             shapes.display().to_string(),
             format!(
                 "face {} has {} vertices, reference.off {}; rebuild the corpus",
@@ -500,7 +500,7 @@ fn correspondence(
         let (t, file) = submitted_mesh(dir, face, req.frame)?;
         let shown = dir.join(&file).display().to_string();
         if t.n_vertices() != pos.len() {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 shown,
                 format!(
                     "has {} vertices, the reference {}: the truth is in the reference's topology",
@@ -551,7 +551,7 @@ fn reconstruction(
     let truth = truth.unwrap_or(&empty);
     let shared = lm.shared_names(truth);
     if shared.len() < 3 {
-        return Err(Error::invalid(
+        return Err(Error::input(
             req.submission.join(&lm_file).display().to_string(),
             format!(
                 "shares {} landmarks with face {}'s ({}); the alignment needs at least 3",
@@ -571,7 +571,7 @@ fn reconstruction(
     let (pos, over) = answers::shape(shapes, face.ok_index, &face.id)?;
     check_units(&sub.positions, &pos, &shown, req.frame)?;
     let t = align(&src, &dst, req.alignment).map_err(|e| {
-        Error::invalid(
+        Error::input(
             req.submission.join(&lm_file).display().to_string(),
             e.to_string(),
         )
@@ -584,7 +584,7 @@ fn reconstruction(
         sub.triangles.clone(),
     );
     let index = crate::geometry::spatial::SurfaceIndex::new(&aligned).map_err(|e| {
-        Error::invalid(
+        Error::input(
             shown.clone(),
             format!("{e}; a reconstruction needs triangles"),
         )

@@ -49,7 +49,7 @@ pub fn npz_path(path: &Path) -> PathBuf {
 pub fn read(path: &Path) -> Result<ModelFile> {
     let file = npz_path(path);
     if !file.is_file() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             path.display().to_string(),
             format!(
                 "no shape model here (looked for {}); give a corpus folder built with [model] enabled, its model/ folder or its {NPZ}",
@@ -72,7 +72,7 @@ pub fn from_arrays(
     total: Option<f64>,
 ) -> Result<ModelFile> {
     let name = file.display().to_string();
-    let bad = |m: String| Error::invalid(name.clone(), format!("{m}; rebuild the corpus"));
+    let bad = |m: String| Error::input(name.clone(), format!("{m}; rebuild the corpus"));
     let get = |key: &str| {
         arrays
             .iter()
@@ -187,7 +187,7 @@ fn description(npz: &Path) -> Result<(Alignment, Option<f64>)> {
     }
     let text = std::fs::read_to_string(&json).map_err(|e| Error::io(&json, e))?;
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
-        Error::invalid(
+        Error::input(
             json.display().to_string(),
             format!("not JSON ({e}); rebuild the corpus"),
         )
@@ -196,7 +196,7 @@ fn description(npz: &Path) -> Result<(Alignment, Option<f64>)> {
         None => Alignment::Rigid,
         Some(s) => s
             .parse()
-            .map_err(|m: String| Error::invalid(json.display().to_string(), m))?,
+            .map_err(|m: String| Error::input(json.display().to_string(), m))?,
     };
     Ok((
         alignment,

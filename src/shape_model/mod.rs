@@ -78,7 +78,7 @@ impl Default for ModelParams {
 
 impl ModelParams {
     /// Checks the counts against [`crate::limits`].
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         use crate::limits::{count, MODEL_COMPONENTS, MODEL_SAMPLES};
         count(
             "model.max_components",
@@ -225,14 +225,14 @@ pub fn fit(
 ) -> Result<Fit> {
     let n = shapes.len();
     if n < MIN_FACES {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "shape model",
             format!("{n} faces; a model needs at least {MIN_FACES}"),
         ));
     }
     let nv = anchor.len();
     if let Some(bad) = shapes.iter().position(|s| s.len() != nv) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "shape model",
             format!(
                 "face {bad} has {} points, the anchor {nv}",
@@ -592,6 +592,10 @@ mod tests {
             max_components: 0,
             ..ModelParams::default()
         };
-        assert!(p.validate().unwrap_err().contains("model.max_components"));
+        assert!(p
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("model.max_components"));
     }
 }

@@ -153,7 +153,7 @@ pub fn identity(seed: u64, k: usize) -> Identity {
 
 fn check(opts: &SynthOptions) -> Result<()> {
     if opts.scan_vertices < 100 || opts.scan_vertices > 2_000_000 {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             "synthetic data options",
             format!(
                 "scan_vertices must be between 100 and 2,000,000, not {}",
@@ -162,7 +162,7 @@ fn check(opts: &SynthOptions) -> Result<()> {
         ));
     }
     if opts.reference_vertices < 100 || opts.reference_vertices > 5_000_000 {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             "synthetic data options",
             format!(
                 "reference_vertices must be between 100 and 5,000,000, not {}",
@@ -171,7 +171,7 @@ fn check(opts: &SynthOptions) -> Result<()> {
         ));
     }
     if !(opts.noise_mm.is_finite() && opts.noise_mm >= 0.0) {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             "synthetic data options",
             format!("noise_mm must be >= 0, not {}", opts.noise_mm),
         ));

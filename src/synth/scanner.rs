@@ -172,7 +172,7 @@ impl Scan {
                     .get(tri as usize)
                     .filter(|t| t.iter().all(|&v| (v as usize) < n))
                     .ok_or_else(|| {
-                        Error::invalid(
+                        Error::input(
                             "scan source",
                             format!(
                                 "triangle {tri} is not in the given mesh ({} triangles, {n} vertices): \
@@ -424,7 +424,7 @@ fn planar_resolution(p: &Planar, target: usize, fraction: f64) -> (usize, usize)
 
 fn check_rays(rows: usize, cols: usize) -> Result<()> {
     if rows.saturating_mul(cols) > MAX_RAYS {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "scanned mesh",
             format!(
                 "the target needs a {rows} x {cols} ray grid: the mesh is too thin around \
@@ -436,7 +436,7 @@ fn check_rays(rows: usize, cols: usize) -> Result<()> {
 }
 
 fn check_options(opts: &ScanOptions) -> Result<()> {
-    let bad = |m: String| Err(Error::invalid("scanner options", m));
+    let bad = |m: String| Err(Error::setting("scanner options", m));
     if opts.target_vertices == 0 || opts.target_vertices > 20_000_000 {
         return bad(format!(
             "target_vertices must be between 1 and 20,000,000, not {}",
@@ -517,9 +517,9 @@ pub fn scan(mesh: &Mesh, opts: &ScanOptions) -> Result<Scan> {
     mesh.validate("scanned mesh")?;
     let (lo, hi) = mesh
         .bounds()
-        .ok_or_else(|| Error::invalid("scanned mesh", "the mesh has no vertices"))?;
+        .ok_or_else(|| Error::input("scanned mesh", "the mesh has no vertices"))?;
     if hi[2] - lo[2] <= 0.0 {
-        return Err(Error::invalid(
+        return Err(Error::input(
             "scanned mesh",
             "the mesh has no vertical extent",
         ));
@@ -609,7 +609,7 @@ fn cylinder_grid(
         (n + 1, r + horizontal_distance(h.point, axis))
     });
     if n == 0 {
-        return Err(Error::invalid("scanned mesh", NO_HIT));
+        return Err(Error::input("scanned mesh", NO_HIT));
     }
     let fraction = n as f64 / (pilot * pilot) as f64;
     let mean_radius = (sum_r / n as f64).max(1e-6);
@@ -680,7 +680,7 @@ fn planar_grid(
     );
     let n = hits.iter().flatten().count();
     if n == 0 {
-        return Err(Error::invalid("scanned mesh", NO_HIT));
+        return Err(Error::input("scanned mesh", NO_HIT));
     }
     let first = planar_resolution(
         &planar,

@@ -44,7 +44,7 @@ impl SurreyModel {
         let n3 = mean.data.len();
         let k = eig.data.len();
         if basis.shape != vec![n3, k] || n3 % 3 != 0 || expr.shape.get(1) != Some(&n3) {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 dir.display().to_string(),
                 format!(
                     "inconsistent model arrays: mean {:?}, basis {:?}, eigenvalues {:?}, expressions {:?}",
@@ -59,7 +59,7 @@ impl SurreyModel {
             .map(|t| [t[0] as u32, t[1] as u32, t[2] as u32])
             .collect();
         if triangles.iter().flatten().any(|&i| i >= nv) {
-            return Err(Error::invalid(
+            return Err(Error::input(
                 dir.join("sfm_triangles.npy").display().to_string(),
                 "a triangle index is beyond the vertex count",
             ));
@@ -67,15 +67,15 @@ impl SurreyModel {
         let lm_path = dir.join("sfm_landmarks.json");
         let text = std::fs::read_to_string(&lm_path).map_err(|e| Error::io(&lm_path, e))?;
         let json: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| Error::invalid(lm_path.display().to_string(), e.to_string()))?;
+            .map_err(|e| Error::input(lm_path.display().to_string(), e.to_string()))?;
         let mut landmarks = Vec::new();
         if let Some(obj) = json["vertex_index"].as_object() {
             for (name, v) in obj {
                 let name: LandmarkName = name
                     .parse()
-                    .map_err(|e: String| Error::invalid(lm_path.display().to_string(), e))?;
+                    .map_err(|e: String| Error::input(lm_path.display().to_string(), e))?;
                 let i = v.as_u64().filter(|&i| i < nv as u64).ok_or_else(|| {
-                    Error::invalid(
+                    Error::input(
                         lm_path.display().to_string(),
                         format!("bad vertex index for {name}"),
                     )
@@ -332,7 +332,7 @@ pub fn write_dataset(model: &SurreyModel, dir: &Path, opts: &SfmDatasetOptions) 
         || opts.scan_vertices < 500
         || !(0.0..=1.0).contains(&opts.expression_fraction)
     {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             "input.sfm",
             "faces >= 1, scan_vertices >= 500 and expression_fraction in [0, 1]",
         ));

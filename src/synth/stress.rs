@@ -215,32 +215,39 @@ impl StressOptions {
     }
 
     /// Checks the settings; the message says what is allowed.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         if !(1..=100).contains(&self.faces) {
-            return Err(format!(
-                "faces (per variation) must be 1 to 100, not {}",
-                self.faces
+            return Err(crate::Error::setting(
+                "stress benchmark options",
+                format!("faces (per variation) must be 1 to 100, not {}", self.faces),
             ));
         }
         let v = self.variations();
         if v.is_empty() {
-            return Err("variations must name at least one variation".into());
+            return Err(crate::Error::setting(
+                "stress benchmark options",
+                "variations must name at least one variation",
+            ));
         }
         for (i, a) in v.iter().enumerate() {
             if v[..i].contains(a) {
-                return Err(format!("variation \"{}\" is listed twice", a.as_str()));
+                return Err(crate::Error::setting(
+                    "stress benchmark options",
+                    format!("variation \"{}\" is listed twice", a.as_str()),
+                ));
             }
             if !a.available(self.source) {
-                return Err(format!(
+                return Err(crate::Error::setting("stress benchmark options", format!(
                     "variation \"{}\" needs source = \"sfm\" (the procedural faces have no expressions)",
                     a.as_str()
-                ));
+                )));
             }
         }
         if self.source == StressSource::Sfm && self.model.as_os_str().is_empty() {
-            return Err(
-                "model: the Surrey Face Model folder (required with source = \"sfm\")".into(),
-            );
+            return Err(crate::Error::setting(
+                "stress benchmark options",
+                "model: the Surrey Face Model folder (required with source = \"sfm\")",
+            ));
         }
         Ok(())
     }
@@ -614,7 +621,7 @@ pub fn stress_face(opts: &StressOptions, variation: Variation, k: usize) -> Resu
 
 fn check(opts: &StressOptions) -> Result<()> {
     opts.validate()
-        .map_err(|m| Error::invalid("stress benchmark options", m))
+        .map_err(|e| Error::setting("stress benchmark options", e.into_message()))
 }
 
 /// The scan's file extension: OFF for Surrey faces (as `recipes/sfm.toml`'s
@@ -666,7 +673,7 @@ pub fn write_dataset(dir: &Path, opts: &StressOptions) -> Result<usize> {
         })
         .collect::<Result<Vec<FaceRecord>>>()?;
     let json = serde_json::to_string_pretty(&records)
-        .map_err(|e| Error::invalid("variations.json", e.to_string()))?;
+        .map_err(|e| Error::output("variations.json", e.to_string()))?;
     crate::io::write_atomic(&dir.join("variations.json"), format!("{json}\n").as_bytes())?;
     Ok(records.len())
 }
@@ -739,23 +746,26 @@ mod tests {
             ..synth.clone()
         }
         .validate()
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("expression") && e.contains("sfm"), "{e}");
-        let e = StressOptions::default().validate().unwrap_err();
+        let e = StressOptions::default().validate().unwrap_err().to_string();
         assert!(e.contains("model"), "{e}");
         let e = StressOptions {
             faces: 0,
             ..synth.clone()
         }
         .validate()
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("1 to 100"), "{e}");
         let e = StressOptions {
             variations: Some(vec![Variation::Pose, Variation::Pose]),
             ..synth
         }
         .validate()
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("twice"), "{e}");
     }
 }

@@ -154,6 +154,8 @@ fn parameters_read_from_the_recipe_with_thesis_defaults() {
     ] {
         let p: FeatureParams = toml::from_str(text).unwrap();
         let e = p.validate().unwrap_err();
+        assert_eq!(e.kind(), "setting", "{text}: {e}");
+        let e = e.to_string();
         assert!(e.contains(key), "{text}: {e}");
     }
 }

@@ -320,7 +320,7 @@ fn bad_parameters_name_their_key() {
             "despike.edge_factor",
         ),
     ] {
-        assert!(p.validate().unwrap_err().contains(key));
+        assert!(p.validate().unwrap_err().to_string().contains(key));
     }
     let toml = "rule = \"curvature\"\ncurvature = \"mean\"\nsigmas = 2.5\n";
     let p: DespikeParams = toml::from_str(toml).unwrap();

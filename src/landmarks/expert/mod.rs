@@ -260,10 +260,12 @@ pub fn expert_landmarks(
     params: &ExpertParams,
 ) -> Result<ExpertResult> {
     const CTX: &str = "expert landmarks";
-    params.validate().map_err(|m| Error::invalid(CTX, m))?;
+    params
+        .validate()
+        .map_err(|e| Error::setting(CTX, e.into_message()))?;
     mesh.validate(CTX)?;
     if !(mm_per_unit.is_finite() && mm_per_unit > 0.0) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             CTX,
             format!(
                 "mm_per_unit must be the face's positive height in mm, not {mm_per_unit}; \
@@ -285,7 +287,7 @@ pub fn expert_landmarks(
         .is_none_or(|h| !h.times.is_empty() && h.values.len() == n * h.steps.len());
     let hsv_ok = f.hsv.as_ref().is_none_or(|c| c.len() == n);
     if lens.iter().any(|&l| l != n) || !hks_ok || !hsv_ok {
-        return Err(Error::invalid(
+        return Err(Error::input(
             CTX,
             format!(
                 "the features do not belong to this mesh of {n} vertices (normals {}, \
@@ -295,7 +297,7 @@ pub fn expert_landmarks(
         ));
     }
     if params.nose_tip == NoseTipRule::RotationInvariant && f.hks.is_none() {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             CTX,
             "the rotation-invariant nose tip needs heat-kernel signatures, but the features \
              have none; set features.hks.eigenpairs above 1 or landmarks.expert.nose_tip = \"closest\"",
@@ -303,7 +305,7 @@ pub fn expert_landmarks(
     }
     let (lo, hi) = mesh
         .bounds()
-        .ok_or_else(|| Error::invalid(CTX, "the mesh has no vertices"))?;
+        .ok_or_else(|| Error::input(CTX, "the mesh has no vertices"))?;
     let adj = mesh.adjacency();
     let interior = interior_mask(
         mesh,

@@ -2,7 +2,6 @@
 //! ([`ExpertParams`]) and the choice of rule for the nose tip, the nasion,
 //! the mouth slit and the mouth corners, with their bounds and validation.
 
-use crate::error::Result;
 use crate::limits;
 use serde::{Deserialize, Serialize};
 
@@ -193,7 +192,7 @@ pub struct ExpertParams {
 impl ExpertParams {
     /// The bounds of `[landmarks.expert]`'s counts (`rotation_step` is a
     /// percentage of the heat-kernel steps; [`crate::limits`]).
-    pub fn check_bounds(&self) -> Result<(), String> {
+    pub fn check_bounds(&self) -> crate::Result<()> {
         for (k, v) in self.counts() {
             let hi = if k == "rotation_step" {
                 100
@@ -321,11 +320,14 @@ impl Default for ExpertParams {
 impl ExpertParams {
     /// Checks the parameters; the message names the recipe key and the
     /// range expected.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> crate::Result<()> {
         let key = |k: &str| format!("landmarks.expert.{k}");
         for (k, v) in self.counts() {
             if v == 0 {
-                return Err(format!("{} must be at least 1, not 0", key(k)));
+                return Err(crate::Error::setting(
+                    "landmarks.expert",
+                    format!("{} must be at least 1, not 0", key(k)),
+                ));
             }
         }
         let positive = [
@@ -344,9 +346,12 @@ impl ExpertParams {
         ];
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0 && v <= 1.0) {
-                return Err(format!(
-                    "{} must be in (0, 1] (a fraction of the face height), not {v}",
-                    key(k)
+                return Err(crate::Error::setting(
+                    "landmarks.expert",
+                    format!(
+                        "{} must be in (0, 1] (a fraction of the face height), not {v}",
+                        key(k)
+                    ),
                 ));
             }
         }
@@ -357,7 +362,10 @@ impl ExpertParams {
         ];
         for (k, v) in fractions {
             if !(v.is_finite() && v > 0.0 && v <= 1.0) {
-                return Err(format!("{} must be in (0, 1], not {v}", key(k)));
+                return Err(crate::Error::setting(
+                    "landmarks.expert",
+                    format!("{} must be in (0, 1], not {v}", key(k)),
+                ));
             }
         }
         let unit = [
@@ -375,51 +383,72 @@ impl ExpertParams {
         ];
         for (k, v) in unit {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
-                return Err(format!("{} must be in [0, 1], not {v}", key(k)));
+                return Err(crate::Error::setting(
+                    "landmarks.expert",
+                    format!("{} must be in [0, 1], not {v}", key(k)),
+                ));
             }
         }
         let (lo, hi) = (self.pose_min_deg, self.pose_max_deg);
         if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo < hi && hi <= 90.0) {
-            return Err(format!(
-                "{} and {} must be degrees with 0 <= min < max <= 90, not {lo} and {hi}",
-                key("pose_min_deg"),
-                key("pose_max_deg")
+            return Err(crate::Error::setting(
+                "landmarks.expert",
+                format!(
+                    "{} and {} must be degrees with 0 <= min < max <= 90, not {lo} and {hi}",
+                    key("pose_min_deg"),
+                    key("pose_max_deg")
+                ),
             ));
         }
         if !(self.pose_margin.is_finite() && (1.0..=10.0).contains(&self.pose_margin)) {
-            return Err(format!(
-                "{} must be in [1, 10], not {}",
-                key("pose_margin"),
-                self.pose_margin
+            return Err(crate::Error::setting(
+                "landmarks.expert",
+                format!(
+                    "{} must be in [1, 10], not {}",
+                    key("pose_margin"),
+                    self.pose_margin
+                ),
             ));
         }
         let [a, b] = self.mouth_below;
         if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b && b <= 1.0) {
-            return Err(format!(
-                "{} must be [from, to] with 0 <= from < to <= 1, not [{a}, {b}]",
-                key("mouth_below")
+            return Err(crate::Error::setting(
+                "landmarks.expert",
+                format!(
+                    "{} must be [from, to] with 0 <= from < to <= 1, not [{a}, {b}]",
+                    key("mouth_below")
+                ),
             ));
         }
         let [a, b] = self.slit_below;
         if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b && b <= 1.0) {
-            return Err(format!(
-                "{} must be [from, to] with 0 <= from < to <= 1, not [{a}, {b}]",
-                key("slit_below")
+            return Err(crate::Error::setting(
+                "landmarks.expert",
+                format!(
+                    "{} must be [from, to] with 0 <= from < to <= 1, not [{a}, {b}]",
+                    key("slit_below")
+                ),
             ));
         }
         let [a, b] = self.lip_hue;
         if !(a.is_finite() && b.is_finite() && 0.0 <= a && a <= b && b <= 1.0) {
-            return Err(format!(
-                "{} must be [low, high] with 0 <= low <= high <= 1, not [{a}, {b}]",
-                key("lip_hue")
+            return Err(crate::Error::setting(
+                "landmarks.expert",
+                format!(
+                    "{} must be [low, high] with 0 <= low <= high <= 1, not [{a}, {b}]",
+                    key("lip_hue")
+                ),
             ));
         }
         let n = crate::mesh::norm(self.chin_normal);
         if !(n.is_finite() && (n - 1.0).abs() < 1e-6) {
-            return Err(format!(
-                "{} must be a unit vector, not {:?} (length {n})",
-                key("chin_normal"),
-                self.chin_normal
+            return Err(crate::Error::setting(
+                "landmarks.expert",
+                format!(
+                    "{} must be a unit vector, not {:?} (length {n})",
+                    key("chin_normal"),
+                    self.chin_normal
+                ),
             ));
         }
         Ok(())

@@ -59,7 +59,7 @@ pub(super) fn check_features(
         f.shape_index.len(),
     ];
     if lens.iter().any(|&l| l != n) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             ctx,
             format!(
                 "the features cover {} vertices but the mesh has {n}; compute the features on this mesh",
@@ -70,14 +70,14 @@ pub(super) fn check_features(
     if layout.contains(&Feature::Hue) {
         match &f.hsv {
             None => {
-                return Err(Error::invalid(
+                return Err(Error::input(
                     ctx,
                     "the model's descriptor uses colour (hue, saturation) but this face has no vertex colours; \
                      use a model trained without colour (use_colour = false, or uncoloured training faces)",
                 ))
             }
             Some(h) if h.len() != n => {
-                return Err(Error::invalid(
+                return Err(Error::input(
                     ctx,
                     format!("{} colours for {n} vertices; compute the features on this mesh", h.len()),
                 ))
@@ -95,7 +95,7 @@ pub(super) fn check_features(
     if let Some(&max) = steps.iter().max() {
         match &f.hks {
             None => {
-                return Err(Error::invalid(
+                return Err(Error::input(
                     ctx,
                     "the descriptor uses heat-kernel signatures but these features have none; \
                      compute them (compute_features with hks.eigenpairs > 0) or drop hks_steps",
@@ -105,7 +105,7 @@ pub(super) fn check_features(
                 let missing = steps.iter().copied().find(|&s| h.slot(s).is_none());
                 if max >= h.times.len() || missing.is_some() || h.values.len() != n * h.steps.len()
                 {
-                    return Err(Error::invalid(
+                    return Err(Error::input(
                         ctx,
                         format!(
                             "the descriptor uses HKS step {} but the features hold {} of {} steps for {} vertices; \
@@ -247,7 +247,7 @@ pub(super) fn fit_warp(
 ) -> Result<Tps> {
     if names.len() < MIN_CONTROL {
         let have: Vec<&str> = names.iter().map(|n| n.as_str()).collect();
-        return Err(Error::invalid(
+        return Err(Error::input(
             ctx,
             format!(
                 "{} control landmarks shared with the reference ({}); need at least {MIN_CONTROL} of {}",
@@ -265,13 +265,12 @@ pub(super) fn fit_warp(
     let src: Vec<[f64; 3]> = names.iter().filter_map(|n| scan.get(*n)).collect();
     let dst: Vec<[f64; 3]> = names.iter().filter_map(|n| reference.get(*n)).collect();
     if src.iter().chain(&dst).flatten().any(|v| !v.is_finite()) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             ctx,
             "a control landmark is not finite; check the landmark files",
         ));
     }
-    Tps::fit(&src, &dst, None, params.tps_lambda, params.tps_poly)
-        .map_err(|e| Error::invalid(ctx, e.to_string()))
+    Tps::fit(&src, &dst, None, params.tps_lambda, params.tps_poly).map_err(|e| e.within(ctx))
 }
 
 /// Where each entry of a descriptor reflected in x comes from: entry `i`

@@ -161,7 +161,7 @@ fn check_inputs(
     let mesh = source.mesh;
     mesh.validate(ctx)?;
     if mesh.n_vertices() == 0 || opts.cluster_size == 0 {
-        return Err(Error::invalid(
+        return Err(Error::input(
             ctx,
             "an empty mesh or cluster_size = 0; give a mesh with vertices and cluster_size >= 1",
         ));
@@ -185,7 +185,7 @@ pub(crate) fn detect_in(
         match reference_landmarks.get(*name) {
             Some(q) if mesh::dist(*p, q) <= 1e-6 => {}
             _ => {
-                return Err(Error::invalid(
+                return Err(Error::input(
                     ctx,
                     format!(
                         "reference landmark {name} is missing or differs from the one the model was trained with; \
@@ -236,7 +236,7 @@ fn score_cluster(
         ClassifierChoice::Adaboost => lm.adaboost.as_ref(),
     }
     .ok_or_else(|| {
-        Error::invalid(
+        Error::input(
             ctx,
             format!(
                 "the model holds no {:?} classifier for {}; train with train_both = true or that classifier",
@@ -257,7 +257,7 @@ fn score_cluster(
         })
         .collect();
     if probs.iter().any(|p| !p.is_finite()) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             ctx,
             format!(
                 "a descriptor near {} is not finite; check the features",

@@ -107,7 +107,7 @@ impl TrainedModel {
     /// floats in shortest round-trip form, so equal models give equal bytes.
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         let mut b = serde_json::to_vec_pretty(self)
-            .map_err(|e| Error::invalid("trained landmark model", e.to_string()))?;
+            .map_err(|e| Error::output("trained landmark model", e.to_string()))?;
         b.push(b'\n');
         Ok(b)
     }
@@ -165,11 +165,15 @@ impl TrainedModel {
     /// See [`check`](Self::check).
     pub fn validate(&self) -> Result<()> {
         self.check().map_err(|(field, m)| {
-            Error::invalid("trained landmark model", format!("{field}: {m}"))
+            Error::input("trained landmark model", format!("{field}: {m}"))
         })?;
         if let Some(e) = &self.expert {
-            e.validate()
-                .map_err(|m| Error::invalid("trained landmark model", format!("expert: {m}")))?;
+            e.validate().map_err(|m| {
+                Error::input(
+                    "trained landmark model",
+                    format!("expert: {}", m.into_message()),
+                )
+            })?;
         }
         Ok(())
     }
@@ -232,7 +236,7 @@ impl TrainedModel {
             1,
             crate::limits::READ_MAX_VERTICES,
         )
-        .map_err(|m| ("reference_vertices".to_string(), m))?;
+        .map_err(|e| ("reference_vertices".to_string(), e.into_message()))?;
         if let Some((n, p)) = self
             .reference_landmarks
             .0
@@ -301,7 +305,7 @@ impl TrainedModel {
             }
             l.standardiser
                 .check(d)
-                .map_err(|e| part(format!("{at}.standardiser"), e))?;
+                .map_err(|e| part(format!("{at}.standardiser"), e.into_message()))?;
             for ((choice, spec), (field, c)) in specs
                 .iter()
                 .zip([("mlp", &l.mlp), ("adaboost", &l.adaboost)])
@@ -309,7 +313,7 @@ impl TrainedModel {
                 match c {
                     Some(c) => c
                         .check(d, spec)
-                        .map_err(|e| part(format!("{at}.{field}"), e))?,
+                        .map_err(|e| part(format!("{at}.{field}"), e.into_message()))?,
                     None if *choice == self.params.classifier => {
                         return Err(part(
                             format!("{at}.{field}"),

@@ -301,13 +301,13 @@ impl TrainParams {
         self.check_lists(ctx)?;
         self.check_counts(ctx)?;
         if self.cv_folds == 1 {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 "cv_folds = 1; give 0 (no cross-validation) or at least 2",
             ));
         }
         if self.control.len() < MIN_CONTROL {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 format!(
                     "control lists {} landmarks; list at least {MIN_CONTROL}",
@@ -316,14 +316,14 @@ impl TrainParams {
             ));
         }
         if self.expert_offsets && self.control_source != ControlSource::Detected {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 "expert_offsets = true needs the expert rules' landmarks of the training faces; \
                  set control_source = \"detected\"",
             ));
         }
         if !(self.tps_lambda >= 0.0 && self.tps_lambda.is_finite()) {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 format!("tps_lambda = {}; give a finite value >= 0", self.tps_lambda),
             ));
@@ -334,7 +334,7 @@ impl TrainParams {
         if self.refined_seeds
             && (self.control_source != ControlSource::Detected || self.refine.is_empty())
         {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 "refined_seeds = true needs the expert rules' landmarks of the training faces and classifiers to refine them; \
                  set control_source = \"detected\" and list landmarks in refine",
@@ -358,7 +358,7 @@ impl TrainParams {
         .collect();
         for (name, b) in named {
             if !(b.beta >= 0.0 && b.alpha > b.beta && b.alpha.is_finite()) {
-                return Err(Error::invalid(
+                return Err(Error::setting(
                     ctx,
                     format!(
                         "{name}: alpha = {}, beta = {}; need 0 <= beta < alpha (fractions of the face diameter)",
@@ -368,14 +368,14 @@ impl TrainParams {
             }
         }
         if let Some(r) = self.relief.iter().find(|r| !(**r > 0.0 && r.is_finite())) {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 format!("relief lists the radius {r}; give radii in mm > 0"),
             ));
         }
         for (i, n) in self.refine.iter().enumerate() {
             if TRAINED.contains(n) || self.refine[..i].contains(n) {
-                return Err(Error::invalid(
+                return Err(Error::setting(
                     ctx,
                     format!(
                         "refine lists {n} {}; list each expert landmark once",
@@ -400,7 +400,7 @@ impl TrainParams {
                 } else {
                     continue;
                 };
-                return Err(Error::invalid(
+                return Err(Error::setting(
                     ctx,
                     format!("mirror lists {n}, which {why}; give true, false or sided classified landmarks"),
                 ));
@@ -412,11 +412,11 @@ impl TrainParams {
     /// Checks the counts and sizes against their bounds ([`crate::limits`]).
     fn check_counts(&self, ctx: &str) -> Result<()> {
         if self.cluster_size == 0 {
-            return Err(Error::invalid(ctx, "cluster_size = 0; give at least 1"));
+            return Err(Error::setting(ctx, "cluster_size = 0; give at least 1"));
         }
         use crate::limits as l;
         let bound = |k: &str, v: usize, lo: u64, hi: u64| {
-            l::count(k, v as u64, lo, hi).map_err(|m| Error::invalid(ctx, m))
+            l::count(k, v as u64, lo, hi).map_err(|e| Error::setting(ctx, e.into_message()))
         };
         bound("neighbours", self.neighbours, 0, l::TRAIN_NEIGHBOURS)?;
         bound("cluster_size", self.cluster_size, 1, l::CLUSTER_SIZE)?;
@@ -438,7 +438,7 @@ impl TrainParams {
             l::TRAIN_RELIEF_RINGS,
         )?;
         if let Some(r) = self.relief.iter().find(|r| **r > l::TRAIN_RELIEF_RADIUS_MM) {
-            return Err(Error::invalid(
+            return Err(Error::setting(
                 ctx,
                 format!(
                     "relief lists the radius {r} mm; allowed up to {} mm",

@@ -42,7 +42,7 @@ pub struct TrainingFace<'a> {
 /// [`TrainParams::expert_offsets`]).
 fn expert_offsets(faces: &[TrainingFace]) -> Result<Vec<ExpertOffset>> {
     if let Some(f) = faces.iter().find(|f| f.control.is_none()) {
-        return Err(Error::invalid(
+        return Err(Error::setting(
             format!("training face {}", f.id),
             "expert_offsets needs the expert rules' landmarks of every training face (its control); \
              set control_source = \"detected\"",
@@ -128,7 +128,7 @@ fn face_samples(
     face.mesh.validate(&ctx)?;
     let n = face.mesh.n_vertices();
     if n == 0 {
-        return Err(Error::invalid(&ctx, "the mesh has no vertices"));
+        return Err(Error::input(&ctx, "the mesh has no vertices"));
     }
     check_features(layout, face.features, n, &ctx)?;
     let control = face.control.unwrap_or(face.landmarks);
@@ -199,7 +199,7 @@ fn landmark_samples(
     s: &mut Samples,
 ) -> Result<usize> {
     if !gt.iter().all(|v| v.is_finite()) {
-        return Err(Error::invalid(
+        return Err(Error::input(
             ctx,
             format!("ground truth {name} is not finite; check the landmark file"),
         ));
@@ -279,7 +279,7 @@ pub fn train(
     let ctx = "landmark training";
     params.validate()?;
     if faces.is_empty() {
-        return Err(Error::invalid(ctx, "no training faces; give at least one"));
+        return Err(Error::input(ctx, "no training faces; give at least one"));
     }
     let all_coloured = faces.iter().all(|f| f.features.hsv.is_some());
     let colour = params.use_colour && all_coloured;
@@ -354,8 +354,7 @@ pub fn train(
             .par_iter()
             .map(|f| {
                 let ctx = format!("training face {}", f.id);
-                let c =
-                    refined_control(&model, f).map_err(|e| Error::invalid(&ctx, e.to_string()))?;
+                let c = refined_control(&model, f).map_err(|e| e.within(&ctx))?;
                 let names = control_names(&params.control, &c, reference_landmarks);
                 let tps = fit_warp(&ctx, &names, &c, reference_landmarks, params)?;
                 Ok(TRAINED
@@ -399,7 +398,7 @@ fn train_landmark(
     let ctx = format!("landmark training, {name}");
     let mapped: Vec<[f64; 3]> = per_face.iter().filter_map(|f| f.mapped[li]).collect();
     if mapped.is_empty() {
-        return Err(Error::invalid(
+        return Err(Error::input(
             &ctx,
             format!("no training face has a ground-truth {name}; add it to the landmark files"),
         ));
@@ -416,7 +415,7 @@ fn train_landmark(
         positives += np;
     }
     data.validate_two_classes(&ctx).map_err(|e| {
-        Error::invalid(
+        Error::input(
             &ctx,
             format!("{e}; widen the negative band (alpha, beta) or use denser meshes"),
         )
@@ -454,7 +453,7 @@ fn train_landmark(
             };
             cv[k] = Some(
                 learn::cross_validate(spec, &data, Some(&groups), &opts)
-                    .map_err(|e| Error::invalid(&ctx, format!("{e} (or set cv_folds = 0)")))?,
+                    .map_err(|e| Error::input(&ctx, format!("{e} (or set cv_folds = 0)")))?,
             );
         }
     }

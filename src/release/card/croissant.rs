@@ -84,7 +84,7 @@ pub fn croissant(i: &CardInput) -> Result<String> {
             .map(|a| json!({"@type": "sc:Person", "name": a}))
             .collect();
     }
-    serde_json::to_string_pretty(&doc).map_err(|e| Error::invalid("croissant.json", e.to_string()))
+    serde_json::to_string_pretty(&doc).map_err(|e| Error::output("croissant.json", e.to_string()))
 }
 
 /// The JSON-LD context of a Croissant 1.0 document.
@@ -156,7 +156,7 @@ fn files(i: &CardInput) -> Result<(Vec<serde_json::Value>, Vec<serde_json::Value
         }));
         let f = std::fs::File::open(&p).map_err(|e| Error::io(&p, e))?;
         let schema = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
-            .map_err(|e| Error::invalid(p.display().to_string(), e.to_string()))?
+            .map_err(|e| Error::input(p.display().to_string(), e.to_string()))?
             .schema()
             .clone();
         let fields: Vec<serde_json::Value> = schema
