@@ -2,7 +2,7 @@
 //! and cache keys (with the trained model they depend on, [`ModelInfo`]),
 //! and the generated inputs made on first use.
 
-use super::stages::{features_used, hash_file, hks_steps_used};
+use super::stages::hash_file;
 use crate::corpus::cache::StageKey;
 use crate::corpus::record::{versions, FaceInput};
 use crate::error::{Error, Result};
@@ -197,7 +197,7 @@ pub(super) fn stage_keys(
             &plan.face_check,
         )
     });
-    let features = features_used(plan).then(|| {
+    let features = plan.features_used().then(|| {
         StageKey::new(
             &[&smooth],
             "features",
@@ -376,7 +376,7 @@ impl ModelInfo {
         ModelInfo {
             model: None,
             key: StageKey(String::new()),
-            hks_steps: hks_steps_used(plan, None),
+            hks_steps: plan.hks_steps_used(None),
         }
     }
 
@@ -384,7 +384,7 @@ impl ModelInfo {
     pub fn load(plan: &Plan, path: &Path) -> Result<ModelInfo> {
         let (hash, bytes) = hash_file(path)?;
         let model = TrainedModel::from_bytes(&bytes, path)?;
-        let hks_steps = hks_steps_used(plan, Some(&model));
+        let hks_steps = plan.hks_steps_used(Some(&model));
         Ok(ModelInfo {
             model: Some(model),
             key: StageKey(hash),

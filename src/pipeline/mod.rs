@@ -198,7 +198,7 @@ pub fn cache_entries(plan: &Plan) -> Result<(BTreeSet<(String, StageKey)>, usize
         ));
     }
     let faces = discover(plan)?;
-    let (_, reference_key) = load_reference(plan)?;
+    let (_, reference_key) = load_reference(&ReferenceParams::of(plan))?;
     let none = ModelInfo::none(plan);
     let trains = plan.detects() && plan.trained;
     let model = if trains && plan.model.is_file() {
@@ -329,7 +329,7 @@ impl Shared {
         faces: &[FaceInput],
         may_train: bool,
     ) -> Result<Self> {
-        let (reference, reference_key) = load_reference(plan)?;
+        let (reference, reference_key) = load_reference(&ReferenceParams::of(plan))?;
         let anchors = crate::landmarks::anchor(&reference.landmarks, &reference.mesh)?;
         let cache = Cache::at(&plan.cache);
         let model = build_model(

@@ -16,9 +16,8 @@ use crate::geometry::spatial::SurfaceIndex;
 use crate::geometry::spikes::{self, DespikeParams, DespikeReport};
 use crate::geometry::{normalise, smooth};
 use crate::io::{self, landmarks as lmio};
-use crate::landmarks::detect::{self, FaceLandmarks};
+use crate::landmarks::detect::FaceLandmarks;
 use crate::landmarks::pose::{self, FrameFound};
-use crate::landmarks::trained::TrainedModel;
 use crate::landmarks::{Anchor, LandmarkName, Landmarks};
 use crate::measure;
 use crate::mesh::clean::{self, CleanReport};
@@ -29,7 +28,7 @@ use crate::register::icp::RayCounts;
 use crate::register::{self, Reference};
 use crate::stats::Stats;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// A scan after ingest, clean, normalise and spike removal (the `despike`
@@ -69,79 +68,81 @@ pub fn read_landmarks(path: &Path, frame: &FrameTransform) -> Result<Landmarks> 
     Ok(f.landmarks.map(|p| t.apply(p)))
 }
 
-/// Loads the plan's reference (canonical frame, mm) with its landmarks.
-pub fn load_reference(plan: &Plan) -> Result<(Reference, StageKey)> {
-    let (mh, _) = hash_file(&plan.reference_mesh)?;
-    let (lh, _) = hash_file(&plan.reference_landmarks)?;
-    let mut mesh = io::read_mesh(&plan.reference_mesh, None, &io::ReadOptions::default())?;
-    for p in &mut mesh.positions {
-        *p = plan.reference_frame.apply(*p);
+/// What loading the reference reads of a recipe: its two files, their
+/// frame, the refit's sample count and the shape model that guides the
+/// registration (if any).
+#[derive(Debug, Clone)]
+pub struct ReferenceParams {
+    /// The reference mesh.
+    pub mesh: PathBuf,
+    /// Its landmark file.
+    pub landmarks: PathBuf,
+    /// The frame and units of both.
+    pub frame: FrameTransform,
+    /// The refit's samples on the reference (`register.refit.samples`).
+    pub samples: usize,
+    /// The shape model prior (`register.prior.model`) and how many of its
+    /// components to use.
+    pub prior: Option<(PathBuf, usize)>,
+}
+
+impl ReferenceParams {
+    /// The reference parameters of `plan`.
+    pub fn of(plan: &Plan) -> ReferenceParams {
+        ReferenceParams {
+            mesh: plan.reference_mesh.clone(),
+            landmarks: plan.reference_landmarks.clone(),
+            frame: plan.reference_frame,
+            samples: plan.register.refit.samples,
+            prior: plan
+                .register_prior
+                .as_ref()
+                .map(|m| (m.path.clone(), plan.register.prior.components)),
+        }
     }
-    let lms = read_landmarks(&plan.reference_landmarks, &plan.reference_frame)?;
+}
+
+/// Loads the reference (canonical frame, mm) with its landmarks, and the
+/// key its stage outputs hang from.
+pub fn load_reference(params: &ReferenceParams) -> Result<(Reference, StageKey)> {
+    let (mh, _) = hash_file(&params.mesh)?;
+    let (lh, _) = hash_file(&params.landmarks)?;
+    let mut mesh = io::read_mesh(&params.mesh, None, &io::ReadOptions::default())?;
+    for p in &mut mesh.positions {
+        *p = params.frame.apply(*p);
+    }
+    let lms = read_landmarks(&params.landmarks, &params.frame)?;
     let key = StageKey::new(
         &[&StageKey(mh), &StageKey(lh)],
         "reference",
         1,
-        &(
-            plan.reference_frame.rows,
-            plan.reference_frame.mm_per_unit,
-            plan.register.refit.samples,
-        ),
+        &(params.frame.rows, params.frame.mm_per_unit, params.samples),
     );
-    let reference = Reference::new(mesh, lms, plan.register.refit.samples).map_err(|e| {
+    let reference = Reference::new(mesh, lms, params.samples).map_err(|e| {
         Error::input(
             format!(
                 "{} (landmarks {})",
-                plan.reference_mesh.display(),
-                plan.reference_landmarks.display()
+                params.mesh.display(),
+                params.landmarks.display()
             ),
             e.to_string(),
         )
     })?;
-    let reference = match &plan.register_prior {
+    let reference = match &params.prior {
         None => reference,
-        Some(m) => {
-            let file = crate::shape_model::file::read(&m.path)?;
+        Some((path, components)) => {
+            let file = crate::shape_model::file::read(path)?;
             let prior = register::prior::ModelPrior::new(
                 file,
                 &reference.mesh,
                 &reference.landmarks,
-                plan.register.prior.components,
+                *components,
             )
             .map_err(|e| e.within("register.prior.model"))?;
             reference.with_prior(prior)
         }
     };
     Ok((reference, key))
-}
-
-/// The heat-kernel steps the later stages use: all of them when the
-/// features are exported, else those detection reads (the expert rules',
-/// the recipe's `[train]` and the loaded model's).
-pub fn hks_steps_used(plan: &Plan, model: Option<&TrainedModel>) -> Vec<usize> {
-    let steps = if plan.features.hks.eigenpairs == 0 {
-        0
-    } else {
-        plan.features.hks.steps
-    };
-    if plan.features.export {
-        return (0..steps).collect();
-    }
-    if !plan.detects() {
-        return Vec::new();
-    }
-    let mut s = detect::hks_steps_used(&plan.expert, model, steps);
-    if plan.trained {
-        s.extend(plan.train.hks_steps.iter().copied().filter(|&k| k < steps));
-    }
-    s.sort_unstable();
-    s.dedup();
-    s
-}
-
-/// Whether the build runs the `features` stage.
-pub fn features_used(plan: &Plan) -> bool {
-    plan.features.export || plan.detects()
 }
 
 /// What the ingest, clean and normalise stages read of a recipe: the

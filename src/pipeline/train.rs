@@ -5,7 +5,7 @@ use super::face::{front, Ctx, TrainInput};
 use super::inputs::{discover, ensure_input, hash_inputs, split_of, ModelInfo};
 use super::options::{thread_pool, BuildOptions};
 use super::progress::Progress;
-use super::stages::{hash_file, load_reference};
+use super::stages::{hash_file, load_reference, ReferenceParams};
 use crate::anatomy::Landmarks;
 use crate::corpus::cache::{Cache, StageKey};
 use crate::corpus::record::FaceInput;
@@ -202,7 +202,7 @@ pub fn train(plan: &Plan, opts: &BuildOptions) -> Result<TrainOutcome> {
             }
         }
         let faces = discover(plan)?;
-        let (reference, reference_key) = load_reference(plan)?;
+        let (reference, reference_key) = load_reference(&ReferenceParams::of(plan))?;
         let cache = Cache::at(&plan.cache);
         train_in_pool(plan, opts, &faces, &reference, &reference_key, &cache)
     })

@@ -9,7 +9,7 @@ use crate::geometry::smooth::TaubinParams;
 use crate::geometry::spikes::DespikeParams;
 use crate::io::{Format, ReadOptions};
 use crate::landmarks::expert::ExpertParams;
-use crate::landmarks::trained::TrainParams;
+use crate::landmarks::trained::{TrainParams, TrainedModel};
 use crate::mesh::clean::CleanParams;
 use crate::register::gates::GateParams;
 use crate::register::RegisterParams;
@@ -108,6 +108,36 @@ impl Plan {
     /// Whether the build detects landmarks (`landmarks.source = "detect"`).
     pub fn detects(&self) -> bool {
         self.landmark_source == LandmarkSource::Detect
+    }
+
+    /// Whether the build runs the `features` stage (to export them, or
+    /// for detection).
+    pub fn features_used(&self) -> bool {
+        self.features.export || self.detects()
+    }
+
+    /// The heat-kernel steps the later stages use: all of them when the
+    /// features are exported, else those detection reads (the expert
+    /// rules', the recipe's `[train]` and the loaded `model`'s).
+    pub fn hks_steps_used(&self, model: Option<&TrainedModel>) -> Vec<usize> {
+        let steps = if self.features.hks.eigenpairs == 0 {
+            0
+        } else {
+            self.features.hks.steps
+        };
+        if self.features.export {
+            return (0..steps).collect();
+        }
+        if !self.detects() {
+            return Vec::new();
+        }
+        let mut s = crate::landmarks::detect::hks_steps_used(&self.expert, model, steps);
+        if self.trained {
+            s.extend(self.train.hks_steps.iter().copied().filter(|&k| k < steps));
+        }
+        s.sort_unstable();
+        s.dedup();
+        s
     }
 
     /// Puts the stage cache in `dir` (the command line's `--cache`),

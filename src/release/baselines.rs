@@ -92,7 +92,9 @@ pub fn run(plan: &Plan, corpus_dir: &Path, work: &Path) -> Result<Baselines> {
     // The reference and the scans are read again from where the recipe
     // names them: when they moved since the build, the baselines that need
     // them are left out (with the reason), not the release.
-    let reference = match crate::pipeline::load_reference(plan) {
+    let reference = match crate::pipeline::load_reference(&crate::pipeline::ReferenceParams::of(
+        plan,
+    )) {
         Ok((reference, _)) => reference,
         Err(e) => {
             r.out.notes.push(format!(
