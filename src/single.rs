@@ -16,8 +16,7 @@
 //! ([`REAL_SCANS`]: menpo3d's james and MeshMonk's DemoFace_10K) through
 //! the one-scan detection the `detect` command runs (for the tests).
 
-use crate::anatomy::LandmarkName;
-use crate::anatomy::Landmarks;
+use crate::anatomy::{LandmarkName, Landmarks};
 use crate::corpus::record::{StageTime, StepStats};
 use crate::error::{Error, Result};
 use crate::frame::{FrameTransform, Orientation, Units};

@@ -254,16 +254,19 @@ pub const MAX_REFERENCE_LANDMARK_OFFSET: f64 = 0.05;
 /// Why `mesh` and `landmarks` cannot be a reference (the message says
 /// what is wrong and what to do), or `Ok`.
 pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> crate::Result<()> {
+    fn bad(m: impl Into<String>) -> crate::Error {
+        crate::Error::input("reference", m)
+    }
     mesh.validate("the reference mesh")
-        .map_err(|e| crate::Error::input("reference", e.to_string()))?;
+        .map_err(|e| bad(e.to_string()))?;
     let (nv, nt) = (mesh.n_vertices(), mesh.n_triangles());
     if nt == 0 {
-        return Err(crate::Error::input("reference", format!(
+        return Err(bad(format!(
             "the reference mesh has {nv} vertices and no triangles; the reference must be a triangle mesh (a point cloud cannot be registered)"
         )));
     }
     if nv < MIN_REFERENCE_VERTICES || nt < MIN_REFERENCE_TRIANGLES {
-        return Err(crate::Error::input("reference", format!(
+        return Err(bad(format!(
             "the reference mesh has {nv} vertices and {nt} triangles; a reference needs at least {MIN_REFERENCE_VERTICES} vertices and {MIN_REFERENCE_TRIANGLES} triangles (its topology is the corpus's)"
         )));
     }
@@ -273,27 +276,21 @@ pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> crate::Result<()> 
         .enumerate()
         .find(|(_, p)| p.iter().any(|c| c.abs() > MAX_REFERENCE_COORDINATE_MM))
     {
-        return Err(crate::Error::input("reference", format!(
+        return Err(bad(format!(
             "vertex {i} of the reference mesh lies at {p:?} mm, beyond {MAX_REFERENCE_COORDINATE_MM} mm (1 km) from the origin; check the reference's units (reference.units)"
         )));
     }
     let Some((lo, hi)) = mesh.bounds() else {
-        return Err(crate::Error::input(
-            "reference",
-            "the reference mesh has no vertices",
-        ));
+        return Err(bad("the reference mesh has no vertices"));
     };
     let extent = mesh::dist(lo, hi);
     if extent == 0.0 {
-        return Err(crate::Error::input(
-            "reference",
-            format!(
-                "all {nv} vertices of the reference mesh are at one point {lo:?}; give a face mesh"
-            ),
-        ));
+        return Err(bad(format!(
+            "all {nv} vertices of the reference mesh are at one point {lo:?}; give a face mesh"
+        )));
     }
     if extent < MIN_REFERENCE_EXTENT_MM {
-        return Err(crate::Error::input("reference", format!(
+        return Err(bad(format!(
             "the reference mesh spans only {extent:.4} mm; check its units (reference.units = \"m\" or \"cm\"?)"
         )));
     }
@@ -303,68 +300,42 @@ pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> crate::Result<()> 
         .map(|t| 0.5 * mesh::norm(mesh::tri_cross(&mesh.positions, t)))
         .sum();
     if !(area > 1e-9 * extent * extent) {
-        return Err(crate::Error::input("reference", 
-            "every triangle of the reference mesh is degenerate (no area: its vertices lie on a line or coincide); give a face mesh",
+        return Err(bad("every triangle of the reference mesh is degenerate (no area: its vertices lie on a line or coincide); give a face mesh",
         ));
     }
     if landmarks.len() < 3 {
-        return Err(crate::Error::input(
-            "reference",
-            format!(
+        return Err(bad(format!(
             "the reference has {} landmarks; registration needs at least 3 (schemas/landmarks.md)",
             landmarks.len()
-        ),
-        ));
+        )));
     }
     if let Some((n, p)) = landmarks
         .0
         .iter()
         .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
     {
-        return Err(crate::Error::input(
-            "reference",
-            format!(
-                "the reference landmark {} is not finite ({p:?})",
-                n.as_str()
-            ),
-        ));
+        return Err(bad(format!(
+            "the reference landmark {} is not finite ({p:?})",
+            n.as_str()
+        )));
     }
     let pts: Vec<[f64; 3]> = landmarks.0.values().copied().collect();
-    let spread = {
-        let c = pts.iter().fold([0.0; 3], |a, p| {
-            mesh::add(a, mesh::scale(*p, 1.0 / pts.len() as f64))
-        });
-        let mut m = nalgebra::Matrix3::<f64>::zeros();
-        for p in &pts {
-            let d = mesh::sub(*p, c);
-            for r in 0..3 {
-                for k in 0..3 {
-                    m[(r, k)] += d[r] * d[k];
-                }
-            }
-        }
-        nalgebra::SymmetricEigen::try_new(m, f64::EPSILON, 1000).map(|e| {
-            let mut v: Vec<f64> = e.eigenvalues.iter().map(|x| x.max(0.0).sqrt()).collect();
-            v.sort_by(|a, b| b.total_cmp(a));
-            (v[0], v[1])
-        })
-    };
+    let spread = landmark_spread(&pts);
     match spread {
         Some((s1, s2)) if s1 > 0.0 && s2 > 1e-3 * s1 => {}
         _ => {
-            return Err(crate::Error::input("reference", format!(
+            return Err(bad(format!(
                 "the reference's {} landmarks coincide or lie on a line; the spline needs them spread over the face",
                 pts.len()
             )))
         }
     }
-    let index = SurfaceIndex::new(mesh)
-        .map_err(|e| crate::Error::input("reference", format!("the reference mesh: {e}")))?;
+    let index = SurfaceIndex::new(mesh).map_err(|e| bad(format!("the reference mesh: {e}")))?;
     let limit = MAX_REFERENCE_LANDMARK_OFFSET * extent;
     for (n, p) in &landmarks.0 {
         let d = index.closest(*p).t;
         if !(d <= limit) {
-            return Err(crate::Error::input("reference", format!(
+            return Err(bad(format!(
                 "the reference landmark {} lies {d:.1} mm from the reference surface (at most {limit:.1} mm, {} % of the mesh's {extent:.0} mm extent); the landmark file does not belong to this mesh, or is in other units or another frame",
                 n.as_str(),
                 100.0 * MAX_REFERENCE_LANDMARK_OFFSET
@@ -372,6 +343,28 @@ pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> crate::Result<()> 
         }
     }
     Ok(())
+}
+
+/// The two largest standard deviations of `pts` about their mean, along
+/// its principal axes (None when the eigensolver fails).
+fn landmark_spread(pts: &[[f64; 3]]) -> Option<(f64, f64)> {
+    let c = pts.iter().fold([0.0; 3], |a, p| {
+        mesh::add(a, mesh::scale(*p, 1.0 / pts.len() as f64))
+    });
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    for p in pts {
+        let d = mesh::sub(*p, c);
+        for r in 0..3 {
+            for k in 0..3 {
+                m[(r, k)] += d[r] * d[k];
+            }
+        }
+    }
+    nalgebra::SymmetricEigen::try_new(m, f64::EPSILON, 1000).map(|e| {
+        let mut v: Vec<f64> = e.eigenvalues.iter().map(|x| x.max(0.0).sqrt()).collect();
+        v.sort_by(|a, b| b.total_cmp(a));
+        (v[0], v[1])
+    })
 }
 
 impl Reference {

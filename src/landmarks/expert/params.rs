@@ -321,13 +321,13 @@ impl ExpertParams {
     /// Checks the parameters; the message names the recipe key and the
     /// range expected.
     pub fn validate(&self) -> crate::Result<()> {
+        fn bad(m: impl Into<String>) -> crate::Error {
+            crate::Error::setting("landmarks.expert", m)
+        }
         let key = |k: &str| format!("landmarks.expert.{k}");
         for (k, v) in self.counts() {
             if v == 0 {
-                return Err(crate::Error::setting(
-                    "landmarks.expert",
-                    format!("{} must be at least 1, not 0", key(k)),
-                ));
+                return Err(bad(format!("{} must be at least 1, not 0", key(k))));
             }
         }
         let positive = [
@@ -346,13 +346,10 @@ impl ExpertParams {
         ];
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0 && v <= 1.0) {
-                return Err(crate::Error::setting(
-                    "landmarks.expert",
-                    format!(
-                        "{} must be in (0, 1] (a fraction of the face height), not {v}",
-                        key(k)
-                    ),
-                ));
+                return Err(bad(format!(
+                    "{} must be in (0, 1] (a fraction of the face height), not {v}",
+                    key(k)
+                )));
             }
         }
         let fractions = [
@@ -362,10 +359,7 @@ impl ExpertParams {
         ];
         for (k, v) in fractions {
             if !(v.is_finite() && v > 0.0 && v <= 1.0) {
-                return Err(crate::Error::setting(
-                    "landmarks.expert",
-                    format!("{} must be in (0, 1], not {v}", key(k)),
-                ));
+                return Err(bad(format!("{} must be in (0, 1], not {v}", key(k))));
             }
         }
         let unit = [
@@ -383,73 +377,52 @@ impl ExpertParams {
         ];
         for (k, v) in unit {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
-                return Err(crate::Error::setting(
-                    "landmarks.expert",
-                    format!("{} must be in [0, 1], not {v}", key(k)),
-                ));
+                return Err(bad(format!("{} must be in [0, 1], not {v}", key(k))));
             }
         }
         let (lo, hi) = (self.pose_min_deg, self.pose_max_deg);
         if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo < hi && hi <= 90.0) {
-            return Err(crate::Error::setting(
-                "landmarks.expert",
-                format!(
-                    "{} and {} must be degrees with 0 <= min < max <= 90, not {lo} and {hi}",
-                    key("pose_min_deg"),
-                    key("pose_max_deg")
-                ),
-            ));
+            return Err(bad(format!(
+                "{} and {} must be degrees with 0 <= min < max <= 90, not {lo} and {hi}",
+                key("pose_min_deg"),
+                key("pose_max_deg")
+            )));
         }
         if !(self.pose_margin.is_finite() && (1.0..=10.0).contains(&self.pose_margin)) {
-            return Err(crate::Error::setting(
-                "landmarks.expert",
-                format!(
-                    "{} must be in [1, 10], not {}",
-                    key("pose_margin"),
-                    self.pose_margin
-                ),
-            ));
+            return Err(bad(format!(
+                "{} must be in [1, 10], not {}",
+                key("pose_margin"),
+                self.pose_margin
+            )));
         }
         let [a, b] = self.mouth_below;
         if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b && b <= 1.0) {
-            return Err(crate::Error::setting(
-                "landmarks.expert",
-                format!(
-                    "{} must be [from, to] with 0 <= from < to <= 1, not [{a}, {b}]",
-                    key("mouth_below")
-                ),
-            ));
+            return Err(bad(format!(
+                "{} must be [from, to] with 0 <= from < to <= 1, not [{a}, {b}]",
+                key("mouth_below")
+            )));
         }
         let [a, b] = self.slit_below;
         if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b && b <= 1.0) {
-            return Err(crate::Error::setting(
-                "landmarks.expert",
-                format!(
-                    "{} must be [from, to] with 0 <= from < to <= 1, not [{a}, {b}]",
-                    key("slit_below")
-                ),
-            ));
+            return Err(bad(format!(
+                "{} must be [from, to] with 0 <= from < to <= 1, not [{a}, {b}]",
+                key("slit_below")
+            )));
         }
         let [a, b] = self.lip_hue;
         if !(a.is_finite() && b.is_finite() && 0.0 <= a && a <= b && b <= 1.0) {
-            return Err(crate::Error::setting(
-                "landmarks.expert",
-                format!(
-                    "{} must be [low, high] with 0 <= low <= high <= 1, not [{a}, {b}]",
-                    key("lip_hue")
-                ),
-            ));
+            return Err(bad(format!(
+                "{} must be [low, high] with 0 <= low <= high <= 1, not [{a}, {b}]",
+                key("lip_hue")
+            )));
         }
         let n = crate::mesh::norm(self.chin_normal);
         if !(n.is_finite() && (n - 1.0).abs() < 1e-6) {
-            return Err(crate::Error::setting(
-                "landmarks.expert",
-                format!(
-                    "{} must be a unit vector, not {:?} (length {n})",
-                    key("chin_normal"),
-                    self.chin_normal
-                ),
-            ));
+            return Err(bad(format!(
+                "{} must be a unit vector, not {:?} (length {n})",
+                key("chin_normal"),
+                self.chin_normal
+            )));
         }
         Ok(())
     }
