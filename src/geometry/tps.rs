@@ -93,6 +93,75 @@ fn lane_sum(a: [f64; LANES]) -> f64 {
     (a[0] + a[1]) + (a[2] + a[3])
 }
 
+/// Refuses a fit of `n` sources to `targets` targets that `poly` cannot
+/// make, or a regularisation that is negative or not finite.
+fn check_fit(n: usize, targets: usize, lambda: f64, poly: PolyPart) -> Result<()> {
+    if n != targets {
+        return Err(Error::input(
+            "thin-plate spline",
+            format!("{n} source points but {targets} targets"),
+        ));
+    }
+    let min = match poly {
+        PolyPart::Affine => 4,
+        PolyPart::Similarity => 3,
+    };
+    if n < min {
+        return Err(Error::input(
+            "thin-plate spline",
+            format!(
+                "{n} shared landmarks; the {} fit needs at least {min} (add landmarks to the scan or the reference)",
+                match poly { PolyPart::Affine => "affine", PolyPart::Similarity => "similarity" }
+            ),
+        ));
+    }
+    if !(lambda >= 0.0 && lambda.is_finite()) {
+        return Err(Error::setting(
+            "thin-plate spline",
+            format!("regularisation must be finite and >= 0, not {lambda}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Solves the spline's system `a x = b`, refusing a singular one (no
+/// solution, or one whose residual is not small against `b`).
+fn solve_checked(a: &faer::Mat<f64>, b: &faer::Mat<f64>) -> Result<faer::Mat<f64>> {
+    let x = solve_dense(a, b).ok_or_else(|| {
+        Error::input(
+            "thin-plate spline",
+            "the landmarks are degenerate (coincident, or all on one plane for an affine fit); check the landmark files",
+        )
+    })?;
+    // Reject a numerically singular solve.
+    let m = a.nrows();
+    let mut ax = faer::Mat::<f64>::zeros(m, 3);
+    faer::linalg::matmul::matmul(
+        ax.as_mut(),
+        faer::Accum::Replace,
+        a.as_ref(),
+        x.as_ref(),
+        1.0,
+        faer::Par::Seq,
+    );
+    let (mut resid, mut finite, mut scale) = (0.0f64, true, 1.0f64);
+    for k in 0..3 {
+        for i in 0..m {
+            let r = (ax[(i, k)] - b[(i, k)]).abs();
+            finite &= r.is_finite();
+            resid = resid.max(r);
+            scale = scale.max(b[(i, k)].abs());
+        }
+    }
+    if !finite || resid > 1e-6 * scale {
+        return Err(Error::input(
+            "thin-plate spline",
+            "the landmark system is singular (coincident or coplanar landmarks); check the landmark files",
+        ));
+    }
+    Ok(x)
+}
+
 impl Tps {
     /// Fits a spline mapping `src[j]` to `dst[j]`, with regularisation
     /// `lambda` (same length units as the points) and optional per-point
@@ -105,31 +174,7 @@ impl Tps {
         poly: PolyPart,
     ) -> Result<Tps> {
         let n = src.len();
-        if n != dst.len() {
-            return Err(Error::input(
-                "thin-plate spline",
-                format!("{} source points but {} targets", n, dst.len()),
-            ));
-        }
-        let min = match poly {
-            PolyPart::Affine => 4,
-            PolyPart::Similarity => 3,
-        };
-        if n < min {
-            return Err(Error::input(
-                "thin-plate spline",
-                format!(
-                    "{n} shared landmarks; the {} fit needs at least {min} (add landmarks to the scan or the reference)",
-                    match poly { PolyPart::Affine => "affine", PolyPart::Similarity => "similarity" }
-                ),
-            ));
-        }
-        if !(lambda >= 0.0 && lambda.is_finite()) {
-            return Err(Error::setting(
-                "thin-plate spline",
-                format!("regularisation must be finite and >= 0, not {lambda}"),
-            ));
-        }
+        check_fit(n, dst.len(), lambda, poly)?;
         let pre = match poly {
             PolyPart::Affine => ([[1., 0., 0.], [0., 1., 0.], [0., 0., 1.]], [0.0; 3]),
             PolyPart::Similarity => umeyama(src, dst, weights)?,
@@ -183,37 +228,7 @@ impl Tps {
                 b[(i, k)] = y[k];
             }
         }
-        let x = solve_dense(&a, &b).ok_or_else(|| {
-            Error::input(
-                "thin-plate spline",
-                "the landmarks are degenerate (coincident, or all on one plane for an affine fit); check the landmark files",
-            )
-        })?;
-        // Reject a numerically singular solve.
-        let mut ax = faer::Mat::<f64>::zeros(m, 3);
-        faer::linalg::matmul::matmul(
-            ax.as_mut(),
-            faer::Accum::Replace,
-            a.as_ref(),
-            x.as_ref(),
-            1.0,
-            faer::Par::Seq,
-        );
-        let (mut resid, mut finite, mut scale) = (0.0f64, true, 1.0f64);
-        for k in 0..3 {
-            for i in 0..m {
-                let r = (ax[(i, k)] - b[(i, k)]).abs();
-                finite &= r.is_finite();
-                resid = resid.max(r);
-                scale = scale.max(b[(i, k)].abs());
-            }
-        }
-        if !finite || resid > 1e-6 * scale {
-            return Err(Error::input(
-                "thin-plate spline",
-                "the landmark system is singular (coincident or coplanar landmarks); check the landmark files",
-            ));
-        }
+        let x = solve_checked(&a, &b)?;
         let row = |r: usize| [x[(r, 0)], x[(r, 1)], x[(r, 2)]];
         let weights: Vec<[f64; 3]> = (0..n).map(row).collect();
         Ok(Tps {
