@@ -170,39 +170,8 @@ fn slit_track(
     sz: f64,
 ) -> std::result::Result<(MouthBox, usize, usize), String> {
     let p = c.p;
-    // Valley depth across a horizontal crease: minus the normal curvature
-    // in the vertical tangent direction (Euler: k1 cos² + k2 sin²), so that
-    // a cup (the corner's pit) counts as well as a rut. The rim of a mouth
-    // opening has no curvature estimate; it is part of the slit.
-    let depth = |i: usize| {
-        let n = c.f.normals[i];
-        let u = [-n[2] * n[0], -n[2] * n[1], 1.0 - n[2] * n[2]];
-        let len = crate::mesh::norm(u);
-        if c.f.boundary[i] || !(len > 0.3) {
-            return 0.0;
-        }
-        let c1 = crate::mesh::dot(u, c.f.dir1[i]) / len;
-        let c2 = crate::mesh::dot(u, c.f.dir2[i]) / len;
-        let k = c.f.k1[i] * c1 * c1 + c.f.k2[i] * c2 * c2;
-        if k < 0.0 {
-            -k
-        } else {
-            0.0
-        }
-    };
-    // Columns at least as wide as the mean edge around the region.
-    let (mut sum, mut cnt) = (0.0, 0usize);
-    for &i in region {
-        for &w in c.adj.neighbours(i) {
-            sum += crate::mesh::dist(c.q[i], c.q[w as usize]);
-            cnt += 1;
-        }
-    }
-    let col_w = if cnt > 0 {
-        (sum / cnt as f64).max(SLIT_COLUMN)
-    } else {
-        SLIT_COLUMN
-    };
+    let depth = |i: usize| valley_depth(c, i);
+    let col_w = column_width(c, region);
     let gap = (p.slit_gap / col_w).round() as usize;
     let opening = mouth_opening(c, region, t[0], 2.0 * col_w);
     let valley = |i: usize| if opening[i] { OPENING } else { depth(i) };
@@ -290,6 +259,44 @@ fn slit_track(
         z: zs,
     };
     Ok((b, r, l))
+}
+
+/// Valley depth across a horizontal crease at vertex `i`: minus the normal
+/// curvature in the vertical tangent direction (Euler: k1 cos² + k2 sin²),
+/// so that a cup (the corner's pit) counts as well as a rut. The rim of a
+/// mouth opening has no curvature estimate (0); it is part of the slit.
+fn valley_depth(c: &Ctx, i: usize) -> f64 {
+    let n = c.f.normals[i];
+    let u = [-n[2] * n[0], -n[2] * n[1], 1.0 - n[2] * n[2]];
+    let len = crate::mesh::norm(u);
+    if c.f.boundary[i] || !(len > 0.3) {
+        return 0.0;
+    }
+    let c1 = crate::mesh::dot(u, c.f.dir1[i]) / len;
+    let c2 = crate::mesh::dot(u, c.f.dir2[i]) / len;
+    let k = c.f.k1[i] * c1 * c1 + c.f.k2[i] * c2 * c2;
+    if k < 0.0 {
+        -k
+    } else {
+        0.0
+    }
+}
+
+/// The slit track's column width: the mean edge around `region`, at
+/// least [`SLIT_COLUMN`].
+fn column_width(c: &Ctx, region: &[usize]) -> f64 {
+    let (mut sum, mut cnt) = (0.0, 0usize);
+    for &i in region {
+        for &w in c.adj.neighbours(i) {
+            sum += crate::mesh::dist(c.q[i], c.q[w as usize]);
+            cnt += 1;
+        }
+    }
+    if cnt > 0 {
+        (sum / cnt as f64).max(SLIT_COLUMN)
+    } else {
+        SLIT_COLUMN
+    }
 }
 
 fn bbox(c: &Ctx, verts: &[usize]) -> MouthBox {
