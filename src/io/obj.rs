@@ -741,38 +741,8 @@ fn texture_colors(
         return none("the file names no material library (mtllib)".into());
     }
     let dir = path.parent().unwrap_or(Path::new(""));
-    // Material name -> texture file, over all libraries (later ones win, as in tobj).
-    let mut textures: HashMap<String, PathBuf> = HashMap::new();
     let mut problems: Vec<String> = Vec::new();
-    for lib in mtllibs {
-        let Some(file) = existing(dir, lib) else {
-            problems.push(format!(
-                "material library {} not found",
-                dir.join(lib).display()
-            ));
-            continue;
-        };
-        let mtl_dir = file.parent().unwrap_or(Path::new("")).to_path_buf();
-        match tobj::load_mtl(&file) {
-            Ok((mats, _)) => {
-                for m in mats {
-                    if let Some(tex) = m.diffuse_texture.as_deref() {
-                        match existing(&mtl_dir, tex) {
-                            Some(t) => {
-                                textures.insert(m.name.clone(), t);
-                            }
-                            None => problems.push(format!(
-                                "texture {} of material `{}` not found",
-                                mtl_dir.join(tex).display(),
-                                m.name
-                            )),
-                        }
-                    }
-                }
-            }
-            Err(e) => problems.push(format!("{}: {e}", file.display())),
-        }
-    }
+    let textures = material_textures(dir, mtllibs, &mut problems);
     // Faces without `usemtl` use the library's only textured material, if
     // there is exactly one.
     let fallback = if textures.len() == 1 {
@@ -854,6 +824,47 @@ fn texture_colors(
         .collect();
     used.sort();
     (Some(colors), ColorSource::Texture(used), problems)
+}
+
+/// Material name -> texture file (`map_Kd`), over all the libraries
+/// `mtllibs` under `dir` (later ones win, as in tobj); a missing library
+/// or texture, or one that does not read, is added to `problems`.
+fn material_textures(
+    dir: &Path,
+    mtllibs: &[String],
+    problems: &mut Vec<String>,
+) -> HashMap<String, PathBuf> {
+    let mut textures: HashMap<String, PathBuf> = HashMap::new();
+    for lib in mtllibs {
+        let Some(file) = existing(dir, lib) else {
+            problems.push(format!(
+                "material library {} not found",
+                dir.join(lib).display()
+            ));
+            continue;
+        };
+        let mtl_dir = file.parent().unwrap_or(Path::new("")).to_path_buf();
+        match tobj::load_mtl(&file) {
+            Ok((mats, _)) => {
+                for m in mats {
+                    if let Some(tex) = m.diffuse_texture.as_deref() {
+                        match existing(&mtl_dir, tex) {
+                            Some(t) => {
+                                textures.insert(m.name.clone(), t);
+                            }
+                            None => problems.push(format!(
+                                "texture {} of material `{}` not found",
+                                mtl_dir.join(tex).display(),
+                                m.name
+                            )),
+                        }
+                    }
+                }
+            }
+            Err(e) => problems.push(format!("{}: {e}", file.display())),
+        }
+    }
+    textures
 }
 
 /// `dir/name` if it exists; else, for names with options or spaces, the
