@@ -364,7 +364,7 @@ pub fn fit(
             ),
         ));
     }
-    let (nv, k) = (prior.n_vertices(), prior.n_components());
+    let k = prior.n_components();
     let start: Vec<[f64; 3]> = prior.vertices.iter().map(|&v| x[v as usize]).collect();
     let lms: Vec<([u32; 3], [f64; 3], [f64; 3])> = names
         .iter()
@@ -374,7 +374,6 @@ pub fn fit(
         })
         .collect();
     let sigma2 = p.noise_mm * p.noise_mm;
-    let cos_max = p.max_normal_angle_deg.to_radians().cos();
     let mut b = vec![0.0; k];
     let mut pose = tps::align(&prior.mean, &start, prior.alignment)?;
     let mut matches = Vec::new();
@@ -394,20 +393,7 @@ pub fn fit(
         let targets: Vec<Target> = if round == 0 {
             start.iter().map(|q| Some((*q, None))).collect()
         } else {
-            let normals = mesh::vertex_normals(&s, &prior.triangles);
-            let plane = p.distance == MatchDistance::Plane;
-            let t: Vec<Target> = s
-                .par_iter()
-                .zip(normals.par_iter())
-                .map(|(q, n)| {
-                    let h = scan.closest(*q);
-                    let ok = h.t <= p.max_distance_mm
-                        && mesh::norm(*n) > 0.0
-                        && mesh::dot(h.normal, *n) >= cos_max
-                        && !(p.exclude_border && scan.on_border(h.triangle));
-                    ok.then_some((h.point, plane.then_some(h.normal)))
-                })
-                .collect();
+            let t = scan_targets(scan, &s, &prior.triangles, p);
             matches.push(t.iter().filter(|t| t.is_some()).count() as u32);
             t
         };
@@ -421,70 +407,11 @@ pub fn fit(
                 ),
             ));
         }
-        // One linearised least-squares step for pose and coefficients
-        // together (Gauss-Newton): a row per direction `e` of a match at
-        // the current point `q` with target `y` reads
-        // `e . (w x (q - c) + dt + ds (q - c) + A U db) = e . (y - q)`.
+        // One Gauss-Newton step for pose and coefficients together
+        // (`linearised_system`), the coefficients under their prior.
         let c = mesh::centroid(&s);
-        let n_rows = |t: &Target| match t {
-            Some((_, Some(_))) => 1,
-            Some((_, None)) => 3,
-            None => 0,
-        };
-        let rows = targets.iter().map(n_rows).sum::<usize>() + 3 * lms.len();
-        let a = pose.0;
-        let mut g = DMatrix::<f64>::zeros(rows, np + k);
-        let mut r = DVector::<f64>::zeros(rows);
-        let mut at = 0;
-        let mut put =
-            |at: usize, e: [f64; 3], q: [f64; 3], y: [f64; 3], w: f64, corners: &[(usize, f64)]| {
-                let d = mesh::sub(q, c);
-                let rot = mesh::cross(d, e);
-                for m in 0..3 {
-                    g[(at, m)] = w * rot[m];
-                    g[(at, 3 + m)] = w * e[m];
-                }
-                if np == 7 {
-                    g[(at, 6)] = w * mesh::dot(e, d);
-                }
-                // A U_j db along e: (Aᵀ e) . U_j db.
-                let m = [0, 1, 2].map(|col| (0..3).map(|row| a[row][col] * e[row]).sum::<f64>());
-                for col in 0..k {
-                    let mut v = 0.0;
-                    for &(j, bw) in corners {
-                        for (ax, mv) in m.iter().enumerate() {
-                            v += bw * mv * prior.basis[(3 * j + ax, col)];
-                        }
-                    }
-                    g[(at, np + col)] = w * v;
-                }
-                r[at] = w * mesh::dot(e, mesh::sub(y, q));
-            };
-        const AXES: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-        for (j, t) in targets.iter().enumerate() {
-            match t {
-                None => {}
-                Some((y, Some(n))) => {
-                    put(at, *n, s[j], *y, 1.0, &[(j, 1.0)]);
-                    at += 1;
-                }
-                Some((y, None)) => {
-                    for e in AXES {
-                        put(at, e, s[j], *y, 1.0, &[(j, 1.0)]);
-                        at += 1;
-                    }
-                }
-            }
-        }
-        let sw = p.landmark_weight.sqrt();
-        for (corner, bw, l) in &lms {
-            let q = barycentre(&s, *corner, *bw);
-            let corners: Vec<(usize, f64)> = (0..3).map(|m| (corner[m] as usize, bw[m])).collect();
-            for e in AXES {
-                put(at, e, q, *l, sw, &corners);
-                at += 1;
-            }
-        }
+        let (g, r) =
+            linearised_system(prior, &s, c, &targets, &lms, &pose.0, np, p.landmark_weight);
         let mut normal = g.tr_mul(&g);
         let mut rhs = g.tr_mul(&r);
         for (i, l) in prior.variances.iter().enumerate() {
@@ -503,17 +430,7 @@ pub fn fit(
             .iter()
             .copied()
             .collect();
-        let turn = rodrigues([step[0], step[1], step[2]]);
-        let f = if np == 7 { 1.0 + step[6] } else { 1.0 };
-        let fa = [0, 1, 2].map(|row| {
-            [0, 1, 2].map(|col| f * (0..3).map(|m| turn[row][m] * a[m][col]).sum::<f64>())
-        });
-        let tc = mesh::sub(pose.1, c);
-        let moved = [0, 1, 2].map(|row| f * mesh::dot(turn[row], tc));
-        pose = (
-            fa,
-            mesh::add(mesh::add(moved, c), [step[3], step[4], step[5]]),
-        );
+        pose = stepped_pose(&pose, &step, c, np);
         for (bi, db) in b.iter_mut().zip(&step[np..]) {
             *bi += db;
         }
@@ -523,8 +440,153 @@ pub fn fit(
         .iter()
         .map(|q| tps::apply_linear(&pose, *q))
         .collect();
-    // The vertices the model does not cover take its move where they
-    // border it, fading over `carry_passes` rings.
+    carry_moves(x, prior, &fitted, &start, adjacency, p.carry_passes);
+    Ok(PriorFit {
+        matches,
+        coefficients: b,
+        landmarks: lms.len() as u32,
+    })
+}
+
+/// The scan point (and, for a plane match, the scan's normal) each vertex
+/// of the placed instance `s` matches: the closest scan point within
+/// `max_distance_mm` whose normal agrees with the instance's (and, with
+/// `exclude_border`, off the scan's border), else none.
+fn scan_targets(
+    scan: &SurfaceIndex,
+    s: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    p: &PriorParams,
+) -> Vec<Target> {
+    let cos_max = p.max_normal_angle_deg.to_radians().cos();
+    let normals = mesh::vertex_normals(s, triangles);
+    let plane = p.distance == MatchDistance::Plane;
+    s.par_iter()
+        .zip(normals.par_iter())
+        .map(|(q, n)| {
+            let h = scan.closest(*q);
+            let ok = h.t <= p.max_distance_mm
+                && mesh::norm(*n) > 0.0
+                && mesh::dot(h.normal, *n) >= cos_max
+                && !(p.exclude_border && scan.on_border(h.triangle));
+            ok.then_some((h.point, plane.then_some(h.normal)))
+        })
+        .collect()
+}
+
+/// One linearised least-squares step for pose and coefficients together
+/// (Gauss-Newton) about the placed instance `s` with centroid `c`: a row
+/// per direction `e` of a match at the current point `q` with target `y`
+/// reads `e . (w x (q - c) + dt + ds (q - c) + A U db) = e . (y - q)`,
+/// `A` the pose's linear part; the landmarks' rows are weighted by the
+/// square root of `landmark_weight`. Returns the matrix and right side.
+#[allow(clippy::too_many_arguments)]
+fn linearised_system(
+    prior: &ModelPrior,
+    s: &[[f64; 3]],
+    c: [f64; 3],
+    targets: &[Target],
+    lms: &[([u32; 3], [f64; 3], [f64; 3])],
+    a: &[[f64; 3]; 3],
+    np: usize,
+    landmark_weight: f64,
+) -> (DMatrix<f64>, DVector<f64>) {
+    let k = prior.n_components();
+    let n_rows = |t: &Target| match t {
+        Some((_, Some(_))) => 1,
+        Some((_, None)) => 3,
+        None => 0,
+    };
+    let rows = targets.iter().map(n_rows).sum::<usize>() + 3 * lms.len();
+    let mut g = DMatrix::<f64>::zeros(rows, np + k);
+    let mut r = DVector::<f64>::zeros(rows);
+    let mut at = 0;
+    let mut put =
+        |at: usize, e: [f64; 3], q: [f64; 3], y: [f64; 3], w: f64, corners: &[(usize, f64)]| {
+            let d = mesh::sub(q, c);
+            let rot = mesh::cross(d, e);
+            for m in 0..3 {
+                g[(at, m)] = w * rot[m];
+                g[(at, 3 + m)] = w * e[m];
+            }
+            if np == 7 {
+                g[(at, 6)] = w * mesh::dot(e, d);
+            }
+            // A U_j db along e: (Aᵀ e) . U_j db.
+            let m = [0, 1, 2].map(|col| (0..3).map(|row| a[row][col] * e[row]).sum::<f64>());
+            for col in 0..k {
+                let mut v = 0.0;
+                for &(j, bw) in corners {
+                    for (ax, mv) in m.iter().enumerate() {
+                        v += bw * mv * prior.basis[(3 * j + ax, col)];
+                    }
+                }
+                g[(at, np + col)] = w * v;
+            }
+            r[at] = w * mesh::dot(e, mesh::sub(y, q));
+        };
+    const AXES: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for (j, t) in targets.iter().enumerate() {
+        match t {
+            None => {}
+            Some((y, Some(n))) => {
+                put(at, *n, s[j], *y, 1.0, &[(j, 1.0)]);
+                at += 1;
+            }
+            Some((y, None)) => {
+                for e in AXES {
+                    put(at, e, s[j], *y, 1.0, &[(j, 1.0)]);
+                    at += 1;
+                }
+            }
+        }
+    }
+    let sw = landmark_weight.sqrt();
+    for (corner, bw, l) in lms {
+        let q = barycentre(s, *corner, *bw);
+        let corners: Vec<(usize, f64)> = (0..3).map(|m| (corner[m] as usize, bw[m])).collect();
+        for e in AXES {
+            put(at, e, q, *l, sw, &corners);
+            at += 1;
+        }
+    }
+    (g, r)
+}
+
+/// The pose after a step: the small rotation `step[0..3]` (and with a
+/// similarity model the scale step `step[6]`) about `c`, then the
+/// translation `step[3..6]`.
+fn stepped_pose(
+    pose: &([[f64; 3]; 3], [f64; 3]),
+    step: &[f64],
+    c: [f64; 3],
+    np: usize,
+) -> ([[f64; 3]; 3], [f64; 3]) {
+    let a = pose.0;
+    let turn = rodrigues([step[0], step[1], step[2]]);
+    let f = if np == 7 { 1.0 + step[6] } else { 1.0 };
+    let fa = [0, 1, 2]
+        .map(|row| [0, 1, 2].map(|col| f * (0..3).map(|m| turn[row][m] * a[m][col]).sum::<f64>()));
+    let tc = mesh::sub(pose.1, c);
+    let moved = [0, 1, 2].map(|row| f * mesh::dot(turn[row], tc));
+    (
+        fa,
+        mesh::add(mesh::add(moved, c), [step[3], step[4], step[5]]),
+    )
+}
+
+/// Moves `x` by the fit: each vertex the model covers from its `start` to
+/// its `fitted` place; the vertices it does not cover take its move where
+/// they border it, fading over `carry_passes` rings of `adjacency`.
+fn carry_moves(
+    x: &mut [[f64; 3]],
+    prior: &ModelPrior,
+    fitted: &[[f64; 3]],
+    start: &[[f64; 3]],
+    adjacency: &Adjacency,
+    carry_passes: u32,
+) {
+    let nv = prior.n_vertices();
     let mut held = vec![false; x.len()];
     let mut d = vec![[0.0; 3]; x.len()];
     for (j, &v) in prior.vertices.iter().enumerate() {
@@ -532,7 +594,7 @@ pub fn fit(
         d[v as usize] = mesh::sub(fitted[j], start[j]);
     }
     if nv < x.len() {
-        for _ in 0..p.carry_passes {
+        for _ in 0..carry_passes {
             let next: Vec<[f64; 3]> = (0..x.len())
                 .map(|v| {
                     let ring = adjacency.neighbours(v);
@@ -551,11 +613,6 @@ pub fn fit(
     for (q, dv) in x.iter_mut().zip(&d) {
         *q = mesh::add(*q, *dv);
     }
-    Ok(PriorFit {
-        matches,
-        coefficients: b,
-        landmarks: lms.len() as u32,
-    })
 }
 
 #[cfg(test)]
