@@ -80,23 +80,7 @@ fn main() {
         .num_threads(1)
         .build_global()
         .unwrap();
-    let mesh = match get("--mesh") {
-        Some(p) => io::read_mesh(Path::new(&p), None, &io::ReadOptions::default()).unwrap(),
-        None => {
-            let opts = SynthOptions {
-                faces: 1,
-                ..SynthOptions::default()
-            };
-            synth::generate_face(0, &opts).unwrap().scan
-        }
-    };
-    let mut mesh = mesh;
-    if args.iter().any(|a| a == "--sphere") {
-        mesh = facecorpus::geometry::primitives::icosphere(6, 100.0);
-    }
-    if args.iter().any(|a| a == "--taubin") {
-        facecorpus::geometry::smooth::taubin(&mut mesh, &Default::default());
-    }
+    let mesh = bench_mesh(&args);
     println!(
         "mesh: {} vertices, {} triangles; {repeat} repeats, 1 thread",
         mesh.n_vertices(),
@@ -194,46 +178,80 @@ fn main() {
         m_orthonormality_error(&lap, &eig)
     );
     if let Some(dir) = get("--export") {
-        let dir = Path::new(&dir);
-        std::fs::create_dir_all(dir).unwrap();
-        // The problem the solver sees: vertices with mass only (a scan's
-        // isolated vertices would make M singular).
-        let mut map = vec![-1i64; lap.n()];
-        let mut mass = Vec::new();
-        for (slot, &mv) in map.iter_mut().zip(&lap.mass) {
-            if mv > 0.0 {
-                *slot = mass.len() as i64;
-                mass.push(mv);
-            }
-        }
-        let trip: Vec<(i64, i64, f64)> = lap
-            .triplets()
-            .into_iter()
-            .filter(|t| map[t.0] >= 0 && map[t.1] >= 0)
-            .map(|t| (map[t.0], map[t.1], t.2))
-            .collect();
-        let le_i = |x: i64| x.to_le_bytes();
-        let le_f = |x: f64| x.to_le_bytes();
-        let rows: Vec<i64> = trip.iter().map(|t| t.0).collect();
-        let cols: Vec<i64> = trip.iter().map(|t| t.1).collect();
-        let vals: Vec<f64> = trip.iter().map(|t| t.2).collect();
-        write_npy(&dir.join("L_rows.npy"), "<i8", &rows, le_i);
-        write_npy(&dir.join("L_cols.npy"), "<i8", &cols, le_i);
-        write_npy(&dir.join("L_vals.npy"), "<f8", &vals, le_f);
-        write_npy(&dir.join("M_diag.npy"), "<f8", &mass, le_f);
-        write_npy(&dir.join("eigenvalues.npy"), "<f8", &eig.values, le_f);
-        let meta = format!(
-            "{{\"n\": {}, \"sigma\": {:e}, \"eigen_ms\": {ms_eig:.1}, \"tolerance\": {:e}, \
-             \"block_size\": {}, \"applications\": {}}}\n",
-            mass.len(),
-            eig.info.sigma,
-            ep.tolerance,
-            ep.block_size,
-            eig.info.applications
-        );
-        std::fs::write(dir.join("ours.json"), meta).unwrap();
-        println!("exported L, M and eigenvalues to {}", dir.display());
+        export(Path::new(&dir), &lap, &eig, ms_eig, &ep);
     }
+}
+
+/// The mesh measured: `--mesh FILE`, else the first synthetic face;
+/// `--sphere` swaps in an icosphere, `--taubin` smooths it first.
+fn bench_mesh(args: &[String]) -> facecorpus::Mesh {
+    let mut mesh = match common::arg(args, "--mesh") {
+        Some(p) => io::read_mesh(Path::new(&p), None, &io::ReadOptions::default()).unwrap(),
+        None => {
+            let opts = SynthOptions {
+                faces: 1,
+                ..SynthOptions::default()
+            };
+            synth::generate_face(0, &opts).unwrap().scan
+        }
+    };
+    if args.iter().any(|a| a == "--sphere") {
+        mesh = facecorpus::geometry::primitives::icosphere(6, 100.0);
+    }
+    if args.iter().any(|a| a == "--taubin") {
+        facecorpus::geometry::smooth::taubin(&mut mesh, &Default::default());
+    }
+    mesh
+}
+
+/// `--export DIR`: the problem the solver sees (vertices with mass only,
+/// since a scan's isolated vertices would make M singular) and our
+/// eigenvalues, as NumPy files for the SciPy peer.
+fn export(
+    dir: &Path,
+    lap: &facecorpus::geometry::laplacian::Laplacian,
+    eig: &facecorpus::geometry::spectral::Eigenpairs,
+    ms_eig: f64,
+    ep: &EigenParams,
+) {
+    std::fs::create_dir_all(dir).unwrap();
+    // The problem the solver sees: vertices with mass only (a scan's
+    // isolated vertices would make M singular).
+    let mut map = vec![-1i64; lap.n()];
+    let mut mass = Vec::new();
+    for (slot, &mv) in map.iter_mut().zip(&lap.mass) {
+        if mv > 0.0 {
+            *slot = mass.len() as i64;
+            mass.push(mv);
+        }
+    }
+    let trip: Vec<(i64, i64, f64)> = lap
+        .triplets()
+        .into_iter()
+        .filter(|t| map[t.0] >= 0 && map[t.1] >= 0)
+        .map(|t| (map[t.0], map[t.1], t.2))
+        .collect();
+    let le_i = |x: i64| x.to_le_bytes();
+    let le_f = |x: f64| x.to_le_bytes();
+    let rows: Vec<i64> = trip.iter().map(|t| t.0).collect();
+    let cols: Vec<i64> = trip.iter().map(|t| t.1).collect();
+    let vals: Vec<f64> = trip.iter().map(|t| t.2).collect();
+    write_npy(&dir.join("L_rows.npy"), "<i8", &rows, le_i);
+    write_npy(&dir.join("L_cols.npy"), "<i8", &cols, le_i);
+    write_npy(&dir.join("L_vals.npy"), "<f8", &vals, le_f);
+    write_npy(&dir.join("M_diag.npy"), "<f8", &mass, le_f);
+    write_npy(&dir.join("eigenvalues.npy"), "<f8", &eig.values, le_f);
+    let meta = format!(
+        "{{\"n\": {}, \"sigma\": {:e}, \"eigen_ms\": {ms_eig:.1}, \"tolerance\": {:e}, \
+         \"block_size\": {}, \"applications\": {}}}\n",
+        mass.len(),
+        eig.info.sigma,
+        ep.tolerance,
+        ep.block_size,
+        eig.info.applications
+    );
+    std::fs::write(dir.join("ours.json"), meta).unwrap();
+    println!("exported L, M and eigenvalues to {}", dir.display());
 }
 
 /// `--coarse N`: the eigenpairs through a simplified mesh of about N

@@ -252,6 +252,13 @@ fn main() {
     closest.print("nose tip on randomly rotated synthetic faces: closest to camera");
     invariant.print("nose tip on randomly rotated synthetic faces: rotation invariant");
 
+    surrey_faces(faces, eig, &params, verbose);
+    real_scans(eig, &params);
+}
+
+/// The expert rules on `faces` Surrey Face Model re-scans of 30,000
+/// vertices (no colour, no neck).
+fn surrey_faces(faces: usize, eig: usize, params: &ExpertParams, verbose: bool) {
     let model = SurreyModel::load(&samples().join("sfm"))
         .unwrap_or_else(|e| panic!("{e} (set FACECORPUS_SAMPLES)"));
     let mut sfm = Table {
@@ -273,7 +280,7 @@ fn main() {
         let (m, f) = preprocess(sc.mesh, eig);
         let h = unit_height_scale(&m).expect("height");
         let t0 = Instant::now();
-        let r = expert_landmarks(&m, &f, h, &params).expect("expert landmarks");
+        let r = expert_landmarks(&m, &f, h, params).expect("expert landmarks");
         sfm.ms.push(t0.elapsed().as_secs_f64() * 1e3);
         if verbose {
             let (lo, _) = m.bounds().expect("bounds");
@@ -287,8 +294,11 @@ fn main() {
     }
     eprintln!();
     sfm.print("Surrey Face Model re-scans (30000 vertices, no colour, no neck)");
+}
 
-    // Real scans, +y up and +z front.
+/// The expert rules on the real scans james and DemoFace_10K (+y up, +z
+/// front), landmark by landmark.
+fn real_scans(eig: usize, params: &ExpertParams) {
     let f = FrameTransform::new("+y".parse().unwrap(), "+z".parse().unwrap(), 1.0).unwrap();
     for (mesh, lms) in [
         ("menpo3d/james.obj", "menpo3d/james.landmarks.json"),
@@ -311,7 +321,7 @@ fn main() {
         let (m, feat) = preprocess(m, eig);
         let h = unit_height_scale(&m).expect("height");
         let t0 = Instant::now();
-        let r = expert_landmarks(&m, &feat, h, &params).expect("expert landmarks");
+        let r = expert_landmarks(&m, &feat, h, params).expect("expert landmarks");
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         println!(
             "\n{mesh} ({nv} vertices, colour {colour}, mouth {:?}): {ms:.1} ms, sanity {:?}",
