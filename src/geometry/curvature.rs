@@ -166,63 +166,6 @@ pub fn principal_curvatures(
     normals: &[[f64; 3]],
 ) -> Curvatures {
     let n = positions.len();
-    let (pu, pv) = tangent_frames(positions, triangles, normals);
-    let (acc, edge_sum, edge_count) =
-        second_fundamental_forms(positions, triangles, normals, &pu, &pv);
-    // Curvature below rounding level (relative to the mean edge length)
-    // is read as exactly zero, so that flat regions have a stable shape
-    // index (0.5) instead of one set by rounding noise.
-    let flat = if edge_count > 0 {
-        1e-9 * edge_count as f64 / edge_sum
-    } else {
-        0.0
-    };
-    let mut out = Curvatures {
-        k1: vec![0.0; n],
-        k2: vec![0.0; n],
-        dir1: vec![[0.0; 3]; n],
-        dir2: vec![[0.0; 3]; n],
-        undefined: 0,
-    };
-    for v in 0..n {
-        let [se, sf, sg, w] = acc[v];
-        if !(w > 0.0) || dot(normals[v], normals[v]) == 0.0 {
-            out.undefined += 1;
-            continue;
-        }
-        let (e, f, g) = (se / w, sf / w, sg / w);
-        if !(e.is_finite() && f.is_finite() && g.is_finite()) {
-            out.undefined += 1;
-            continue;
-        }
-        let h = 0.5 * (e + g);
-        let d = (0.25 * (e - g) * (e - g) + f * f).sqrt();
-        if (h + d).abs() > flat || (h - d).abs() > flat {
-            out.k1[v] = h + d;
-            out.k2[v] = h - d;
-        }
-        let phi = 0.5 * (2.0 * f).atan2(e - g);
-        let (s, c) = phi.sin_cos();
-        let d1 = [
-            c * pu[v][0] + s * pv[v][0],
-            c * pu[v][1] + s * pv[v][1],
-            c * pu[v][2] + s * pv[v][2],
-        ];
-        out.dir1[v] = d1;
-        out.dir2[v] = cross(normals[v], d1);
-    }
-    out
-}
-
-/// A tangent frame (pu, pv) per vertex: pu from the first edge seen, made
-/// perpendicular to the normal, and pv = n x pu (zero where the normal is
-/// undefined).
-fn tangent_frames(
-    positions: &[[f64; 3]],
-    triangles: &[[u32; 3]],
-    normals: &[[f64; 3]],
-) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
-    let n = positions.len();
     // Tangent frame per vertex: pu from the first edge seen, then made
     // perpendicular to the normal.
     let mut pu = vec![[0.0f64; 3]; n];
@@ -255,21 +198,6 @@ fn tangent_frames(
         };
         pv[v] = cross(nv, pu[v]);
     }
-    (pu, pv)
-}
-
-/// Each vertex's second fundamental form [E, F, G] in its frame (pu, pv),
-/// summed over its triangles with their corner areas as weights (and the
-/// summed weight), with the sum and count of the first edges seen, which
-/// set the flatness threshold.
-fn second_fundamental_forms(
-    positions: &[[f64; 3]],
-    triangles: &[[u32; 3]],
-    normals: &[[f64; 3]],
-    pu: &[[f64; 3]],
-    pv: &[[f64; 3]],
-) -> (Vec<[f64; 4]>, f64, usize) {
-    let n = positions.len();
     // Accumulated tensor [E, F, G] and weight per vertex.
     let mut acc = vec![[0.0f64; 4]; n];
     let mut edge_sum = 0.0;
@@ -341,7 +269,49 @@ fn second_fundamental_forms(
             s[3] += w;
         }
     }
-    (acc, edge_sum, edge_count)
+    // Curvature below rounding level (relative to the mean edge length)
+    // is read as exactly zero, so that flat regions have a stable shape
+    // index (0.5) instead of one set by rounding noise.
+    let flat = if edge_count > 0 {
+        1e-9 * edge_count as f64 / edge_sum
+    } else {
+        0.0
+    };
+    let mut out = Curvatures {
+        k1: vec![0.0; n],
+        k2: vec![0.0; n],
+        dir1: vec![[0.0; 3]; n],
+        dir2: vec![[0.0; 3]; n],
+        undefined: 0,
+    };
+    for v in 0..n {
+        let [se, sf, sg, w] = acc[v];
+        if !(w > 0.0) || dot(normals[v], normals[v]) == 0.0 {
+            out.undefined += 1;
+            continue;
+        }
+        let (e, f, g) = (se / w, sf / w, sg / w);
+        if !(e.is_finite() && f.is_finite() && g.is_finite()) {
+            out.undefined += 1;
+            continue;
+        }
+        let h = 0.5 * (e + g);
+        let d = (0.25 * (e - g) * (e - g) + f * f).sqrt();
+        if (h + d).abs() > flat || (h - d).abs() > flat {
+            out.k1[v] = h + d;
+            out.k2[v] = h - d;
+        }
+        let phi = 0.5 * (2.0 * f).atan2(e - g);
+        let (s, c) = phi.sin_cos();
+        let d1 = [
+            c * pu[v][0] + s * pv[v][0],
+            c * pu[v][1] + s * pv[v][1],
+            c * pu[v][2] + s * pv[v][2],
+        ];
+        out.dir1[v] = d1;
+        out.dir2[v] = cross(normals[v], d1);
+    }
+    out
 }
 
 /// Solves the symmetric system `[[a00, a01, 0], [a01, a11, a12], [0, a12,
