@@ -38,7 +38,7 @@ impl SlurmOptions {
     /// carry safely (spaces, quotes, a line break).
     pub fn validate(&self) -> crate::Result<()> {
         if self.shards == 0 || self.shards > crate::limits::MAX_SHARDS {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "build-corpus slurm",
                 format!(
                     "--shards {} is not a shard count: give 1 to {}",
@@ -48,7 +48,7 @@ impl SlurmOptions {
             ));
         }
         if self.cpus == 0 || self.cpus > crate::pipeline::MAX_THREADS as u32 {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "build-corpus slurm",
                 format!(
                     "--cpus {} is not a core count: give 1 to {}",
@@ -63,7 +63,7 @@ impl SlurmOptions {
                     .chars()
                     .all(|c| c.is_ascii_alphanumeric() || "-_.,".contains(c))
             {
-                return Err(crate::Error::setting(
+                return Err(Error::setting(
                     "build-corpus slurm",
                     format!(
                     "--partition `{p}` is not a partition name (letters, digits, `-`, `_`, `.`, \
@@ -78,7 +78,7 @@ impl SlurmOptions {
                     .chars()
                     .all(|c| c.is_ascii_digit() || c == ':' || c == '-')
             {
-                return Err(crate::Error::setting(
+                return Err(Error::setting(
                     "build-corpus slurm",
                     format!(
                         "--time `{t}` is not a Slurm time limit: give minutes (30), \

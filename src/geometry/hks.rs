@@ -77,7 +77,7 @@ impl HksParams {
     /// Checks the parameters; the message names the recipe key.
     pub fn validate(&self) -> crate::Result<()> {
         if self.eigenpairs == 1 || self.eigenpairs > 2000 {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "features.hks",
                 format!(
                     "features.hks.eigenpairs must be 0 (off) or between 2 and 2000, not {}",
@@ -86,7 +86,7 @@ impl HksParams {
             ));
         }
         if self.eigenpairs > 0 && !(1..=1000).contains(&self.steps) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "features.hks",
                 format!(
                     "features.hks.steps must be between 1 and 1000, not {}",

@@ -49,7 +49,7 @@ impl LaplacianParams {
     /// Checks the parameters; the message names the recipe key.
     pub fn validate(&self) -> crate::Result<()> {
         if !(self.mollify >= 0.0 && self.mollify < 0.1) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "features.laplacian",
                 format!(
                     "features.laplacian.mollify must be in [0, 0.1), not {}",

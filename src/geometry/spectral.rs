@@ -108,7 +108,7 @@ impl EigenParams {
     /// Checks the parameters; the message names the recipe key.
     pub fn validate(&self) -> crate::Result<()> {
         if !(self.tolerance > 0.0 && self.tolerance < 1e-2) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "features.eigen",
                 format!(
                     "features.eigen.tolerance must be in (0, 0.01), not {}",
@@ -117,7 +117,7 @@ impl EigenParams {
             ));
         }
         if !(1..=64).contains(&self.block_size) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "features.eigen",
                 format!(
                     "features.eigen.block_size must be between 1 and 64, not {}",
@@ -126,13 +126,13 @@ impl EigenParams {
             ));
         }
         if self.max_restarts == 0 {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "features.eigen",
                 "features.eigen.max_restarts must be at least 1",
             ));
         }
         if self.coarse_vertices != 0 && !(500..=1_000_000).contains(&self.coarse_vertices) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "features.eigen",
                 format!(
                 "features.eigen.coarse_vertices must be 0 (off) or between 500 and 1000000, not {}",
@@ -141,7 +141,7 @@ impl EigenParams {
             ));
         }
         if !(self.shift > 0.0 && self.shift.is_finite()) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "features.eigen",
                 format!("features.eigen.shift must be positive, not {}", self.shift),
             ));

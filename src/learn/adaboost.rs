@@ -7,7 +7,7 @@
 //! none beats chance. The search is exhaustive and tie-broken by feature
 //! then threshold order, so training is deterministic without a seed.
 
-use super::Samples;
+use super::{bad_model, Samples};
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 
@@ -134,48 +134,42 @@ impl AdaBoost {
     /// least 0. The message starts with the field (`stumps[3].feature`).
     pub fn check(&self, dim: usize, rounds: usize) -> crate::Result<()> {
         if self.dim != dim {
-            return Err(crate::Error::input(
-                "landmark model",
-                format!("dim: {}; the descriptor has {dim} entries", self.dim),
-            ));
+            return Err(bad_model(format!(
+                "dim: {}; the descriptor has {dim} entries",
+                self.dim
+            )));
         }
         if self.stumps.len() > rounds {
-            return Err(crate::Error::input(
-                "landmark model",
-                format!(
-                    "stumps: {}; training makes at most rounds = {rounds}",
-                    self.stumps.len()
-                ),
-            ));
+            return Err(bad_model(format!(
+                "stumps: {}; training makes at most rounds = {rounds}",
+                self.stumps.len()
+            )));
         }
         for (k, st) in self.stumps.iter().enumerate() {
             if st.feature >= dim {
-                return Err(crate::Error::input(
-                    "landmark model",
-                    format!(
-                        "stumps[{k}].feature: {}; the descriptor's entries are 0 to {}",
-                        st.feature,
-                        dim.saturating_sub(1)
-                    ),
-                ));
+                return Err(bad_model(format!(
+                    "stumps[{k}].feature: {}; the descriptor's entries are 0 to {}",
+                    st.feature,
+                    dim.saturating_sub(1)
+                )));
             }
             if !st.threshold.is_finite() {
-                return Err(crate::Error::input(
-                    "landmark model",
-                    format!("stumps[{k}].threshold: {}; must be finite", st.threshold),
-                ));
+                return Err(bad_model(format!(
+                    "stumps[{k}].threshold: {}; must be finite",
+                    st.threshold
+                )));
             }
             if st.polarity != 1.0 && st.polarity != -1.0 {
-                return Err(crate::Error::input(
-                    "landmark model",
-                    format!("stumps[{k}].polarity: {}; must be 1 or -1", st.polarity),
-                ));
+                return Err(bad_model(format!(
+                    "stumps[{k}].polarity: {}; must be 1 or -1",
+                    st.polarity
+                )));
             }
             if !(st.alpha.is_finite() && st.alpha >= 0.0) {
-                return Err(crate::Error::input(
-                    "landmark model",
-                    format!("stumps[{k}].alpha: {}; must be finite and >= 0", st.alpha),
-                ));
+                return Err(bad_model(format!(
+                    "stumps[{k}].alpha: {}; must be finite and >= 0",
+                    st.alpha
+                )));
             }
         }
         Ok(())

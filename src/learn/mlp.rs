@@ -9,7 +9,7 @@
 //! in the order a row-at-a-time pass would: the weights do not depend on
 //! the processor's vector width.
 
-use super::Samples;
+use super::{bad_model, Samples};
 use crate::error::{Error, Result};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -291,54 +291,42 @@ impl Mlp {
         sizes.extend_from_slice(hidden);
         sizes.push(1);
         if self.layers.len() != sizes.len() - 1 {
-            return Err(crate::Error::input(
-                "landmark model",
-                format!(
-                    "layers: {} layers; {} hidden layer(s) of {hidden:?} and the output make {}",
-                    self.layers.len(),
-                    hidden.len(),
-                    sizes.len() - 1
-                ),
-            ));
+            return Err(bad_model(format!(
+                "layers: {} layers; {} hidden layer(s) of {hidden:?} and the output make {}",
+                self.layers.len(),
+                hidden.len(),
+                sizes.len() - 1
+            )));
         }
         for (k, (l, io)) in self.layers.iter().zip(sizes.windows(2)).enumerate() {
             if (l.inputs, l.outputs) != (io[0], io[1]) {
-                return Err(crate::Error::input("landmark model", format!(
+                return Err(bad_model(format!(
                     "layers[{k}]: {} inputs and {} outputs; expected {} and {} (the network is {sizes:?})",
                     l.inputs, l.outputs, io[0], io[1]
                 )));
             }
             if l.w.len() != l.inputs * l.outputs {
-                return Err(crate::Error::input(
-                    "landmark model",
-                    format!(
-                        "layers[{k}].w: {} weights; inputs x outputs = {} x {} = {}",
-                        l.w.len(),
-                        l.inputs,
-                        l.outputs,
-                        l.inputs * l.outputs
-                    ),
-                ));
+                return Err(bad_model(format!(
+                    "layers[{k}].w: {} weights; inputs x outputs = {} x {} = {}",
+                    l.w.len(),
+                    l.inputs,
+                    l.outputs,
+                    l.inputs * l.outputs
+                )));
             }
             if l.b.len() != l.outputs {
-                return Err(crate::Error::input(
-                    "landmark model",
-                    format!(
-                        "layers[{k}].b: {} biases for {} outputs",
-                        l.b.len(),
-                        l.outputs
-                    ),
-                ));
+                return Err(bad_model(format!(
+                    "layers[{k}].b: {} biases for {} outputs",
+                    l.b.len(),
+                    l.outputs
+                )));
             }
             for (name, v) in [("w", &l.w), ("b", &l.b)] {
                 if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                    return Err(crate::Error::input(
-                        "landmark model",
-                        format!(
-                            "layers[{k}].{name}[{i}]: {} is not finite; weights must be finite",
-                            v[i]
-                        ),
-                    ));
+                    return Err(bad_model(format!(
+                        "layers[{k}].{name}[{i}]: {} is not finite; weights must be finite",
+                        v[i]
+                    )));
                 }
             }
         }

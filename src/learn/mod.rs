@@ -139,6 +139,12 @@ pub struct Standardiser {
     pub std: Vec<f64>,
 }
 
+/// An error of a loaded classifier or of its statistics (read from a
+/// landmark model file); the message starts with the field (`mlp.layers[0].w: …`).
+pub(crate) fn bad_model(message: impl Into<String>) -> Error {
+    Error::input("landmark model", message)
+}
+
 impl Standardiser {
     /// The statistics of `data` (population deviation, divisor `n`).
     pub fn fit(data: &Samples) -> Result<Standardiser> {
@@ -188,29 +194,23 @@ impl Standardiser {
     pub fn check(&self, dim: usize) -> crate::Result<()> {
         for (name, v) in [("mean", &self.mean), ("std", &self.std)] {
             if v.len() != dim {
-                return Err(crate::Error::input(
-                    "landmark model",
-                    format!(
-                        "{name}: {} values; the descriptor has {dim} entries",
-                        v.len()
-                    ),
-                ));
+                return Err(bad_model(format!(
+                    "{name}: {} values; the descriptor has {dim} entries",
+                    v.len()
+                )));
             }
         }
         if let Some(i) = self.mean.iter().position(|m| !m.is_finite()) {
-            return Err(crate::Error::input(
-                "landmark model",
-                format!("mean[{i}]: {} is not finite", self.mean[i]),
-            ));
+            return Err(bad_model(format!(
+                "mean[{i}]: {} is not finite",
+                self.mean[i]
+            )));
         }
         if let Some(i) = self.std.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
-            return Err(crate::Error::input(
-                "landmark model",
-                format!(
-                    "std[{i}]: {}; deviations must be finite and > 0",
-                    self.std[i]
-                ),
-            ));
+            return Err(bad_model(format!(
+                "std[{i}]: {}; deviations must be finite and > 0",
+                self.std[i]
+            )));
         }
         Ok(())
     }
@@ -326,53 +326,40 @@ impl Classifier {
     /// member's shape and weights). The message starts with the field.
     pub fn check(&self, dim: usize, spec: &ClassifierSpec) -> crate::Result<()> {
         match (self, spec) {
-            (Classifier::Mlp(m), ClassifierSpec::Mlp(p)) if p.ensemble == 1 => {
-                m.check(dim, &p.hidden).map_err(|e| {
-                    crate::Error::input("landmark model", format!("mlp.{}", e.into_message()))
-                })
-            }
+            (Classifier::Mlp(m), ClassifierSpec::Mlp(p)) if p.ensemble == 1 => m
+                .check(dim, &p.hidden)
+                .map_err(|e| bad_model(format!("mlp.{}", e.into_message()))),
             (Classifier::MlpEnsemble(ms), ClassifierSpec::Mlp(p)) if p.ensemble > 1 => {
                 if ms.len() != p.ensemble {
-                    return Err(crate::Error::input(
-                        "landmark model",
-                        format!(
-                            "mlp_ensemble: {} networks; the settings say ensemble = {}",
-                            ms.len(),
-                            p.ensemble
-                        ),
-                    ));
+                    return Err(bad_model(format!(
+                        "mlp_ensemble: {} networks; the settings say ensemble = {}",
+                        ms.len(),
+                        p.ensemble
+                    )));
                 }
                 for (k, m) in ms.iter().enumerate() {
                     m.check(dim, &p.hidden).map_err(|e| {
-                        crate::Error::input(
-                            "landmark model",
-                            format!("mlp_ensemble[{k}].{}", e.into_message()),
-                        )
+                        bad_model(format!("mlp_ensemble[{k}].{}", e.into_message()))
                     })?;
                 }
                 Ok(())
             }
-            (Classifier::Adaboost(a), ClassifierSpec::Adaboost(p)) => {
-                a.check(dim, p.rounds).map_err(|e| {
-                    crate::Error::input("landmark model", format!("adaboost.{}", e.into_message()))
-                })
-            }
-            (c, s) => Err(crate::Error::input(
-                "landmark model",
-                format!(
-                    ": a {} classifier where the settings train {}",
-                    match c {
-                        Classifier::Mlp(_) => "single MLP",
-                        Classifier::MlpEnsemble(_) => "MLP ensemble",
-                        Classifier::Adaboost(_) => "AdaBoost",
-                    },
-                    match s {
-                        ClassifierSpec::Mlp(p) if p.ensemble > 1 => "an MLP ensemble",
-                        ClassifierSpec::Mlp(_) => "a single MLP",
-                        ClassifierSpec::Adaboost(_) => "AdaBoost",
-                    }
-                ),
-            )),
+            (Classifier::Adaboost(a), ClassifierSpec::Adaboost(p)) => a
+                .check(dim, p.rounds)
+                .map_err(|e| bad_model(format!("adaboost.{}", e.into_message()))),
+            (c, s) => Err(bad_model(format!(
+                ": a {} classifier where the settings train {}",
+                match c {
+                    Classifier::Mlp(_) => "single MLP",
+                    Classifier::MlpEnsemble(_) => "MLP ensemble",
+                    Classifier::Adaboost(_) => "AdaBoost",
+                },
+                match s {
+                    ClassifierSpec::Mlp(p) if p.ensemble > 1 => "an MLP ensemble",
+                    ClassifierSpec::Mlp(_) => "a single MLP",
+                    ClassifierSpec::Adaboost(_) => "AdaBoost",
+                }
+            ))),
         }
     }
 

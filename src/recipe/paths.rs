@@ -126,7 +126,7 @@ pub fn check_cache(cache: &Path, output: &Path, scans: Option<&Path>) -> crate::
     let c = canonical_lenient(cache);
     let out = canonical_lenient(output);
     if out.starts_with(&c) {
-        return Err(crate::Error::setting(
+        return Err(Error::setting(
             "cache",
             format!(
                 "{} is or holds the output folder {}: the cache's stage folders would mix with \
@@ -137,7 +137,7 @@ pub fn check_cache(cache: &Path, output: &Path, scans: Option<&Path>) -> crate::
         ));
     }
     if c.parent().is_none() {
-        return Err(crate::Error::setting(
+        return Err(Error::setting(
             "cache",
             "the file system root cannot be a cache: name a new folder",
         ));
@@ -146,7 +146,7 @@ pub fn check_cache(cache: &Path, output: &Path, scans: Option<&Path>) -> crate::
         .filter(|h| !h.is_empty())
         .map(|h| canonical_lenient(Path::new(&h)));
     if home.as_deref() == Some(c.as_path()) {
-        return Err(crate::Error::setting(
+        return Err(Error::setting(
             "cache",
             "your home folder cannot be a cache: name a new folder, such as ~/facecorpus-cache",
         ));
@@ -154,7 +154,7 @@ pub fn check_cache(cache: &Path, output: &Path, scans: Option<&Path>) -> crate::
     if let Some(scans) = scans {
         let s = canonical_lenient(scans);
         if c.starts_with(&s) || s.starts_with(&c) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "cache",
                 format!(
                 "{} is, holds or lies inside the scan folder {}: the build never writes into its \

@@ -126,13 +126,13 @@ impl RegisterParams {
     pub fn validate(&self) -> crate::Result<()> {
         let i = &self.icp;
         if !(i.alpha > 0.0 && i.alpha <= 1.0) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "register",
                 format!("register.icp.alpha must be in (0, 1], not {}", i.alpha),
             ));
         }
         if !(i.max_distance_mm > 0.0) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "register",
                 format!(
                     "register.icp.max_distance_mm must be > 0, not {}",
@@ -141,7 +141,7 @@ impl RegisterParams {
             ));
         }
         if !(0.0..=180.0).contains(&i.max_normal_angle_deg) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "register",
                 format!(
                     "register.icp.max_normal_angle_deg must be in [0, 180], not {}",
@@ -150,7 +150,7 @@ impl RegisterParams {
             ));
         }
         if !(self.tps.lambda >= 0.0 && self.tps.lambda.is_finite()) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "register",
                 format!("register.tps.lambda must be >= 0, not {}", self.tps.lambda),
             ));
@@ -158,25 +158,25 @@ impl RegisterParams {
         let r = &self.refit;
         if r.rounds > 0 {
             if r.samples < 10 {
-                return Err(crate::Error::setting(
+                return Err(Error::setting(
                     "register",
                     format!("register.refit.samples must be >= 10, not {}", r.samples),
                 ));
             }
             if !(r.lambda_start > 0.0 && r.lambda_end > 0.0) {
-                return Err(crate::Error::setting(
+                return Err(Error::setting(
                     "register",
                     "register.refit.lambda_start and lambda_end must be > 0",
                 ));
             }
             if !(r.landmark_weight > 0.0) {
-                return Err(crate::Error::setting(
+                return Err(Error::setting(
                     "register",
                     "register.refit.landmark_weight must be > 0",
                 ));
             }
             if !(r.max_distance_mm > 0.0) {
-                return Err(crate::Error::setting(
+                return Err(Error::setting(
                     "register",
                     "register.refit.max_distance_mm must be > 0",
                 ));
@@ -255,7 +255,7 @@ pub const MAX_REFERENCE_LANDMARK_OFFSET: f64 = 0.05;
 /// what is wrong and what to do), or `Ok`.
 pub fn check_reference(mesh: &Mesh, landmarks: &Landmarks) -> crate::Result<()> {
     fn bad(m: impl Into<String>) -> crate::Error {
-        crate::Error::input("reference", m)
+        Error::input("reference", m)
     }
     mesh.validate("the reference mesh")
         .map_err(|e| bad(e.to_string()))?;

@@ -123,7 +123,7 @@ impl PriorParams {
             if v > 0.0 && v.is_finite() {
                 Ok(())
             } else {
-                Err(crate::Error::setting(
+                Err(Error::setting(
                     "register.prior",
                     format!("register.prior.{k} must be > 0, not {v}"),
                 ))
@@ -133,7 +133,7 @@ impl PriorParams {
         positive("landmark_weight", self.landmark_weight)?;
         positive("max_distance_mm", self.max_distance_mm)?;
         if !(0.0..=180.0).contains(&self.max_normal_angle_deg) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "register.prior",
                 format!(
                     "register.prior.max_normal_angle_deg must be in [0, 180], not {}",

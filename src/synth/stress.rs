@@ -217,34 +217,34 @@ impl StressOptions {
     /// Checks the settings; the message says what is allowed.
     pub fn validate(&self) -> crate::Result<()> {
         if !(1..=100).contains(&self.faces) {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "stress benchmark options",
                 format!("faces (per variation) must be 1 to 100, not {}", self.faces),
             ));
         }
         let v = self.variations();
         if v.is_empty() {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "stress benchmark options",
                 "variations must name at least one variation",
             ));
         }
         for (i, a) in v.iter().enumerate() {
             if v[..i].contains(a) {
-                return Err(crate::Error::setting(
+                return Err(Error::setting(
                     "stress benchmark options",
                     format!("variation \"{}\" is listed twice", a.as_str()),
                 ));
             }
             if !a.available(self.source) {
-                return Err(crate::Error::setting("stress benchmark options", format!(
+                return Err(Error::setting("stress benchmark options", format!(
                     "variation \"{}\" needs source = \"sfm\" (the procedural faces have no expressions)",
                     a.as_str()
                 )));
             }
         }
         if self.source == StressSource::Sfm && self.model.as_os_str().is_empty() {
-            return Err(crate::Error::setting(
+            return Err(Error::setting(
                 "stress benchmark options",
                 "model: the Surrey Face Model folder (required with source = \"sfm\")",
             ));
